@@ -1,0 +1,38 @@
+"""weatherfit: calibrated typical-year weather for robust building control.
+
+EPW I/O (:func:`read_epw`, :func:`write_epw`), the Ornstein-Uhlenbeck weather
+model (:mod:`weatherfit.ou`), the 120x5x3 US configuration dataset
+(:func:`load_dataset`) and the scenario definitions shared by training and
+evaluation.
+"""
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+__version__ = "0.1.0"
+
+# Public name -> module; imported on first use so that `import weatherfit` stays cheap.
+_EXPORTS = {
+    "read_epw": "weatherfit.epw",
+    "write_epw": "weatherfit.epw",
+    "EPWError": "weatherfit.epw",
+    "VARIABLES": "weatherfit.variables",
+    "VARIABLE_NAMES": "weatherfit.variables",
+    "fit_station": "weatherfit.ou",
+    "fit_base": "weatherfit.ou",
+    "simulate_ou": "weatherfit.ou",
+    "load_dataset": "weatherfit.dataset",
+    "catalog": "weatherfit.catalog",
+    "download": "weatherfit.download",
+}
+_ALIASES = {"simulate_ou": "simulate"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), _ALIASES.get(name, name))
+    raise AttributeError(f"module 'weatherfit' has no attribute {name!r}")
+
+
+__all__ = sorted(_EXPORTS)

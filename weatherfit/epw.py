@@ -1,0 +1,264 @@
+"""Read and write EnergyPlus weather (EPW) files.
+
+:func:`read_epw` follows ``pvlib.iotools.read_epw``: it returns ``(data, metadata)``
+with the 35 EPW data fields as named columns (units in
+:data:`weatherfit.variables.EPW_UNITS`) and a real, time-zone aware datetime index
+labelled at the *end* of each hour (EPW hour 1..24 is hour ending).
+The 8 header lines are kept verbatim in ``metadata["header"]`` so that
+:func:`write_epw` round-trips a file.
+"""
+from __future__ import annotations
+
+import datetime
+import gzip
+import io
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from weatherfit.variables import EPW_FIELDS, EPW_MISSING
+
+#: The 8 EPW header records, in the order the format requires.
+HEADER_RECORDS: tuple[str, ...] = (
+    "LOCATION", "DESIGN CONDITIONS", "TYPICAL/EXTREME PERIODS", "GROUND TEMPERATURES",
+    "HOLIDAYS/DAYLIGHT SAVINGS", "COMMENTS 1", "COMMENTS 2", "DATA PERIODS",
+)
+#: Fields read as text (they are codes, not numbers).
+TEXT_FIELDS: tuple[str, ...] = ("data_source_unct", "present_weather_codes")
+#: Largest EPW member read out of a zip archive (a TMY3 EPW is ~1.7 MB).
+MAX_EPW_BYTES: int = 64 * 1024 * 1024
+N_FIELDS = len(EPW_FIELDS)
+
+
+class EPWError(ValueError):
+    """An EPW file is malformed. The message names the file, the line and the problem."""
+
+
+def _read_bytes(path: Path) -> bytes:
+    """Raw EPW bytes from ``.epw``, ``.epw.gz`` or a ``.zip`` holding one EPW."""
+    name = path.name.lower()
+    if name.endswith(".zip"):
+        try:
+            zf = zipfile.ZipFile(path)
+        except zipfile.BadZipFile as exc:
+            raise EPWError(f"{path}: not a valid zip archive ({exc})") from exc
+        with zf:
+            members = [
+                i for i in zf.infolist()
+                if i.filename.lower().endswith(".epw") and not i.is_dir()
+            ]
+            if not members:
+                raise EPWError(f"{path}: zip archive holds no .epw file "
+                               f"(members: {[i.filename for i in zf.infolist()][:10]})")
+            if len(members) > 1:
+                stem = path.name[:-4]
+                exact = [i for i in members if Path(i.filename).name[:-4] == stem]
+                if len(exact) != 1:
+                    raise EPWError(f"{path}: zip archive holds {len(members)} .epw files "
+                                   f"({[i.filename for i in members]}); extract the one you want")
+                members = exact
+            info = members[0]
+            if info.file_size > MAX_EPW_BYTES:
+                raise EPWError(f"{path}: member {info.filename} is {info.file_size} bytes, "
+                               f"over the {MAX_EPW_BYTES}-byte cap for an EPW")
+            with zf.open(info) as fh:
+                data = fh.read(MAX_EPW_BYTES + 1)
+            if len(data) > MAX_EPW_BYTES:
+                raise EPWError(f"{path}: member {info.filename} exceeds {MAX_EPW_BYTES} bytes")
+            return data
+    if name.endswith(".gz"):
+        try:
+            with gzip.open(path, "rb") as fh:
+                data = fh.read(MAX_EPW_BYTES + 1)
+        except (OSError, EOFError) as exc:
+            raise EPWError(f"{path}: not a readable gzip file ({exc})") from exc
+        if len(data) > MAX_EPW_BYTES:
+            raise EPWError(f"{path}: decompressed size exceeds {MAX_EPW_BYTES} bytes")
+        return data
+    return path.read_bytes()
+
+
+def _parse_location(line: str, path: Path) -> dict[str, Any]:
+    parts = [p.strip() for p in line.split(",")]
+    if len(parts) < 10:
+        raise EPWError(f"{path}: line 1: LOCATION record has {len(parts) - 1} fields, expected 9 "
+                       "(city, state, country, source, WMO, latitude, longitude, time zone, elevation)")
+    try:
+        lat, lon, tz, elev = (float(parts[i]) for i in (6, 7, 8, 9))
+    except ValueError as exc:
+        raise EPWError(f"{path}: line 1: LOCATION latitude/longitude/time zone/elevation "
+                       f"must be numbers, got {parts[6:10]}") from exc
+    return {
+        "city": parts[1], "state": parts[2], "country": parts[3], "source": parts[4],
+        "wmo": parts[5], "latitude": lat, "longitude": lon, "tz": tz, "elevation": elev,
+    }
+
+
+def _diagnose_rows(lines: list[str], path: Path) -> None:
+    """Slow path: find the first bad data line and raise a precise error."""
+    text_idx = {EPW_FIELDS.index(f) for f in TEXT_FIELDS}
+    for k, line in enumerate(lines):
+        lineno = k + 9
+        fields = line.split(",")
+        if len(fields) != N_FIELDS:
+            raise EPWError(f"{path}: line {lineno}: {len(fields)} fields, expected {N_FIELDS}")
+        for j, value in enumerate(fields):
+            if j in text_idx:
+                continue
+            try:
+                float(value)
+            except ValueError:
+                raise EPWError(f"{path}: line {lineno}: field {j + 1} ({EPW_FIELDS[j]}) "
+                               f"is not a number: {value!r}") from None
+
+
+def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Read an EPW file.
+
+    Parameters
+    ----------
+    path : ``.epw``, ``.epw.gz`` or ``.zip`` (an EnergyPlus "Download All" archive);
+        CRLF and LF line endings are both accepted.
+    coerce_year : year used for the index. ``None`` keeps the file's year when it is
+        one year throughout, otherwise (a typical-year file mixing source years)
+        uses 2001, or 2000 for a leap-year file of 8784 rows.
+
+    Returns
+    -------
+    data : DataFrame with the 35 fields of :data:`weatherfit.variables.EPW_FIELDS`
+        (temperatures degC, humidity %, pressure Pa, radiation Wh/m2, wind m/s and
+        degrees from north) indexed by the end of each hour, tz-aware (fixed offset
+        from the LOCATION record).
+    metadata : ``city, state, country, source, wmo, latitude, longitude, tz,
+        elevation`` from LOCATION; ``header`` (the 8 header lines verbatim);
+        ``line_ending``; ``missing`` (count of EPW missing markers per field);
+        ``path``.
+
+    Raises
+    ------
+    EPWError
+        Not an EPW, a truncated file, a wrong field count or a non-numeric value;
+        the message names the file and line.
+    """
+    path = Path(path)
+    raw = _read_bytes(path)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    line_ending = "\r\n" if "\r\n" in text[:4096] else "\n"
+    lines = text.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines or not lines[0].startswith("LOCATION"):
+        head = lines[0][:60] if lines else ""
+        raise EPWError(f"{path}: line 1: not an EPW file (expected a LOCATION record, got {head!r})")
+    if len(lines) < 8:
+        raise EPWError(f"{path}: only {len(lines)} lines, an EPW has 8 header lines then data")
+    for k, record in enumerate(HEADER_RECORDS):
+        if not lines[k].upper().startswith(record):
+            raise EPWError(f"{path}: line {k + 1}: expected the {record} header record, "
+                           f"got {lines[k][:40]!r}")
+    header = lines[:8]
+    meta = _parse_location(header[0], path)
+    data_lines = lines[8:]
+    n = len(data_lines)
+    if n not in (8760, 8784):
+        raise EPWError(f"{path}: {n} data rows after the 8 header lines; expected 8760 "
+                       "(or 8784 for a leap year): the file is truncated or has extra rows")
+    dtype = {f: str for f in TEXT_FIELDS}
+    try:
+        df = pd.read_csv(io.StringIO("\n".join(data_lines)), header=None, names=list(EPW_FIELDS),
+                         dtype=dtype, index_col=False, engine="c")
+    except (ValueError, pd.errors.ParserError):
+        _diagnose_rows(data_lines, path)
+        raise
+    numeric = [f for f in EPW_FIELDS if f not in TEXT_FIELDS]
+    bad_dtype = [f for f in numeric if not pd.api.types.is_numeric_dtype(df[f])]
+    if len(df) != n or bad_dtype or df[numeric].isna().to_numpy().any() or df[list(TEXT_FIELDS)].isna().to_numpy().any():
+        _diagnose_rows(data_lines, path)
+        raise EPWError(f"{path}: data rows could not be parsed (columns {bad_dtype})")
+    for col, lo, hi in (("month", 1, 12), ("day", 1, 31), ("hour", 1, 24)):
+        vals = df[col].to_numpy()
+        bad = np.flatnonzero((vals < lo) | (vals > hi))
+        if bad.size:
+            raise EPWError(f"{path}: line {bad[0] + 9}: {col} = {vals[bad[0]]}, outside {lo}..{hi}")
+    df.index = _index(df, n, coerce_year, meta["tz"], path)
+    meta["header"] = header
+    meta["line_ending"] = line_ending
+    meta["missing"] = missing_counts(df)
+    meta["path"] = str(path)
+    return df, meta
+
+
+def _index(df: pd.DataFrame, n: int, coerce_year: int | None, tz: float, path: Path) -> pd.DatetimeIndex:
+    years = df["year"].to_numpy()
+    if coerce_year is None:
+        coerce_year = int(years[0]) if (years == years[0]).all() else (2000 if n == 8784 else 2001)
+    try:
+        start = pd.to_datetime(
+            pd.DataFrame({"year": coerce_year, "month": df["month"], "day": df["day"]}))
+    except ValueError as exc:
+        raise EPWError(f"{path}: invalid calendar date for year {coerce_year}: {exc}") from exc
+    idx = pd.DatetimeIndex(start + pd.to_timedelta(df["hour"].to_numpy(), unit="h"))
+    return idx.tz_localize(datetime.timezone(datetime.timedelta(hours=tz)))
+
+
+def missing_counts(df: pd.DataFrame) -> dict[str, int]:
+    """Number of EPW missing-value markers per field (only fields that have any)."""
+    out = {}
+    for field, marker in EPW_MISSING.items():
+        count = int((df[field].to_numpy() >= marker).sum())
+        if count:
+            out[field] = count
+    return out
+
+
+def missing_mask(df: pd.DataFrame, fields: list[str] | tuple[str, ...] | None = None) -> pd.DataFrame:
+    """Boolean frame, True where a value is an EPW missing marker (e.g. 99.9 degC, 999 % RH)."""
+    fields = list(fields) if fields is not None else [f for f in EPW_MISSING if f in df]
+    return pd.DataFrame({f: df[f].to_numpy() >= EPW_MISSING[f] for f in fields}, index=df.index)
+
+
+def write_epw(data: pd.DataFrame, metadata: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Write ``data`` with ``metadata["header"]`` as an EPW file, atomically.
+
+    Parameters
+    ----------
+    data : frame with the 35 EPW fields (extra columns are ignored).
+    metadata : as returned by :func:`read_epw`; its 8 ``header`` lines are written
+        verbatim and its ``line_ending`` is kept.
+    path : destination; ``.gz`` compresses.
+
+    Returns
+    -------
+    The path written. The file only appears under its name once complete.
+    """
+    path = Path(path)
+    header = metadata.get("header")
+    if header is None or len(header) != 8:
+        raise ValueError("metadata['header'] must hold the 8 EPW header lines (take it from read_epw)")
+    missing = [f for f in EPW_FIELDS if f not in data.columns]
+    if missing:
+        raise ValueError(f"data lacks EPW fields {missing}")
+    if len(data) not in (8760, 8784):
+        raise ValueError(f"data has {len(data)} rows; an EPW holds 8760 (or 8784) hourly rows")
+    eol = metadata.get("line_ending", "\n")
+    body = data.loc[:, list(EPW_FIELDS)].to_csv(header=False, index=False, lineterminator=eol)
+    content = (eol.join(header) + eol + body).encode("utf-8")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(gzip.compress(content, mtime=0) if path.name.endswith(".gz") else content)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
