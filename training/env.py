@@ -1,0 +1,446 @@
+"""``BuildingEnv``: a Gymnasium environment on the real EnergyPlus engine.
+
+The building is the DOE small office (:mod:`training.building`) sized for the base
+weather (Tucson); each episode runs EnergyPlus on the base EPW (or ``weather_path``)
+plus OU noise drawn from the reset seed (:mod:`training.weather`).
+
+Observation: ``Box`` of 20 raw physical values (``env.observation_names`` /
+``env.observation_units``); zone quantities are floor-area-weighted means over the five
+conditioned zones, PPD is weighted by occupants, the occupant count is summed.
+
+====  ==================  =========  ==========================================
+idx   name                unit       source
+====  ==================  =========  ==========================================
+0     month               1-12       calendar of the hour just simulated
+1     day                 1-31
+2     hour                0-23       hour of day (0 = 00:00-01:00)
+3     day_of_week         1-7        1 = Sunday (follows the weather file)
+4     outdoor_temp        degC       Site Outdoor Air Drybulb Temperature
+5     outdoor_rh          %          Site Outdoor Air Relative Humidity
+6     wind_speed          m/s        Site Wind Speed
+7     wind_direction      deg        Site Wind Direction
+8     diffuse_solar       W/m2       Site Diffuse Solar Radiation Rate per Area
+9     direct_solar        W/m2       Site Direct Solar Radiation Rate per Area
+10    heating_setpoint    degC       Zone Thermostat Heating Setpoint Temperature
+11    cooling_setpoint    degC       Zone Thermostat Cooling Setpoint Temperature
+12    zone_temp           degC       Zone Mean Air Temperature
+13    zone_mrt            degC       Zone Mean Radiant Temperature
+14    zone_rh             %          Zone Air Relative Humidity
+15    clothing            clo        Zone Thermal Comfort Clothing Value
+16    ppd                 %          Zone Thermal Comfort Fanger Model PPD
+17    occupants           people     Zone People Occupant Count (sum)
+18    people_air_temp     degC       People Air Temperature
+19    hvac_power          W          HVAC electric power, mean over the hour
+====  ==================  =========  ==========================================
+
+At 4 time steps per hour the observation is the state at the end of the hour (last
+sub-step) except ``hvac_power``, the hour mean. The reset observation is the state at
+the end of EnergyPlus' warm-up (the state the first hour starts from), dated the hour
+before the episode's first hour; EnergyPlus computes no comfort model and no meters
+during warm-up, so ``clothing``, ``ppd``, ``people_air_temp`` and ``hvac_power`` read 0
+in it. Every one of the ``days * 24`` steps then controls one real simulated hour.
+
+Action: ``Box(-1, 1, (2,))`` mapped linearly to heating [15, 22.5] degC and cooling
+[22.5, 30] degC for all five zones (``Zone Temperature Control`` actuators); with
+``raw_setpoints=True`` the action is the two setpoints in degC. Heating is clamped to
+<= cooling (EnergyPlus dies on heating > cooling). The agent acts hourly; at 4 time
+steps per hour an action is held for 4 time steps.
+
+Reward (:class:`training.reward.Reward`, the paper's): energy term + comfort term; at
+4 steps per hour the hourly reward is the mean of the sub-step rewards
+(``reward_aggregation="mean"``) or the last one (``"last"``, the original's).
+
+``step`` info keys: ``power_w`` (HVAC electric W, hour mean), ``ppd`` (%),
+``occupants`` (count), ``energy_term``, ``comfort_term`` (reward = their sum),
+``comfort_violation`` (the hour carries a comfort penalty: occupied and PPD > 20),
+``month``, ``day``, ``hour``, ``day_of_week``, ``heating_setpoint``,
+``cooling_setpoint`` (applied, degC), ``zone_temp``, ``outdoor_temp`` (degC), ``step``.
+``ppd``/``occupants``/terms are aggregated like the reward. ``reset`` info keys:
+``level`` (phi used or implied), ``config`` ((5, 3) array), ``seed`` (episode seed),
+``start_day``, ``episode_days``, ``weather_path``, ``run_dir``, ``power_source``.
+
+An episode ends by time limit: ``truncated=True`` at its last hour (never ``terminated``).
+Failures raise :class:`EnergyPlusError` (``run_dir``, ``err_excerpt``); the run folder
+of a failed episode is kept, others are removed unless ``keep_run_dir``.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+import tempfile
+import uuid
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from training.building import (ZONES, convert_idf, day_of_year_to_date, design_conditions,
+                               prepare_model, write_model)
+from training.reward import POWER_SOURCES, Reward
+from training.simulation import Actuator, EnergyPlusError, Sensor, Simulation
+from training.weather import base_at, config_to_level, level_to_config, perturb
+from weatherfit.epw import read_epw, write_epw
+from weatherfit.ou import as_config
+
+__all__ = ["BuildingEnv", "EnergyPlusError", "setpoints_to_action", "action_to_setpoints",
+           "OBSERVATION_NAMES", "OBSERVATION_UNITS"]
+
+HEATING_RANGE = (15.0, 22.5)
+COOLING_RANGE = (22.5, 30.0)
+#: Setpoint limits in ``raw_setpoints`` mode, degC.
+RAW_SETPOINT_RANGE = (5.0, 40.0)
+HOURS_PER_DAY = 24
+DAYS_PER_YEAR = 365
+#: Stream id of the start-day draw (kept apart from the weather-noise stream).
+START_DAY_STREAM = 1
+
+OBSERVATION_NAMES: tuple[str, ...] = (
+    "month", "day", "hour", "day_of_week", "outdoor_temp", "outdoor_rh", "wind_speed",
+    "wind_direction", "diffuse_solar", "direct_solar", "heating_setpoint", "cooling_setpoint",
+    "zone_temp", "zone_mrt", "zone_rh", "clothing", "ppd", "occupants", "people_air_temp", "hvac_power",
+)
+OBSERVATION_UNITS: tuple[str, ...] = (
+    "month", "day", "h", "day (1=Sunday)", "degC", "%", "m/s", "deg", "W/m2", "W/m2", "degC", "degC",
+    "degC", "degC", "%", "clo", "%", "people", "degC", "W",
+)
+#: Nominal bounds of the observation Box (the weather is clipped to the outdoor ones).
+OBSERVATION_LOW = np.array([1, 1, 0, 1, -70, 0, 0, 0, 0, 0, 0, 0, -70, -70, 0, 0, 0, 0, -70, 0], dtype=np.float32)
+OBSERVATION_HIGH = np.array([12, 31, 23, 7, 70, 100, 40, 360, 1500, 1500, 50, 50, 100, 100, 100, 3, 100,
+                             200, 100, 2e5], dtype=np.float32)
+
+SITE_VARIABLES: tuple[str, ...] = (
+    "Site Outdoor Air Drybulb Temperature", "Site Outdoor Air Relative Humidity", "Site Wind Speed",
+    "Site Wind Direction", "Site Diffuse Solar Radiation Rate per Area",
+    "Site Direct Solar Radiation Rate per Area",
+)
+ZONE_VARIABLES: tuple[str, ...] = (
+    "Zone Mean Air Temperature", "Zone Mean Radiant Temperature", "Zone Air Relative Humidity",
+    "Zone People Occupant Count", "Zone Thermostat Heating Setpoint Temperature",
+    "Zone Thermostat Cooling Setpoint Temperature",
+)
+PEOPLE_VARIABLES: tuple[str, ...] = (
+    "Zone Thermal Comfort Clothing Value", "Zone Thermal Comfort Fanger Model PPD", "People Air Temperature",
+)
+HVAC_METER = "Electricity:HVAC"
+FACILITY_HVAC_VARIABLE = ("Facility Total HVAC Electricity Demand Rate", "Whole Building")
+
+_episode_counter = itertools.count()
+
+
+def setpoints_to_action(heating: float, cooling: float) -> np.ndarray:
+    """The action in [-1, 1]^2 for heating/cooling setpoints in degC (clipped to their ranges)."""
+    h = np.clip((heating - HEATING_RANGE[0]) / (HEATING_RANGE[1] - HEATING_RANGE[0]), 0.0, 1.0)
+    c = np.clip((cooling - COOLING_RANGE[0]) / (COOLING_RANGE[1] - COOLING_RANGE[0]), 0.0, 1.0)
+    return np.array([2 * h - 1, 2 * c - 1], dtype=np.float32)
+
+
+def action_to_setpoints(action: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """Heating and cooling setpoints (degC) of an action in [-1, 1]^2 (clipped), heating <= cooling."""
+    a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+    heating = HEATING_RANGE[0] + (a[0] + 1) / 2 * (HEATING_RANGE[1] - HEATING_RANGE[0])
+    cooling = COOLING_RANGE[0] + (a[1] + 1) / 2 * (COOLING_RANGE[1] - COOLING_RANGE[0])
+    return float(min(heating, cooling)), float(cooling)
+
+
+def _default_base_config(base: Any) -> np.ndarray:
+    """The base configuration (sigma, 0, tau) per variable."""
+    try:
+        from weatherfit.scenarios import base_config
+
+        return as_config(base_config())
+    except (ImportError, FileNotFoundError):  # until weatherfit.scenarios lands: the same recipe
+        from weatherfit.ou import fit_base
+        from weatherfit.variables import VARIABLES
+
+        fits = [fit_base(base[v.epw_field].to_numpy(dtype=float)) for v in VARIABLES]
+        return np.array([[f.sigma, 0.0, f.tau] for f in fits])
+
+
+class BuildingEnv(gym.Env):
+    """The small office on EnergyPlus with OU weather per episode (see the module docstring).
+
+    Parameters
+    ----------
+    weather_path : EPW perturbed each episode; ``None`` = the base EPW (Tucson).
+    config : (5, 3) OU configuration or Sinergym ``weather_variability`` dict; ``None`` =
+        the base configuration.
+    timesteps_per_hour : EnergyPlus time steps per hour, 1 or 4 (the agent acts hourly).
+    reward_aggregation : ``"mean"`` or ``"last"`` of the sub-step rewards.
+    episode_days : ``None`` = a full year (8760 steps), else the window length in days.
+    start_day : day of year 1..365 of the episode start; ``None`` = Jan 1 for a full year,
+        a random day from the reset seed for windows.
+    level_provider : callable returning a level phi, used at reset when ``options`` give
+        neither ``config`` nor ``level``.
+    keep_run_dir : keep each episode's run folder (model, weather, EnergyPlus output).
+    run_root : parent of the run folders; ``None`` = the system temp folder.
+    reward : reward weights; power_source : ``"meter"`` (Electricity:HVAC) or ``"facility"``.
+    raw_setpoints : actions are (heating, cooling) in degC instead of [-1, 1].
+    base_weather_path : EPW whose design conditions size the HVAC (``None`` = the base EPW).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, weather_path: str | os.PathLike | None = None,
+                 config: np.ndarray | Mapping[str, Sequence[float]] | None = None,
+                 timesteps_per_hour: int = 1, reward_aggregation: str = "mean",
+                 episode_days: int | None = None, start_day: int | None = None,
+                 level_provider: Callable[[], Sequence[float]] | None = None,
+                 keep_run_dir: bool = False, run_root: str | os.PathLike | None = None, *,
+                 reward: Reward | None = None, power_source: str = "meter",
+                 raw_setpoints: bool = False, base_weather_path: str | os.PathLike | None = None):
+        super().__init__()
+        if timesteps_per_hour not in (1, 4):
+            raise ValueError(f"timesteps_per_hour must be 1 or 4, got {timesteps_per_hour}")
+        if reward_aggregation not in ("mean", "last"):
+            raise ValueError(f"reward_aggregation must be 'mean' or 'last', got {reward_aggregation!r}")
+        if power_source not in POWER_SOURCES:
+            raise ValueError(f"power_source must be one of {POWER_SOURCES}, got {power_source!r}")
+        if episode_days is not None and not 1 <= int(episode_days) <= DAYS_PER_YEAR:
+            raise ValueError(f"episode_days must be 1..365 or None, got {episode_days}")
+        if start_day is not None and not 1 <= int(start_day) <= DAYS_PER_YEAR:
+            raise ValueError(f"start_day must be a day of year 1..365, got {start_day}")
+        self.weather_path = Path(weather_path) if weather_path is not None else None
+        self.config = as_config(config) if config is not None else None
+        self.timesteps_per_hour = int(timesteps_per_hour)
+        self.reward_aggregation = reward_aggregation
+        self.episode_days = int(episode_days) if episode_days is not None else None
+        self.start_day = int(start_day) if start_day is not None else None
+        self.level_provider = level_provider
+        self.keep_run_dir = bool(keep_run_dir)
+        self.run_root = Path(run_root) if run_root is not None else Path(tempfile.gettempdir()) / "weatherfit-runs"
+        self.reward = reward or Reward()
+        self.power_source = power_source
+        self.raw_setpoints = bool(raw_setpoints)
+        self._base_weather_path = Path(base_weather_path) if base_weather_path is not None else None
+
+        self.observation_names = OBSERVATION_NAMES
+        self.observation_units = OBSERVATION_UNITS
+        self.observation_space = gym.spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+        if self.raw_setpoints:
+            lo, hi = RAW_SETPOINT_RANGE
+            self.action_space = gym.spaces.Box(np.float32(lo), np.float32(hi), shape=(2,), dtype=np.float32)
+        else:
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+        self._weather_cache: dict[Path, tuple[Any, dict[str, Any]]] = {}
+        self._model_base: dict[str, Any] | None = None
+        self._people: tuple[str, ...] = ()
+        self._sim: Simulation | None = None
+        self._run_dir: Path | None = None
+        self._steps = 0
+        self._n_steps = 0
+        self.episodes_run = 0
+
+    # -- set-up ---------------------------------------------------------------------
+    def _weather(self, path: Path) -> tuple[Any, dict[str, Any]]:
+        if path not in self._weather_cache:
+            self._weather_cache[path] = read_epw(path)
+        return self._weather_cache[path]
+
+    def _base_path(self) -> Path:
+        if self._base_weather_path is None:
+            from weatherfit.basefile import base_weather_path
+
+            self._base_weather_path = base_weather_path()
+        return self._base_weather_path
+
+    def _ensure_model(self) -> None:
+        if self._model_base is not None:
+            return
+        base_df, base_meta = self._weather(self._base_path())
+        self._design = design_conditions(base_meta)
+        self._site = base_meta
+        self._model_base = convert_idf()
+        people = self._model_base.get("People", {})
+        by_zone = {p["zone_or_zonelist_or_space_or_spacelist_name"]: name for name, p in people.items()}
+        self._people = tuple(by_zone[z] for z in ZONES)
+        if self.config is None:
+            self.config = self.base_config()
+        self._sensors, self._actuators = self._probes()
+
+    def _probes(self) -> tuple[list[Sensor], list[Actuator]]:
+        sensors = [Sensor(v, "Environment") for v in SITE_VARIABLES]
+        sensors += [Sensor(v, z) for v in ZONE_VARIABLES for z in ZONES]
+        sensors += [Sensor(v, p) for v in PEOPLE_VARIABLES for p in self._people]
+        sensors += [Sensor(HVAC_METER, meter=True), Sensor(*FACILITY_HVAC_VARIABLE)]
+        actuators = [Actuator("Zone Temperature Control", "Heating Setpoint", z) for z in ZONES]
+        actuators += [Actuator("Zone Temperature Control", "Cooling Setpoint", z) for z in ZONES]
+        return sensors, actuators
+
+    def base_config(self) -> np.ndarray:
+        """The base configuration (sigma, 0, tau) used for levels and when ``config`` is None."""
+        if not hasattr(self, "_base_cfg"):
+            self._base_cfg = _default_base_config(self._weather(self._base_path())[0])
+        return self._base_cfg.copy()
+
+    # -- Gymnasium API --------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"config", "level", "weather_path", "start_day"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; "
+                             "expected config, level, weather_path, start_day")
+        self._end_episode()
+        self._ensure_model()
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
+
+        days = self.episode_days or DAYS_PER_YEAR
+        start_day = options.get("start_day", self.start_day)
+        if start_day is None:
+            if self.episode_days is None:
+                start_day = 1
+            else:
+                rng = np.random.default_rng(np.random.SeedSequence([episode_seed, START_DAY_STREAM]))
+                start_day = int(rng.integers(1, DAYS_PER_YEAR + 1))
+        start_day = int(start_day)
+        if not 1 <= start_day <= DAYS_PER_YEAR:
+            raise ValueError(f"start_day must be a day of year 1..365, got {start_day}")
+        weather_path = Path(options.get("weather_path") or self.weather_path or self._base_path())
+        weather_df, weather_meta = self._weather(weather_path)
+        start_hour = (start_day - 1) * HOURS_PER_DAY
+        first_hour = base_at(weather_df, start_hour)
+
+        if "config" in options and "level" in options:
+            raise ValueError("reset options hold both 'config' and 'level'; give one")
+        if "config" in options:
+            config = as_config(options["config"])
+        elif "level" in options:
+            config = level_to_config(options["level"], self.base_config(), first_hour)
+        elif self.level_provider is not None:
+            config = level_to_config(self.level_provider(), self.base_config(), first_hour)
+        else:
+            config = self.config.copy()
+        level = config_to_level(config, first_hour)
+
+        self._run_dir = run_dir = self.run_root / (
+            f"episode-{os.getpid()}-{next(_episode_counter):05d}-{uuid.uuid4().hex[:8]}")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            episode_weather = write_epw(perturb(weather_df, config, episode_seed, start_hour), weather_meta,
+                                        run_dir / "weather.epw")
+            model = prepare_model(self._model_base, design=self._design, site=self._site,
+                                  timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days)
+            model_path = write_model(model, run_dir / "model.epJSON")
+            self._n_steps = days * HOURS_PER_DAY
+            self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
+                                   self._actuators, [("Zone Floor Area", z) for z in ZONES],
+                                   steps_per_handoff=self.timesteps_per_hour, n_handoffs=self._n_steps)
+            readings = self._sim.start()
+        except BaseException:
+            self._abandon(failed=True)
+            raise
+        self._steps = 0
+        self.episodes_run += 1
+        areas = self._sim.internals
+        self._area_w = areas / areas.sum()
+        obs, _ = self._observe(readings)
+        # Warm-up ends on the start day; date the observation the hour before the episode.
+        month, day = day_of_year_to_date((start_day - 2) % DAYS_PER_YEAR + 1)
+        obs[0], obs[1], obs[2], obs[3] = month, day, 23, (self._sim.calendar[0, 3] - 2) % 7 + 1
+        info = {"level": level, "config": config, "seed": episode_seed, "start_day": start_day,
+                "episode_days": days, "weather_path": str(weather_path), "run_dir": str(run_dir),
+                "power_source": self.power_source}
+        return obs, info
+
+    def _setpoints(self, action: Sequence[float] | np.ndarray) -> tuple[float, float]:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,) or not np.isfinite(a).all():
+            raise ValueError(f"an action is 2 finite values, got {a.tolist()}")
+        if not self.raw_setpoints:
+            return action_to_setpoints(a)
+        lo, hi = RAW_SETPOINT_RANGE
+        heating, cooling = (float(np.clip(x, lo, hi)) for x in a)
+        return min(heating, cooling), cooling
+
+    def step(self, action: Sequence[float] | np.ndarray
+             ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._sim is None or self._sim.done:
+            raise RuntimeError("call reset() before step() (the episode has ended or not started)")
+        heating, cooling = self._setpoints(action)
+        n = len(ZONES)
+        try:
+            readings = self._sim.step([heating] * n + [cooling] * n)
+        except BaseException:
+            self._abandon(failed=True)
+            raise
+        self._steps += 1
+        obs, sub = self._observe(readings)
+        energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
+        if self.reward_aggregation == "mean":
+            agg = np.mean
+        else:
+            def agg(x: np.ndarray) -> float:
+                return x[-1]
+        energy_term, comfort_term = float(agg(energy)), float(agg(comfort))
+        cal = self._sim.calendar[-1]
+        info = {
+            "power_w": float(np.mean(sub["power_w"])), "ppd": float(agg(sub["ppd"])),
+            "occupants": float(agg(sub["occupants"])), "energy_term": energy_term,
+            "comfort_term": comfort_term, "comfort_violation": bool(comfort_term < 0),
+            "month": int(cal[0]), "day": int(cal[1]), "hour": int(cal[2]), "day_of_week": int(cal[3]),
+            "heating_setpoint": heating, "cooling_setpoint": cooling,
+            "zone_temp": float(obs[12]), "outdoor_temp": float(obs[4]), "step": self._steps,
+        }
+        truncated = self._sim.done
+        if truncated:
+            self._end_episode()
+        return obs, energy_term + comfort_term, False, truncated, info
+
+    def _observe(self, readings: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Observation (end of the interval) and per-sub-step quantities from raw readings."""
+        n = len(ZONES)
+        site = readings[:, :6]
+        zone = readings[:, 6:6 + 6 * n].reshape(len(readings), 6, n)
+        people = readings[:, 6 + 6 * n:6 + 9 * n].reshape(len(readings), 3, n)
+        meter_j, facility_w = readings[:, -2], readings[:, -1]
+        w = self._area_w
+        occ = zone[:, 3, :]
+        occ_total = occ.sum(axis=1)
+        ppd_w = np.where(occ_total[:, None] > 0, occ / np.where(occ_total > 0, occ_total, 1.0)[:, None], w)
+        ppd = (people[:, 1, :] * ppd_w).sum(axis=1)
+        step_s = 3600.0 / self.timesteps_per_hour
+        power = meter_j / step_s if self.power_source == "meter" else facility_w
+        last = -1
+        obs = np.empty(20, dtype=np.float32)
+        obs[0:4] = self._sim.calendar[last]
+        obs[4:10] = site[last]
+        obs[10] = zone[last, 4] @ w
+        obs[11] = zone[last, 5] @ w
+        obs[12] = zone[last, 0] @ w
+        obs[13] = zone[last, 1] @ w
+        obs[14] = zone[last, 2] @ w
+        obs[15] = people[last, 0] @ w
+        obs[16] = ppd[last]
+        obs[17] = occ_total[last]
+        obs[18] = people[last, 2] @ w
+        obs[19] = power.mean()
+        return obs, {"power_w": power, "ppd": ppd, "occupants": occ_total}
+
+    # -- episode end and clean-up ---------------------------------------------------
+    def _end_episode(self) -> None:
+        """Stop a running episode (if any) and remove its folder unless kept or failed."""
+        self._abandon(failed=False)
+
+    def _abandon(self, failed: bool) -> None:
+        sim, run_dir = self._sim, self._run_dir
+        self._sim, self._run_dir = None, None
+        if sim is not None:
+            failed = failed or sim.failed
+            sim.close()
+        if run_dir is not None and not failed and not self.keep_run_dir:
+            shutil.rmtree(run_dir, ignore_errors=True)
+
+    def close(self) -> None:
+        """Stop EnergyPlus cleanly and remove the run folder (unless kept or failed)."""
+        self._end_episode()
+        super().close()
+
+    def __del__(self) -> None:  # a forgotten env must not keep the process' EnergyPlus slot
+        try:
+            self._end_episode()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass

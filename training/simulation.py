@@ -1,0 +1,397 @@
+"""Run EnergyPlus in a worker thread and trade readings for actuator values in lock step.
+
+One :class:`Simulation` is one EnergyPlus run (one episode) on a fresh API state:
+
+- the worker thread calls ``run_energyplus``; EnergyPlus calls back into Python at
+  ``callback_end_zone_timestep_after_zone_reporting`` (observe the end of time step t,
+  act on t+1, Sinergym's choice) and once at ``after_new_environment_warmup_complete``
+  of the weather run period: the initial hand-off, the state the episode starts from
+  (EnergyPlus computes no comfort values and no meters during warm-up: they read 0 there);
+- sensors are read at every zone time step of the weather run period (``kind_of_sim
+  == 3``, not warm-up); every ``steps_per_handoff`` time steps the readings are handed
+  to the agent side and the callback blocks until the agent sends the next actuator
+  values (two bare locks: much lighter than ``queue.Queue``);
+- an exception inside a callback would be swallowed by ctypes while EnergyPlus carries
+  on, so the callback catches it, calls ``stop_simulation`` and the agent side re-raises
+  it; a non-zero return code or Severe/Fatal lines in ``eplusout.err`` raise
+  :class:`EnergyPlusError` with an excerpt and the run folder;
+- the API state is deleted after the run (re-using a reset state segfaults).
+
+Two EnergyPlus states in one process give irreproducible results, so only one
+simulation may be active per process: run environments in parallel with processes
+(e.g. SB3's ``SubprocVecEnv``). EnergyPlus leaks about 0.9 MB per run inside the
+library, so long-lived worker processes should be recycled every few hundred episodes.
+"""
+from __future__ import annotations
+
+import _thread
+import os
+import re
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+#: Seconds the agent side waits for EnergyPlus between two hand-offs before giving up.
+HANDOFF_TIMEOUT_S = 600.0
+#: Lines of ``eplusout.err`` kept in an error message.
+ERR_EXCERPT_LINES = 40
+#: EnergyPlus ``kind_of_sim`` of a weather-file run period.
+KIND_RUN_PERIOD_WEATHER = 3
+
+_API: Any = None
+_ACTIVE: "Simulation | None" = None
+_ACTIVE_LOCK = threading.Lock()
+
+
+def energyplus_api() -> Any:
+    """The process-wide ``pyenergyplus.api.EnergyPlusAPI`` (loads the library on first use)."""
+    global _API
+    if _API is None:
+        from pyenergyplus.api import EnergyPlusAPI
+
+        _API = EnergyPlusAPI()
+    return _API
+
+
+class EnergyPlusError(RuntimeError):
+    """EnergyPlus failed. ``run_dir`` is the (kept) run folder, ``err_excerpt`` the relevant
+    part of its ``eplusout.err``."""
+
+    def __init__(self, message: str, run_dir: str | os.PathLike | None = None, err_excerpt: str = ""):
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.err_excerpt = err_excerpt
+        text = message
+        if run_dir is not None:
+            text += f"\nrun folder: {run_dir}"
+        if err_excerpt:
+            text += f"\neplusout.err:\n{err_excerpt}"
+        super().__init__(text)
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A value read at every time step: an output variable (``key`` = instance) or a meter."""
+
+    name: str
+    key: str = ""
+    meter: bool = False
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """An EnergyPlus actuator, e.g. ``("Zone Temperature Control", "Heating Setpoint", zone)``."""
+
+    component_type: str
+    control_type: str
+    key: str
+
+
+_SEVERE = re.compile(r"^\s*\*\*\s*(Severe|Fatal)\s*\*\*", re.IGNORECASE)
+_CONTINUED = re.compile(r"^\s*\*\*\s*~~~\s*\*\*")
+
+
+def err_problems(err_path: str | os.PathLike) -> tuple[int, str]:
+    """Count Severe/Fatal messages in an ``eplusout.err`` and return (count, excerpt).
+
+    The excerpt holds each Severe/Fatal line with its ``~~~`` continuation lines (up to
+    :data:`ERR_EXCERPT_LINES` lines) and the closing summary line.
+    """
+    path = Path(err_path)
+    if not path.is_file():
+        return 0, f"(no {path.name} in {path.parent})"
+    lines = path.read_text(errors="replace").splitlines()
+    count, keep, inside = 0, [], False
+    for line in lines:
+        if _SEVERE.match(line):
+            count += 1
+            inside = True
+            keep.append(line.rstrip())
+        elif inside and _CONTINUED.match(line):
+            keep.append(line.rstrip())
+        else:
+            inside = False
+    excerpt = keep[:ERR_EXCERPT_LINES]
+    if len(keep) > ERR_EXCERPT_LINES:
+        excerpt.append(f"   ... ({len(keep) - ERR_EXCERPT_LINES} more lines)")
+    summary = [ln.strip() for ln in lines if "EnergyPlus Completed" in ln or "EnergyPlus Terminated" in ln]
+    if summary:
+        excerpt.append(summary[-1])
+    return count, "\n".join(excerpt)
+
+
+class Simulation:
+    """One EnergyPlus run driven in lock step by the calling thread.
+
+    Parameters
+    ----------
+    model, weather : the epJSON model and the EPW to run.
+    out_dir : EnergyPlus output folder (created).
+    sensors : values read at every time step, in this order.
+    actuators : values set at every hand-off, in this order.
+    internals : ``(type, key)`` internal variables read once (e.g. zone floor areas).
+    steps_per_handoff : zone time steps between two hand-offs (the action repeat).
+    n_handoffs : hand-offs in the run after the initial one (agent steps per episode).
+
+    Usage: ``first = sim.start()`` returns the readings at the end of warm-up (shape
+    ``(1, n_sensors)``); then ``sim.step(values)`` applies actuator values and returns
+    the readings of the next ``steps_per_handoff`` time steps ``(steps_per_handoff,
+    n_sensors)``; ``sim.done`` is true after the last one. ``sim.close()`` at any time.
+    """
+
+    def __init__(self, model: str | os.PathLike, weather: str | os.PathLike, out_dir: str | os.PathLike,
+                 sensors: Sequence[Sensor], actuators: Sequence[Actuator],
+                 internals: Sequence[tuple[str, str]] = (), *, steps_per_handoff: int = 1,
+                 n_handoffs: int = 8760):
+        self.model = Path(model)
+        self.weather = Path(weather)
+        self.out_dir = Path(out_dir)
+        self.sensors = tuple(sensors)
+        self.actuators = tuple(actuators)
+        self.internal_names = tuple(internals)
+        self.steps_per_handoff = int(steps_per_handoff)
+        self.n_handoffs = int(n_handoffs)
+        self.internals = np.full(len(self.internal_names), np.nan)
+        #: Calendar of each sub-step of the last hand-off: month, day, hour, day of week.
+        self.calendar = np.zeros((self.steps_per_handoff, 4), dtype=np.int64)
+        #: Completed hand-off intervals (agent steps) so far.
+        self.steps_done = 0
+        self.done = False
+        self._started = False
+        self.return_code: int | None = None
+        self._buf = np.zeros((self.steps_per_handoff, len(self.sensors)))
+        self._action = np.zeros(len(self.actuators))
+        self._sub = 0
+        self._handles_ready = False
+        self._stopping = False
+        self._error: BaseException | None = None
+        self._finished = False  # worker thread has left run_energyplus
+        self._obs_ready = _thread.allocate_lock()
+        self._act_ready = _thread.allocate_lock()
+        self._obs_ready.acquire()
+        self._act_ready.acquire()
+        self._thread: threading.Thread | None = None
+        self._state: Any = None
+        self._closed = False
+
+    # -- worker side ---------------------------------------------------------------
+    def _resolve_handles(self, state: Any) -> None:
+        ex = self._api.exchange
+        hs, bad = [], []
+        for s in self.sensors:
+            h = ex.get_meter_handle(state, s.name) if s.meter else ex.get_variable_handle(state, s.name, s.key)
+            hs.append(h)
+            if h < 0:  # handle 0 is valid; -1 means EnergyPlus does not know it
+                bad.append(f"meter {s.name!r}" if s.meter else f"variable {s.name!r} (key {s.key!r})")
+        ha = []
+        for a in self.actuators:
+            h = ex.get_actuator_handle(state, a.component_type, a.control_type, a.key)
+            ha.append(h)
+            if h < 0:
+                bad.append(f"actuator {a.component_type!r}/{a.control_type!r} (key {a.key!r})")
+        hi = []
+        for t, k in self.internal_names:
+            h = ex.get_internal_variable_handle(state, t, k)
+            hi.append(h)
+            if h < 0:
+                bad.append(f"internal variable {t!r} (key {k!r})")
+        if bad:
+            raise EnergyPlusError("EnergyPlus has no " + "; no ".join(bad)
+                                  + " in this model: check the names and keys", self.out_dir.parent)
+        lib = ex.api
+        self._readers = [(lib.getMeterValue if s.meter else lib.getVariableValue, h)
+                         for s, h in zip(self.sensors, hs)]
+        self._actuator_handles = ha
+        for j, h in enumerate(hi):
+            self.internals[j] = lib.getInternalVariableValue(state, h)
+        self._handles_ready = True
+
+    def _read(self, state: Any, row: int) -> None:
+        buf = self._buf[row]
+        for j, (f, h) in enumerate(self._readers):
+            buf[j] = f(state, h)
+        ex = self._lib
+        self.calendar[row] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
+
+    def _apply(self, state: Any) -> None:
+        set_value = self._lib.setActuatorValue
+        for h, v in zip(self._actuator_handles, self._action):
+            set_value(state, h, float(v))
+
+    def _handoff(self, state: Any) -> None:
+        """Give the readings to the agent and block until it sends actuator values."""
+        self._obs_ready.release()
+        self._act_ready.acquire()
+        if not self._stopping:
+            self._apply(state)
+
+    def _fail(self, state: Any, exc: BaseException) -> None:
+        if self._error is None:
+            self._error = exc
+        self._stopping = True
+        self._api.runtime.stop_simulation(state)
+
+    def _on_timestep(self, state: Any) -> None:
+        if self._stopping:
+            return
+        try:
+            lib = self._lib
+            if not self._handles_ready:
+                if not lib.apiDataFullyReady(state):
+                    return
+                self._resolve_handles(state)
+            if lib.kindOfSim(state) != KIND_RUN_PERIOD_WEATHER or lib.warmupFlag(state):
+                return
+            if not self._started or self.steps_done >= self.n_handoffs:
+                return  # before the initial hand-off, or past the expected end (checked later)
+            self._read(state, self._sub)
+            self._sub += 1
+            if self._sub == self.steps_per_handoff:
+                self._sub = 0
+                self.steps_done += 1
+                if self.steps_done < self.n_handoffs:
+                    self._handoff(state)
+                # the last readings are handed over by the worker once the run has ended
+        except BaseException as exc:  # noqa: BLE001 - ctypes would swallow it
+            self._fail(state, exc)
+
+    def _on_warmup_complete(self, state: Any) -> None:
+        if self._stopping:
+            return
+        try:
+            lib = self._lib
+            if lib.kindOfSim(state) != KIND_RUN_PERIOD_WEATHER or self._started:
+                return
+            if not self._handles_ready:
+                self._resolve_handles(state)
+            self._read(state, 0)
+            self._started = True  # the initial hand-off (the agent's reset)
+            self._handoff(state)
+        except BaseException as exc:  # noqa: BLE001
+            self._fail(state, exc)
+
+    def _run(self) -> None:
+        try:
+            self.return_code = int(self._api.runtime.run_energyplus(
+                self._state, ["-d", str(self.out_dir), "-w", str(self.weather), str(self.model)]))
+        except BaseException as exc:  # noqa: BLE001
+            if self._error is None:
+                self._error = exc
+        finally:
+            self._finished = True
+            try:
+                self._obs_ready.release()
+            except RuntimeError:
+                pass  # a hand-off nobody collected (the agent side is closing)
+
+    # -- agent side ----------------------------------------------------------------
+    def start(self) -> np.ndarray:
+        """Start EnergyPlus and return the readings at the end of warm-up, shape (1, n_sensors)."""
+        global _ACTIVE
+        with _ACTIVE_LOCK:
+            if _ACTIVE is not None and not _ACTIVE._closed:
+                raise RuntimeError(
+                    "another EnergyPlus simulation is active in this process (two EnergyPlus states in "
+                    "one process give irreproducible results): close it first, or run environments in "
+                    "separate processes (e.g. stable_baselines3 SubprocVecEnv)")
+            _ACTIVE = self
+        self._api = api = energyplus_api()
+        self._lib = api.exchange.api
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._state = state = api.state_manager.new_state()
+        api.runtime.set_console_output_status(state, False)
+        # Callbacks first, then variable requests: both must precede run_energyplus.
+        api.runtime.callback_end_zone_timestep_after_zone_reporting(state, self._on_timestep)
+        api.runtime.callback_after_new_environment_warmup_complete(state, self._on_warmup_complete)
+        for s in self.sensors:
+            if not s.meter:
+                api.exchange.request_variable(state, s.name, s.key)
+        self._thread = threading.Thread(target=self._run, name="energyplus", daemon=True)
+        self._thread.start()
+        self._wait()
+        if self._finished:
+            self._raise_failure("EnergyPlus ended before the run period started")
+        return self._buf[:1].copy()
+
+    def step(self, values: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Apply actuator values for the next hand-off interval and return its readings."""
+        if self.done or self._closed:
+            raise RuntimeError("the simulation has ended; start a new one")
+        self._action[:] = values
+        self._act_ready.release()
+        self._wait()
+        if self._finished:
+            self._finish()
+        return self._buf.copy()
+
+    def _wait(self) -> None:
+        if not self._obs_ready.acquire(timeout=HANDOFF_TIMEOUT_S):
+            self._stopping = True
+            raise EnergyPlusError(f"EnergyPlus did not reach the next time step within {HANDOFF_TIMEOUT_S} s",
+                                  self.out_dir.parent)
+
+    def _finish(self) -> None:
+        """The worker has ended: check it ended well and after the expected number of steps."""
+        self._release_state()
+        if self._error is not None or self.return_code != 0:
+            self._raise_failure("EnergyPlus failed")
+        count, excerpt = err_problems(self.out_dir / "eplusout.err")
+        if count:
+            self._raise_failure(f"EnergyPlus reported {count} Severe/Fatal error(s)")
+        if self.steps_done != self.n_handoffs:
+            self._raise_failure(f"EnergyPlus ended after {self.steps_done} of {self.n_handoffs} agent steps")
+        self.done = True
+
+    def _raise_failure(self, message: str) -> None:
+        self._release_state()
+        self.done = True
+        error = self._error
+        _, excerpt = err_problems(self.out_dir / "eplusout.err")
+        if isinstance(error, EnergyPlusError):
+            if not error.err_excerpt:
+                error.err_excerpt = excerpt
+            raise error
+        if error is not None:
+            error.add_note(f"raised inside an EnergyPlus callback; run folder {self.out_dir.parent}")
+            raise error
+        raise EnergyPlusError(f"{message} (return code {self.return_code})", self.out_dir.parent, excerpt)
+
+    def _release_state(self) -> None:
+        """Join the worker and delete the API state (once)."""
+        global _ACTIVE
+        if self._closed:
+            return
+        if self._thread is not None:
+            self._thread.join()
+        if self._state is not None:
+            self._api.state_manager.delete_state(self._state)
+            self._state = None
+            # pyenergyplus keeps every registered callback alive in a module list; drop ours.
+            self._api.runtime.clear_callbacks()
+        self._closed = True
+        with _ACTIVE_LOCK:
+            if _ACTIVE is self:
+                _ACTIVE = None
+
+    def close(self) -> None:
+        """Stop EnergyPlus if it is still running and free its state. Safe to call twice."""
+        if self._closed:
+            return
+        if self._thread is not None and not self._finished:
+            self._stopping = True
+            if self._state is not None:
+                self._api.runtime.stop_simulation(self._state)
+            # The callback is blocked waiting for an action: wake it; it returns at once.
+            try:
+                self._act_ready.release()
+            except RuntimeError:
+                pass  # already released
+            self._thread.join()
+        self._release_state()
+
+    @property
+    def failed(self) -> bool:
+        """True when a callback raised or EnergyPlus returned non-zero."""
+        return self._error is not None or (self.return_code not in (None, 0))
