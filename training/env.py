@@ -230,8 +230,13 @@ class BuildingEnv(gym.Env):
         self._sim: Simulation | None = None
         self._run_dir: Path | None = None
         self._steps = 0
-        self._n_steps = 0
+        #: Agent steps of the current episode (``days * 24``), set at reset.
+        self.episode_steps = 0
+        #: Episodes started by this env (EnergyPlus leaks ~0.9 MB each: recycle the process).
         self.episodes_run = 0
+        #: Per-sub-step values of the last step (arrays of ``timesteps_per_hour``):
+        #: power_w, ppd, occupants, heating_setpoint, cooling_setpoint, zone_temp, reward.
+        self.substeps: dict[str, np.ndarray] = {}
 
     # -- set-up ---------------------------------------------------------------------
     def _weather(self, path: Path) -> tuple[Any, dict[str, Any]]:
@@ -325,10 +330,10 @@ class BuildingEnv(gym.Env):
             model = prepare_model(self._model_base, design=self._design, site=self._site,
                                   timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days)
             model_path = write_model(model, run_dir / "model.epJSON")
-            self._n_steps = days * HOURS_PER_DAY
+            self.episode_steps = days * HOURS_PER_DAY
             self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
                                    self._actuators, [("Zone Floor Area", z) for z in ZONES],
-                                   steps_per_handoff=self.timesteps_per_hour, n_handoffs=self._n_steps)
+                                   steps_per_handoff=self.timesteps_per_hour, n_handoffs=self.episode_steps)
             readings = self._sim.start()
         except BaseException:
             self._abandon(failed=True)
@@ -370,6 +375,7 @@ class BuildingEnv(gym.Env):
         self._steps += 1
         obs, sub = self._observe(readings)
         energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
+        self.substeps = {**sub, "reward": energy + comfort}
         if self.reward_aggregation == "mean":
             agg = np.mean
         else:
@@ -418,7 +424,9 @@ class BuildingEnv(gym.Env):
         obs[17] = occ_total[last]
         obs[18] = people[last, 2] @ w
         obs[19] = power.mean()
-        return obs, {"power_w": power, "ppd": ppd, "occupants": occ_total}
+        return obs, {"power_w": power, "ppd": ppd, "occupants": occ_total,
+                     "heating_setpoint": zone[:, 4] @ w, "cooling_setpoint": zone[:, 5] @ w,
+                     "zone_temp": zone[:, 0] @ w, "outdoor_temp": site[:, 0].copy()}
 
     # -- episode end and clean-up ---------------------------------------------------
     def _end_episode(self) -> None:

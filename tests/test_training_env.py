@@ -1,0 +1,261 @@
+"""BuildingEnv on the real EnergyPlus engine (short windows)."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from training import env as env_module
+from training.env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError,
+                          action_to_setpoints, setpoints_to_action)
+from training.simulation import Simulation
+from weatherfit.epw import read_epw
+
+pytestmark = pytest.mark.energyplus
+
+
+def make_env(tmp_path, **kw):
+    kw.setdefault("episode_days", 1)
+    kw.setdefault("start_day", 20)
+    return BuildingEnv(run_root=tmp_path, **kw)
+
+
+def run(env, action, seed=0, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    rows, observations = [], [obs]
+    while True:
+        obs, reward, terminated, truncated, step_info = env.step(action)
+        observations.append(obs)
+        rows.append({**step_info, "reward": reward, "terminated": terminated, "truncated": truncated})
+        if terminated or truncated:
+            return np.array(observations), pd.DataFrame(rows), info
+
+
+def test_action_mapping():
+    assert action_to_setpoints([-1, -1]) == (15.0, 22.5)
+    assert action_to_setpoints([1, 1]) == (22.5, 30.0)
+    np.testing.assert_allclose(action_to_setpoints(setpoints_to_action(21.0, 24.0)), (21.0, 24.0), atol=1e-5)
+    assert action_to_setpoints([5, -5]) == (22.5, 22.5)  # clipped into the space, heating <= cooling
+
+
+def test_observations_named_in_range_and_episode_truncates(tmp_path):
+    env = make_env(tmp_path, episode_days=2)
+    assert len(env.observation_names) == len(env.observation_units) == 20 == env.observation_space.shape[0]
+    assert env.observation_names == OBSERVATION_NAMES and env.observation_units == OBSERVATION_UNITS
+    obs, steps, info = run(env, setpoints_to_action(21, 24))
+    env.close()
+    assert len(steps) == 48 == env.episode_steps
+    assert steps["truncated"].iloc[-1] and not steps["truncated"].iloc[:-1].any()
+    assert not steps["terminated"].any()
+    assert all(env.observation_space.contains(o) for o in obs)
+    named = pd.DataFrame(obs[1:], columns=OBSERVATION_NAMES)
+    assert (named["month"] == 1).all() and set(named["day"]) == {20, 21}
+    assert list(named["hour"][:24]) == list(range(24))
+    assert (named["occupants"].max() > 20) and (named["occupants"].min() == 0)
+    assert named["ppd"].between(5, 100).all()  # Fanger PPD is at least 5 %
+    assert named["clothing"].between(0.4, 1.1).all()
+    assert (named["heating_setpoint"].round(3) == 21).all() and (named["cooling_setpoint"].round(3) == 24).all()
+    assert named["zone_temp"].between(15, 30).all()
+    assert (named["hvac_power"] > 0).any()
+    np.testing.assert_allclose(steps["energy_term"] + steps["comfort_term"], steps["reward"])
+    np.testing.assert_allclose(named["hvac_power"], steps["power_w"], rtol=1e-5)
+    for key in ("power_w", "ppd", "occupants", "energy_term", "comfort_term", "comfort_violation", "month",
+                "day", "hour", "heating_setpoint", "cooling_setpoint", "zone_temp", "outdoor_temp"):
+        assert key in steps.columns
+    viol = (steps["occupants"] > 0) & (steps["ppd"] > 20)
+    assert (steps["comfort_violation"] == viol).all()
+    assert set(info) >= {"level", "config", "seed", "start_day", "run_dir"}
+    assert np.asarray(info["config"]).shape == (5, 3)
+    # the reset observation is dated the hour before the episode
+    assert tuple(obs[0][:3]) == (1, 19, 23)
+    # successful run folders are removed
+    assert not any(tmp_path.iterdir())
+
+
+def test_heating_in_a_cold_week_costs_energy_and_buys_comfort(tmp_path):
+    env = make_env(tmp_path, episode_days=7, start_day=1)
+    cold = {"level": [0.25, 0.3, 0.5, 0.1, 0.2]}  # about -1.5 degC mean dry-bulb, down to -22
+    warm_obs, warm, _ = run(env, setpoints_to_action(21, 24), seed=4, options=cold)
+    off_obs, off, _ = run(env, setpoints_to_action(15, 30), seed=4, options=cold)
+    env.close()
+    assert warm["outdoor_temp"].mean() < 5
+    assert warm["power_w"].sum() > 1.2 * off["power_w"].sum()
+    occupied = warm["occupants"] > 0
+    assert warm.loc[occupied, "ppd"].mean() < off.loc[occupied, "ppd"].mean()
+    # the well-insulated office stays warm from internal gains; heating lifts its coldest hours
+    assert warm.loc[occupied, "zone_temp"].quantile(0.05) > off.loc[occupied, "zone_temp"].quantile(0.05) + 0.5
+    np.testing.assert_allclose(warm["outdoor_temp"], off["outdoor_temp"])  # same weather (same seed)
+
+
+def test_ou_weather_reaches_energyplus(tmp_path):
+    env = make_env(tmp_path, episode_days=2, start_day=100, keep_run_dir=True)
+    obs, steps, info = run(env, setpoints_to_action(20, 25), seed=11)
+    env.close()
+    df, _ = read_epw(tmp_path / info["run_dir"].split("/")[-1] / "weather.epw")
+    base, _ = read_epw(info["weather_path"])
+    start = (100 - 1) * 24
+    # EnergyPlus interpolates hourly weather within the hour; at 1 step/h the value at the
+    # end of hour k is the file's row k.
+    rows = slice(start, start + 48)
+    np.testing.assert_allclose(steps["outdoor_temp"], df["temp_air"].to_numpy()[rows], atol=0.051)
+    np.testing.assert_allclose(obs[1:, 5], df["relative_humidity"].to_numpy()[rows], atol=0.51)
+    assert np.abs(df["temp_air"].to_numpy()[rows] - base["temp_air"].to_numpy()[rows]).max() > 1.0
+
+
+def test_fifteen_minutes_holds_actions_and_aggregates_rewards(tmp_path):
+    env = make_env(tmp_path, timesteps_per_hour=4)
+    obs, info = env.reset(seed=2)
+    actions = [setpoints_to_action(h, c) for h, c in ((21, 24), (18, 27), (22, 23))] * 4
+    for a in actions:
+        obs, reward, term, trunc, step_info = env.step(a)
+        h, c = action_to_setpoints(a)
+        np.testing.assert_allclose(env.substeps["heating_setpoint"], h, atol=1e-4)
+        np.testing.assert_allclose(env.substeps["cooling_setpoint"], c, atol=1e-4)
+        assert len(env.substeps["reward"]) == 4
+        assert reward == pytest.approx(env.substeps["reward"].mean())
+        assert step_info["power_w"] == pytest.approx(env.substeps["power_w"].mean())
+    env.close()
+    last = make_env(tmp_path, timesteps_per_hour=4, reward_aggregation="last")
+    last.reset(seed=2)
+    for a in actions:
+        _, reward, *_ = last.step(a)
+        assert reward == pytest.approx(last.substeps["reward"][-1])
+    last.close()
+
+
+def test_heating_above_cooling_is_clamped(tmp_path):
+    env = make_env(tmp_path, raw_setpoints=True)
+    env.reset(seed=0)
+    for _ in range(24):
+        obs, reward, term, trunc, info = env.step(np.array([27.0, 19.0], dtype=np.float32))
+    env.close()
+    assert trunc
+    assert info["heating_setpoint"] == info["cooling_setpoint"] == 19.0
+    assert obs[OBSERVATION_NAMES.index("heating_setpoint")] <= obs[OBSERVATION_NAMES.index("cooling_setpoint")]
+
+
+def test_broken_model_raises_with_the_err_excerpt_and_keeps_the_folder(tmp_path, monkeypatch):
+    real = env_module.prepare_model
+
+    def broken(*args, **kwargs):
+        model = real(*args, **kwargs)
+        # (a People object with a missing schedule segfaults EnergyPlus 25.2 itself; this is a
+        # clean Severe + termination)
+        dual = model["ThermostatSetpoint:DualSetpoint"]["Core_ZN DualSPSched"]
+        dual["heating_setpoint_temperature_schedule_name"] = "NO_SUCH_SCHEDULE"
+        return model
+
+    monkeypatch.setattr(env_module, "prepare_model", broken)
+    env = make_env(tmp_path)
+    with pytest.raises(EnergyPlusError) as caught:
+        env.reset(seed=0)
+    err = caught.value
+    assert "NO_SUCH_SCHEDULE" in err.err_excerpt and "Severe" in err.err_excerpt
+    assert "NO_SUCH_SCHEDULE" in str(err)
+    assert err.run_dir is not None and (err.run_dir / "eplus" / "eplusout.err").is_file()
+    # the env is usable again once the model is fixed
+    monkeypatch.setattr(env_module, "prepare_model", real)
+    env.reset(seed=0)
+    env.close()
+
+
+def test_exception_inside_a_callback_surfaces(tmp_path, monkeypatch):
+    env = make_env(tmp_path)
+    env.reset(seed=0)
+    env.step(setpoints_to_action(21, 24))
+
+    def explode(self, state):
+        raise ZeroDivisionError("boom in the callback")
+
+    monkeypatch.setattr(Simulation, "_apply", explode)
+    with pytest.raises(ZeroDivisionError, match="boom") as caught:
+        for _ in range(5):
+            env.step(setpoints_to_action(21, 24))
+    assert any("EnergyPlus callback" in note for note in caught.value.__notes__)
+    monkeypatch.undo()
+    # EnergyPlus was stopped and its slot freed: a new episode runs
+    run(env, setpoints_to_action(21, 24))
+    env.close()
+
+
+def test_unknown_variable_names_fail_with_the_name(tmp_path, monkeypatch):
+    monkeypatch.setattr(env_module, "SITE_VARIABLES",
+                        ("Site Outdoor Air Drybulb Temperatur",) + env_module.SITE_VARIABLES[1:])
+    env = make_env(tmp_path)
+    with pytest.raises(EnergyPlusError, match="Site Outdoor Air Drybulb Temperatur"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_identical_seeds_give_identical_episodes_in_one_process(tmp_path):
+    env = make_env(tmp_path)
+    a_obs, a, _ = run(env, setpoints_to_action(20, 25), seed=5)
+    b_obs, b, _ = run(env, setpoints_to_action(20, 25), seed=6)
+    c_obs, c, _ = run(env, setpoints_to_action(20, 25), seed=5)
+    env.close()
+    other = make_env(tmp_path)
+    d_obs, d, _ = run(other, setpoints_to_action(20, 25), seed=5)
+    other.close()
+    assert np.array_equal(a_obs, c_obs) and np.array_equal(a_obs, d_obs)
+    pd.testing.assert_frame_equal(a, c)
+    assert not np.array_equal(a_obs, b_obs)
+
+
+def test_levels_configs_and_the_level_provider(tmp_path):
+    calls = []
+
+    def provider():
+        calls.append(1)
+        return [0.6, 0.2, 0.5, 0.5, 0.1]
+
+    env = make_env(tmp_path, level_provider=provider)
+    _, info = env.reset(seed=1)
+    assert calls and np.allclose(info["level"], [0.6, 0.2, 0.5, 0.5, 0.1])
+    _, info = env.reset(seed=1, options={"level": [0.1, 0.9, 0.5, 0.5, 0.5]})
+    assert len(calls) == 1 and np.allclose(info["level"], [0.1, 0.9, 0.5, 0.5, 0.5])
+    hot = {"drybulb": (1.0, 15.0, 0.001)}  # Sinergym weather_variability form
+    _, info = env.reset(seed=1, options={"config": hot})
+    assert info["config"][0, 1] == 15.0 and info["config"][1, 0] == 0.0
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(seed=1, options={"levle": [0.5] * 5})
+    env.close()
+
+
+def test_windows_cross_new_year_and_random_starts_follow_the_seed(tmp_path):
+    env = make_env(tmp_path, episode_days=3, start_day=364)
+    obs, steps, info = run(env, setpoints_to_action(20, 25))
+    env.close()
+    assert len(steps) == 72
+    assert list(steps.groupby(["month", "day"], sort=False).size().index) == [(12, 30), (12, 31), (1, 1)]
+    rnd = BuildingEnv(run_root=tmp_path, episode_days=1)
+    starts = []
+    for seed in (1, 2, 1):
+        _, info = rnd.reset(seed=seed)
+        starts.append(info["start_day"])
+    rnd.close()
+    assert starts[0] == starts[2] and 1 <= starts[0] <= 365
+
+
+def test_one_simulation_per_process(tmp_path):
+    a, b = make_env(tmp_path), make_env(tmp_path)
+    a.reset(seed=0)
+    with pytest.raises(RuntimeError, match="another EnergyPlus simulation"):
+        b.reset(seed=0)
+    a.close()
+    b.reset(seed=0)
+    b.close()
+
+
+def test_keep_run_dir(tmp_path):
+    env = make_env(tmp_path, keep_run_dir=True)
+    _, _, info = run(env, setpoints_to_action(20, 25))
+    env.close()
+    kept = tmp_path / info["run_dir"].split("/")[-1]
+    assert (kept / "weather.epw").is_file() and (kept / "model.epJSON").is_file()
+    assert (kept / "eplus" / "eplusout.err").is_file()
+
+
+def test_gymnasium_check_env(tmp_path):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make_env(tmp_path)
+    check_env(env, skip_render_check=True)
+    env.close()

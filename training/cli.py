@@ -1,0 +1,111 @@
+"""Command line: ``python -m training simulate --controller rbc --scenario phi0 --days 7``.
+
+``simulate`` runs a baseline controller in :class:`training.env.BuildingEnv` and prints a
+per-day summary (energy, comfort violations, mean PPD while occupied).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+
+def scenario_setup(name: str) -> tuple[np.ndarray | None, Path | None]:
+    """(config, weather_path) of a named scenario; ``None`` entries mean the env's defaults."""
+    try:
+        from weatherfit.scenarios import get_scenario
+    except ImportError:
+        get_scenario = None
+    if get_scenario is not None:
+        try:
+            scenario = get_scenario(name)
+        except FileNotFoundError:
+            scenario = None
+        if scenario is not None:
+            return scenario.config, Path(scenario.weather)
+    if name != "phi0":
+        raise SystemExit(f"unknown scenario {name!r}: weatherfit.scenarios is not available, only phi0 works")
+    return None, None  # phi0: the base weather with the base configuration
+
+
+def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame:
+    """Run one episode and return one row per agent step (the step info)."""
+    from tqdm import tqdm
+
+    obs, info = env.reset(seed=seed)
+    controller.reset()
+    rows = []
+    total = env.episode_steps
+    with tqdm(total=total, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
+        while True:
+            obs, reward, terminated, truncated, step_info = env.step(controller.act(obs))
+            rows.append({**step_info, "reward": reward})
+            bar.update()
+            if terminated or truncated:
+                break
+    return pd.DataFrame(rows)
+
+
+def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFrame:
+    """Per-day energy (kWh), violation hours, mean PPD while occupied (%), reward sum."""
+    steps = steps.assign(energy_kwh=steps["power_w"] * timestep_hours / 1000.0,
+                         occupied=steps["occupants"] > 0)
+    occupied_ppd = steps["ppd"].where(steps["occupied"])
+    steps = steps.assign(ppd_occupied=occupied_ppd)
+    return steps.groupby(["month", "day"], sort=False).agg(
+        energy_kwh=("energy_kwh", "sum"), violation_hours=("comfort_violation", "sum"),
+        ppd_mean_occupied=("ppd_occupied", "mean"), outdoor_temp_mean=("outdoor_temp", "mean"),
+        reward_sum=("reward", "sum")).reset_index()
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from training.controllers import make_controller
+    from training.env import BuildingEnv
+
+    config, weather = scenario_setup(args.scenario)
+    env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
+                      episode_days=args.days, start_day=args.start_day, keep_run_dir=args.keep_run_dir)
+    controller = make_controller(args.controller, seed=args.seed)
+    t0 = time.perf_counter()
+    try:
+        steps = run_episode(env, controller, args.seed, quiet=args.quiet)
+    finally:
+        env.close()
+    wall = time.perf_counter() - t0
+    table = daily_summary(steps)
+    with pd.option_context("display.width", 120, "display.max_rows", 400):
+        print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print(f"\n{args.controller} on {args.scenario}: {len(steps)} h, energy {table['energy_kwh'].sum():.1f} kWh, "
+          f"{int(table['violation_hours'].sum())} violation hours, reward {steps['reward'].sum():.2f}, "
+          f"wall time {wall:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m training", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
+    sim.add_argument("--controller", choices=("rbc", "random"), default="rbc")
+    sim.add_argument("--scenario", default="phi0", help="scenario name (default phi0: base weather)")
+    sim.add_argument("--days", type=int, default=7, help="episode length in days (default 7)")
+    sim.add_argument("--start-day", type=int, default=1, help="day of year of the start (default 1)")
+    sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)
+    sim.add_argument("--seed", type=int, default=0, help="episode seed (weather noise) and controller seed")
+    sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
