@@ -45,6 +45,10 @@ def test_prepared_model_edits(model):
     for p in out["People"].values():
         assert p["thermal_comfort_model_1_type"] == "Fanger"
         assert p["clothing_insulation_schedule_name"] == "CLOTHING_SCH"
+    assert "Attic" not in out["Zone"] and len(out["Zone"]) == 5
+    roofs = [o for o in out["BuildingSurface:Detailed"].values() if o["surface_type"] == "Roof"]
+    assert len(roofs) == 5 and all(o["outside_boundary_condition"] == "Outdoors" for o in roofs)
+    assert all(o["zone_name"] != "Attic" for o in out["BuildingSurface:Detailed"].values())
     assert "Output:Table:SummaryReports" not in out and "Output:Table:Monthly" not in out
     heating = [d for d in out["SizingPeriod:DesignDay"].values() if d["day_type"] == "WinterDesignDay"][0]
     assert heating["maximum_dry_bulb_temperature"] == 0.5  # Tucson's 99.6 % heating dry-bulb

@@ -30,7 +30,8 @@ def test_common_random_numbers_across_configs(base):
     cfg2 = BASE_CFG.copy()
     cfg2[:, 0] *= 2
     b = perturb(df, cfg2, seed=3)["temp_air"].to_numpy() - df["temp_air"].to_numpy()
-    inside = np.abs(df["temp_air"].to_numpy() + b) < 69
+    t2 = df["temp_air"].to_numpy() + b
+    inside = (t2 > -31) & (t2 < 60.6)
     assert np.abs(b[inside] - 2 * a[inside]).max() <= 0.21
     assert np.std(a) > 1.0
 
@@ -45,20 +46,21 @@ def test_noise_starts_at_zero_at_the_episode_start_and_wraps(base):
     assert (out["temp_air"].iloc[:start] != df["temp_air"].iloc[:start]).mean() > 0.9
 
 
-def test_clipping_keeps_weather_physical(base):
+def test_clipping_keeps_weather_physical_and_in_the_bounds_table(base):
     df, meta = base
     wild = np.array([[30.0, 80.0, 0.001], [200.0, 0.0, 0.001], [900.0, 500.0, 0.001],
                      [2000.0, -600.0, 0.001], [20.0, -10.0, 0.001]])
     out = perturb(df, wild, seed=0)
-    assert out["temp_air"].between(-70, 70).all()
+    assert out["temp_air"].between(-31.05, 60.7).all() and (out["temp_air"] == 60.7).any()
     assert out["relative_humidity"].between(0, 100).all()
     assert (out["relative_humidity"] == 100).any() and (out["relative_humidity"] == 0).any()
     assert out["wind_direction"].between(0, 359).all()
-    assert (out["dni"] >= 0).all() and (out["dni"] == 0).any()
-    assert (out["wind_speed"] >= 0).all() and (out["wind_speed"] == 0).any()
+    assert (out["dni"] >= 0).all() and (out["dni"] == 0).any() and (out["dni"] == 1033).any()
+    assert (out["dni"] <= df["etrn"]).all()  # never above the extraterrestrial beam, 0 at night
+    assert out["wind_speed"].between(0, 23.1).all() and (out["wind_speed"] == 0).any()
     assert (out["temp_dew"] <= out["temp_air"] + 1e-9).all()
     # untouched columns stay the base file's
-    for col in ("dhi", "ghi", "atmospheric_pressure"):
+    for col in ("dhi", "ghi", "atmospheric_pressure", "ghi_infrared"):
         assert out[col].equals(df[col])
 
 

@@ -10,6 +10,8 @@ as a dict for each episode:
   day of week is left to the weather file; windows across New Year are allowed);
 - ``Timestep`` is 1 or 4 per hour;
 - ``Building.maximum_number_of_warmup_days`` = 30 (15 fails to converge in some windows);
+- the attic is replaced by the same roof layers laid on the zones' ceilings: its heat
+  balance diverges under hot, sunny OU weather (see :func:`remove_attic`);
 - every ``People`` object computes Fanger PPD with the model's own work-efficiency,
   clothing and air-velocity schedules;
 - summary tables, monthly tables and meter files are dropped (no output is read from
@@ -22,7 +24,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -43,6 +44,12 @@ MAX_WARMUP_DAYS = 30
 WORK_EFFICIENCY_SCHEDULE = "WORK_EFF_SCH"
 CLOTHING_SCHEDULE = "CLOTHING_SCH"
 AIR_VELOCITY_SCHEDULE = "AIR_VELO_SCH"
+#: The unconditioned attic zone of the prototype (removed, see :func:`remove_attic`).
+ATTIC_ZONE = "Attic"
+#: Roof construction laid straight on the zones' ceilings once the attic is gone: the attic's
+#: roof deck (shingles, plywood) over the ceiling's insulation and gypsum board.
+ROOF_CONSTRUCTION = "RoofDeckOverCeiling"
+ROOF_LAYERS = ("F12 Asphalt shingles", "G02 16mm plywood", "Nonres_Roof_Insulation", "G01 16mm gypsum board")
 #: Output objects removed from the model (we read everything through the API).
 DROPPED_OBJECTS: tuple[str, ...] = (
     "Output:Table:Monthly", "Output:Table:SummaryReports", "OutputControl:Table:Style",
@@ -279,12 +286,52 @@ def prepare_model(base: dict[str, Any], *, design: DesignConditions, site: dict[
             "clothing_insulation_schedule_name": CLOTHING_SCHEDULE,
             "air_velocity_schedule_name": AIR_VELOCITY_SCHEDULE,
         })
+    remove_attic(model)
     model["SizingPeriod:DesignDay"] = design_days(design)
     model["Site:Location"] = {design.name: {
         "latitude": float(site["latitude"]), "longitude": float(site["longitude"]),
         "time_zone": float(site["tz"]), "elevation": float(site["elevation"]),
     }}
     return model
+
+
+def remove_attic(model: dict[str, Any]) -> None:
+    """Replace the attic by a roof laid on the zones' ceilings (in place).
+
+    The attic's heat balance diverges in EnergyPlus 25.2 under hot, sunny OU weather (at
+    1 and at 4 steps per hour): its surfaces climb past ~70 degC, the radiation exchange
+    between the light roof deck and the massless ceiling insulation stops converging and
+    the run dies with Severe "Temperature out of bounds" on the attic floor, then Fatal.
+    Measured: 8 of 8 base-configuration years at 1 step/h under random setpoints failed
+    (2 of 3 still failed with the weather clipped to the bounds table), hot levels failed at
+    4 steps/h too, whatever the attic's convection model, air capacitance (up to 10x) or
+    zone air algorithm; without the attic air node all of them run cleanly. The five
+    conditioned zones, their HVAC and the roof's layers are unchanged; lost are the attic
+    air gap (small next to the R-8.1 insulation) and the 0.6 m eaves that shaded windows.
+    """
+    if ATTIC_ZONE not in model.get("Zone", {}):
+        return
+    del model["Zone"][ATTIC_ZONE]
+    infiltration = model.get("ZoneInfiltration:DesignFlowRate", {})
+    for name in [n for n, o in infiltration.items() if o.get("zone_or_zonelist_or_space_or_spacelist_name") == ATTIC_ZONE]:
+        del infiltration[name]
+    surfaces = model["BuildingSurface:Detailed"]
+    model["BuildingSurface:Detailed"] = surfaces = {n: o for n, o in surfaces.items() if o["zone_name"] != ATTIC_ZONE}
+    layers = model.get("Material", {}) | model.get("Material:NoMass", {})
+    missing = [m for m in ROOF_LAYERS if m not in layers]
+    if missing:
+        raise ModelError(f"model lacks the roof materials {missing}")
+    keys = ("outside_layer", "layer_2", "layer_3", "layer_4")
+    model["Construction"][ROOF_CONSTRUCTION] = dict(zip(keys, ROOF_LAYERS))
+    ceilings = 0
+    for obj in surfaces.values():
+        if obj.get("surface_type") == "Ceiling" and obj.get("outside_boundary_condition") == "Surface":
+            obj.pop("outside_boundary_condition_object", None)
+            obj.update(surface_type="Roof", outside_boundary_condition="Outdoors", sun_exposure="SunExposed",
+                       wind_exposure="WindExposed", construction_name=ROOF_CONSTRUCTION)
+            ceilings += 1
+    if ceilings != len(ZONES):
+        raise ModelError(f"expected {len(ZONES)} ceilings under the attic, found {ceilings}")
 
 
 def write_model(model: dict[str, Any], path: str | os.PathLike) -> Path:
@@ -301,17 +348,3 @@ def write_model(model: dict[str, Any], path: str | os.PathLike) -> Path:
             os.unlink(tmp)
         raise
     return path
-
-
-def zone_floor_areas(model: dict[str, Any]) -> dict[str, float]:
-    """Floor area (m2) of each conditioned zone from its floor surfaces' vertices."""
-    areas = {z: 0.0 for z in ZONES}
-    for surf in model.get("BuildingSurface:Detailed", {}).values():
-        zone = surf.get("zone_name")
-        if zone in areas and str(surf.get("surface_type", "")).lower() == "floor":
-            v = [(p["vertex_x_coordinate"], p["vertex_y_coordinate"]) for p in surf["vertices"]]
-            areas[zone] += abs(sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(v, v[1:] + v[:1]))) / 2
-    missing = [z for z, a in areas.items() if not a > 0 or not math.isfinite(a)]
-    if missing:
-        raise ModelError(f"no floor surfaces found for zones {missing}")
-    return areas

@@ -8,10 +8,16 @@ the configuration).
 
 EnergyPlus takes out-of-range weather silently (RH 130 % is used as-is; negative RH is
 replaced by the previous hour), so the perturbed values are clipped: RH to [0, 100] %,
-wind speed >= 0, wind direction mod 360, direct normal radiation >= 0, dry-bulb to the
-EPW's valid [-70, 70] degC. The dew point is recomputed from the perturbed dry-bulb and
-RH: the file's dew point is shifted by the change of the Magnus dew point (over water,
-Alduchov & Eskridge 1996) and capped at the dry-bulb, so the file stays consistent.
+wind direction mod 360, and, as the paper's modified Sinergym clipped the perturbed
+series to the bounds of its weather table, dry-bulb to [-31.05, 60.7] degC, wind speed
+to [0, 23.1] m/s and direct normal radiation to [0, 1033] W/m2 -- and never above the
+hour's extraterrestrial normal radiation (so 0 at night; the base noise, sigma ~340
+W/m2, would otherwise put 1600 W/m2 beams through the atmosphere).
+
+The dew point is kept consistent: the file's dew point is shifted by the change of the
+Magnus dew point (over water, Alduchov & Eskridge 1996) that the perturbed dry-bulb and
+RH imply, and capped at the dry-bulb (hours the noise leaves alone keep their value).
+Other fields (sky infrared, global and diffuse radiation, pressure) stay the file's.
 
 A *level* phi in [0, 1]^5 (ActivePLR's environment parameter) sets the OU means:
 ``mu_v = lo_v + phi_v (hi_v - lo_v) - w_v`` with the paper's bounds ``lo, hi`` and
@@ -34,6 +40,12 @@ LEVEL_LOWER = np.array([v.lower for v in VARIABLES])
 LEVEL_UPPER = np.array([v.upper for v in VARIABLES])
 #: Range EnergyPlus accepts for dry-bulb and dew point in an EPW, degC.
 EPW_TEMPERATURE_RANGE = (-70.0, 70.0)
+#: Clipping of the perturbed series (see the module docstring): dry-bulb, wind speed and
+#: direct normal radiation within the bounds table; RH physical; direction wraps mod 360.
+CLIP_TEMP_AIR = (VARIABLES[0].lower, VARIABLES[0].upper)
+CLIP_WIND_SPEED = (0.0, VARIABLES[4].upper)
+CLIP_RELATIVE_HUMIDITY = (0.0, 100.0)
+CLIP_DNI = (0.0, VARIABLES[3].upper)
 #: Magnus coefficients over water (Alduchov & Eskridge 1996).
 MAGNUS_A, MAGNUS_B = 17.625, 243.04
 #: RH floor used only for the dew-point formula (log of 0), %.
@@ -106,12 +118,13 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     x = np.roll(x, start_hour % n, axis=0)  # x[start_hour] = 0: the noise starts with the episode
     out = base.copy()
     values = {col: base[col].to_numpy(dtype=float) + x[:, k] for k, col in enumerate(EPW_COLUMNS)}
-    lo, hi = EPW_TEMPERATURE_RANGE
-    values["temp_air"] = np.clip(values["temp_air"], lo, hi)
-    values["relative_humidity"] = np.clip(values["relative_humidity"], 0.0, 100.0)
-    values["wind_speed"] = np.maximum(values["wind_speed"], 0.0)
+    values["temp_air"] = np.clip(values["temp_air"], *CLIP_TEMP_AIR)
+    values["relative_humidity"] = np.clip(values["relative_humidity"], *CLIP_RELATIVE_HUMIDITY)
+    values["wind_speed"] = np.clip(values["wind_speed"], *CLIP_WIND_SPEED)
     values["wind_direction"] = np.mod(values["wind_direction"], 360.0)
-    values["dni"] = np.maximum(values["dni"], 0.0)
+    # Beam radiation: at most the bounds table's 1033 W/m2 and the hour's extraterrestrial
+    # normal radiation (0 at night).
+    values["dni"] = np.clip(values["dni"], 0.0, np.minimum(CLIP_DNI[1], base["etrn"].to_numpy(dtype=float)))
     # EPW precision: one decimal for temperatures and wind, integers for RH, direction, radiation.
     rounding = {"temp_air": 1, "relative_humidity": 0, "wind_speed": 1, "wind_direction": 0, "dni": 0}
     for col, digits in rounding.items():
@@ -123,7 +136,7 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     t0, rh0 = base["temp_air"].to_numpy(float), base["relative_humidity"].to_numpy(float)
     t1, rh1 = out["temp_air"].to_numpy(float), out["relative_humidity"].to_numpy(float)
     dew = base["temp_dew"].to_numpy(float) + dew_point(t1, rh1) - dew_point(t0, rh0)
-    out["temp_dew"] = np.round(np.clip(np.minimum(dew, t1), lo, hi), 1)
+    out["temp_dew"] = np.round(np.clip(np.minimum(dew, t1), *EPW_TEMPERATURE_RANGE), 1)
     return out
 
 
