@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.csv as pacsv
 
 from weatherfit.variables import EPW_FIELDS, EPW_MISSING
 
@@ -147,42 +149,34 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[p
     """
     path = Path(path)
     raw = _read_bytes(path)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    line_ending = "\r\n" if "\r\n" in text[:4096] else "\n"
-    lines = text.splitlines()
-    while lines and not lines[-1].strip():
-        lines.pop()
-    if not lines or not lines[0].startswith("LOCATION"):
-        head = lines[0][:60] if lines else ""
+    if not raw.startswith(b"LOCATION"):
+        head = raw[:60].decode("latin-1", "replace").splitlines()[0] if raw else ""
         raise EPWError(f"{path}: line 1: not an EPW file (expected a LOCATION record, got {head!r})")
-    if len(lines) < 8:
-        raise EPWError(f"{path}: only {len(lines)} lines, an EPW has 8 header lines then data")
+    # Header: the first 8 lines, decoded; the data block goes to pyarrow's CSV reader as bytes.
+    pos = 0
+    for k in range(8):
+        nl = raw.find(b"\n", pos)
+        if nl < 0:
+            raise EPWError(f"{path}: only {k + (1 if pos < len(raw) else 0)} lines, "
+                           "an EPW has 8 header lines then data")
+        pos = nl + 1
+    try:
+        encoding, header_text = "utf-8", raw[:pos].decode("utf-8")
+    except UnicodeDecodeError:  # some EPW headers carry latin-1 characters (e.g. a degree sign)
+        encoding, header_text = "latin-1", raw[:pos].decode("latin-1")
+    header = header_text.splitlines()
+    line_ending = "\r\n" if raw[pos - 2:pos] == b"\r\n" else "\n"
     for k, record in enumerate(HEADER_RECORDS):
-        if not lines[k].upper().startswith(record):
+        if not header[k].upper().startswith(record):
             raise EPWError(f"{path}: line {k + 1}: expected the {record} header record, "
-                           f"got {lines[k][:40]!r}")
-    header = lines[:8]
+                           f"got {header[k][:40]!r}")
     meta = _parse_location(header[0], path)
-    data_lines = lines[8:]
-    n = len(data_lines)
+    body = raw[pos:]
+    df = _parse_body(body, path)
+    n = len(df)
     if n not in (8760, 8784):
         raise EPWError(f"{path}: {n} data rows after the 8 header lines; expected 8760 "
                        "(or 8784 for a leap year): the file is truncated or has extra rows")
-    dtype = {f: str for f in TEXT_FIELDS}
-    try:
-        df = pd.read_csv(io.StringIO("\n".join(data_lines)), header=None, names=list(EPW_FIELDS),
-                         dtype=dtype, index_col=False, engine="c")
-    except (ValueError, pd.errors.ParserError):
-        _diagnose_rows(data_lines, path)
-        raise
-    numeric = [f for f in EPW_FIELDS if f not in TEXT_FIELDS]
-    bad_dtype = [f for f in numeric if not pd.api.types.is_numeric_dtype(df[f])]
-    if len(df) != n or bad_dtype or df[numeric].isna().to_numpy().any() or df[list(TEXT_FIELDS)].isna().to_numpy().any():
-        _diagnose_rows(data_lines, path)
-        raise EPWError(f"{path}: data rows could not be parsed (columns {bad_dtype})")
     for col, lo, hi in (("month", 1, 12), ("day", 1, 31), ("hour", 1, 24)):
         vals = df[col].to_numpy()
         bad = np.flatnonzero((vals < lo) | (vals > hi))
@@ -191,9 +185,42 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[p
     df.index = _index(df, n, coerce_year, meta["tz"], path)
     meta["header"] = header
     meta["line_ending"] = line_ending
+    meta["encoding"] = encoding
     meta["missing"] = missing_counts(df)
     meta["path"] = str(path)
     return df, meta
+
+
+def _body_lines(body: bytes) -> list[str]:
+    lines = body.decode("utf-8", "replace").splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    return lines
+
+
+def _parse_body(body: bytes, path: Path) -> pd.DataFrame:
+    """The data rows as a frame; a precise error for the first bad line otherwise."""
+    try:
+        table = pacsv.read_csv(
+            io.BytesIO(body),
+            read_options=pacsv.ReadOptions(column_names=list(EPW_FIELDS)),
+            parse_options=pacsv.ParseOptions(newlines_in_values=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types={f: pa.string() for f in TEXT_FIELDS}, strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        _diagnose_rows(_body_lines(body), path)
+        raise EPWError(f"{path}: data rows could not be parsed as CSV") from None
+    numeric = [f for f in EPW_FIELDS if f not in TEXT_FIELDS]
+    bad_type = [f for f in numeric
+                if not (pa.types.is_integer(table.schema.field(f).type)
+                        or pa.types.is_floating(table.schema.field(f).type))]
+    if bad_type or any(table.column(f).null_count for f in numeric):
+        _diagnose_rows(_body_lines(body), path)
+        raise EPWError(f"{path}: data rows could not be parsed (columns {bad_type})")
+    df = table.to_pandas()
+    for f in TEXT_FIELDS:
+        df[f] = df[f].astype(str)
+    return df
 
 
 def _index(df: pd.DataFrame, n: int, coerce_year: int | None, tz: float, path: Path) -> pd.DatetimeIndex:
@@ -250,7 +277,7 @@ def write_epw(data: pd.DataFrame, metadata: dict[str, Any], path: str | os.PathL
         raise ValueError(f"data has {len(data)} rows; an EPW holds 8760 (or 8784) hourly rows")
     eol = metadata.get("line_ending", "\n")
     body = data.loc[:, list(EPW_FIELDS)].to_csv(header=False, index=False, lineterminator=eol)
-    content = (eol.join(header) + eol + body).encode("utf-8")
+    content = (eol.join(header) + eol).encode(metadata.get("encoding", "utf-8")) + body.encode("ascii")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     try:

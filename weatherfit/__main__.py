@@ -1,0 +1,3 @@
+from weatherfit.cli import main
+
+raise SystemExit(main())

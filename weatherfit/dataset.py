@@ -1,0 +1,350 @@
+"""The US configuration dataset: OU parameters (sigma, mu, tau) of n stations x 5 variables.
+
+Each sampled US TMY3 station's five weather variables are fitted as an OU process
+generating their difference from the base station (:func:`weatherfit.ou.fit_station`);
+the base environment's own (sigma, 0, tau) comes from :func:`weatherfit.ou.fit_base`.
+
+Files of a dataset folder:
+
+- ``parameters.csv`` — tidy, one row per (station, variable);
+- ``base_parameters.csv`` — the base configuration's fits, same columns;
+- ``configurations.npy`` — float64 (n, 5, 3), axes (station, variable, parameter);
+- ``configurations.json`` — names of the axes, the station of each row, the base configuration;
+- ``provenance.json`` — inputs (path/URL and sha256), seed, n, catalogue size, fit
+  constants, package versions, creation time, rejected stations with reasons.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from importlib import metadata as _metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from weatherfit import ou
+from weatherfit.epw import EPWError, read_epw
+from weatherfit.paths import DATA_DIR, REPO_ROOT
+from weatherfit.sources import EPWSource, file_stem, resolve_source
+from weatherfit.variables import EPW_MISSING, PARAMETERS, VARIABLE_NAMES, VARIABLES
+
+#: The committed dataset (built from the shared mirror with seed 0).
+DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
+N_STATIONS: int = 120
+SEED: int = 0
+PARAMETER_COLUMNS = ["station", "wmo", "state", "city", "latitude", "longitude", "elevation",
+                     "variable", "sigma", "mu", "tau", "tau_hours", "r2", "r2_heldout", "n_pairs",
+                     "slope", "slope_se", "intercept", "intercept_se", "flags"]
+
+
+class DatasetError(RuntimeError):
+    """The dataset cannot be built as asked (the message says why and what to do)."""
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _aligned(df: pd.DataFrame, base: pd.DataFrame, path: str) -> pd.DataFrame:
+    """Station rows in the base file's (month, day, hour) order; Feb 29 dropped."""
+    if len(df) == 8784:
+        df = df[~((df["month"] == 2) & (df["day"] == 29))]
+    keys = ["month", "day", "hour"]
+    if len(df) == len(base) and (df[keys].to_numpy() == base[keys].to_numpy()).all():
+        return df
+    merged = base[keys].merge(df.reset_index(drop=True).reset_index(), on=keys, how="left")
+    if merged["index"].isna().any() or len(merged) != len(base):
+        raise EPWError(f"{path}: its (month, day, hour) stamps do not match the base file's hours")
+    return df.iloc[merged["index"].astype(int).to_numpy()]
+
+
+def _missing_problems(df: pd.DataFrame) -> list[str]:
+    problems = []
+    for var in VARIABLES:
+        count = int((df[var.epw_field].to_numpy() >= EPW_MISSING[var.epw_field]).sum())
+        if count:
+            problems.append(f"{count} missing-value markers in {var.epw_field} ({var.name})")
+    return problems
+
+
+def _rows(fits: list[ou.OUFit], meta: dict[str, Any], station: str) -> list[dict[str, Any]]:
+    rows = []
+    for var, fit in zip(VARIABLES, fits):
+        rows.append({
+            "station": station, "wmo": str(meta["wmo"]), "state": meta["state"], "city": meta["city"],
+            "latitude": meta["latitude"], "longitude": meta["longitude"], "elevation": meta["elevation"],
+            "variable": var.name, "sigma": fit.sigma, "mu": fit.mu, "tau": fit.tau,
+            "tau_hours": fit.tau_hours, "r2": fit.r2, "r2_heldout": fit.r2_heldout,
+            "n_pairs": fit.n_pairs, "slope": fit.slope, "slope_se": fit.slope_se,
+            "intercept": fit.intercept, "intercept_se": fit.intercept_se, "flags": "; ".join(fit.flags),
+        })
+    return rows
+
+
+@dataclass
+class BaseWeather:
+    """The base station's data, read once and shared by every station fit."""
+
+    path: Path
+    data: pd.DataFrame
+    meta: dict[str, Any]
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> "BaseWeather":
+        """Read and check the base EPW (no missing values allowed in the five variables)."""
+        df, meta = read_epw(path)
+        problems = _missing_problems(df)
+        if problems:
+            raise DatasetError(f"base weather file {path}: {'; '.join(problems)}; it cannot serve as base")
+        if len(df) == 8784:
+            df = df[~((df["month"] == 2) & (df["day"] == 29))]
+        return cls(Path(path), df, meta)
+
+    def fit_base(self, **kwargs: Any) -> tuple[np.ndarray, pd.DataFrame]:
+        """The base configuration (5, 3) = (sigma, 0, tau) per variable, and its fit rows."""
+        fits = [ou.fit_base(self.data[v.epw_field].to_numpy(), **kwargs) for v in VARIABLES]
+        bad = [f"{v.name}: {', '.join(f.flags)}" for v, f in zip(VARIABLES, fits) if not f.ok]
+        if bad:
+            raise DatasetError(f"base weather file {self.path}: base fit failed ({'; '.join(bad)})")
+        config = np.array([[f.sigma, 0.0, f.tau] for f in fits])
+        return config, pd.DataFrame(_rows(fits, self.meta, file_stem(self.path)), columns=PARAMETER_COLUMNS)
+
+
+def fit_file(path: str | os.PathLike, base: BaseWeather, **fit_kwargs: Any) -> pd.DataFrame:
+    """Fit the five variables of one EPW file against the base station.
+
+    Parameters
+    ----------
+    path : the station's EPW (``.epw``, ``.epw.gz`` or ``.zip``).
+    base : the base weather (:meth:`BaseWeather.read`).
+    fit_kwargs : passed to :func:`weatherfit.ou.fit_station` (``fit_fraction`` ...).
+
+    Returns
+    -------
+    Five rows with the columns of ``parameters.csv``.
+
+    Raises
+    ------
+    EPWError
+        The file is not a valid EPW, does not align with the base hours, or has
+        missing-value markers in one of the five variables (never fed into a fit).
+    """
+    df, meta = read_epw(path)
+    problems = _missing_problems(df)
+    if problems:
+        raise EPWError(f"{path}: {'; '.join(problems)}")
+    df = _aligned(df, base.data, str(path))
+    fits = [ou.fit_station(df[v.epw_field].to_numpy(), base.data[v.epw_field].to_numpy(), **fit_kwargs)
+            for v in VARIABLES]
+    return pd.DataFrame(_rows(fits, meta, file_stem(Path(path))), columns=PARAMETER_COLUMNS)
+
+
+def _display_path(path: str | os.PathLike) -> str:
+    """A path as recorded in provenance: relative to the checkout when beside it (portable)."""
+    path = Path(path).resolve()
+    try:
+        path.relative_to(REPO_ROOT.parent)
+    except ValueError:
+        return str(path)
+    return os.path.relpath(path, REPO_ROOT)
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("weatherfit", "numpy", "pandas", "scipy", "statsmodels", "pyarrow"):
+        try:
+            out[pkg] = _metadata.version(pkg)
+        except _metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _existing_size(out: Path) -> int:
+    cfg = out / "configurations.json"
+    if not cfg.is_file():
+        return 0
+    try:
+        return len(json.loads(cfg.read_text())["stations"])
+    except (ValueError, KeyError):
+        return 0
+
+
+def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_STATIONS, seed: int = SEED,
+                  out: str | Path = DEFAULT_DATASET_DIR, base_path: str | Path | None = None,
+                  fit_fraction: float = ou.FIT_FRACTION, force: bool = False, progress: bool = True,
+                  log: Callable[[str], None] = print) -> Path:
+    """Build the configuration dataset and write it atomically to ``out``.
+
+    Parameters
+    ----------
+    source : see :func:`weatherfit.sources.resolve_source`.
+    n : number of stations (distinct WMO numbers, base excluded).
+    seed : seed of the sampling (uniform without replacement).
+    out : destination folder; replaced as a whole only once the new build is complete.
+    base_path : base EPW; default :func:`weatherfit.basefile.base_weather_path`.
+    fit_fraction : fit window share (the rest gives ``r2_heldout``).
+    force : allow replacing a dataset with more stations than ``n``.
+    progress : tqdm progress bar.
+    log : where messages go.
+
+    Returns
+    -------
+    The dataset folder.
+    """
+    from tqdm import tqdm
+
+    from weatherfit.basefile import base_weather_path
+
+    out = Path(out)
+    existing = _existing_size(out)
+    if existing > n and not force:
+        raise DatasetError(f"{out} already holds a dataset of {existing} stations; building {n} would "
+                           "replace it with a smaller one. Choose another --out, or pass --force")
+    src = resolve_source(source)
+    base = BaseWeather.read(base_path if base_path is not None else base_weather_path())
+    base_config, base_rows = base.fit_base()
+    catalogue = src.us_tmy3()
+    base_stem = file_stem(base.path)
+    catalogue = catalogue[(catalogue["stem"] != base_stem) & (catalogue["wmo"] != str(base.meta["wmo"]))]
+    catalogue = catalogue.reset_index(drop=True)
+    if len(catalogue) < n:
+        raise DatasetError(
+            f"{src.describe()} offers {len(catalogue)} US TMY3 stations besides the base; {n} are needed. "
+            "Point the build at more: SOURCE=DIR (or --source DIR) with a folder of EPWs, "
+            "WEATHERFIT_MIRROR=DIR, --source energyplus (the EnergyPlus website), or ask for fewer with "
+            f"--n {len(catalogue)} and another --out")
+    order = np.random.default_rng(seed).permutation(len(catalogue))
+    good: list[pd.DataFrame] = []
+    inputs: list[dict[str, Any]] = []
+    rejected: list[dict[str, str]] = []
+    bar = tqdm(total=n, desc="fitting stations", unit="station", disable=not progress)
+    cursor = 0
+    while len(good) < n and cursor < len(order):
+        # Fetch in small batches so that a web source downloads only what is used.
+        batch = [catalogue.loc[i, "stem"] for i in order[cursor:cursor + (n - len(good))]]
+        cursor += len(batch)
+        paths = src.fetch(batch)
+        for stem in batch:
+            if stem not in paths:
+                rejected.append({"station": stem, "reason": src.failures.get(stem, "could not be fetched")})
+                continue
+            try:
+                rows = fit_file(paths[stem], base, fit_fraction=fit_fraction)
+            except EPWError as exc:
+                rejected.append({"station": stem, "reason": str(exc)})
+                continue
+            bad = rows.loc[~np.isfinite(rows[["sigma", "mu", "tau"]].to_numpy()).all(axis=1)]
+            if len(bad):
+                reasons = "; ".join(f"{r.variable}: {r.flags or 'non-finite'}" for r in bad.itertuples())
+                rejected.append({"station": stem, "reason": f"fit failed ({reasons})"})
+                continue
+            good.append(rows)
+            origin = catalogue.loc[catalogue["stem"] == stem, "origin"].iloc[0]
+            inputs.append({"station": stem, "path": _display_path(paths[stem]),
+                           "origin": origin if "://" in str(origin) else _display_path(origin),
+                           "sha256": sha256_file(paths[stem])})
+            bar.update(1)
+    bar.close()
+    for r in rejected:
+        log(f"rejected {r['station']}: {r['reason']}")
+    if len(good) < n:
+        raise DatasetError(f"only {len(good)} good stations in {src.describe()} "
+                           f"({len(rejected)} rejected, listed above); {n} are needed")
+    params = pd.concat(good, ignore_index=True)
+    stations = [g["station"].iloc[0] for g in good]
+    values = np.stack([g[list(PARAMETERS)].to_numpy(dtype=float) for g in good])
+    created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    axes = {"station": stations, "variable": list(VARIABLE_NAMES), "parameter": list(PARAMETERS)}
+    configurations = {
+        "shape": list(values.shape), "axes": ["station", "variable", "parameter"], **{k + "s": v for k, v in axes.items()},
+        "units": {v.name: {"sigma": v.unit, "mu": v.unit, "tau": "years (1 h = 1/8760)"} for v in VARIABLES},
+        "base_station": base_stem,
+        "base_configuration": base_config.tolist(),
+    }
+    provenance = {
+        "created": created, "seed": seed, "n": n, "source": src.describe().replace(str(REPO_ROOT.parent), ".."),
+        "catalogue_size": int(len(catalogue)),
+        "base": {"station": base_stem, "path": _display_path(base.path), "sha256": sha256_file(base.path)},
+        "inputs": inputs, "rejected": rejected,
+        "fit_constants": {"fit_fraction": fit_fraction, "n_hours": ou.N_HOURS,
+                          "scale_epsilon": ou.SCALE_EPSILON, "moving_average_hours": ou.MOVING_AVERAGE_HOURS,
+                          "sampling": "numpy.random.default_rng(seed).permutation over the catalogue sorted by stem"},
+        "versions": _versions(),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
+    try:
+        params.to_csv(tmp / "parameters.csv", index=False)
+        base_rows.to_csv(tmp / "base_parameters.csv", index=False)
+        np.save(tmp / "configurations.npy", values)
+        (tmp / "configurations.json").write_text(json.dumps(configurations, indent=1) + "\n")
+        (tmp / "provenance.json").write_text(json.dumps(provenance, indent=1) + "\n")
+        old = out.with_name(f".{out.name}.old")
+        if old.exists():
+            shutil.rmtree(old)
+        if out.exists():
+            os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+@dataclass
+class ConfigurationArray:
+    """The labelled (n, 5, 3) configuration array of a dataset."""
+
+    values: np.ndarray
+    stations: list[str]
+    variables: list[str]
+    parameters: list[str]
+    base: np.ndarray
+
+    def config(self, station: str) -> np.ndarray:
+        """The (5, 3) configuration of one station."""
+        return self.values[self.stations.index(station)]
+
+
+def load_dataset(path: str | Path | None = None, *, as_array: bool = False) -> pd.DataFrame | ConfigurationArray:
+    """Load a configuration dataset.
+
+    Parameters
+    ----------
+    path : a dataset folder; default the committed ``data/us_tmy3_ou``.
+    as_array : return the labelled (n, 5, 3) array instead of the tidy table.
+
+    Returns
+    -------
+    The tidy ``parameters.csv`` table (one row per station x variable), or a
+    :class:`ConfigurationArray`.
+    """
+    path = Path(path) if path is not None else DEFAULT_DATASET_DIR
+    cfg_file = path / "configurations.json"
+    if not cfg_file.is_file():
+        raise FileNotFoundError(f"{path} is not a dataset folder (no configurations.json); "
+                                "build one with `python -m weatherfit dataset --out DIR`")
+    if not as_array:
+        return pd.read_csv(path / "parameters.csv", dtype={"wmo": str, "flags": str},
+                           keep_default_na=False, na_values=[""]).assign(
+            flags=lambda d: d["flags"].fillna(""))
+    info = json.loads(cfg_file.read_text())
+    values = np.load(path / "configurations.npy", allow_pickle=False)
+    if list(values.shape) != info["shape"]:
+        raise ValueError(f"{path}: configurations.npy has shape {values.shape}, "
+                         f"configurations.json says {info['shape']}")
+    return ConfigurationArray(values, info["stations"], info["variables"], info["parameters"],
+                              np.asarray(info["base_configuration"], dtype=float))
