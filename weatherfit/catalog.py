@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 import requests
 
-from weatherfit.cachedir import resolve_cache_dir
+from weatherfit.paths import resolve_cache
 from weatherfit.http_cache import DEFAULT_MAX_AGE, fetch_document
 from weatherfit.session import DEFAULT_TIMEOUT, make_session
 from weatherfit.sites import Site, resolve_site
@@ -253,7 +253,7 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     dataset : "TMY3", "TMYx", "IWEC", ... (or several); None = all.
     base_url : mirror replacing the site (and energyplus's file host); see
         :mod:`weatherfit.sites` for the environment variables.
-    cache : cache folder (default :func:`weatherfit.cachedir.default_cache_dir`).
+    cache : cache folder (default :func:`weatherfit.paths.cache_dir`).
     max_age : seconds the cached catalogue is reused without asking the server;
         after that it is revalidated with a conditional GET.
     files_url : energyplus only: mirror of the S3 file host, if separate.
@@ -270,7 +270,7 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     """
     site = resolve_site(source, base_url, files_url)
     url = site.catalog_url(country if source == "onebuilding" else None, page)
-    cache_dir = resolve_cache_dir(cache) / "catalog"
+    cache_dir = resolve_cache(cache) / "catalog"
     own = session is None
     session = session or make_session()
     try:

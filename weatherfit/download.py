@@ -34,7 +34,7 @@ import pandas as pd
 import requests
 from tqdm.auto import tqdm
 
-from weatherfit.cachedir import resolve_cache_dir
+from weatherfit.paths import resolve_cache
 from weatherfit.download_index import INDEX_NAME, DownloadIndex
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
 from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
@@ -352,22 +352,31 @@ def _text(value: Any) -> str | None:
     return text or None
 
 
+def download_url(row: Mapping[str, Any], keep_design_days: bool = False,
+                 prefer: str = "epw") -> tuple[str, str | None]:
+    """Which file :func:`download` fetches for a catalogue row: ``(kind, url)``.
+
+    The ``.epw`` link when offered, else the ``.zip``; the zip first when the design
+    days are wanted or ``prefer="zip"``. ``url`` is None when the row has neither.
+    """
+    epw, zurl = _text(row.get("url_epw")), _text(row.get("url_zip"))
+    if keep_design_days or prefer == "zip":
+        return ("zip", zurl) if zurl else ("epw", epw)
+    return ("epw", epw) if epw else ("zip", zurl)
+
+
 def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days: bool,
           prefer: str) -> tuple[list[_Job], list[dict]]:
     jobs, bad = [], []
     for k, row in enumerate(rows):
         title = _text(row.get("title")) or ""
         source = _text(row.get("source")) or "web"
-        epw, zurl = _text(row.get("url_epw")), _text(row.get("url_zip"))
         out = {"title": title, "source": source, "status": "failed", "order": k}
         if not _SAFE_TITLE.fullmatch(title) or ".." in title:
             bad.append({**out, "reason": f"unsafe or empty title {title!r} (a file name is "
                                          "built from it); row skipped"})
             continue
-        if keep_design_days or prefer == "zip":
-            kind, url = ("zip", zurl) if zurl else ("epw", epw)
-        else:
-            kind, url = ("epw", epw) if epw else ("zip", zurl)
+        kind, url = download_url(row, keep_design_days, prefer)
         if not url:
             bad.append({**out, "reason": "the catalogue row has no .epw or .zip link"})
             continue
@@ -461,7 +470,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         with ``title``, ``source``, ``url_epw`` and/or ``url_zip``).
     dest : folder for ``<title>.epw`` files; default ``<cache>/epw/<source>/``.
     cache : cache folder holding the download index (default
-        :func:`weatherfit.cachedir.default_cache_dir`).
+        :func:`weatherfit.paths.cache_dir`).
     workers : concurrent downloads (a bounded thread pool).
     rate : requests per second per host, every attempt counted; None = unlimited.
     keep_design_days : fetch the zip and keep ``<title>.ddy`` and ``<title>.stat``.
@@ -490,7 +499,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         raise ValueError(f"prefer must be 'epw' or 'zip', got {prefer!r}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    cache_dir = resolve_cache_dir(cache)
+    cache_dir = resolve_cache(cache)
     dest_path = Path(dest).expanduser() if dest is not None else None
     jobs, outcomes = _plan(_rows(catalog_rows), dest_path, cache_dir, keep_design_days, prefer)
     own = session is None

@@ -42,3 +42,15 @@ def local_mirror() -> Path | None:
             raise FileNotFoundError(f"${MIRROR_ENV}={env} is not a directory; point it at a folder of EPW files")
         return path
     return shared_mirror()
+
+
+def resolve_cache(cache: str | os.PathLike | None = None) -> Path:
+    """``cache`` if given (created if missing), else :func:`cache_dir`."""
+    if cache is None:
+        return cache_dir()
+    path = Path(cache).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(f"cannot create the cache folder {path} ({exc}); pass a writable --cache DIR") from exc
+    return path
