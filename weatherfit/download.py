@@ -188,10 +188,11 @@ def _stream(job: _Job, ctx: _Context, tmp: Path) -> dict[str, Any]:
                         raise _Permanent(f"body exceeds the {ctx.max_bytes}-byte cap", 200)
         except (requests.exceptions.ChunkedEncodingError, requests.exceptions.ConnectionError,
                 requests.exceptions.Timeout) as exc:
-            if expected is not None and n < expected:
-                raise _Transient(f"connection broken after {n} of {expected} bytes: "
-                                 f"{_describe(exc)}") from exc
-            raise _Transient(f"connection broken after {n} bytes: {_describe(exc)}") from exc
+            of = f"{n} of {expected}" if expected is not None else f"{n}"
+            if "IncompleteRead" in str(exc):
+                raise _Transient(f"truncated body: the server closed the connection after about "
+                                 f"{of} bytes (Content-Length)") from exc
+            raise _Transient(f"connection broken after about {of} bytes: {_describe(exc)}") from exc
         if expected is not None and n != expected:
             raise _Transient(f"truncated body: {n} of {expected} bytes (Content-Length)")
         if n == 0:
