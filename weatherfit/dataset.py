@@ -213,6 +213,8 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         raise DatasetError(f"{out} already holds a dataset of {existing} stations; building {n} would "
                            "replace it with a smaller one. Choose another --out, or pass --force")
     src = resolve_source(source)
+    if hasattr(src, "progress"):  # a web source's download bars follow --quiet too
+        src.progress = progress
     base = BaseWeather.read(base_path if base_path is not None else base_weather_path())
     base_config, base_rows = base.fit_base()
     catalogue = src.us_tmy3()
