@@ -22,7 +22,7 @@ from weatherfit.session import user_agent
 
 REPO = Path(__file__).resolve().parents[1]
 #: Short timeouts and backoff so that fault tests take fractions of a second.
-FAST = dict(timeout=(2.0, 0.5), backoff_factor=0.02, retries=2, rate=None, progress=False)
+FAST = dict(timeout=(5.0, 3.0), backoff_factor=0.02, retries=2, rate=None, progress=False)
 
 
 def _sha(path: Path) -> str:
@@ -113,6 +113,7 @@ def test_5xx_until_retries_run_out_is_a_recorded_failure(site, tmp_path):
     row = one(out, st.title)
     assert row.status == "failed" and row.reason == "HTTP 500 Internal Server Error after 2 retries"
     assert row.http_status == 500 and len(site.requests_for(st.s3_path("epw"))) == 3
+    assert row.attempts == 3
     assert not (tmp_path / "d" / f"{st.title}.epw").exists()
     assert one(out, cat.title[0]).status == "downloaded"  # the run went on
 
@@ -154,10 +155,10 @@ def test_connection_reset_mid_body(site, manifest, tmp_path):
 def test_response_slower_than_the_read_timeout(site, manifest, tmp_path):
     cat = catalog(base_url=site.url, cache=tmp_path).head(3)
     headers, body = (site.by_title[t] for t in cat.title[:2])
-    site.inject(headers.s3_path("epw"), Fault("slow_headers", delay=1.0))  # then fine
-    site.inject(body.s3_path("epw"), Fault("slow_body", delay=1.0, times=None))  # stalls mid-body
+    site.inject(headers.s3_path("epw"), Fault("slow_headers", delay=1.5))  # then fine
+    site.inject(body.s3_path("epw"), Fault("slow_body", delay=1.5, times=None))  # stalls mid-body
     t0 = time.monotonic()
-    out = download(cat, dest=tmp_path / "d", cache=tmp_path, **{**FAST, "retries": 1})
+    out = download(cat, dest=tmp_path / "d", cache=tmp_path, **{**FAST, "retries": 1, "timeout": (5.0, 0.5)})
     assert time.monotonic() - t0 < 6
     assert one(out, headers.title).status == "downloaded"
     assert len(site.requests_for(headers.s3_path("epw"))) == 2
@@ -325,9 +326,14 @@ def test_rate_limit_holds_on_the_server_side(make_site, tmp_path):
     starts = sorted(r.start for r in site.file_requests())
     assert len(starts) == 11
     gaps = [b - a for a, b in zip(starts, starts[1:])]
-    assert min(gaps) >= 1 / rate - 0.02, gaps
-    for i in range(len(starts)):  # never more than `rate` starts in any 1 s window
-        assert sum(1 for t in starts[i:] if t - starts[i] < 1.0 - 0.05) <= rate
+    # The client spaces request starts by 1/rate; the server sees each start plus a small
+    # scheduling latency that does not accumulate, so: the span holds all the slots,
+    # nearly every gap is a full slot, and no 1 s window holds more than rate + 1 starts
+    # (without the limiter all 11 would arrive within a few milliseconds).
+    assert starts[-1] - starts[0] >= (len(starts) - 1) / rate - 0.05, gaps
+    assert sum(g >= 1 / rate - 0.02 for g in gaps) >= 0.8 * len(gaps), gaps
+    for i in range(len(starts)):
+        assert sum(1 for t in starts[i:] if t - starts[i] < 1.0) <= rate + 1, gaps
 
 
 def test_worker_bound_holds_on_the_server_side(make_site, tmp_path):

@@ -146,8 +146,9 @@ def _unsafe_member(name: str) -> bool:
             or re.match(r"^[A-Za-z]:", name) is not None or ".." in parts)
 
 
-def _stream(job: _Job, ctx: _Context, tmp: Path) -> dict[str, Any]:
-    """GET ``job.url`` into ``tmp``; returns status, sizes, sha256 and validators."""
+def _stream(job: _Job, ctx: _Context, tmp: Path, tally: list[int]) -> dict[str, Any]:
+    """GET ``job.url`` into ``tmp``; returns status, sizes, sha256 and validators.
+    urllib3's retries for this request are appended to ``tally``."""
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
@@ -156,6 +157,7 @@ def _stream(job: _Job, ctx: _Context, tmp: Path) -> dict[str, Any]:
         raise _Permanent(f"request failed after retries: {_describe(exc)}") from exc
     with resp:
         used = retries_used(resp)
+        tally.append(used)
         if resp.status_code != 200:
             more = f" after {used} retries" if used else ""
             raise _Permanent(f"HTTP {resp.status_code} {resp.reason or ''}".rstrip() + more,
@@ -202,8 +204,7 @@ def _stream(job: _Job, ctx: _Context, tmp: Path) -> dict[str, Any]:
             if why:
                 raise _Permanent(why, 200)
         return {"http_status": 200, "download_bytes": n, "download_sha256": h.hexdigest(),
-                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified"),
-                "retries": used}
+                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified")}
 
 
 def _describe(exc: BaseException) -> str:
@@ -281,12 +282,12 @@ def _extract(job: _Job, ctx: _Context, zpath: Path, temps: list[Path]) -> dict[s
     return {"epw_tmp": epw_tmp, "sha256": sha, "bytes": size, "extras": extras}
 
 
-def _attempt(job: _Job, ctx: _Context) -> dict[str, Any]:
+def _attempt(job: _Job, ctx: _Context, tally: list[int]) -> dict[str, Any]:
     temps: list[Path] = []
     try:
         body = _temp(job.final.parent, job.title)
         temps.append(body)
-        got = _stream(job, ctx, body)
+        got = _stream(job, ctx, body, tally)
         if job.kind == "zip":
             ext = _extract(job, ctx, body, temps)
             epw_tmp, sha, size, extras = ext["epw_tmp"], ext["sha256"], ext["bytes"], ext["extras"]
@@ -310,12 +311,11 @@ def _attempt(job: _Job, ctx: _Context) -> dict[str, Any]:
 def _fetch(job: _Job, ctx: _Context) -> dict[str, Any] | None:
     """Download one file with body-level retries; None if the run is stopping."""
     t0 = time.monotonic()
-    attempts, retries = 0, 0
+    attempts, tally = 0, []  # our attempts; urllib3 retries within each
     while True:
         attempts += 1
         try:
-            res = _attempt(job, ctx)
-            retries += res.pop("retries", 0)
+            res = _attempt(job, ctx, tally)
             res.update(reason=None)
             break
         except _Interrupted:
@@ -332,7 +332,7 @@ def _fetch(job: _Job, ctx: _Context) -> dict[str, Any] | None:
             if ctx.stop.wait(delay):
                 return None
     return {"title": job.title, "source": job.source, "url": job.url, "path": str(job.final),
-            "kind": job.kind, "attempts": attempts + retries, "fetched_at": _now(),
+            "kind": job.kind, "attempts": attempts + sum(tally), "fetched_at": _now(),
             "seconds": round(time.monotonic() - t0, 3), "extras": res.pop("extras", []), **res}
 
 
@@ -390,7 +390,8 @@ def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days
 def _cache_hit(job: _Job, index: DownloadIndex, verify: bool) -> dict[str, Any] | None:
     """Outcome for a file already present with its recorded sha256, else None."""
     def usable(rec: dict, path: Path) -> bool:
-        if rec.get("status") != "ok" or rec.get("title") != job.title or not path.exists():
+        if (rec.get("status") != "ok" or rec.get("title") != job.title
+                or rec.get("source") != job.source or not path.exists()):
             return False
         if job.want_extras and not (rec.get("kind") == "zip" and rec["extras"]
                                     and all(Path(p).exists() for p in rec["extras"])):
