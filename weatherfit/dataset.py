@@ -33,7 +33,7 @@ from weatherfit import ou
 from weatherfit.epw import EPWError, read_epw
 from weatherfit.paths import DATA_DIR, REPO_ROOT
 from weatherfit.sources import EPWSource, file_stem, resolve_source
-from weatherfit.variables import EPW_MISSING, PARAMETERS, VARIABLE_NAMES, VARIABLES
+from weatherfit.variables import EPW_COLUMNS, EPW_MISSING, PARAMETERS, VARIABLE_NAMES, VARIABLES
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -62,7 +62,7 @@ def _aligned(df: pd.DataFrame, base: pd.DataFrame, path: str) -> pd.DataFrame:
     if len(df) == 8784:
         df = df[~((df["month"] == 2) & (df["day"] == 29))]
     keys = ["month", "day", "hour"]
-    if len(df) == len(base) and (df[keys].to_numpy() == base[keys].to_numpy()).all():
+    if len(df) == len(base) and all(np.array_equal(df[k].to_numpy(), base[k].to_numpy()) for k in keys):
         return df
     merged = base[keys].merge(df.reset_index(drop=True).reset_index(), on=keys, how="left")
     if merged["index"].isna().any() or len(merged) != len(base):
@@ -141,7 +141,7 @@ def fit_file(path: str | os.PathLike, base: BaseWeather, **fit_kwargs: Any) -> p
         The file is not a valid EPW, does not align with the base hours, or has
         missing-value markers in one of the five variables (never fed into a fit).
     """
-    df, meta = read_epw(path)
+    df, meta = read_epw(path, columns=EPW_COLUMNS)
     problems = _missing_problems(df)
     if problems:
         raise EPWError(f"{path}: {'; '.join(problems)}")

@@ -15,8 +15,9 @@ import io
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -30,6 +31,8 @@ HEADER_RECORDS: tuple[str, ...] = (
     "LOCATION", "DESIGN CONDITIONS", "TYPICAL/EXTREME PERIODS", "GROUND TEMPERATURES",
     "HOLIDAYS/DAYLIGHT SAVINGS", "COMMENTS 1", "COMMENTS 2", "DATA PERIODS",
 )
+#: Fields always read: they make the index.
+DATE_FIELDS: tuple[str, ...] = ("year", "month", "day", "hour", "minute")
 #: Fields read as text (they are codes, not numbers).
 TEXT_FIELDS: tuple[str, ...] = ("data_source_unct", "present_weather_codes")
 #: Largest EPW member read out of a zip archive (a TMY3 EPW is ~1.7 MB).
@@ -39,6 +42,15 @@ N_FIELDS = len(EPW_FIELDS)
 
 class EPWError(ValueError):
     """An EPW file is malformed. The message names the file, the line and the problem."""
+
+
+def _gunzip(blob: bytes) -> bytes:
+    """Decompress in one call (much faster than streaming), capped at MAX_EPW_BYTES + 1."""
+    d = zlib.decompressobj(wbits=31)
+    data = d.decompress(blob, MAX_EPW_BYTES + 1)
+    if not d.eof and len(data) <= MAX_EPW_BYTES:
+        raise EOFError("compressed stream is truncated")
+    return data
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -75,9 +87,8 @@ def _read_bytes(path: Path) -> bytes:
             return data
     if name.endswith(".gz"):
         try:
-            with gzip.open(path, "rb") as fh:
-                data = fh.read(MAX_EPW_BYTES + 1)
-        except (OSError, EOFError) as exc:
+            data = _gunzip(path.read_bytes())
+        except (OSError, EOFError, zlib.error) as exc:
             raise EPWError(f"{path}: not a readable gzip file ({exc})") from exc
         if len(data) > MAX_EPW_BYTES:
             raise EPWError(f"{path}: decompressed size exceeds {MAX_EPW_BYTES} bytes")
@@ -119,7 +130,8 @@ def _diagnose_rows(lines: list[str], path: Path) -> None:
                                f"is not a number: {value!r}") from None
 
 
-def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
+def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
+             columns: Sequence[str] | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Read an EPW file.
 
     Parameters
@@ -129,6 +141,9 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[p
     coerce_year : year used for the index. ``None`` keeps the file's year when it is
         one year throughout, otherwise (a typical-year file mixing source years)
         uses 2001, or 2000 for a leap-year file of 8784 rows.
+    columns : read only these fields (plus year, month, day, hour, minute); about twice
+        as fast. Every line's field count is still checked, values only in these columns.
+        The frame cannot be written back with :func:`write_epw`.
 
     Returns
     -------
@@ -172,7 +187,7 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None) -> tuple[p
                            f"got {header[k][:40]!r}")
     meta = _parse_location(header[0], path)
     body = raw[pos:]
-    df = _parse_body(body, path)
+    df = _parse_body(body, path, columns)
     n = len(df)
     if n not in (8760, 8784):
         raise EPWError(f"{path}: {n} data rows after the 8 header lines; expected 8760 "
@@ -198,41 +213,55 @@ def _body_lines(body: bytes) -> list[str]:
     return lines
 
 
-def _parse_body(body: bytes, path: Path) -> pd.DataFrame:
+def _parse_body(body: bytes, path: Path, columns: Sequence[str] | None = None) -> pd.DataFrame:
     """The data rows as a frame; a precise error for the first bad line otherwise."""
+    if columns is not None:
+        unknown = [c for c in columns if c not in EPW_FIELDS]
+        if unknown:
+            raise ValueError(f"unknown EPW fields {unknown}; see weatherfit.variables.EPW_FIELDS")
+        wanted = [f for f in EPW_FIELDS if f in DATE_FIELDS or f in columns]
+    else:
+        wanted = list(EPW_FIELDS)
     try:
         table = pacsv.read_csv(
             io.BytesIO(body),
             read_options=pacsv.ReadOptions(column_names=list(EPW_FIELDS)),
             parse_options=pacsv.ParseOptions(newlines_in_values=False),
             convert_options=pacsv.ConvertOptions(
-                column_types={f: pa.string() for f in TEXT_FIELDS}, strings_can_be_null=False))
+                column_types={f: pa.string() for f in TEXT_FIELDS}, strings_can_be_null=False,
+                include_columns=wanted))
     except (pa.ArrowInvalid, pa.ArrowTypeError):
         _diagnose_rows(_body_lines(body), path)
         raise EPWError(f"{path}: data rows could not be parsed as CSV") from None
-    numeric = [f for f in EPW_FIELDS if f not in TEXT_FIELDS]
+    numeric = [f for f in wanted if f not in TEXT_FIELDS]
     bad_type = [f for f in numeric
                 if not (pa.types.is_integer(table.schema.field(f).type)
                         or pa.types.is_floating(table.schema.field(f).type))]
     if bad_type or any(table.column(f).null_count for f in numeric):
         _diagnose_rows(_body_lines(body), path)
         raise EPWError(f"{path}: data rows could not be parsed (columns {bad_type})")
-    df = table.to_pandas()
-    for f in TEXT_FIELDS:
-        df[f] = df[f].astype(str)
-    return df
+    return pd.DataFrame({name: table.column(name).to_numpy() if name not in TEXT_FIELDS
+                         else pd.array(table.column(name).to_pylist(), dtype="str") for name in wanted})
+
+
+_CUM_DAYS = np.array([0, 31, 59, 90, 120, 151, 181, 212, 243, 273, 304, 334], dtype=np.int64)
 
 
 def _index(df: pd.DataFrame, n: int, coerce_year: int | None, tz: float, path: Path) -> pd.DatetimeIndex:
     years = df["year"].to_numpy()
     if coerce_year is None:
         coerce_year = int(years[0]) if (years == years[0]).all() else (2000 if n == 8784 else 2001)
-    try:
-        start = pd.to_datetime(
-            pd.DataFrame({"year": coerce_year, "month": df["month"], "day": df["day"]}))
-    except ValueError as exc:
-        raise EPWError(f"{path}: invalid calendar date for year {coerce_year}: {exc}") from exc
-    idx = pd.DatetimeIndex(start + pd.to_timedelta(df["hour"].to_numpy(), unit="h"))
+    month, day = df["month"].to_numpy(np.int64), df["day"].to_numpy(np.int64)
+    leap = coerce_year % 4 == 0 and (coerce_year % 100 != 0 or coerce_year % 400 == 0)
+    month_len = np.diff(np.append(_CUM_DAYS, 365)) + (np.arange(12) == 1) * leap
+    bad = np.flatnonzero(day > month_len[month - 1])
+    if bad.size:
+        raise EPWError(f"{path}: line {bad[0] + 9}: {coerce_year}-{month[bad[0]]:02d}-{day[bad[0]]:02d} "
+                       "is not a calendar date")
+    doy = _CUM_DAYS[month - 1] + (month > 2) * leap + day - 1
+    hours = doy * 24 + df["hour"].to_numpy(np.int64)  # hour ending: EPW hour h ends at h:00
+    start = np.datetime64(f"{coerce_year:04d}-01-01T00:00", "us")
+    idx = pd.DatetimeIndex(start + hours.astype("timedelta64[h]"))
     return idx.tz_localize(datetime.timezone(datetime.timedelta(hours=tz)))
 
 
@@ -240,6 +269,8 @@ def missing_counts(df: pd.DataFrame) -> dict[str, int]:
     """Number of EPW missing-value markers per field (only fields that have any)."""
     out = {}
     for field, marker in EPW_MISSING.items():
+        if field not in df:
+            continue
         count = int((df[field].to_numpy() >= marker).sum())
         if count:
             out[field] = count

@@ -95,6 +95,11 @@ def _r2(Y: np.ndarray, pred: np.ndarray) -> float:
     return 1.0 - float(((Y - pred) ** 2).sum()) / ss_tot if ss_tot > 0 else float("nan")
 
 
+def _is_constant(v: np.ndarray) -> bool:
+    # Relative tolerance: y + c - y is not exactly constant in floating point.
+    return bool(np.ptp(v) <= 1e-9 * max(1.0, float(np.abs(v).max())))
+
+
 def _degenerate(n_pairs: int, flags: list[str]) -> OUFit:
     nan = float("nan")
     return OUFit(nan, nan, nan, nan, nan, nan, nan, nan, nan, n_pairs, flags)
@@ -106,7 +111,7 @@ def _regress(X: np.ndarray, Y: np.ndarray, held_X: np.ndarray, held_Y: np.ndarra
     flags: list[str] = []
     if not (np.isfinite(X).all() and np.isfinite(Y).all()):
         return _degenerate(X.size, ["nan"])
-    if np.ptp(X) == 0 or np.ptp(Y) == 0:
+    if _is_constant(X) or _is_constant(Y):
         return _degenerate(X.size, ["constant"])
     slope, intercept, slope_se, intercept_se, resid = _ols(X, Y)
     r2 = _r2(Y, slope * X + intercept)
@@ -187,7 +192,7 @@ def fit_base(y0: np.ndarray, *, window: int = MOVING_AVERAGE_HOURS,
     N = int(fit_fraction * len(d))
     X, Y = d[0:N], d[1:N + 1]
     hX, hY = d[N:-1], d[N + 1:]
-    if np.ptp(X) == 0 or np.ptp(Y) == 0:
+    if _is_constant(X) or _is_constant(Y):
         return _degenerate(X.size, ["constant"])
     mx, sx, my, sy = X.mean(), X.std(), Y.mean(), Y.std()
     dt = 1.0 / len(d)
