@@ -3,7 +3,6 @@ mirror overrides, disk cache with conditional GET."""
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pandas as pd
@@ -122,6 +121,11 @@ def test_catalogue_rejects_the_app_shell(site, tmp_path):
         catalog(base_url=site.url + "/weather", cache=tmp_path, session=make_session(retries=0))
     with pytest.raises(CatalogError, match="not valid JSON"):
         parse_energyplus_geojson(b"{nope", "u", resolve_site("energyplus"))
+    with pytest.raises(CatalogError, match="no features"):
+        parse_energyplus_geojson(b'{"type":"FeatureCollection","features":[]}', "u", resolve_site("energyplus"))
+    site.inject(OB_PAGE, Fault("html"))  # the page is HTML, but holds no zip link
+    with pytest.raises(CatalogError, match="without any .zip link"):
+        catalog("onebuilding", base_url=site.url, cache=tmp_path)
 
 
 def test_the_weather_pages_are_an_empty_app_shell(site):

@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault

@@ -19,7 +19,7 @@ import sys
 import types
 from collections.abc import Iterable
 from html.parser import HTMLParser
-from pathlib import Path, PurePosixPath
+from pathlib import PurePosixPath
 from urllib.parse import unquote, urlsplit
 
 import numpy as np
@@ -140,9 +140,15 @@ def parse_energyplus_geojson(body: bytes, url: str, site: Site) -> pd.DataFrame:
     features = doc.get("features") if isinstance(doc, dict) else None
     if not isinstance(features, list):
         raise CatalogError(f"{url}: no 'features' list: not a GeoJSON FeatureCollection")
+    if not features:
+        raise CatalogError(f"{url}: the FeatureCollection has no features")
     rows = []
-    for k, feat in enumerate(features):
-        props = (feat or {}).get("properties") or {}
+    for feat in features:
+        if not isinstance(feat, dict):
+            continue
+        props = feat.get("properties") or {}
+        if not isinstance(props, dict):
+            continue
         title = str(props.get("title") or "").strip()
         if not title:
             continue
@@ -150,7 +156,8 @@ def parse_energyplus_geojson(body: bytes, url: str, site: Site) -> pd.DataFrame:
         for prop, col in _LINK_PROPERTIES.items():
             href = _link(props.get(prop))
             row[col] = site.resolve(href, url) if href else None
-        coords = ((feat.get("geometry") or {}).get("coordinates") or [None, None])
+        geometry = feat.get("geometry")
+        coords = (geometry.get("coordinates") if isinstance(geometry, dict) else None) or [None, None]
         try:
             row["longitude"], row["latitude"] = float(coords[0]), float(coords[1])
         except (TypeError, ValueError, IndexError):
@@ -208,8 +215,10 @@ def parse_onebuilding_page(body: bytes, url: str, site: Site) -> pd.DataFrame:
                      "country": parsed["country"], "state": state, "station": parsed["station"],
                      "wmo": parsed["wmo"], "dataset": parsed["dataset"], "period": parsed["period"],
                      "latitude": np.nan, "longitude": np.nan, "region": None})
-    if not rows and "<" not in text[:1024]:
-        raise CatalogError(f"{url}: not an HTML page (no zip links found)")
+    if not rows:
+        what = "an HTML page" if "<" in text[:1024] else "not an HTML page"
+        raise CatalogError(f"{url}: {what} without any .zip link; expected a climate.onebuilding.org "
+                           "country index page (check the base URL, or the page layout changed)")
     return _frame(rows)
 
 
