@@ -188,3 +188,13 @@ def test_geojson_without_links_or_geometry_is_tolerated():
     df = parse_energyplus_geojson(json.dumps(doc).encode(), "u", resolve_site("energyplus"))
     assert len(df) == 1 and df.loc[0, "state"] == "AZ" and np.isnan(df.loc[0, "latitude"])
     assert pd.isna(df.loc[0, "url_zip"]) and df.loc[0, "url_epw"].endswith(".epw")
+
+
+def test_package_level_names_are_callable(site, tmp_path):
+    import weatherfit
+    import weatherfit.catalog  # binds the package attribute to the module: must stay callable
+    import weatherfit.download
+
+    df = weatherfit.catalog(base_url=site.url, cache=tmp_path)
+    out = weatherfit.download(df.head(1), cache=tmp_path, rate=None, progress=False)
+    assert len(df) == len(site.stations) and out.status[0] == "downloaded"
