@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import sys
 import types
 from collections.abc import Iterable
@@ -30,6 +29,7 @@ from weatherfit.paths import resolve_cache
 from weatherfit.http_cache import DEFAULT_MAX_AGE, fetch_document
 from weatherfit.session import DEFAULT_TIMEOUT, make_session
 from weatherfit.sites import Site, resolve_site
+from weatherfit.stems import parse_stem
 
 #: Columns of a catalogue, in order.
 COLUMNS: tuple[str, ...] = (
@@ -41,10 +41,6 @@ _LINK_PROPERTIES = {"epw": "url_epw", "ddy": "url_ddy", "stat": "url_stat", "all
                     "mos": "url_mos", "dir": "page"}
 # <ISO3>_[<ST>_]<station>.<WMO>_<dataset>[.<period>] -- e.g. USA_AZ_Davis-Monthan.AFB.722745_TMY3,
 # DZA_Algiers.603900_IWEC, USA_MA_Boston-Logan.Intl.AP.725090_TMYx.2009-2023
-_STEM = re.compile(
-    r"^(?P<country>[A-Z]{3})_(?:(?P<state>[A-Z]{2})_)?(?P<station>.+)\.(?P<wmo>\d{6})"
-    r"_(?P<dataset>[A-Za-z0-9-]+?)(?:\.(?P<period>\d{4}-\d{4}))?$")
-
 
 class CatalogError(ValueError):
     """A catalogue document could not be understood; the message names URL and problem."""
@@ -99,21 +95,6 @@ def _link(value: object) -> str | None:
     text = value.strip()
     return text if "<" not in text and " " not in text else None
 
-
-def parse_stem(stem: str) -> dict[str, str | None]:
-    """Split a location stem into country, state, station, wmo, dataset, period.
-
-    ``USA_AZ_Davis-Monthan.AFB.722745_TMY3`` -> USA, AZ, Davis-Monthan.AFB, 722745,
-    TMY3, None. Stems that do not follow the pattern give the dataset after the last
-    underscore and None elsewhere.
-    """
-    m = _STEM.match(stem)
-    if m:
-        return m.groupdict()
-    tail = stem.rsplit("_", 1)[-1] if "_" in stem else None
-    dataset, _, period = (tail or "").partition(".")
-    return {"country": stem[:3] if len(stem) > 3 and stem[3:4] == "_" else None, "state": None,
-            "station": None, "wmo": None, "dataset": dataset or None, "period": period or None}
 
 
 def parse_energyplus_geojson(body: bytes, url: str, site: Site) -> pd.DataFrame:

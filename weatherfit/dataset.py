@@ -16,7 +16,6 @@ Files of a dataset folder:
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
 import os
 import shutil
@@ -34,6 +33,7 @@ from weatherfit.epw import EPWError, read_epw
 from weatherfit.paths import DATA_DIR, REPO_ROOT
 from weatherfit.sources import EPWSource, file_stem, resolve_source
 from weatherfit.variables import EPW_COLUMNS, EPW_MISSING, PARAMETERS, VARIABLE_NAMES, VARIABLES
+from weatherfit.checksums import sha256_file
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -46,15 +46,6 @@ PARAMETER_COLUMNS = ["station", "wmo", "state", "city", "latitude", "longitude",
 
 class DatasetError(RuntimeError):
     """The dataset cannot be built as asked (the message says why and what to do)."""
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def _aligned(df: pd.DataFrame, base: pd.DataFrame, path: str) -> pd.DataFrame:

@@ -27,6 +27,7 @@ import requests
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
 from weatherfit.session import retries_used
 
+
 #: Largest HTTP body accepted (a TMY3 zip is ~0.5 MB, an EPW ~1.7 MB).
 MAX_DOWNLOAD_BYTES = 256 * 1024 * 1024
 #: Largest zip member extracted (the EPW reader's own cap).
@@ -86,15 +87,6 @@ class FetchContext:
 def utc_now() -> str:
     """Current UTC time, ISO 8601 to the second."""
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def temp_path(dest: Path, title: str) -> Path:

@@ -8,32 +8,14 @@ the EnergyPlus and climate.onebuilding.org websites live in
 """
 from __future__ import annotations
 
-import re
 from abc import ABC, abstractmethod
 from pathlib import Path
 
 import pandas as pd
 
-#: ``<ISO3>_<ST>_<station>.<WMO>_<dataset>`` — the EnergyPlus weather file naming scheme.
-STEM_PATTERN = re.compile(
-    r"^(?P<country>[A-Z]{3})_(?P<state>[A-Z]{2})_(?P<station>.+)\.(?P<wmo>\d{6})_(?P<dataset>[A-Za-z0-9]+)$")
-EPW_SUFFIXES = (".epw", ".epw.gz", ".zip")
+from weatherfit.stems import EPW_SUFFIXES, file_stem, parse_stem
+
 ENTRY_COLUMNS = ["stem", "country", "state", "station", "wmo", "dataset", "origin"]
-
-
-def parse_stem(stem: str) -> dict[str, str] | None:
-    """Split a weather file stem into country, state, station, wmo and dataset (None if not that form)."""
-    m = STEM_PATTERN.match(stem)
-    return m.groupdict() if m else None
-
-
-def file_stem(path: Path) -> str:
-    """File name without ``.epw``, ``.epw.gz`` or ``.zip``."""
-    name = path.name
-    for suffix in EPW_SUFFIXES:
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return path.stem
 
 
 class EPWSource(ABC):
@@ -87,8 +69,9 @@ class LocalSource(EPWSource):
     def entries(self) -> pd.DataFrame:
         rows = []
         for stem, path in self._scan().items():
-            parts = parse_stem(stem) or {"country": "", "state": "", "station": stem, "wmo": "", "dataset": ""}
-            rows.append({"stem": stem, **parts, "origin": str(path)})
+            parts = parse_stem(stem)
+            rows.append({"stem": stem, **{k: parts.get(k) or "" for k in ENTRY_COLUMNS[1:-1]},
+                         "origin": str(path)})
         return pd.DataFrame(rows, columns=ENTRY_COLUMNS)
 
     def fetch(self, stems: list[str]) -> dict[str, Path]:
