@@ -1,15 +1,18 @@
 """Benchmark: an annual BuildingEnv episode against a plain EnergyPlus run of the same model.
 
-For 1 and 4 time steps per hour: one full-year episode with a trivial agent (a constant
-action), then EnergyPlus alone (no callbacks, no API variables) on the very model and
-weather file the episode ran, in the same process. Prints wall times and the ratio
-episode / plain (goal: <= 1.5).
+For 1 and 4 time steps per hour: one full-year episode with a trivial agent (constant
+21/24 degC setpoints), then EnergyPlus alone (no callbacks, no API variables) on the very
+model and weather file the episode ran, in the same process, with the thermostat schedules
+set to the same constant setpoints (so both simulate the same HVAC operation; the model's
+own setback schedules run much lighter nights and are shown for reference). Prints wall
+times and the ratio episode / plain (goal: <= 1.5).
 
     python benchmarks/bench_env.py [--repeats 2] [--timesteps 1 4]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
@@ -23,11 +26,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from training.env import BuildingEnv, setpoints_to_action  # noqa: E402
 from training.simulation import energyplus_api  # noqa: E402
 
+HEATING, COOLING = 21.0, 24.0
+
 
 def episode(tph: int, root: Path, seed: int) -> tuple[float, float, Path]:
     """(reset seconds, whole episode seconds, run folder) of one annual episode."""
     env = BuildingEnv(timesteps_per_hour=tph, keep_run_dir=True, run_root=root)
-    action = setpoints_to_action(21.0, 24.0)
+    action = setpoints_to_action(HEATING, COOLING)
     t0 = time.perf_counter()
     _, info = env.reset(seed=seed)
     t_reset = time.perf_counter() - t0
@@ -43,15 +48,29 @@ def episode(tph: int, root: Path, seed: int) -> tuple[float, float, Path]:
     return t_reset, total, Path(info["run_dir"])
 
 
-def plain(run_dir: Path) -> float:
-    """Seconds of EnergyPlus alone on the episode's model and weather."""
+def constant_setpoint_model(run_dir: Path) -> Path:
+    """The episode's model with every thermostat on constant HEATING/COOLING schedules."""
+    model = json.loads((run_dir / "model.epJSON").read_text())
+    model.setdefault("Schedule:Constant", {}).update({
+        "BENCH_HEATING": {"hourly_value": HEATING, "schedule_type_limits_name": "Temperature"},
+        "BENCH_COOLING": {"hourly_value": COOLING, "schedule_type_limits_name": "Temperature"},
+    })
+    for obj in model["ThermostatSetpoint:DualSetpoint"].values():
+        obj["heating_setpoint_temperature_schedule_name"] = "BENCH_HEATING"
+        obj["cooling_setpoint_temperature_schedule_name"] = "BENCH_COOLING"
+    path = run_dir / "constant.epJSON"
+    path.write_text(json.dumps(model))
+    return path
+
+
+def plain(run_dir: Path, model: Path, tag: str) -> float:
+    """Seconds of EnergyPlus alone on ``model`` with the episode's weather."""
     api = energyplus_api()
-    out = run_dir / "plain"
+    out = run_dir / f"plain-{tag}"
     state = api.state_manager.new_state()
     api.runtime.set_console_output_status(state, False)
     t0 = time.perf_counter()
-    rc = api.runtime.run_energyplus(state, ["-d", str(out), "-w", str(run_dir / "weather.epw"),
-                                            str(run_dir / "model.epJSON")])
+    rc = api.runtime.run_energyplus(state, ["-d", str(out), "-w", str(run_dir / "weather.epw"), str(model)])
     elapsed = time.perf_counter() - t0
     api.state_manager.delete_state(state)
     if rc != 0:
@@ -66,20 +85,24 @@ def main() -> int:
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-env-"))
     try:
-        print(f"{'steps/h':>7} {'reset s':>8} {'episode s':>10} {'plain s':>8} {'ratio':>6}")
+        print(f"{'steps/h':>7} {'reset s':>8} {'episode s':>10} {'plain s':>8} {'ratio':>6} "
+              f"{'plain(model schedules) s':>25}")
         for tph in args.timesteps:
             rows = []
             for k in range(args.repeats):
-                # interleave episode and plain run so machine load hits both alike
+                # interleave episode and plain runs so machine load hits both alike
                 t_reset, t_ep, run_dir = episode(tph, root, seed=k)
-                t_plain = plain(run_dir)
-                rows.append((t_reset, t_ep, t_plain))
+                t_plain = plain(run_dir, constant_setpoint_model(run_dir), "constant")
+                t_sched = plain(run_dir, run_dir / "model.epJSON", "schedules")
+                rows.append((t_reset, t_ep, t_plain, t_sched))
                 shutil.rmtree(run_dir, ignore_errors=True)
             r = np.array(rows)
             best_ep, best_plain = r[:, 1].min(), r[:, 2].min()
-            print(f"{tph:>7} {r[:, 0].min():>8.2f} {best_ep:>10.2f} {best_plain:>8.2f} {best_ep / best_plain:>6.2f}")
-            for t_reset, t_ep, t_plain in rows:
-                print(f"{'':>7} {t_reset:>8.2f} {t_ep:>10.2f} {t_plain:>8.2f} {t_ep / t_plain:>6.2f}  (run)")
+            print(f"{tph:>7} {r[:, 0].min():>8.2f} {best_ep:>10.2f} {best_plain:>8.2f} "
+                  f"{best_ep / best_plain:>6.2f} {r[:, 3].min():>25.2f}   (best of {args.repeats})")
+            for t_reset, t_ep, t_plain, t_sched in rows:
+                print(f"{'':>7} {t_reset:>8.2f} {t_ep:>10.2f} {t_plain:>8.2f} {t_ep / t_plain:>6.2f} "
+                      f"{t_sched:>25.2f}   (one run)")
     finally:
         shutil.rmtree(root, ignore_errors=True)
     return 0

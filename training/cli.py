@@ -15,22 +15,15 @@ import numpy as np
 import pandas as pd
 
 
-def scenario_setup(name: str) -> tuple[np.ndarray | None, Path | None]:
-    """(config, weather_path) of a named scenario; ``None`` entries mean the env's defaults."""
+def scenario_setup(name: str, weather: str = "ou") -> tuple[np.ndarray, Path]:
+    """(config, weather_path) of a named scenario (``weatherfit.scenarios``)."""
+    from weatherfit.scenarios import get_scenario
+
     try:
-        from weatherfit.scenarios import get_scenario
-    except ImportError:
-        get_scenario = None
-    if get_scenario is not None:
-        try:
-            scenario = get_scenario(name)
-        except FileNotFoundError:
-            scenario = None
-        if scenario is not None:
-            return scenario.config, Path(scenario.weather)
-    if name != "phi0":
-        raise SystemExit(f"unknown scenario {name!r}: weatherfit.scenarios is not available, only phi0 works")
-    return None, None  # phi0: the base weather with the base configuration
+        scenario = get_scenario(name, weather=weather)
+    except KeyError as exc:
+        raise SystemExit(str(exc.args[0])) from None
+    return scenario.config, Path(scenario.weather)
 
 
 def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame:
@@ -67,7 +60,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from training.controllers import make_controller
     from training.env import BuildingEnv
 
-    config, weather = scenario_setup(args.scenario)
+    config, weather = scenario_setup(args.scenario, args.weather)
     env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
                       episode_days=args.days, start_day=args.start_day, keep_run_dir=args.keep_run_dir)
     controller = make_controller(args.controller, seed=args.seed)
@@ -91,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
     sim.add_argument("--controller", choices=("rbc", "random"), default="rbc")
-    sim.add_argument("--scenario", default="phi0", help="scenario name (default phi0: base weather)")
+    sim.add_argument("--scenario", default="phi0",
+                     help="scenario name: phi0 (default), an extreme one (drought, cold_snap, ...) or a us120 stem")
+    sim.add_argument("--weather", choices=("ou", "real"), default="ou",
+                     help="us120 only: OU noise on the base weather (ou) or the station's own EPW (real)")
     sim.add_argument("--days", type=int, default=7, help="episode length in days (default 7)")
     sim.add_argument("--start-day", type=int, default=1, help="day of year of the start (default 1)")
     sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)

@@ -66,6 +66,7 @@ of a failed episode is kept, others are removed unless ``keep_run_dir``.
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import shutil
 import tempfile
@@ -83,6 +84,7 @@ from training.simulation import Actuator, EnergyPlusError, Sensor, Simulation
 from training.weather import base_at, config_to_level, level_to_config, perturb
 from weatherfit.epw import read_epw, write_epw
 from weatherfit.ou import as_config
+from weatherfit.scenarios import base_config
 
 __all__ = ["BuildingEnv", "EnergyPlusError", "setpoints_to_action", "action_to_setpoints",
            "OBSERVATION_NAMES", "OBSERVATION_UNITS"]
@@ -126,6 +128,14 @@ PEOPLE_VARIABLES: tuple[str, ...] = (
 HVAC_METER = "Electricity:HVAC"
 FACILITY_HVAC_VARIABLE = ("Facility Total HVAC Electricity Demand Rate", "Whole Building")
 
+# Columns of the per-sub-step aggregate (readings @ mix): the six site values, then:
+(_A_HEAT, _A_COOL, _A_TEMP, _A_MRT, _A_RH, _A_CLO, _A_PPD_AREA, _A_OCC, _A_PAT, _A_POWER) = range(6, 16)
+_N_AGG = 16
+#: Observation entries 4..18 taken from the last sub-step's aggregate (PPD column holds
+#: the occupant-weighted PPD by then).
+_OBS_FROM_AGG = np.array([0, 1, 2, 3, 4, 5, _A_HEAT, _A_COOL, _A_TEMP, _A_MRT, _A_RH, _A_CLO,
+                          _A_PPD_AREA, _A_OCC, _A_PAT])
+
 _episode_counter = itertools.count()
 
 
@@ -138,24 +148,10 @@ def setpoints_to_action(heating: float, cooling: float) -> np.ndarray:
 
 def action_to_setpoints(action: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """Heating and cooling setpoints (degC) of an action in [-1, 1]^2 (clipped), heating <= cooling."""
-    a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
-    heating = HEATING_RANGE[0] + (a[0] + 1) / 2 * (HEATING_RANGE[1] - HEATING_RANGE[0])
-    cooling = COOLING_RANGE[0] + (a[1] + 1) / 2 * (COOLING_RANGE[1] - COOLING_RANGE[0])
-    return float(min(heating, cooling)), float(cooling)
-
-
-def _default_base_config(base: Any) -> np.ndarray:
-    """The base configuration (sigma, 0, tau) per variable."""
-    try:
-        from weatherfit.scenarios import base_config
-
-        return as_config(base_config())
-    except (ImportError, FileNotFoundError):  # until weatherfit.scenarios lands: the same recipe
-        from weatherfit.ou import fit_base
-        from weatherfit.variables import VARIABLES
-
-        fits = [fit_base(base[v.epw_field].to_numpy(dtype=float)) for v in VARIABLES]
-        return np.array([[f.sigma, 0.0, f.tau] for f in fits])
+    a0, a1 = (min(max(float(x), -1.0), 1.0) for x in np.ravel(action))
+    heating = HEATING_RANGE[0] + (a0 + 1) / 2 * (HEATING_RANGE[1] - HEATING_RANGE[0])
+    cooling = COOLING_RANGE[0] + (a1 + 1) / 2 * (COOLING_RANGE[1] - COOLING_RANGE[0])
+    return min(heating, cooling), cooling
 
 
 class BuildingEnv(gym.Env):
@@ -277,7 +273,7 @@ class BuildingEnv(gym.Env):
     def base_config(self) -> np.ndarray:
         """The base configuration (sigma, 0, tau) used for levels and when ``config`` is None."""
         if not hasattr(self, "_base_cfg"):
-            self._base_cfg = _default_base_config(self._weather(self._base_path())[0])
+            self._base_cfg = as_config(base_config())
         return self._base_cfg.copy()
 
     # -- Gymnasium API --------------------------------------------------------------
@@ -341,7 +337,7 @@ class BuildingEnv(gym.Env):
         self._steps = 0
         self.episodes_run += 1
         areas = self._sim.internals
-        self._area_w = areas / areas.sum()
+        self._mixing(areas / areas.sum())
         obs, _ = self._observe(readings)
         # Warm-up ends on the start day; date the observation the hour before the episode.
         month, day = day_of_year_to_date((start_day - 2) % DAYS_PER_YEAR + 1)
@@ -352,13 +348,17 @@ class BuildingEnv(gym.Env):
         return obs, info
 
     def _setpoints(self, action: Sequence[float] | np.ndarray) -> tuple[float, float]:
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (2,) or not np.isfinite(a).all():
-            raise ValueError(f"an action is 2 finite values, got {a.tolist()}")
+        # Plain floats: this runs every step and numpy on two numbers costs more than EnergyPlus' hand-off.
+        try:
+            a0, a1 = (float(x) for x in np.ravel(action))
+        except (TypeError, ValueError):
+            raise ValueError(f"an action is 2 numbers, got {action!r}") from None
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"an action is 2 finite numbers, got {[a0, a1]}")
         if not self.raw_setpoints:
-            return action_to_setpoints(a)
+            return action_to_setpoints((a0, a1))
         lo, hi = RAW_SETPOINT_RANGE
-        heating, cooling = (float(np.clip(x, lo, hi)) for x in a)
+        heating, cooling = min(max(a0, lo), hi), min(max(a1, lo), hi)
         return min(heating, cooling), cooling
 
     def step(self, action: Sequence[float] | np.ndarray
@@ -376,18 +376,19 @@ class BuildingEnv(gym.Env):
         obs, sub = self._observe(readings)
         energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
         self.substeps = {**sub, "reward": energy + comfort}
-        if self.reward_aggregation == "mean":
-            agg = np.mean
+        k = len(readings)
+        if self.reward_aggregation == "last" or k == 1:
+            energy_term, comfort_term = float(energy[-1]), float(comfort[-1])
+            ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
         else:
-            def agg(x: np.ndarray) -> float:
-                return x[-1]
-        energy_term, comfort_term = float(agg(energy)), float(agg(comfort))
-        cal = self._sim.calendar[-1]
+            energy_term, comfort_term = float(energy.sum()) / k, float(comfort.sum()) / k
+            ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
+        cal = self._sim.calendar[-1].tolist()
         info = {
-            "power_w": float(np.mean(sub["power_w"])), "ppd": float(agg(sub["ppd"])),
-            "occupants": float(agg(sub["occupants"])), "energy_term": energy_term,
-            "comfort_term": comfort_term, "comfort_violation": bool(comfort_term < 0),
-            "month": int(cal[0]), "day": int(cal[1]), "hour": int(cal[2]), "day_of_week": int(cal[3]),
+            "power_w": float(sub["power_w"].sum()) / k, "ppd": ppd,
+            "occupants": occupants, "energy_term": energy_term,
+            "comfort_term": comfort_term, "comfort_violation": comfort_term < 0,
+            "month": cal[0], "day": cal[1], "hour": cal[2], "day_of_week": cal[3],
             "heating_setpoint": heating, "cooling_setpoint": cooling,
             "zone_temp": float(obs[12]), "outdoor_temp": float(obs[4]), "step": self._steps,
         }
@@ -396,37 +397,50 @@ class BuildingEnv(gym.Env):
             self._end_episode()
         return obs, energy_term + comfort_term, False, truncated, info
 
+    def _mixing(self, area_weights: np.ndarray) -> None:
+        """Precompute the sensor -> building aggregation (one matrix product per step)."""
+        n = len(ZONES)
+        z0, p0 = len(SITE_VARIABLES), len(SITE_VARIABLES) + len(ZONE_VARIABLES) * n
+        zone = {v: z0 + k * n for k, v in enumerate(ZONE_VARIABLES)}
+        people = {v: p0 + k * n for k, v in enumerate(PEOPLE_VARIABLES)}
+        mix = np.zeros((len(self._sensors), _N_AGG))
+        mix[np.arange(6), np.arange(6)] = 1.0
+        for col, start in ((_A_HEAT, zone["Zone Thermostat Heating Setpoint Temperature"]),
+                           (_A_COOL, zone["Zone Thermostat Cooling Setpoint Temperature"]),
+                           (_A_TEMP, zone["Zone Mean Air Temperature"]),
+                           (_A_MRT, zone["Zone Mean Radiant Temperature"]),
+                           (_A_RH, zone["Zone Air Relative Humidity"]),
+                           (_A_CLO, people["Zone Thermal Comfort Clothing Value"]),
+                           (_A_PAT, people["People Air Temperature"]),
+                           (_A_PPD_AREA, people["Zone Thermal Comfort Fanger Model PPD"])):
+            mix[start:start + n, col] = area_weights
+        occ = zone["Zone People Occupant Count"]
+        mix[occ:occ + n, _A_OCC] = 1.0
+        if self.power_source == "meter":
+            mix[len(self._sensors) - 2, _A_POWER] = self.timesteps_per_hour / 3600.0  # J per step -> W
+        else:
+            mix[len(self._sensors) - 1, _A_POWER] = 1.0
+        self._mix = mix
+        self._occ_cols = np.arange(occ, occ + n)
+        ppd = people["Zone Thermal Comfort Fanger Model PPD"]
+        self._ppd_cols = np.arange(ppd, ppd + n)
+
     def _observe(self, readings: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Observation (end of the interval) and per-sub-step quantities from raw readings."""
-        n = len(ZONES)
-        site = readings[:, :6]
-        zone = readings[:, 6:6 + 6 * n].reshape(len(readings), 6, n)
-        people = readings[:, 6 + 6 * n:6 + 9 * n].reshape(len(readings), 3, n)
-        meter_j, facility_w = readings[:, -2], readings[:, -1]
-        w = self._area_w
-        occ = zone[:, 3, :]
-        occ_total = occ.sum(axis=1)
-        ppd_w = np.where(occ_total[:, None] > 0, occ / np.where(occ_total > 0, occ_total, 1.0)[:, None], w)
-        ppd = (people[:, 1, :] * ppd_w).sum(axis=1)
-        step_s = 3600.0 / self.timesteps_per_hour
-        power = meter_j / step_s if self.power_source == "meter" else facility_w
-        last = -1
+        agg = readings @ self._mix
+        occupants = agg[:, _A_OCC]
+        # PPD weighted by occupants; by floor area when the building is empty.
+        weighted = (readings[:, self._ppd_cols] * readings[:, self._occ_cols]).sum(axis=1)
+        ppd = np.where(occupants > 0, weighted / np.where(occupants > 0, occupants, 1.0), agg[:, _A_PPD_AREA])
+        agg[:, _A_PPD_AREA] = ppd
         obs = np.empty(20, dtype=np.float32)
-        obs[0:4] = self._sim.calendar[last]
-        obs[4:10] = site[last]
-        obs[10] = zone[last, 4] @ w
-        obs[11] = zone[last, 5] @ w
-        obs[12] = zone[last, 0] @ w
-        obs[13] = zone[last, 1] @ w
-        obs[14] = zone[last, 2] @ w
-        obs[15] = people[last, 0] @ w
-        obs[16] = ppd[last]
-        obs[17] = occ_total[last]
-        obs[18] = people[last, 2] @ w
+        obs[0:4] = self._sim.calendar[-1]
+        obs[4:19] = agg[-1, _OBS_FROM_AGG]
+        power = agg[:, _A_POWER]
         obs[19] = power.mean()
-        return obs, {"power_w": power, "ppd": ppd, "occupants": occ_total,
-                     "heating_setpoint": zone[:, 4] @ w, "cooling_setpoint": zone[:, 5] @ w,
-                     "zone_temp": zone[:, 0] @ w, "outdoor_temp": site[:, 0].copy()}
+        return obs, {"power_w": power, "ppd": ppd, "occupants": occupants,
+                     "heating_setpoint": agg[:, _A_HEAT], "cooling_setpoint": agg[:, _A_COOL],
+                     "zone_temp": agg[:, _A_TEMP], "outdoor_temp": agg[:, 0]}
 
     # -- episode end and clean-up ---------------------------------------------------
     def _end_episode(self) -> None:

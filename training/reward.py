@@ -45,8 +45,8 @@ class Reward:
         ppd : occupant-weighted Fanger PPD, %.
         occupants : people in the building (count).
         """
-        power_w, ppd, occupants = (np.asarray(x, dtype=float) for x in (power_w, ppd, occupants))
-        energy = -self.energy_weight * self.lambda_energy * power_w
+        power_w, ppd, occupants = np.asarray(power_w, float), np.asarray(ppd, float), np.asarray(occupants, float)
+        energy = (-self.energy_weight * self.lambda_energy) * power_w
         penalised = (occupants > 0) & (ppd > self.ppd_threshold)
-        comfort = -(1.0 - self.energy_weight) * self.lambda_comfort * np.where(penalised, ppd, 0.0)
+        comfort = (-(1.0 - self.energy_weight) * self.lambda_comfort) * (ppd * penalised)
         return energy, comfort

@@ -209,9 +209,8 @@ class Simulation:
         self._handles_ready = True
 
     def _read(self, state: Any, row: int) -> None:
-        buf = self._buf[row]
-        for j, (f, h) in enumerate(self._readers):
-            buf[j] = f(state, h)
+        # One list assignment: per-item numpy stores cost more than the ctypes reads.
+        self._buf[row] = [f(state, h) for f, h in self._readers]
         ex = self._lib
         self.calendar[row] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
 
