@@ -1,0 +1,305 @@
+"""The five training curricula behind one level-sampler interface.
+
+A curriculum hands out one level per episode and gets each episode's score back:
+
+* :meth:`LevelSampler.next_levels` ``(n, context) -> [LevelChoice]``: the levels of the
+  next round (one episode in each of the ``n`` environments);
+* :meth:`LevelSampler.record` ``(choices, scores)``: the score of each of those
+  episodes, attached to the level that earned it (the choice carries its buffer index);
+* :meth:`LevelSampler.round_updates` ``(choices) -> bool``: whether this round's
+  trajectories may update θ (False only for RPLR's new-level rounds).
+
+Levels are φ ∈ [0, 1]^5 (``None`` = the base configuration itself). The five:
+
+=========  ============================================================================
+vanilla    always the base environment φ0 (the base configuration, μ = 0)
+dr         φ ~ U(0, 1)^5
+rplr       PLR buffer, new levels from DR, robust: new-level rounds don't update θ
+activerl   every level by uncertainty ascent from the base first observation
+activeplr  PLR buffer, new levels by uncertainty ascent, every round updates θ
+=========  ============================================================================
+
+With several environments a round is one episode in each. RPLR draws one replay
+decision per round (all replay or all new, so a round either updates θ or not,
+as in the DCD reference implementation); ActivePLR draws one per episode. With one
+environment both are exactly Algorithm 1.
+"""
+from __future__ import annotations
+
+import abc
+from dataclasses import asdict, dataclass
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from training import ascent as asc
+from training.plr import SCORE_FUNCTIONS, PLRBuffer
+
+ALGORITHMS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
+N_LEVEL_DIMS: int = 5
+
+
+@dataclass
+class LevelChoice:
+    """One episode's level as chosen by the curriculum.
+
+    Attributes
+    ----------
+    episode : the global episode counter c of this episode (0-based).
+    phi : the level, (5,) in [0, 1]; None = the base configuration.
+    source : "base", "uniform", "ascent" or "replay".
+    buffer_index : index in the PLR buffer (replays), else None (new levels get one
+        when their score is recorded).
+    update : whether this episode may update θ.
+    """
+
+    episode: int
+    phi: np.ndarray | None
+    source: str
+    buffer_index: int | None = None
+    update: bool = True
+
+    @property
+    def replayed(self) -> bool:
+        """True for a level drawn from the PLR buffer."""
+        return self.source == "replay"
+
+
+@dataclass
+class LevelContext:
+    """What level generation may look at for a round.
+
+    Attributes
+    ----------
+    s0 : (n, obs_dim) normalised base first observation of each environment slot.
+    phi_index : positions of φ in the observation.
+    uncertainty_fn : ``(obs, n_passes) -> variance`` (``policy.value_uncertainty``).
+    module : the policy (frozen during ascent).
+    """
+
+    s0: np.ndarray
+    phi_index: tuple[int, ...]
+    uncertainty_fn: Callable[[torch.Tensor, int], torch.Tensor] | None = None
+    module: torch.nn.Module | None = None
+
+
+@dataclass
+class CurriculumConfig:
+    """Hyperparameters of the curricula (defaults: the paper's tables).
+
+    ``rho``, ``beta``, ``n_plr`` left as None take the algorithm's default
+    (RPLR 0.045 / 0.0015 / 10, ActivePLR 0.1 / 0.1 / 100).
+    """
+
+    rho: float | None = None
+    beta: float | None = None
+    n_plr: int | None = None
+    score_function: str = "value_loss"
+    gamma: float = asc.GAMMA
+    eta: float = asc.ETA
+    ascent_steps: int = asc.N_STEPS
+    n_passes: int = asc.N_PASSES
+    ascent_method: str = "cooper"
+    project: bool = True
+    dual_lr: float | None = None
+
+    def resolved(self, algo: str) -> "CurriculumConfig":
+        """A copy with the algorithm's PLR defaults filled in."""
+        d = asdict(self)
+        defaults = PLR_DEFAULTS.get(algo, {})
+        for key, value in defaults.items():
+            if d[key] is None:
+                d[key] = value
+        return CurriculumConfig(**d)
+
+
+PLR_DEFAULTS: dict[str, dict[str, float]] = {
+    "rplr": {"rho": 0.045, "beta": 0.0015, "n_plr": 10},
+    "activeplr": {"rho": 0.1, "beta": 0.1, "n_plr": 100},
+}
+
+
+class LevelSampler(abc.ABC):
+    """Base class: episode counter, RNG, and the recorded history.
+
+    Parameters
+    ----------
+    seed : seeds the curriculum's own RNG (independent of torch, numpy's global
+        state and the OU noise).
+    """
+
+    name: str = ""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC0FFEE]))
+        self.episode = 0
+
+    def _take_episode(self) -> int:
+        c = self.episode
+        self.episode += 1
+        return c
+
+    @abc.abstractmethod
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
+        """Choose the levels of the next round (one per environment)."""
+
+    def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
+        """Attach each episode's score to its level (buffer curricula override)."""
+        if len(choices) != len(scores):
+            raise ValueError(f"{len(choices)} choices but {len(scores)} scores")
+
+    def round_updates(self, choices: list[LevelChoice]) -> bool:
+        """Whether the round's trajectories may update θ."""
+        flags = {c.update for c in choices}
+        if len(flags) != 1:
+            raise RuntimeError("a round mixes updating and non-updating episodes")
+        return flags.pop()
+
+    def state_dict(self) -> dict[str, Any]:
+        """JSON-able state: episode counter and RNG state."""
+        return {"name": self.name, "episode": self.episode, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output."""
+        if state["name"] != self.name:
+            raise ValueError(f"checkpoint is for curriculum {state['name']!r}, not {self.name!r}")
+        self.episode = int(state["episode"])
+        self.rng.bit_generator.state = state["rng"]
+
+
+class VanillaSampler(LevelSampler):
+    """Always the base environment."""
+
+    name = "vanilla"
+
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+        return [LevelChoice(self._take_episode(), None, "base") for _ in range(n)]
+
+
+class DomainRandomizationSampler(LevelSampler):
+    """φ ~ U(0, 1)^5 for every episode."""
+
+    name = "dr"
+
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+        return [LevelChoice(self._take_episode(), self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS), "uniform")
+                for _ in range(n)]
+
+
+def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> np.ndarray:
+    if context.uncertainty_fn is None:
+        raise ValueError("uncertainty ascent needs context.uncertainty_fn (the policy)")
+    result = asc.generate_level(
+        context.uncertainty_fn, context.s0[slot], context.phi_index, gamma=config.gamma,
+        eta=config.eta, n_steps=config.ascent_steps, n_passes=config.n_passes,
+        method=config.ascent_method, project=config.project, dual_lr=config.dual_lr,
+        module=context.module)
+    return result.phi
+
+
+class ActiveRLSampler(LevelSampler):
+    """Every level by uncertainty ascent (Algorithm 2)."""
+
+    name = "activerl"
+
+    def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
+        super().__init__(seed)
+        self.config = config or CurriculumConfig()
+
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+        return [LevelChoice(self._take_episode(), _ascent_level(self.config, context, j), "ascent")
+                for j in range(n)]
+
+
+class PLRSampler(LevelSampler):
+    """PLR buffer with new levels from DR (RPLR) or from ascent (ActivePLR).
+
+    Parameters
+    ----------
+    seed : curriculum RNG seed.
+    config : hyperparameters (resolved for the algorithm).
+    new_levels : "uniform" or "ascent".
+    robust : new-level rounds don't update θ (and the replay decision is per round).
+    """
+
+    def __init__(self, name: str, seed: int = 0, config: CurriculumConfig | None = None,
+                 new_levels: str = "uniform", robust: bool = False) -> None:
+        super().__init__(seed)
+        self.name = name
+        self.config = (config or CurriculumConfig()).resolved(name)
+        if self.config.score_function not in SCORE_FUNCTIONS:
+            raise ValueError(f"score_function must be one of {SCORE_FUNCTIONS}, "
+                             f"got {self.config.score_function!r}")
+        if new_levels not in ("uniform", "ascent"):
+            raise ValueError(f"new_levels must be 'uniform' or 'ascent', got {new_levels!r}")
+        self.new_levels, self.robust = new_levels, robust
+        self.buffer = PLRBuffer(self.config.rho, self.config.beta, self.config.n_plr)
+
+    def _new(self, context: LevelContext, slot: int) -> LevelChoice:
+        phi = (self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS) if self.new_levels == "uniform"
+               else _ascent_level(self.config, context, slot))
+        return LevelChoice(self._take_episode(), phi, self.new_levels, None, update=not self.robust)
+
+    def _replay(self) -> LevelChoice:
+        c = self._take_episode()
+        i = self.buffer.sample(self.rng, c)
+        return LevelChoice(c, self.buffer.levels[i].copy(), "replay", i, update=True)
+
+    def _decide(self) -> bool:
+        return bool(self.rng.random() < self.buffer.replay_probability())
+
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+        if self.robust:
+            replay = self._decide()
+            return [self._replay() if replay else self._new(context, j) for j in range(n)]
+        return [self._replay() if self._decide() else self._new(context, j) for j in range(n)]
+
+    def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
+        """Replays: replace the level's score. New levels: enter the buffer, scored.
+
+        A level replayed in several environments of one round gets the mean score.
+        """
+        super().record(choices, scores)
+        replay_scores: dict[int, list[float]] = {}
+        for choice, score in zip(choices, scores):
+            if not np.isfinite(score):
+                raise ValueError(f"episode {choice.episode}: non-finite score {score}")
+            if choice.replayed:
+                replay_scores.setdefault(choice.buffer_index, []).append(float(score))
+            else:
+                choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode)
+        for index, values in replay_scores.items():
+            self.buffer.set_score(index, float(np.mean(values)))
+
+    def state_dict(self) -> dict[str, Any]:  # noqa: D102
+        state = super().state_dict()
+        state["buffer"] = self.buffer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:  # noqa: D102
+        super().load_state_dict(state)
+        self.buffer.load_state_dict(state["buffer"])
+
+
+def make_sampler(algo: str, seed: int = 0, config: CurriculumConfig | None = None) -> LevelSampler:
+    """The curriculum of an algorithm.
+
+    Parameters
+    ----------
+    algo : one of :data:`ALGORITHMS`.
+    seed : curriculum RNG seed.
+    config : hyperparameters; defaults are the paper's.
+    """
+    config = (config or CurriculumConfig()).resolved(algo)
+    if algo == "vanilla":
+        return VanillaSampler(seed)
+    if algo == "dr":
+        return DomainRandomizationSampler(seed)
+    if algo == "activerl":
+        return ActiveRLSampler(seed, config)
+    if algo == "rplr":
+        return PLRSampler("rplr", seed, config, new_levels="uniform", robust=True)
+    if algo == "activeplr":
+        return PLRSampler("activeplr", seed, config, new_levels="ascent", robust=False)
+    raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGORITHMS}")

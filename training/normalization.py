@@ -1,0 +1,202 @@
+"""Min-max normalisation of the environment's raw observation to [0, 1].
+
+The environment returns raw physical values (contract); the agent side maps each entry
+through a *fixed* physical range and clips, as the original code did with Sinergym's
+ranges. Fixed ranges (not running statistics) matter here: the level φ is defined as the
+normalised weather part of the first observation, so the map must not drift in training.
+
+* The five outdoor weather entries use the paper's bounds table
+  (:data:`weatherfit.variables.VARIABLES` ``lower``/``upper``), so φ = 0 and φ = 1 are the
+  bounds of level generation.
+* Every other entry uses :data:`OTHER_RANGES` (keyed by the environment's observation
+  name; each range is justified beside it), or, for a name not in the table, the
+  environment's own finite ``observation_space`` bounds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from weatherfit.variables import VARIABLES
+
+#: Observation names that denote each weather variable (besides its ``name`` and
+#: ``epw_field``), lower-case.
+WEATHER_ALIASES: dict[str, tuple[str, ...]] = {
+    "drybulb": ("outdoor_temp", "outdoor_temperature", "outdoor_air_drybulb_temperature",
+                "site_outdoor_air_drybulb_temperature"),
+    "relhum": ("outdoor_humidity", "outdoor_relative_humidity",
+               "site_outdoor_air_relative_humidity"),
+    "winddir": ("wind_dir", "site_wind_direction"),
+    "dirnorrad": ("direct_solar_radiation", "direct_normal_radiation", "direct_solar",
+                  "site_direct_solar_radiation_rate_per_area"),
+    "windspd": ("wind_spd", "site_wind_speed"),
+}
+
+#: Physical ranges of the non-weather entries, by observation name. Why each range:
+OTHER_RANGES: dict[str, tuple[float, float]] = {
+    # Calendar: the natural ranges of the fields.
+    "year": (1991.0, 2030.0),
+    "month": (1.0, 12.0),
+    "day": (1.0, 31.0),
+    "day_of_month": (1.0, 31.0),
+    "hour": (0.0, 24.0),
+    # Setpoints: exactly the action mapping's ranges (contract).
+    "heating_setpoint": (15.0, 22.5),
+    "cooling_setpoint": (22.5, 30.0),
+    # Zone air temperature: a conditioned office zone stays within 5-40 degC even with
+    # the HVAC off in Tucson's extremes; wider values are clipped (and mean "broken").
+    "zone_temp": (5.0, 40.0),
+    "zone_temperature": (5.0, 40.0),
+    "air_temperature": (5.0, 40.0),
+    # Relative humidities and PPD are percentages by definition.
+    "zone_humidity": (0.0, 100.0),
+    "zone_relative_humidity": (0.0, 100.0),
+    "air_humidity": (0.0, 100.0),
+    "ppd": (0.0, 100.0),
+    # PMV scale is -3..3 by definition (ISO 7730).
+    "pmv": (-3.0, 3.0),
+    # Clothing insulation: 0 (none) to 2 clo (heavy winter clothing, ASHRAE 55 tables).
+    "clothing": (0.0, 2.0),
+    "clothing_value": (0.0, 2.0),
+    # Occupants: the 5Zone building's design occupancy is ~ 0.1 person/m2 x 463.6 m2;
+    # 50 leaves headroom without squashing the range.
+    "occupants": (0.0, 50.0),
+    "occupancy": (0.0, 50.0),
+    # HVAC electric power of the 5Zone building: peak DX cooling plus fans stays below
+    # ~ 15 kW in the hottest climates; larger values are clipped.
+    "power_w": (0.0, 15000.0),
+    "hvac_power": (0.0, 15000.0),
+    "hvac_electricity_demand_rate": (0.0, 15000.0),
+}
+
+
+def weather_name_of(obs_name: str) -> str | None:
+    """The weather variable (``VARIABLES`` name) an observation name denotes, if any."""
+    key = obs_name.lower()
+    for v in VARIABLES:
+        if key in (v.name, v.epw_field) or key in WEATHER_ALIASES.get(v.name, ()):
+            return v.name
+    return None
+
+
+@dataclass(frozen=True)
+class ObservationNormalizer:
+    """Fixed min-max map of raw observations to [0, 1].
+
+    Attributes
+    ----------
+    names : observation entry names (the environment's order).
+    low, high : physical range of each entry (``high > low``).
+    weather_index : positions of the five weather entries, in ``VARIABLES`` order.
+    """
+
+    names: tuple[str, ...]
+    low: np.ndarray
+    high: np.ndarray
+    weather_index: tuple[int, ...]
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Raw physical observation(s), shape (..., n) -> clipped [0, 1] float32."""
+        x = (np.asarray(obs, dtype=np.float64) - self.low) / (self.high - self.low)
+        return np.clip(x, 0.0, 1.0).astype(np.float32)
+
+    def phi(self, normalized_obs: np.ndarray) -> np.ndarray:
+        """The level φ: the weather part of a normalised observation, shape (..., 5)."""
+        return np.asarray(normalized_obs)[..., list(self.weather_index)]
+
+    def to_dict(self) -> dict:
+        """JSON-able description (recorded in run.json)."""
+        return {"names": list(self.names), "low": self.low.tolist(), "high": self.high.tolist(),
+                "weather_index": list(self.weather_index)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "ObservationNormalizer":
+        """Inverse of :meth:`to_dict`."""
+        return cls(tuple(d["names"]), np.asarray(d["low"], float), np.asarray(d["high"], float),
+                   tuple(int(i) for i in d["weather_index"]))
+
+
+def build_normalizer(names: Sequence[str], space: gym.spaces.Box | None = None,
+                     ranges: Mapping[str, tuple[float, float]] | None = None
+                     ) -> ObservationNormalizer:
+    """Normaliser for an environment's observation names.
+
+    Parameters
+    ----------
+    names : ``env.observation_names``.
+    space : the raw observation Box; its finite bounds are the fallback range for a
+        name in neither the weather table nor :data:`OTHER_RANGES`.
+    ranges : overrides by name (physical units).
+
+    Returns
+    -------
+    ObservationNormalizer. Raises ``ValueError`` naming the entry when a range is
+    unknown or empty, or when a weather variable is missing or duplicated.
+    """
+    table = dict(OTHER_RANGES)
+    table.update({k.lower(): v for k, v in (ranges or {}).items()})
+    bounds = {v.name: (v.lower, v.upper) for v in VARIABLES}
+    low, high = np.empty(len(names)), np.empty(len(names))
+    found: dict[str, int] = {}
+    for i, name in enumerate(names):
+        wname = weather_name_of(name)
+        if wname is not None and name.lower() not in (ranges or {}):
+            if wname in found:
+                raise ValueError(f"observation entries {names[found[wname]]!r} and {name!r} "
+                                 f"both denote weather variable {wname!r}")
+            found[wname] = i
+            low[i], high[i] = bounds[wname]
+        elif name.lower() in table:
+            low[i], high[i] = table[name.lower()]
+        elif space is not None and np.isfinite(space.low[i]) and np.isfinite(space.high[i]):
+            low[i], high[i] = float(space.low[i]), float(space.high[i])
+        else:
+            raise ValueError(f"no physical range for observation entry {i} {name!r}: add it to "
+                             "training.normalization.OTHER_RANGES or pass ranges={name: (lo, hi)}")
+        if not high[i] > low[i]:
+            raise ValueError(f"empty range [{low[i]}, {high[i]}] for observation entry {name!r}")
+    missing = [v.name for v in VARIABLES if v.name not in found]
+    if missing:
+        raise ValueError(f"observation has no entry for weather variable(s) {missing}; names were "
+                         f"{list(names)}")
+    return ObservationNormalizer(tuple(names), low, high,
+                                 tuple(found[v.name] for v in VARIABLES))
+
+
+def physical_to_level(weather: np.ndarray) -> np.ndarray:
+    """Five physical weather values (``VARIABLES`` order) -> φ in [0, 1]^5 (clipped)."""
+    lo = np.array([v.lower for v in VARIABLES])
+    hi = np.array([v.upper for v in VARIABLES])
+    return np.clip((np.asarray(weather, float) - lo) / (hi - lo), 0.0, 1.0)
+
+
+def level_to_physical(phi: np.ndarray) -> np.ndarray:
+    """φ -> the five physical weather values it stands for (``lo + φ (hi - lo)``)."""
+    lo = np.array([v.lower for v in VARIABLES])
+    hi = np.array([v.upper for v in VARIABLES])
+    return lo + np.asarray(phi, float) * (hi - lo)
+
+
+class NormalizeObservation(gym.ObservationWrapper):
+    """Gymnasium wrapper: raw observation -> fixed-range [0, 1] observation.
+
+    Parameters
+    ----------
+    env : an environment with ``observation_names`` (e.g. ``BuildingEnv``).
+    normalizer : defaults to :func:`build_normalizer` on the env's names and space.
+    """
+
+    def __init__(self, env: gym.Env, normalizer: ObservationNormalizer | None = None) -> None:
+        super().__init__(env)
+        names = tuple(getattr(env.unwrapped, "observation_names"))
+        self.normalizer = normalizer or build_normalizer(names, env.observation_space)
+        if tuple(self.normalizer.names) != names:
+            raise ValueError(f"normaliser names {self.normalizer.names} differ from the env's {names}")
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (len(names),), dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        """Normalise one observation."""
+        return self.normalizer.normalize(observation)

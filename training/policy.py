@@ -1,0 +1,155 @@
+"""PPO actor-critic policy with Monte-Carlo dropout and the critic's uncertainty.
+
+The paper's network: two hidden layers of 256 units, each followed by its activation
+and then ``Dropout(p)``, for the actor and for the critic. The paper says ReLU and
+separate networks; the original RLlib code used Tanh and one shared trunk. Both are
+options here (``activation``, ``shared_trunk``), defaults as the paper.
+
+SB3 puts the policy in eval mode while collecting rollouts (dropout off, so acting is
+deterministic given the sample) and in train mode for the PPO epochs (dropout on).
+:meth:`MCDropoutPolicy.value_uncertainty` switches dropout on just for its own forward
+pass and restores every module's mode afterwards.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+#: The paper's hidden layers (two of 256 units).
+HIDDEN_SIZES: tuple[int, ...] = (256, 256)
+#: The paper's dropout probability after each hidden layer.
+DROPOUT: float = 0.1
+#: Number of stochastic forward passes C of the uncertainty estimate (paper: C = 10).
+N_PASSES: int = 10
+#: Activation names accepted by :class:`MCDropoutPolicy`.
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
+
+
+def _mlp(in_dim: int, hidden: tuple[int, ...], activation: type[nn.Module], p: float) -> nn.Sequential:
+    """Linear -> activation -> Dropout(p) for every hidden layer."""
+    layers: list[nn.Module] = []
+    for size in hidden:
+        layers += [nn.Linear(in_dim, size), activation(), nn.Dropout(p)]
+        in_dim = size
+    return nn.Sequential(*layers)
+
+
+class DropoutMlpExtractor(nn.Module):
+    """Actor and critic latent networks with dropout after each hidden activation.
+
+    Parameters
+    ----------
+    feature_dim : input size (the normalised observation's length).
+    hidden_sizes : hidden layer widths.
+    activation : activation class (``nn.ReLU`` or ``nn.Tanh``).
+    dropout : dropout probability ``p`` (0 disables dropout).
+    shared_trunk : one network feeds both heads (the original code) instead of two.
+    """
+
+    def __init__(self, feature_dim: int, hidden_sizes: tuple[int, ...] = HIDDEN_SIZES,
+                 activation: type[nn.Module] = nn.ReLU, dropout: float = DROPOUT,
+                 shared_trunk: bool = False) -> None:
+        super().__init__()
+        self.shared_trunk = shared_trunk
+        self.policy_net = _mlp(feature_dim, tuple(hidden_sizes), activation, dropout)
+        # With a shared trunk the critic is literally the same module (one set of weights).
+        self.value_net = (self.policy_net if shared_trunk
+                          else _mlp(feature_dim, tuple(hidden_sizes), activation, dropout))
+        last = hidden_sizes[-1] if hidden_sizes else feature_dim
+        self.latent_dim_pi = last
+        self.latent_dim_vf = last
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Latents of the actor and the critic (one trunk pass when shared)."""
+        if self.shared_trunk:
+            latent = self.policy_net(features)
+            return latent, latent
+        return self.policy_net(features), self.value_net(features)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        """Actor latent."""
+        return self.policy_net(features)
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        """Critic latent."""
+        return self.value_net(features)
+
+
+class MCDropoutPolicy(ActorCriticPolicy):
+    """SB3 ``ActorCriticPolicy`` with the paper's dropout MLPs.
+
+    Extra keyword parameters (on top of ``ActorCriticPolicy``'s)
+    ----------------------------------------------------------
+    hidden_sizes : hidden widths, default (256, 256).
+    activation : "relu" (paper, default) or "tanh" (original code).
+    dropout : dropout probability, default 0.1.
+    shared_trunk : False (paper, default) or True (original code).
+    """
+
+    def __init__(self, *args: Any, hidden_sizes: tuple[int, ...] = HIDDEN_SIZES,
+                 activation: str = "relu", dropout: float = DROPOUT, shared_trunk: bool = False,
+                 **kwargs: Any) -> None:
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {dropout}")
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.activation_name = activation
+        self.dropout = float(dropout)
+        self.shared_trunk = bool(shared_trunk)
+        kwargs["activation_fn"] = ACTIVATIONS[activation]
+        # net_arch is informational only: _build_mlp_extractor builds the networks.
+        kwargs.setdefault("net_arch", dict(pi=list(self.hidden_sizes), vf=list(self.hidden_sizes)))
+        super().__init__(*args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = DropoutMlpExtractor(
+            self.features_dim, self.hidden_sizes, ACTIVATIONS[self.activation_name],
+            self.dropout, self.shared_trunk).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(hidden_sizes=self.hidden_sizes, activation=self.activation_name,
+                    dropout=self.dropout, shared_trunk=self.shared_trunk)
+        data.pop("activation_fn", None)
+        return data
+
+    def value_uncertainty(self, obs: torch.Tensor, n_passes: int = N_PASSES) -> torch.Tensor:
+        """Variance of the critic over ``n_passes`` stochastic dropout passes.
+
+        One batched forward pass: the batch is repeated ``n_passes`` times, each copy
+        getting its own dropout masks. The variance is the paper's estimator
+        ``mean(f^2) - mean(f)^2`` (population variance, ddof = 0). The result is
+        differentiable with respect to ``obs``; every module's train/eval mode is
+        restored afterwards.
+
+        Parameters
+        ----------
+        obs : (batch, obs_dim) or (obs_dim,) normalised observations.
+        n_passes : number of dropout passes C (>= 2).
+
+        Returns
+        -------
+        (batch,) tensor of variances (a 0-d tensor for a 1-D ``obs``).
+        """
+        if n_passes < 2:
+            raise ValueError(f"n_passes must be >= 2 to estimate a variance, got {n_passes}")
+        single = obs.dim() == 1
+        x = obs.unsqueeze(0) if single else obs
+        modes = [(m, m.training) for m in self.modules()]
+        try:
+            # Dropout on (MC dropout); nothing else in this network depends on the mode.
+            self.train(True)
+            batch = x.shape[0]
+            rep = x.repeat(n_passes, *([1] * (x.dim() - 1)))
+            features = self.extract_features(rep, self.vf_features_extractor)
+            values = self.value_net(self.mlp_extractor.forward_critic(features))
+            values = values.reshape(n_passes, batch)
+            var = values.var(dim=0, unbiased=False)
+        finally:
+            for module, mode in modes:
+                module.training = mode
+        return var[0] if single else var
