@@ -23,53 +23,46 @@ import numpy as np
 from weatherfit.variables import VARIABLES
 
 #: Observation names that denote each weather variable (besides its ``name`` and
-#: ``epw_field``), lower-case.
+#: ``epw_field``), lower-case. ``diffuse_solar`` is deliberately not one: the level's
+#: solar entry is the direct (normal) radiation.
 WEATHER_ALIASES: dict[str, tuple[str, ...]] = {
-    "drybulb": ("outdoor_temp", "outdoor_temperature", "outdoor_air_drybulb_temperature",
-                "site_outdoor_air_drybulb_temperature"),
-    "relhum": ("outdoor_humidity", "outdoor_relative_humidity",
-               "site_outdoor_air_relative_humidity"),
-    "winddir": ("wind_dir", "site_wind_direction"),
-    "dirnorrad": ("direct_solar_radiation", "direct_normal_radiation", "direct_solar",
-                  "site_direct_solar_radiation_rate_per_area"),
-    "windspd": ("wind_spd", "site_wind_speed"),
+    "drybulb": ("outdoor_temp", "outdoor_temperature"),
+    "relhum": ("outdoor_rh", "outdoor_humidity", "outdoor_relative_humidity"),
+    "winddir": ("wind_dir",),
+    "dirnorrad": ("direct_solar", "direct_solar_radiation"),
+    "windspd": ("wind_spd",),
 }
 
-#: Physical ranges of the non-weather entries, by observation name. Why each range:
+#: Physical ranges of the non-weather entries of ``BuildingEnv``'s observation (the DOE
+#: small office, 511 m2, five conditioned zones), by name. Why each range:
 OTHER_RANGES: dict[str, tuple[float, float]] = {
-    # Calendar: the natural ranges of the fields.
-    "year": (1991.0, 2030.0),
+    # Calendar: the natural ranges of the fields (hour 0-23, day of week 1-7).
     "month": (1.0, 12.0),
     "day": (1.0, 31.0),
-    "day_of_month": (1.0, 31.0),
-    "hour": (0.0, 24.0),
+    "hour": (0.0, 23.0),
+    "day_of_week": (1.0, 7.0),
+    # Diffuse horizontal radiation: on the same scale as the level's direct radiation
+    # (the paper's bound, 1033 W/m2); it physically stays well below that.
+    "diffuse_solar": (0.0, 1033.0),
     # Setpoints: exactly the action mapping's ranges (contract).
     "heating_setpoint": (15.0, 22.5),
     "cooling_setpoint": (22.5, 30.0),
-    # Zone air temperature: a conditioned office zone stays within 5-40 degC even with
-    # the HVAC off in Tucson's extremes; wider values are clipped (and mean "broken").
+    # Zone air, radiant and people air temperatures: a conditioned office stays within
+    # 5-40 degC even with the HVAC off in Tucson's extremes; beyond is clipped.
     "zone_temp": (5.0, 40.0),
-    "zone_temperature": (5.0, 40.0),
-    "air_temperature": (5.0, 40.0),
-    # Relative humidities and PPD are percentages by definition.
-    "zone_humidity": (0.0, 100.0),
-    "zone_relative_humidity": (0.0, 100.0),
-    "air_humidity": (0.0, 100.0),
+    "zone_mrt": (5.0, 40.0),
+    "people_air_temp": (5.0, 40.0),
+    # Relative humidity and PPD are percentages by definition.
+    "zone_rh": (0.0, 100.0),
     "ppd": (0.0, 100.0),
-    # PMV scale is -3..3 by definition (ISO 7730).
-    "pmv": (-3.0, 3.0),
-    # Clothing insulation: 0 (none) to 2 clo (heavy winter clothing, ASHRAE 55 tables).
+    # Clothing insulation: 0 to 2 clo (heavy winter clothing, ASHRAE 55 tables).
     "clothing": (0.0, 2.0),
-    "clothing_value": (0.0, 2.0),
-    # Occupants: the 5Zone building's design occupancy is ~ 0.1 person/m2 x 463.6 m2;
-    # 50 leaves headroom without squashing the range.
+    # Occupants: the small office's design density (5.38 m2/person over 511 m2) gives
+    # ~ 31 people at peak; 50 leaves headroom without squashing the range.
     "occupants": (0.0, 50.0),
-    "occupancy": (0.0, 50.0),
-    # HVAC electric power of the 5Zone building: peak DX cooling plus fans stays below
-    # ~ 15 kW in the hottest climates; larger values are clipped.
-    "power_w": (0.0, 15000.0),
-    "hvac_power": (0.0, 15000.0),
-    "hvac_electricity_demand_rate": (0.0, 15000.0),
+    # HVAC electric power, hour mean: the five packaged units' peak cooling plus fans
+    # in the hottest climates stays below ~ 30 kW; beyond is clipped.
+    "hvac_power": (0.0, 30000.0),
 }
 
 
@@ -102,6 +95,11 @@ class ObservationNormalizer:
         """Raw physical observation(s), shape (..., n) -> clipped [0, 1] float32."""
         x = (np.asarray(obs, dtype=np.float64) - self.low) / (self.high - self.low)
         return np.clip(x, 0.0, 1.0).astype(np.float32)
+
+    def normalize_entry(self, index: int, value: float) -> float:
+        """One raw entry -> its clipped [0, 1] value."""
+        x = (float(value) - self.low[index]) / (self.high[index] - self.low[index])
+        return float(np.clip(x, 0.0, 1.0))
 
     def phi(self, normalized_obs: np.ndarray) -> np.ndarray:
         """The level φ: the weather part of a normalised observation, shape (..., 5)."""
