@@ -1,12 +1,26 @@
-"""training: the EnergyPlus building environment, controllers, PPO agents and curricula."""
+"""training: the building environment on EnergyPlus, controllers, agents and curricula.
+
+Names are imported lazily so that ``import training`` stays cheap (no EnergyPlus, no torch).
+"""
 from __future__ import annotations
 
-from pathlib import Path
+from importlib import import_module
 from typing import Any
 
+# Public name -> module; other packages of the project add their entries here.
+_EXPORTS = {
+    "BuildingEnv": "training.env",
+    "EnergyPlusError": "training.env",
+    "setpoints_to_action": "training.env",
+    "make_controller": "training.controllers",
+    "load_agent": "training.agent",
+}
 
-def load_agent(run_dir: str | Path) -> Any:
-    """Load a trained agent from a run folder (see :func:`training.agent.load_agent`)."""
-    from training.agent import load_agent as _load_agent
 
-    return _load_agent(run_dir)
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'training' has no attribute {name!r}")
+
+
+__all__ = sorted(_EXPORTS)
