@@ -1,0 +1,462 @@
+"""Train a PPO agent with one of the five curricula into a run folder.
+
+``train(TrainConfig(...), out)`` is what ``python -m training --algo ...`` runs. The run
+folder gets:
+
+* ``model.zip`` — the final SB3 model (policy + optimiser);
+* ``run.json`` — algorithm, seed, every hyperparameter (SB3 defaults included), the
+  observation normaliser, the base first observation and configuration, the weather
+  file's sha256, package versions, git commit, status and wall time;
+* ``levels.csv`` — one row per training episode: level φ, OU offsets μ, source (base,
+  uniform, ascent, replay), buffer index, score, return, seed, start day;
+* ``progress.csv`` — SB3's log (one row per round);
+* ``eval_curve.csv`` — timesteps, episode, scenario, reward_mean every ``eval_every``
+  episodes (and at the start and the end);
+* ``checkpoints/latest`` — see :mod:`training.checkpoint`; ``resume=True`` continues
+  from it bit-for-bit.
+
+Episodes are full years (8760 hourly steps, as in the paper) unless ``episode_days`` asks
+for windows with a start day drawn per episode from the run seed. A PPO rollout is one
+whole episode in each of the ``n_envs`` environments (see :mod:`training.rounds`).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import asdict, dataclass, field, fields
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from training import run_files as rf
+from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
+from training.normalization import NormalizeObservation, ObservationNormalizer
+from training.policy import MCDropoutPolicy
+from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from weatherfit.variables import VARIABLE_NAMES
+
+HOURS_PER_DAY = 24
+DAYS_PER_YEAR = 365
+#: Reset seed of the base episode that gives s0 (any fixed value: the first observation
+#: is the end of the warm-up, before the noise matters).
+BASE_RESET_SEED = 0
+
+LEVEL_COLUMNS: tuple[str, ...] = (
+    "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
+    *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
+    "score", "episode_return", "episode_length", "seed", "start_day")
+
+
+@dataclass
+class PPOConfig:
+    """PPO settings: the paper's four, SB3's defaults for the rest."""
+
+    learning_rate: float = 5e-5
+    clip_range: float = 0.3
+    gamma: float = 0.8
+    n_epochs: int = 40
+    batch_size: int = 64
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = True
+    clip_range_vf: float | None = None
+    target_kl: float | None = None
+
+
+@dataclass
+class PolicyConfig:
+    """Network settings (paper: 2 x 256, ReLU, dropout 0.1, separate actor and critic)."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    activation: str = "relu"
+    dropout: float = 0.1
+    shared_trunk: bool = False
+    ortho_init: bool = True
+    log_std_init: float = 0.0
+
+
+@dataclass
+class TrainConfig:
+    """One training run.
+
+    Attributes
+    ----------
+    algo : vanilla, dr, rplr, activerl or activeplr.
+    timesteps : environment steps to train for (rounded up to whole rounds).
+    seed : fixes torch, numpy, the curriculum and the OU noise.
+    episode_days : None = full-year episodes; else windows of this many days.
+    n_envs : environments; > 1 runs them in subprocesses.
+    timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
+    eval_every : training-curve evaluation every this many episodes (0 = never).
+    eval_seed : reset seed of the evaluation episodes.
+    eval_start_day : start day of evaluation episodes (windows); None = 1.
+    checkpoint_every : checkpoint every this many episodes (0 = only at the end).
+    torch_threads : torch intra-op threads (fixed so results are reproducible).
+    """
+
+    algo: str
+    timesteps: int
+    seed: int = 0
+    episode_days: int | None = None
+    n_envs: int = 1
+    timesteps_per_hour: int = 1
+    eval_every: int = 10
+    eval_seed: int = 0
+    eval_start_day: int | None = None
+    checkpoint_every: int = 10
+    torch_threads: int = 1
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"--algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        if self.timesteps < 1:
+            raise ValueError(f"--timesteps must be >= 1, got {self.timesteps}")
+        if self.episode_days is not None and not 1 <= self.episode_days <= DAYS_PER_YEAR:
+            raise ValueError(f"--episode-days must be 1..365, got {self.episode_days}")
+        if self.n_envs < 1:
+            raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
+        if self.eval_every < 0 or self.checkpoint_every < 0:
+            raise ValueError("--eval-every and --checkpoint-every must be >= 0")
+        self.curriculum = self.curriculum.resolved(self.algo)
+        self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
+
+    @property
+    def episode_steps(self) -> int:
+        """Agent steps (hours) per episode."""
+        return HOURS_PER_DAY * (self.episode_days or DAYS_PER_YEAR)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (recorded in run.json, compared on resume)."""
+        d = asdict(self)
+        d["policy"]["hidden_sizes"] = list(self.policy.hidden_sizes)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
+        for key, klass in sub.items():
+            names = {f.name for f in fields(klass)}
+            d[key] = klass(**{k: v for k, v in d.get(key, {}).items() if k in names})
+        return cls(**d)
+
+
+# -- environments ----------------------------------------------------------------------
+
+def default_env_factory(**kwargs: Any) -> gym.Env:
+    """The real environment: ``training.env.BuildingEnv(**kwargs)``."""
+    from training.env import BuildingEnv
+
+    return BuildingEnv(**kwargs)
+
+
+def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]) -> gym.Env:
+    # Monitor outermost so SB3 sees episode returns; ExplicitLevelReset inside it so
+    # the VecEnv's automatic reset becomes a no-op (see training.rounds).
+    return Monitor(ExplicitLevelReset(NormalizeObservation(env_factory(**env_kwargs))))
+
+
+def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any], n_envs: int,
+                 vec_env: str = "auto") -> VecEnv:
+    """The training VecEnv: in-process for one env, subprocesses for several.
+
+    EnergyPlus allows one running simulation per process, so several real envs need
+    ``SubprocVecEnv`` ("auto" picks it for ``n_envs > 1``); "dummy" keeps them in
+    process (for test doubles only).
+    """
+    fns = [functools.partial(_training_env, env_factory, dict(env_kwargs)) for _ in range(n_envs)]
+    if vec_env == "dummy" or (vec_env == "auto" and n_envs == 1):
+        return DummyVecEnv(fns)
+    return SubprocVecEnv(fns, start_method="forkserver")
+
+
+# -- base level ------------------------------------------------------------------------
+
+def _window_level_fn(base_config: np.ndarray, weather_path: Path) -> Callable[[int], np.ndarray]:
+    """Start day -> φ0 of that window: the level the base configuration implies there."""
+    from training.weather import base_at, config_to_level
+    from weatherfit.epw import read_epw
+
+    df, _ = read_epw(weather_path)
+
+    def fn(day: int) -> np.ndarray:
+        return np.clip(config_to_level(base_config, base_at(df, (int(day) - 1) * HOURS_PER_DAY)), 0.0, 1.0)
+
+    return fn
+
+
+def _calendar_fn(base_day_of_week: float) -> Callable[[int], tuple[float, ...]]:
+    """Start day -> calendar entries of its first observation (dated the hour before)."""
+    from training.building import day_of_year_to_date
+
+    def fn(day: int) -> tuple[float, ...]:
+        prev = (int(day) - 2) % DAYS_PER_YEAR + 1
+        month, dom = day_of_year_to_date(prev)
+        dow = (int(round(base_day_of_week)) - 1 + (int(day) - 1)) % 7 + 1
+        return float(month), float(dom), 23.0, float(dow)
+
+    return fn
+
+
+# -- the run ---------------------------------------------------------------------------
+
+def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
+    """Every PPO setting as the model holds it (SB3 defaults included)."""
+    pol = model.policy
+    return {
+        "learning_rate": float(model.lr_schedule(1.0)), "n_steps": model.n_steps,
+        "batch_size": model.batch_size, "n_epochs": model.n_epochs, "gamma": model.gamma,
+        "gae_lambda": model.gae_lambda, "clip_range": float(model.clip_range(1.0)),
+        "clip_range_vf": None if model.clip_range_vf is None else float(model.clip_range_vf(1.0)),
+        "normalize_advantage": model.normalize_advantage, "ent_coef": model.ent_coef,
+        "vf_coef": model.vf_coef, "max_grad_norm": model.max_grad_norm, "use_sde": model.use_sde,
+        "sde_sample_freq": model.sde_sample_freq, "target_kl": model.target_kl,
+        "stats_window_size": model._stats_window_size, "device": str(model.device),
+        "policy_class": f"{type(pol).__module__}.{type(pol).__name__}",
+        "optimizer_class": f"{type(pol.optimizer).__module__}.{type(pol.optimizer).__name__}",
+        "optimizer_kwargs": dict(pol.optimizer_kwargs),
+        "ortho_init": pol.ortho_init, "log_std_init": pol.log_std_init,
+        "hidden_sizes": list(pol.hidden_sizes), "activation": pol.activation_name,
+        "dropout": pol.dropout, "shared_trunk": pol.shared_trunk,
+        "share_features_extractor": pol.share_features_extractor,
+    }
+
+
+def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    p = cfg.policy
+    return {"hidden_sizes": tuple(p.hidden_sizes), "activation": p.activation, "dropout": p.dropout,
+            "shared_trunk": p.shared_trunk, "ortho_init": p.ortho_init, "log_std_init": p.log_std_init}
+
+
+def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
+    p = cfg.ppo
+    n_steps = cfg.episode_steps
+    return CurriculumPPO(
+        MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
+        batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,
+        gae_lambda=p.gae_lambda, clip_range=p.clip_range, clip_range_vf=p.clip_range_vf,
+        normalize_advantage=p.normalize_advantage, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
+        max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=_policy_kwargs(cfg),
+        seed=cfg.seed, device="cpu", verbose=0)
+
+
+def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
+    rows = []
+    for j, (c, info) in enumerate(zip(rec.choices, rec.reset_infos)):
+        mu = np.asarray(info["config"], float)[:, 1]
+        row: dict[str, Any] = {
+            "episode": c.episode, "round": round_index, "env_index": j,
+            "timesteps": rec.timesteps_start, "source": c.source, "replayed": c.replayed,
+            "buffer_index": "" if c.buffer_index is None else c.buffer_index,
+            "updated": rec.updated, "score": repr(float(rec.scores[j])),
+            "episode_return": repr(float(rec.returns[j])), "episode_length": rec.lengths[j],
+            "seed": info.get("seed", ""), "start_day": info.get("start_day", "")}
+        for k, name in enumerate(VARIABLE_NAMES):
+            row[f"phi_{name}"] = repr(float(c.phi[k]))
+            row[f"mu_{name}"] = repr(float(mu[k]))
+        rows.append(row)
+    return rows
+
+
+def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
+          stop_after_episodes: int | None = None, quiet: bool = False,
+          env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
+          vec_env: str = "auto", scenarios: list[Any] | None = None,
+          base_level_fn: Callable[[int], np.ndarray] | None = None) -> Path:
+    """Train, writing the run folder ``out``; returns its path.
+
+    Parameters
+    ----------
+    cfg : the run's configuration.
+    out : run folder (created; must not hold another run unless ``resume``).
+    resume : continue from the folder's latest checkpoint (bit-for-bit).
+    stop_after_episodes : stop (with a checkpoint) once this many episodes are done;
+        for splitting a run over sessions.
+    quiet : no progress bar.
+    env_factory, env_kwargs : environment constructor and extra keywords (default
+        ``BuildingEnv``); tests pass a double here.
+    vec_env : "auto", "dummy" or "subproc".
+    scenarios : training-curve scenarios (default φ0 and the five extremes).
+    base_level_fn : start day -> φ0 of a window (default: from the base EPW).
+    """
+    out = Path(out)
+    started = time.time()
+    run_json = out / rf.RUN_JSON
+    if run_json.exists() and not resume:
+        raise FileExistsError(f"{out} already holds a run ({run_json}); pass --resume to continue it "
+                              "or choose another --out")
+    if resume and run_json.exists():
+        previous = rf.read_json(run_json)
+        old = TrainConfig.from_dict(previous["config"]).to_dict()
+        new = cfg.to_dict()
+        old.pop("timesteps"), new.pop("timesteps")
+        if old != new:
+            diff = sorted(k for k in new if new[k] != old.get(k))
+            raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+
+    factory = env_factory or default_env_factory
+    kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
+              "run_root": str(out / "tmp"), **(env_kwargs or {})}
+
+    # The evaluation env (main process) also plays the base episode that gives s0.
+    eval_env = NormalizeObservation(factory(**kwargs))
+    normalizer: ObservationNormalizer = eval_env.normalizer
+    ckpt = latest_checkpoint(out) if resume else None
+    if ckpt is not None:
+        info_run = rf.read_json(run_json)
+        base_obs = np.asarray(info_run["base_observation"], np.float32)
+        base_config = np.asarray(info_run["base_config"], float)
+        base_level = np.asarray(info_run["base_level"], float)
+        weather_path = Path(info_run["weather"]["path"])
+    else:
+        base_obs, base_info = eval_env.reset(seed=BASE_RESET_SEED, options={"start_day": 1})
+        eval_env.close()  # one EnergyPlus run per process: end this one before training's
+        base_config = np.asarray(base_info["config"], float)
+        base_level = np.asarray(base_info["level"], float)
+        weather_path = Path(base_info.get("weather_path", ""))
+    base_raw = normalizer.low + base_obs.astype(float) * (normalizer.high - normalizer.low)
+    names = list(normalizer.names)
+    dow = base_raw[names.index("day_of_week")] if "day_of_week" in names else 1.0
+    if base_level_fn is None:
+        base_level_fn = (_window_level_fn(base_config, weather_path) if cfg.episode_days
+                         else (lambda day: base_level))
+    scenarios = curve_scenarios() if scenarios is None and cfg.eval_every else (scenarios or [])
+
+    env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
+    model = _build_model(cfg, env)
+    model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
+    curriculum = make_sampler(cfg.algo, cfg.seed, cfg.curriculum)
+
+    levels_path, eval_path = out / rf.LEVELS_CSV, out / rf.EVAL_CSV
+    state: dict[str, Any] = {"rounds": 0, "last_eval_episode": -1, "last_ckpt_episode": 0}
+    if resume:
+        if ckpt is not None:
+            saved = load_checkpoint(ckpt, model)
+            curriculum.load_state_dict(saved["curriculum"])
+            state.update(saved["run_state"])
+            rows = saved["csv_rows"]
+        else:
+            rows = {rf.LEVELS_CSV: 0, rf.EVAL_CSV: 0, rf.PROGRESS_CSV: 0}
+        for name, n in rows.items():
+            rf.truncate_rows(out / name, n)
+        # Re-open the progress log after cutting it back.
+        model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
+    levels_csv = rf.CSVAppender(levels_path, LEVEL_COLUMNS)
+    eval_csv = rf.CSVAppender(eval_path, EVAL_COLUMNS)
+
+    if not (resume and run_json.exists()):
+        rf.write_json(run_json, {
+            "name": out.name, "algo": cfg.algo, "seed": cfg.seed, "timesteps": cfg.timesteps,
+            "status": "running", "config": cfg.to_dict(),
+            "hyperparameters": {**_sb3_hyperparameters(model), **asdict(cfg.curriculum),
+                                "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
+                                "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
+                                "eval_every": cfg.eval_every, "eval_seed": cfg.eval_seed,
+                                "eval_start_day": cfg.eval_start_day,
+                                "checkpoint_every": cfg.checkpoint_every,
+                                "torch_threads": cfg.torch_threads},
+            "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
+                              for k, v in _policy_kwargs(cfg).items()},
+            "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
+            "action_space": {"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
+            "normalizer": normalizer.to_dict(), "base_observation": base_obs.tolist(),
+            "base_config": base_config.tolist(), "base_level": base_level.tolist(),
+            "weather": {"path": str(weather_path),
+                        "sha256": rf.sha256_file(weather_path) if weather_path.is_file() else None},
+            "scenarios": [sc.name for sc in scenarios],
+            "packages": rf.package_versions(), "git_commit": rf.git_commit(),
+            "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
+        })
+
+    eval_start = cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None)
+
+    def run_eval(episode: int) -> None:
+        if not scenarios:
+            return
+        eval_csv.append(evaluate_policy(model, eval_env, scenarios, seed=cfg.eval_seed,
+                                        start_day=eval_start, timesteps=model.num_timesteps,
+                                        episode=episode))
+        state["last_eval_episode"] = episode
+
+    def checkpoint() -> None:
+        save_checkpoint(out, model, curriculum.state_dict(), {
+            "episodes": curriculum.episode, "run_state": dict(state, last_ckpt_episode=curriculum.episode),
+            "csv_rows": {rf.LEVELS_CSV: levels_csv.n_rows(), rf.EVAL_CSV: eval_csv.n_rows(),
+                         rf.PROGRESS_CSV: rf.count_rows(out / rf.PROGRESS_CSV)}})
+        state["last_ckpt_episode"] = curriculum.episode
+
+    def on_round_end(rec: RoundRecord) -> None:
+        levels_csv.append(_level_rows(rec, state["rounds"]))
+        state["rounds"] += 1
+
+    total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
+    from tqdm import tqdm
+
+    bar = tqdm(total=total_rounds * cfg.n_envs, initial=curriculum.episode, unit="episode",
+               desc=f"{cfg.algo} seed {cfg.seed}", disable=quiet)
+
+    def after_update(m: CurriculumPPO) -> bool:
+        done = curriculum.episode
+        bar.update(done - bar.n)
+        if cfg.eval_every and done // cfg.eval_every > state["last_eval_episode"] // cfg.eval_every:
+            run_eval(done)
+        stop = stop_after_episodes is not None and done >= stop_after_episodes
+        if stop or (cfg.checkpoint_every and
+                    done // cfg.checkpoint_every > state["last_ckpt_episode"] // cfg.checkpoint_every):
+            checkpoint()
+        return not stop
+
+    driver = RoundDriver(curriculum, normalizer, cfg.seed, base_obs, base_config, cfg.episode_days,
+                         base_level_fn, _calendar_fn(dow), cfg.curriculum.score_function, on_round_end)
+    driver.after_update = after_update
+    model.driver = driver
+
+    if cfg.eval_every and state["last_eval_episode"] < 0:
+        run_eval(0)
+    remaining = total_rounds * cfg.episode_steps * cfg.n_envs - model.num_timesteps
+    try:
+        if remaining > 0 and not (stop_after_episodes is not None and curriculum.episode >= stop_after_episodes):
+            model.learn(total_timesteps=remaining, reset_num_timesteps=model.num_timesteps == 0,
+                        progress_bar=False)
+        finished = model.num_timesteps >= total_rounds * cfg.episode_steps * cfg.n_envs
+        if finished:
+            if cfg.eval_every and state["last_eval_episode"] != curriculum.episode:
+                run_eval(curriculum.episode)
+            if state["last_ckpt_episode"] != curriculum.episode or not (out / rf.MODEL_ZIP).exists():
+                checkpoint()
+            tmp_zip = out / ".model.zip.part"
+            model.save(tmp_zip)
+            # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
+            saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+            saved.replace(out / rf.MODEL_ZIP)
+    finally:
+        bar.close()
+        env.close()
+        eval_env.close()
+    info = rf.read_json(run_json)
+    info.update({
+        "status": "complete" if finished else "stopped", "episodes": curriculum.episode,
+        "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
+        "rounds": state["rounds"], "updated": datetime.now(timezone.utc).isoformat(),
+        "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
+    })
+    rf.write_json(run_json, info)
+    return out

@@ -1,0 +1,75 @@
+"""The training curve: the deterministic policy's mean reward on φ0 and the extremes.
+
+Every K training episodes the current policy (eval mode: dropout off, mean action)
+plays one episode in each of the scenarios (``weatherfit.scenarios``: ``phi0`` and the
+five ``extreme`` ones) with a fixed evaluation seed (common random numbers across
+evaluations), in an environment of its own in the training process. The rows go to
+``eval_curve.csv``: timesteps, episode, scenario, reward_mean.
+
+Evaluation draws nothing from torch's, numpy's or the curriculum's random streams, so
+it does not change the training that follows (resumes stay bit-for-bit).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+EVAL_COLUMNS: tuple[str, ...] = ("timesteps", "episode", "scenario", "reward_mean")
+#: Scenario sets of the training curve (the paper's Fig. 3: φ0 and the five extremes).
+CURVE_SETS: tuple[str, ...] = ("phi0", "extreme")
+
+
+def curve_scenarios(sets: tuple[str, ...] = CURVE_SETS) -> list[Any]:
+    """The scenarios of the training curve, in a stable order."""
+    from weatherfit.scenarios import load_scenarios
+
+    return load_scenarios(sets)
+
+
+def play_episode(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, *, seed: int,
+                 options: dict[str, Any]) -> dict[str, float]:
+    """One episode with ``act`` (normalised obs -> action); returns reward mean and sum."""
+    obs, _ = env.reset(seed=seed, options=options)
+    rewards: list[float] = []
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(act(obs))
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
+    return {"reward_mean": float(np.mean(rewards)), "reward_sum": float(np.sum(rewards)),
+            "steps": len(rewards)}
+
+
+def evaluate_policy(model: Any, env: gym.Env, scenarios: list[Any], *, seed: int,
+                    start_day: int | None, timesteps: int, episode: int) -> list[dict[str, Any]]:
+    """Rows of eval_curve.csv for the current policy.
+
+    Parameters
+    ----------
+    model : the SB3 model (``predict(obs, deterministic=True)``).
+    env : a *normalised* single environment (``NormalizeObservation``-wrapped).
+    scenarios : ``weatherfit.scenarios.Scenario`` objects (config, weather).
+    seed : evaluation reset seed (the same for every evaluation: CRN).
+    start_day : episode start day (None: the env's default).
+    timesteps, episode : training progress stamped on the rows.
+    """
+    was_training = model.policy.training
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return model.predict(obs, deterministic=True)[0]
+
+    rows = []
+    try:
+        for sc in scenarios:
+            options: dict[str, Any] = {"config": np.asarray(sc.config, float),
+                                       "weather_path": str(sc.weather)}
+            if start_day is not None:
+                options["start_day"] = int(start_day)
+            res = play_episode(act, env, seed=seed, options=options)
+            rows.append({"timesteps": int(timesteps), "episode": int(episode), "scenario": sc.name,
+                         "reward_mean": res["reward_mean"]})
+    finally:
+        model.policy.set_training_mode(was_training)
+    return rows
