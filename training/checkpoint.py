@@ -78,6 +78,7 @@ def save_checkpoint(run_dir: Path, model: Any, curriculum_state: dict[str, Any],
     base = Path(run_dir) / CHECKPOINT_DIR
     base.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=base, prefix=".ckpt-"))
+    tmp.chmod(0o755)
     try:
         torch.save(model.policy.state_dict(), tmp / "policy.pt")
         torch.save(model.policy.optimizer.state_dict(), tmp / "optimizer.pt")

@@ -1,5 +1,8 @@
 """Command line: ``python -m training simulate --controller rbc --scenario phi0 --days 7``.
 
+``python -m training --algo activeplr --timesteps T --seed S --out runs/NAME`` (or the
+``train`` subcommand) trains an agent: see :mod:`training.train_cli`.
+
 ``simulate`` runs a baseline controller in :class:`training.env.BuildingEnv` and prints a
 per-day summary (energy, comfort violations, mean PPD while occupied).
 """
@@ -99,10 +102,16 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
+    from training.train_cli import add_train_parser
+
+    add_train_parser(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0].startswith("--") and argv[0] != "--help":
+        argv = ["train", *argv]  # `python -m training --algo ...` is the train command
     args = build_parser().parse_args(argv)
     return int(args.func(args))
 

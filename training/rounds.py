@@ -221,6 +221,11 @@ class CurriculumPPO(PPO):
     driver: RoundDriver | None = None
     _stop = False
 
+    def _excluded_save_params(self) -> list[str]:
+        # The driver holds the curriculum, closures and the evaluation env: run state
+        # that belongs in checkpoints (JSON), never in the model zip's pickled data.
+        return [*super()._excluded_save_params(), "driver", "_stop"]
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):  # noqa: D102
         if self.driver is None:
             raise RuntimeError("CurriculumPPO.driver is not set")

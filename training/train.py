@@ -278,7 +278,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
           vec_env: str = "auto", scenarios: list[Any] | None = None,
-          base_level_fn: Callable[[int], np.ndarray] | None = None) -> Path:
+          base_level_fn: Callable[[int], np.ndarray] | None = None,
+          round_hook: Callable[[CurriculumPPO, RoundRecord], None] | None = None) -> Path:
     """Train, writing the run folder ``out``; returns its path.
 
     Parameters
@@ -294,6 +295,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     vec_env : "auto", "dummy" or "subproc".
     scenarios : training-curve scenarios (default φ0 and the five extremes).
     base_level_fn : start day -> φ0 of a window (default: from the base EPW).
+    round_hook : called as ``hook(model, round_record)`` after each round's update
+        (instrumentation and tests).
     """
     out = Path(out)
     started = time.time()
@@ -414,6 +417,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
                desc=f"{cfg.algo} seed {cfg.seed}", disable=quiet)
 
     def after_update(m: CurriculumPPO) -> bool:
+        if round_hook is not None:
+            round_hook(m, driver.current)
         done = curriculum.episode
         bar.update(done - bar.n)
         if cfg.eval_every and done // cfg.eval_every > state["last_eval_episode"] // cfg.eval_every:

@@ -1,0 +1,74 @@
+"""A tiny stand-in for BuildingEnv, for unit tests of the training plumbing only.
+
+Same observation names, reset options and info keys as the real environment (the
+contract), no EnergyPlus: the weather entries of the observation are the level's
+physical values, the reward depends on the level and the action, and every real reset
+is logged so tests can check what each episode actually played.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from training.env import OBSERVATION_NAMES
+from weatherfit.variables import VARIABLES
+
+LO = np.array([v.lower for v in VARIABLES])
+HI = np.array([v.upper for v in VARIABLES])
+BASE_WEATHER = np.array([10.0, 40.0, 180.0, 300.0, 3.0])  # "first hour" of the base weather
+WEATHER_INDEX = [OBSERVATION_NAMES.index(n) for n in
+                 ("outdoor_temp", "outdoor_rh", "wind_direction", "direct_solar", "wind_speed")]
+MID = {"month": 6, "day": 15, "hour": 12, "day_of_week": 3, "diffuse_solar": 100,
+       "heating_setpoint": 20, "cooling_setpoint": 25, "zone_temp": 22, "zone_mrt": 22, "zone_rh": 40,
+       "clothing": 0.7, "ppd": 10, "occupants": 10, "people_air_temp": 22, "hvac_power": 2000}
+LOG: list[dict] = []  # every real reset, process-wide (DummyVecEnv only)
+
+
+class FakeBuildingEnv(gym.Env):
+    def __init__(self, episode_days=None, timesteps_per_hour=1, run_root=None, **_):
+        self.episode_steps = 24 * (episode_days or 365)
+        self.observation_names = OBSERVATION_NAMES
+        self.observation_space = gym.spaces.Box(-1e6, 1e6, (20,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.base = np.zeros((5, 3))
+        self.base[:, 0], self.base[:, 2] = 1.0, 0.01
+        self._t = None
+
+    def _obs(self) -> np.ndarray:
+        obs = np.array([MID.get(n, 0.0) for n in OBSERVATION_NAMES], np.float32)
+        drift = 0.001 * self._t
+        obs[WEATHER_INDEX] = LO + np.clip(self.phi + drift, 0, 1) * (HI - LO)
+        return obs
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        config = self.base.copy()
+        if "level" in options:
+            phi = np.asarray(options["level"], float)
+            if (phi < 0).any() or (phi > 1).any():
+                raise ValueError("level outside [0, 1]")
+            config[:, 1] = LO + phi * (HI - LO) - BASE_WEATHER
+        elif "config" in options:
+            config = np.asarray(options["config"], float)
+        self.phi = (config[:, 1] + BASE_WEATHER - LO) / (HI - LO)
+        self._t, self._return = 0, 0.0
+        self._rng = np.random.default_rng(seed)
+        self._entry = {"seed": seed, "level": self.phi.copy(), "start_day": options.get("start_day"),
+                       "options": options, "return": None}
+        LOG.append(self._entry)
+        return self._obs(), {"level": self.phi.copy(), "config": config, "seed": seed,
+                             "start_day": options.get("start_day", 1)}
+
+    def step(self, action):
+        if self._t is None or self._t >= self.episode_steps:
+            raise RuntimeError("step before reset")
+        self._t += 1
+        a = np.asarray(action, float)
+        reward = float(-np.abs(self.phi.sum() - 2.5) - 0.1 * ((a - 0.3) ** 2).sum()
+                       + 0.01 * self._rng.standard_normal())
+        self._return += reward
+        truncated = self._t >= self.episode_steps
+        if truncated:
+            self._entry["return"] = self._return
+        return self._obs(), reward, False, truncated, {}

@@ -1,0 +1,111 @@
+"""Load a trained agent from a run folder: ``training.load_agent(run_dir).act(obs)``.
+
+The agent takes the environment's *raw* observation (as controllers do), normalises it
+with the run's recorded fixed ranges and returns the deterministic action (the mean of
+the Gaussian policy, dropout off), clipped to [-1, 1].
+
+Loading never unpickles: the network is rebuilt from run.json's recorded settings and
+only the weights are read from the zip's ``policy.pth`` member with
+``torch.load(weights_only=True)`` (the member is size-checked; SB3's ``data`` member,
+which holds cloudpickled objects, is not touched).
+"""
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from training import run_files as rf
+from training.normalization import ObservationNormalizer
+from training.policy import MCDropoutPolicy
+
+#: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
+MAX_POLICY_BYTES = 64 * 1024 * 1024
+POLICY_MEMBER = "policy.pth"
+
+
+class TrainedAgent:
+    """A trained policy behind the controller interface (``act``, ``reset``, ``name``).
+
+    Attributes
+    ----------
+    name : the run's name (its folder name).
+    algo, seed : from run.json.
+    policy : the MCDropoutPolicy (eval mode).
+    normalizer : the run's observation normaliser.
+    """
+
+    def __init__(self, policy: MCDropoutPolicy, normalizer: ObservationNormalizer, name: str,
+                 algo: str, seed: int, run_dir: Path) -> None:
+        self.policy, self.normalizer = policy, normalizer
+        self.name, self.algo, self.seed, self.run_dir = name, algo, seed, run_dir
+        self.policy.set_training_mode(False)
+
+    def reset(self) -> None:
+        """Start of an episode (the policy is memoryless)."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic action (2,) in [-1, 1] for one raw observation (20,)."""
+        x = self.normalizer.normalize(np.asarray(obs, dtype=np.float64))
+        if x.shape != (len(self.normalizer.names),):
+            raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
+        action, _ = self.policy.predict(x, deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+
+def _read_policy_weights(zip_path: Path) -> dict[str, torch.Tensor]:
+    try:
+        zf = zipfile.ZipFile(zip_path)
+    except (FileNotFoundError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{zip_path}: not a readable model zip ({exc})") from exc
+    with zf:
+        try:
+            member = zf.getinfo(POLICY_MEMBER)
+        except KeyError:
+            raise ValueError(f"{zip_path}: no {POLICY_MEMBER!r} member; is it an SB3 model zip?") from None
+        if member.file_size > MAX_POLICY_BYTES:
+            raise ValueError(f"{zip_path}: {POLICY_MEMBER} is {member.file_size} bytes, over the "
+                             f"{MAX_POLICY_BYTES} cap")
+        data = zf.read(member)
+    return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+
+
+def load_agent(run_dir: str | Path) -> TrainedAgent:
+    """The agent of a training run folder.
+
+    Parameters
+    ----------
+    run_dir : a folder written by ``python -m training --algo ...`` (run.json + model.zip).
+
+    Returns
+    -------
+    TrainedAgent with ``act(obs) -> action`` (deterministic).
+    """
+    run_dir = Path(run_dir)
+    info = rf.read_json(run_dir / rf.RUN_JSON)
+    for key in ("policy_kwargs", "normalizer", "observation_space", "action_space", "algo", "seed"):
+        if key not in info:
+            raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")
+    zip_path = run_dir / info.get("model_file", rf.MODEL_ZIP)
+    if zip_path.resolve().parent != run_dir.resolve():
+        raise ValueError(f"{run_dir / rf.RUN_JSON}: model_file must be a file in the run folder")
+    normalizer = ObservationNormalizer.from_dict(info["normalizer"])
+    n = int(info["observation_space"]["shape"][0])
+    obs_space = gym.spaces.Box(0.0, 1.0, (n,), np.float32)
+    act_space = gym.spaces.Box(np.asarray(info["action_space"]["low"], np.float32),
+                               np.asarray(info["action_space"]["high"], np.float32), dtype=np.float32)
+    kwargs: dict[str, Any] = dict(info["policy_kwargs"])
+    kwargs["hidden_sizes"] = tuple(kwargs["hidden_sizes"])
+    policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
+    state = _read_policy_weights(zip_path)
+    try:
+        policy.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise ValueError(f"{zip_path}: weights do not fit the network in run.json ({exc})") from exc
+    return TrainedAgent(policy, normalizer, info.get("name", run_dir.name), info["algo"], int(info["seed"]),
+                        run_dir)

@@ -1,0 +1,105 @@
+"""Command line of training: ``python -m training --algo activeplr --timesteps T --seed S --out runs/NAME``.
+
+Wired into :mod:`training.cli` as the ``train`` subcommand; ``python -m training --algo ...``
+(no subcommand) means ``train``. ``--resume`` continues a run folder from its latest
+checkpoint (bit-for-bit); with ``--resume`` the configuration is read from the folder's
+run.json and only ``--timesteps`` may change.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from training.curricula import ALGORITHMS, CurriculumConfig
+from training.plr import SCORE_FUNCTIONS
+from training.train import PolicyConfig, PPOConfig, TrainConfig
+
+
+def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``train`` subcommand to ``python -m training``'s subparsers."""
+    p = sub.add_parser("train", help="train a PPO agent with a curriculum into a run folder",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("--algo", choices=ALGORITHMS, help="curriculum")
+    p.add_argument("--timesteps", type=int, help="environment steps (rounded up to whole episodes)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/activeplr-s0")
+    p.add_argument("--episode-days", type=int, default=None,
+                   help="episode length in days with a random start day (default: full years)")
+    p.add_argument("--n-envs", type=int, default=1, help="environments (> 1: subprocesses)")
+    p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
+    p.add_argument("--stop-after-episodes", type=int, default=None,
+                   help="checkpoint and stop once this many episodes are done (resume later)")
+    p.add_argument("--eval-every", type=int, default=10, help="training-curve evaluation every K episodes (0: off)")
+    p.add_argument("--eval-seed", type=int, default=0)
+    p.add_argument("--eval-start-day", type=int, default=None, help="start day of evaluation windows (default 1)")
+    p.add_argument("--checkpoint-every", type=int, default=10, help="checkpoint every K episodes")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("PPO (defaults: the paper's; SB3's for the rest)")
+    d = PPOConfig()
+    for name in ("learning_rate", "clip_range", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm"):
+        g.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name))
+    g.add_argument("--n-epochs", type=int, default=d.n_epochs)
+    g.add_argument("--batch-size", type=int, default=d.batch_size)
+    g = p.add_argument_group("policy")
+    pd_ = PolicyConfig()
+    g.add_argument("--activation", choices=("relu", "tanh"), default=pd_.activation)
+    g.add_argument("--dropout", type=float, default=pd_.dropout)
+    g.add_argument("--shared-trunk", action="store_true", help="one trunk for actor and critic (original code)")
+    g.add_argument("--hidden-sizes", type=int, nargs="+", default=list(pd_.hidden_sizes))
+    g = p.add_argument_group("curricula (PLR defaults depend on --algo)")
+    cd = CurriculumConfig()
+    g.add_argument("--rho", type=float, default=None)
+    g.add_argument("--beta", type=float, default=None)
+    g.add_argument("--n-plr", type=int, default=None)
+    g.add_argument("--score-function", choices=SCORE_FUNCTIONS, default=cd.score_function)
+    g.add_argument("--ascent-gamma", type=float, default=cd.gamma, help="soft-constraint weight γ")
+    g.add_argument("--eta", type=float, default=cd.eta, help="ascent learning rate η")
+    g.add_argument("--ascent-steps", type=int, default=cd.ascent_steps, help="ascent steps N")
+    g.add_argument("--n-passes", type=int, default=cd.n_passes, help="dropout passes C")
+    g.add_argument("--ascent-method", choices=("cooper", "adam"), default=cd.ascent_method)
+    g.add_argument("--no-project", action="store_true", help="cooper: bounds by multipliers only")
+    p.set_defaults(func=cmd_train)
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The TrainConfig the flags describe."""
+    if args.algo is None or args.timesteps is None:
+        raise SystemExit("--algo and --timesteps are required (unless --resume of an existing run)")
+    return TrainConfig(
+        algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
+        n_envs=args.n_envs, eval_every=args.eval_every, eval_seed=args.eval_seed,
+        eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
+        torch_threads=args.torch_threads,
+        ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
+                      n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
+                      ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm),
+        policy=PolicyConfig(hidden_sizes=tuple(args.hidden_sizes), activation=args.activation,
+                            dropout=args.dropout, shared_trunk=args.shared_trunk),
+        curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
+                                    score_function=args.score_function, gamma=args.ascent_gamma,
+                                    eta=args.eta, ascent_steps=args.ascent_steps, n_passes=args.n_passes,
+                                    ascent_method=args.ascent_method, project=not args.no_project))
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Run ``train`` from the parsed flags; prints the run folder."""
+    from training import run_files as rf
+    from training.train import train
+
+    run_json = args.out / rf.RUN_JSON
+    if args.resume and run_json.exists():
+        cfg = TrainConfig.from_dict(rf.read_json(run_json)["config"])
+        if args.timesteps is not None:
+            cfg.timesteps = args.timesteps
+        if args.algo is not None and args.algo != cfg.algo:
+            raise SystemExit(f"{run_json} is an {cfg.algo} run, not {args.algo}")
+    else:
+        cfg = config_from_args(args)
+    out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
+                quiet=args.quiet)
+    info = rf.read_json(out / rf.RUN_JSON)
+    print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
+          f"{info['wall_time_s']:.0f} s")
+    return 0
