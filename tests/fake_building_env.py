@@ -72,3 +72,15 @@ class FakeBuildingEnv(gym.Env):
         if truncated:
             self._entry["return"] = self._return
         return self._obs(), reward, False, truncated, {}
+
+
+class CrashingBuildingEnv(FakeBuildingEnv):
+    """Dies like EnergyPlus (EnergyPlusError) a few hours into episodes with phi_drybulb > 0.8."""
+
+    def step(self, action):
+        if self.phi[0] > 0.8 and self._t == 5:
+            from training.simulation import EnergyPlusError
+
+            self._t = None
+            raise EnergyPlusError("EnergyPlus failed", err_excerpt="** Severe  ** Temperature (high) out of bounds")
+        return super().step(action)

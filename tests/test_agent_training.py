@@ -180,3 +180,28 @@ def test_cli_routes_flags_to_train():
                          capture_output=True, text=True, timeout=120,
                          cwd=Path(__file__).resolve().parents[1])
     assert res.returncode == 0 and "--episode-days" in res.stdout and "--resume" in res.stdout
+
+
+def test_a_round_energyplus_cannot_finish_is_discarded_and_training_goes_on(tmp_path):
+    snaps = []
+    out = train(TrainConfig(algo="dr", timesteps=24 * 8, seed=0, episode_days=1, n_envs=2, eval_every=0),
+                tmp_path / "crash", env_factory=fake.CrashingBuildingEnv, vec_env="dummy", quiet=True,
+                base_level_fn=lambda day: np.full(5, 0.3),
+                round_hook=lambda m, rec: snaps.append((rec.failed, m.num_timesteps,
+                                                        [p.clone() for p in m.policy.parameters()])))
+    rows = read_csv(out / "levels.csv")
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert failed and all(float(r["phi_drybulb"]) > 0.8 for r in failed)
+    assert all("Severe" in r["error"] for r in failed)
+    for r in rows:
+        partner = [q for q in rows if q["round"] == r["round"] and q is not r][0]
+        if r["status"] == "failed":
+            assert partner["status"] in ("failed", "discarded") and r["updated"] == "False"
+        if r["status"] == "ok":
+            assert partner["status"] == "ok"
+    assert sum(r["status"] == "ok" for r in rows) == 8  # the budget counts completed episodes only
+    info = json.loads((out / "run.json").read_text())
+    assert info["num_timesteps"] == 24 * 8 and info["status"] == "complete"
+    for prev, cur in zip(snaps, snaps[1:]):
+        if cur[0]:  # a failed round changes nothing
+            assert cur[1] == prev[1] and all(torch.equal(a, b) for a, b in zip(prev[2], cur[2]))

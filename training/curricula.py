@@ -88,6 +88,8 @@ class LevelContext:
 class CurriculumConfig:
     """Hyperparameters of the curricula (defaults: the paper's tables).
 
+    ``ascent_gamma`` is the ascent's soft-constraint weight γ (not PPO's discount).
+
     ``rho``, ``beta``, ``n_plr`` left as None take the algorithm's default
     (RPLR 0.045 / 0.0015 / 10, ActivePLR 0.1 / 0.1 / 100).
     """
@@ -96,7 +98,7 @@ class CurriculumConfig:
     beta: float | None = None
     n_plr: int | None = None
     score_function: str = "value_loss"
-    gamma: float = asc.GAMMA
+    ascent_gamma: float = asc.GAMMA
     eta: float = asc.ETA
     ascent_steps: int = asc.N_STEPS
     n_passes: int = asc.N_PASSES
@@ -191,7 +193,7 @@ def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) ->
     if context.uncertainty_fn is None:
         raise ValueError("uncertainty ascent needs context.uncertainty_fn (the policy)")
     result = asc.generate_level(
-        context.uncertainty_fn, context.s0[slot], context.phi_index, gamma=config.gamma,
+        context.uncertainty_fn, context.s0[slot], context.phi_index, gamma=config.ascent_gamma,
         eta=config.eta, n_steps=config.ascent_steps, n_passes=config.n_passes,
         method=config.ascent_method, project=config.project, dual_lr=config.dual_lr,
         module=context.module)

@@ -19,6 +19,14 @@ the PPO update. So training runs in *rounds*:
 The placeholder never reaches the policy: it only sits in ``_last_obs`` between the
 end of a rollout and the explicit reset, and the value SB3 computes from it for
 bootstrapping is masked by ``done``.
+
+EnergyPlus can die on an extreme level (e.g. DR's 57 degC and 800 W/m2 of direct sun,
+day and night: the attic leaves EnergyPlus' temperature bounds). The wrapper then ends
+that episode (``truncated``), keeps the error in its ``failure`` attribute and fills the
+rest of the rollout with inert transitions; the driver discards the whole round (no
+update, no scores recorded, the timestep counter rolled back so the budget counts only
+completed rounds) and writes the episodes to levels.csv with status ``failed`` /
+``discarded``. The next round draws new levels.
 """
 from __future__ import annotations
 
@@ -40,6 +48,16 @@ START_DAY_STREAM = 0xDA7
 DAYS_PER_YEAR = 365
 #: Tolerance of the check that the env applied exactly the chosen level.
 LEVEL_ATOL = 1e-9
+#: Consecutive failed rounds after which training gives up.
+MAX_CONSECUTIVE_FAILURES = 10
+#: Characters of an EnergyPlus error kept in levels.csv.
+ERROR_CHARS = 300
+
+
+def _is_energyplus_error(exc: BaseException) -> bool:
+    from training.simulation import EnergyPlusError
+
+    return isinstance(exc, EnergyPlusError)
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -61,27 +79,46 @@ class ExplicitLevelReset(gym.Wrapper):
     ``{"deferred": True}`` without touching the wrapped env; ``step`` then raises until a
     reset with options. The option ``seed`` is taken out and passed as the reset seed
     (so each env of a VecEnv gets its own episode seed).
+
+    An ``EnergyPlusError`` in ``step`` ends the episode (``truncated=True``, info
+    ``energyplus_error``), is kept in :attr:`failure`, and until the next explicit reset
+    ``step`` returns inert transitions (placeholder, reward 0) so the VecEnv's rollout
+    can finish; the driver then discards the round.
     """
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         self.pending = True
+        self.failure: str | None = None
+
+    def _placeholder(self) -> np.ndarray:
+        return np.zeros(self.observation_space.shape, self.observation_space.dtype)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: D102
         if not options:
             self.pending = True
-            return np.zeros(self.observation_space.shape, self.observation_space.dtype), {"deferred": True}
+            return self._placeholder(), {"deferred": True}
         options = dict(options)
         seed = options.pop("seed", seed)
+        self.failure = None
         obs, info = self.env.reset(seed=seed, options=options)
         self.pending = False
         return obs, info
 
     def step(self, action):  # noqa: D102
+        if self.failure is not None:
+            return self._placeholder(), 0.0, False, False, {}
         if self.pending:
             raise RuntimeError("this environment's episode was not started by the curriculum: "
                                "reset it with options (level/config) before stepping")
-        return self.env.step(action)
+        try:
+            return self.env.step(action)
+        except Exception as exc:
+            if not _is_energyplus_error(exc):
+                raise
+            self.failure = str(exc)
+            self.pending = True
+            return self._placeholder(), 0.0, False, True, {"energyplus_error": self.failure}
 
 
 @dataclass
@@ -95,6 +132,12 @@ class RoundRecord:
     returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
     updated: bool = True
+    failures: list[str | None] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        """True when an episode of the round died in EnergyPlus (the round is discarded)."""
+        return any(f is not None for f in self.failures)
 
 
 class RoundDriver:
@@ -130,6 +173,7 @@ class RoundDriver:
         self.on_round_end = on_round_end
         self.current: RoundRecord | None = None
         self.after_update: Callable[["CurriculumPPO"], bool] | None = None
+        self.consecutive_failures = 0
 
     def start_day(self, episode: int) -> int:
         """Start day of a training episode (1 for full years)."""
@@ -189,10 +233,25 @@ class RoundDriver:
         self.current = RoundRecord(choices, infos, int(model.num_timesteps))
         return self.current
 
-    def end_round(self, model: "CurriculumPPO") -> RoundRecord:
+    def end_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:
         """Check the rollout was one whole episode per env; score and record each."""
         rec, buf = self.current, model.rollout_buffer
         n = buf.n_envs
+        rec.failures = list(env.get_attr("failure"))
+        if rec.failed:
+            self.consecutive_failures += 1
+            if self.consecutive_failures >= MAX_CONSECUTIVE_FAILURES:
+                raise RuntimeError(f"{self.consecutive_failures} rounds in a row failed in EnergyPlus; "
+                                   f"last error: {next(f for f in rec.failures if f)}")
+            model.num_timesteps = rec.timesteps_start  # only completed rounds count
+            model.logger.record("rollout/failed_round", 1)
+            nan = float("nan")
+            rec.scores, rec.returns, rec.lengths = [nan] * n, [nan] * n, [0] * n
+            rec.updated = False
+            if self.on_round_end is not None:
+                self.on_round_end(rec)
+            return rec
+        self.consecutive_failures = 0
         starts = np.asarray(buf.episode_starts)
         if not (starts[0].all() and not starts[1:].any() and np.asarray(model._last_episode_starts).all()):
             raise RuntimeError(
@@ -234,7 +293,7 @@ class CurriculumPPO(PPO):
         self.driver.begin_round(self, env)
         ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:
-            self.driver.end_round(self)
+            self.driver.end_round(self, env)
         return ok
 
     def train(self) -> None:  # noqa: D102

@@ -41,7 +41,7 @@ from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpo
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
-from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
 from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
 from weatherfit.variables import VARIABLE_NAMES
 
@@ -54,7 +54,7 @@ BASE_RESET_SEED = 0
 LEVEL_COLUMNS: tuple[str, ...] = (
     "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
     *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
-    "score", "episode_return", "episode_length", "seed", "start_day")
+    "score", "episode_return", "episode_length", "seed", "start_day", "status", "error")
 
 
 @dataclass
@@ -238,6 +238,17 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
     }
 
 
+def _merge_unique(*dicts: dict[str, Any]) -> dict[str, Any]:
+    """Merge dicts whose keys must not collide (a collision would hide a setting)."""
+    out: dict[str, Any] = {}
+    for d in dicts:
+        clash = set(out) & set(d)
+        if clash:
+            raise ValueError(f"hyperparameter names collide: {sorted(clash)}")
+        out.update(d)
+    return out
+
+
 def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     p = cfg.policy
     return {"hidden_sizes": tuple(p.hidden_sizes), "activation": p.activation, "dropout": p.dropout,
@@ -256,6 +267,13 @@ def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
         seed=cfg.seed, device="cpu", verbose=0)
 
 
+def _error_summary(text: str) -> str:
+    """One line for levels.csv: the Severe/Fatal lines of an EnergyPlus error first."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    key = [ln for ln in lines if "Severe" in ln or "Fatal" in ln]
+    return " | ".join(key[:2] + [ln for ln in lines if ln not in key][:1])[:ERROR_CHARS]
+
+
 def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
     rows = []
     for j, (c, info) in enumerate(zip(rec.choices, rec.reset_infos)):
@@ -266,7 +284,13 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
             "buffer_index": "" if c.buffer_index is None else c.buffer_index,
             "updated": rec.updated, "score": repr(float(rec.scores[j])),
             "episode_return": repr(float(rec.returns[j])), "episode_length": rec.lengths[j],
-            "seed": info.get("seed", ""), "start_day": info.get("start_day", "")}
+            "seed": info.get("seed", ""), "start_day": info.get("start_day", ""),
+            "status": "ok", "error": ""}
+        if rec.failed:
+            failure = rec.failures[j]
+            row["status"] = "failed" if failure else "discarded"
+            row["error"] = _error_summary(failure or "")
+            row["buffer_index"] = "" if not c.replayed else c.buffer_index
         for k, name in enumerate(VARIABLE_NAMES):
             row[f"phi_{name}"] = repr(float(c.phi[k]))
             row[f"mu_{name}"] = repr(float(mu[k]))
@@ -369,13 +393,13 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         rf.write_json(run_json, {
             "name": out.name, "algo": cfg.algo, "seed": cfg.seed, "timesteps": cfg.timesteps,
             "status": "running", "config": cfg.to_dict(),
-            "hyperparameters": {**_sb3_hyperparameters(model), **asdict(cfg.curriculum),
+            "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
                                 "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
                                 "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
                                 "eval_every": cfg.eval_every, "eval_seed": cfg.eval_seed,
                                 "eval_start_day": cfg.eval_start_day,
                                 "checkpoint_every": cfg.checkpoint_every,
-                                "torch_threads": cfg.torch_threads},
+                                "torch_threads": cfg.torch_threads}),
             "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
                               for k, v in _policy_kwargs(cfg).items()},
             "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},

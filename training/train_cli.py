@@ -53,7 +53,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     g.add_argument("--beta", type=float, default=None)
     g.add_argument("--n-plr", type=int, default=None)
     g.add_argument("--score-function", choices=SCORE_FUNCTIONS, default=cd.score_function)
-    g.add_argument("--ascent-gamma", type=float, default=cd.gamma, help="soft-constraint weight γ")
+    g.add_argument("--ascent-gamma", type=float, default=cd.ascent_gamma, help="soft-constraint weight γ of the ascent")
     g.add_argument("--eta", type=float, default=cd.eta, help="ascent learning rate η")
     g.add_argument("--ascent-steps", type=int, default=cd.ascent_steps, help="ascent steps N")
     g.add_argument("--n-passes", type=int, default=cd.n_passes, help="dropout passes C")
@@ -78,7 +78,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         policy=PolicyConfig(hidden_sizes=tuple(args.hidden_sizes), activation=args.activation,
                             dropout=args.dropout, shared_trunk=args.shared_trunk),
         curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
-                                    score_function=args.score_function, gamma=args.ascent_gamma,
+                                    score_function=args.score_function, ascent_gamma=args.ascent_gamma,
                                     eta=args.eta, ascent_steps=args.ascent_steps, n_passes=args.n_passes,
                                     ascent_method=args.ascent_method, project=not args.no_project))
 

@@ -6,6 +6,7 @@ five ``extreme`` ones) with a fixed evaluation seed (common random numbers acros
 evaluations), in an environment of its own in the training process. The rows go to
 ``eval_curve.csv``: timesteps, episode, scenario, reward_mean.
 
+An episode EnergyPlus cannot finish (extreme weather) gets ``reward_mean`` NaN.
 Evaluation draws nothing from torch's, numpy's or the curriculum's random streams, so
 it does not change the training that follows (resumes stay bit-for-bit).
 """
@@ -67,9 +68,16 @@ def evaluate_policy(model: Any, env: gym.Env, scenarios: list[Any], *, seed: int
                                        "weather_path": str(sc.weather)}
             if start_day is not None:
                 options["start_day"] = int(start_day)
-            res = play_episode(act, env, seed=seed, options=options)
+            try:
+                reward_mean = play_episode(act, env, seed=seed, options=options)["reward_mean"]
+            except Exception as exc:  # EnergyPlus may die on an extreme scenario
+                from training.simulation import EnergyPlusError
+
+                if not isinstance(exc, EnergyPlusError):
+                    raise
+                reward_mean = float("nan")  # recorded as a gap in the curve, not as a number
             rows.append({"timesteps": int(timesteps), "episode": int(episode), "scenario": sc.name,
-                         "reward_mean": res["reward_mean"]})
+                         "reward_mean": reward_mean})
     finally:
         model.policy.set_training_mode(was_training)
     return rows

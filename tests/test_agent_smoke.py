@@ -1,0 +1,92 @@
+"""Smoke: every curriculum trains on the real EnergyPlus environment (2-day windows),
+saves, loads, and the loaded agent acts exactly like the saved SB3 model."""
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from training.agent import load_agent
+from training.curricula import ALGORITHMS
+from training.rounds import CurriculumPPO
+from training.train import TrainConfig, train
+
+pytestmark = pytest.mark.energyplus
+
+SOURCES = {"vanilla": {"base"}, "dr": {"uniform"}, "rplr": {"uniform", "replay"},
+           "activerl": {"ascent"}, "activeplr": {"ascent", "replay"}}
+
+
+@pytest.fixture(scope="module")
+def real_observations():
+    """Raw observations from a real episode (RBC actions), 12 hours of July."""
+    from training.controllers import make_controller
+    from training.env import BuildingEnv
+
+    env = BuildingEnv(episode_days=1)
+    ctl = make_controller("rbc")
+    try:
+        obs, _ = env.reset(seed=3, options={"start_day": 190})
+        out = [obs]
+        for _ in range(12):
+            obs, *_ = env.step(ctl.act(obs))
+            out.append(obs)
+    finally:
+        env.close()
+    return np.array(out)
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_observations):
+    cfg = TrainConfig(algo=algo, timesteps=96, seed=0, episode_days=2, eval_every=0, checkpoint_every=0)
+    out = train(cfg, tmp_path / algo, quiet=True)
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "complete" and info["episodes"] == 2 and info["num_timesteps"] == 96
+    hp = info["hyperparameters"]
+    assert (hp["learning_rate"], hp["clip_range"], hp["gamma"], hp["n_epochs"], hp["dropout"]) == \
+        (5e-5, 0.3, 0.8, 40, 0.1)
+    assert hp["n_steps"] == 48 and hp["activation"] == "relu" and hp["shared_trunk"] is False
+    assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
+    rows = read_csv(out / "levels.csv")
+    assert len(rows) == 2 and {r["source"] for r in rows} <= SOURCES[algo]
+    for r in rows:
+        phi = np.array([float(r[k]) for k in r if k.startswith("phi_")])
+        assert phi.shape == (5,) and phi.min() >= 0 and phi.max() <= 1
+        assert np.isfinite(float(r["score"])) and int(r["episode_length"]) == 48
+    if algo == "vanilla":
+        assert all(float(r[k]) == 0.0 for r in rows for k in r if k.startswith("mu_"))
+    assert len(read_csv(out / "progress.csv")) == 2
+
+    agent = load_agent(out)
+    model = CurriculumPPO.load(out / "model.zip", device="cpu")  # our own file, just written
+    for obs in real_observations:
+        expected, _ = model.predict(agent.normalizer.normalize(obs), deterministic=True)
+        np.testing.assert_array_equal(agent.act(obs), expected)
+        np.testing.assert_array_equal(agent.act(obs), agent.act(obs))
+    # the zip holds the trained weights, not the initial ones
+    fresh = CurriculumPPO.load(out / "model.zip", device="cpu").policy.state_dict()
+    assert all(torch.equal(fresh[k], agent.policy.state_dict()[k]) for k in fresh)
+
+
+def test_curve_and_bit_for_bit_resume_on_energyplus(tmp_path):
+    kw = dict(algo="activeplr", timesteps=4 * 48, seed=1, episode_days=2, eval_every=2, checkpoint_every=2)
+    scen = [s for s in __import__("weatherfit.scenarios", fromlist=["x"]).load_scenarios(("phi0", "extreme"))
+            if s.name in ("phi0", "cold_snap")]
+    a = train(TrainConfig(**kw), tmp_path / "a", quiet=True, scenarios=scen)
+    b = train(TrainConfig(**kw), tmp_path / "b", quiet=True, scenarios=scen, stop_after_episodes=2)
+    train(TrainConfig(**kw), tmp_path / "b", quiet=True, scenarios=scen, resume=True)
+    assert (a / "levels.csv").read_text() == (b / "levels.csv").read_text()
+    assert (a / "eval_curve.csv").read_text() == (b / "eval_curve.csv").read_text()
+    curve = read_csv(a / "eval_curve.csv")
+    assert [(r["episode"], r["scenario"]) for r in curve] == [
+        (e, s) for e in ("0", "2", "4") for s in ("phi0", "cold_snap")]
+    assert all(np.isfinite(float(r["reward_mean"])) and float(r["reward_mean"]) <= 0 for r in curve)
+    pa = torch.load(a / "checkpoints/latest/policy.pt", weights_only=True)
+    pb = torch.load(b / "checkpoints/latest/policy.pt", weights_only=True)
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
