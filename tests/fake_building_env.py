@@ -75,7 +75,17 @@ class FakeBuildingEnv(gym.Env):
 
 
 class CrashingBuildingEnv(FakeBuildingEnv):
-    """Dies like EnergyPlus (EnergyPlusError) a few hours into episodes with phi_drybulb > 0.8."""
+    """Dies like EnergyPlus (EnergyPlusError) a few hours into episodes with phi_drybulb > 0.8,
+    and in the warm-up (reset) of episodes with phi_relhum < 0.1."""
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        if self.phi[1] < 0.1:
+            from training.simulation import EnergyPlusError
+
+            raise EnergyPlusError("EnergyPlus ended before the run period started",
+                                  err_excerpt="** Severe  ** CalcHeatBalanceInsideSurf: out of bounds")
+        return obs, info
 
     def step(self, action):
         if self.phi[0] > 0.8 and self._t == 5:

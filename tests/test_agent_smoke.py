@@ -47,13 +47,16 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
     cfg = TrainConfig(algo=algo, timesteps=96, seed=0, episode_days=2, eval_every=0, checkpoint_every=0)
     out = train(cfg, tmp_path / algo, quiet=True)
     info = json.loads((out / "run.json").read_text())
-    assert info["status"] == "complete" and info["episodes"] == 2 and info["num_timesteps"] == 96
+    assert info["status"] == "complete" and info["num_timesteps"] == 96
     hp = info["hyperparameters"]
     assert (hp["learning_rate"], hp["clip_range"], hp["gamma"], hp["n_epochs"], hp["dropout"]) == \
         (5e-5, 0.3, 0.8, 40, 0.1)
     assert hp["n_steps"] == 48 and hp["activation"] == "relu" and hp["shared_trunk"] is False
     assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
     rows = read_csv(out / "levels.csv")
+    # DR's extreme levels can kill EnergyPlus: such rounds are logged and redone
+    assert all(r["status"] == "ok" or (algo in ("dr", "rplr") and r["status"] == "failed") for r in rows)
+    rows = [r for r in rows if r["status"] == "ok"]
     assert len(rows) == 2 and {r["source"] for r in rows} <= SOURCES[algo]
     for r in rows:
         phi = np.array([float(r[k]) for k in r if k.startswith("phi_")])
@@ -61,7 +64,7 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
         assert np.isfinite(float(r["score"])) and int(r["episode_length"]) == 48
     if algo == "vanilla":
         assert all(float(r[k]) == 0.0 for r in rows for k in r if k.startswith("mu_"))
-    assert len(read_csv(out / "progress.csv")) == 2
+    assert len(read_csv(out / "progress.csv")) == info["rounds"]
 
     agent = load_agent(out)
     model = CurriculumPPO.load(out / "model.zip", device="cpu")  # our own file, just written

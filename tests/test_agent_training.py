@@ -184,14 +184,16 @@ def test_cli_routes_flags_to_train():
 
 def test_a_round_energyplus_cannot_finish_is_discarded_and_training_goes_on(tmp_path):
     snaps = []
-    out = train(TrainConfig(algo="dr", timesteps=24 * 8, seed=0, episode_days=1, n_envs=2, eval_every=0),
+    out = train(TrainConfig(algo="dr", timesteps=24 * 8, seed=3, episode_days=1, n_envs=2, eval_every=0),
                 tmp_path / "crash", env_factory=fake.CrashingBuildingEnv, vec_env="dummy", quiet=True,
                 base_level_fn=lambda day: np.full(5, 0.3),
                 round_hook=lambda m, rec: snaps.append((rec.failed, m.num_timesteps,
                                                         [p.clone() for p in m.policy.parameters()])))
     rows = read_csv(out / "levels.csv")
     failed = [r for r in rows if r["status"] == "failed"]
-    assert failed and all(float(r["phi_drybulb"]) > 0.8 for r in failed)
+    assert any(float(r["phi_drybulb"]) > 0.8 for r in failed)  # died in a step
+    assert any(float(r["phi_relhum"]) < 0.1 for r in failed)  # died in the warm-up
+    assert all(float(r["phi_drybulb"]) > 0.8 or float(r["phi_relhum"]) < 0.1 for r in failed)
     assert all("Severe" in r["error"] for r in failed)
     for r in rows:
         partner = [q for q in rows if q["round"] == r["round"] and q is not r][0]

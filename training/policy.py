@@ -7,8 +7,8 @@ options here (``activation``, ``shared_trunk``), defaults as the paper.
 
 SB3 puts the policy in eval mode while collecting rollouts (dropout off, so acting is
 deterministic given the sample) and in train mode for the PPO epochs (dropout on).
-:meth:`MCDropoutPolicy.value_uncertainty` switches dropout on just for its own forward
-pass and restores every module's mode afterwards.
+:meth:`MCDropoutPolicy.value_uncertainty` applies dropout on its own forward pass
+regardless of the mode and leaves every module's mode as it was.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from typing import Any
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 #: The paper's hidden layers (two of 256 units).
@@ -123,8 +124,9 @@ class MCDropoutPolicy(ActorCriticPolicy):
         One batched forward pass: the batch is repeated ``n_passes`` times, each copy
         getting its own dropout masks. The variance is the paper's estimator
         ``mean(f^2) - mean(f)^2`` (population variance, ddof = 0). The result is
-        differentiable with respect to ``obs``; every module's train/eval mode is
-        restored afterwards.
+        differentiable with respect to ``obs``; dropout is applied functionally, so every
+        module's train/eval mode is left exactly as it was (the critic has no other
+        mode-dependent layer).
 
         Parameters
         ----------
@@ -139,17 +141,13 @@ class MCDropoutPolicy(ActorCriticPolicy):
             raise ValueError(f"n_passes must be >= 2 to estimate a variance, got {n_passes}")
         single = obs.dim() == 1
         x = obs.unsqueeze(0) if single else obs
-        modes = [(m, m.training) for m in self.modules()]
-        try:
-            # Dropout on (MC dropout); nothing else in this network depends on the mode.
-            self.train(True)
-            batch = x.shape[0]
-            rep = x.repeat(n_passes, *([1] * (x.dim() - 1)))
-            features = self.extract_features(rep, self.vf_features_extractor)
-            values = self.value_net(self.mlp_extractor.forward_critic(features))
-            values = values.reshape(n_passes, batch)
-            var = values.var(dim=0, unbiased=False)
-        finally:
-            for module, mode in modes:
-                module.training = mode
+        batch = x.shape[0]
+        rep = x.repeat(n_passes, *([1] * (x.dim() - 1)))
+        h = self.extract_features(rep, self.vf_features_extractor)
+        # Dropout forced on functionally, layer by layer: the same masks a train-mode pass
+        # would draw, without touching any module's mode (nothing to restore).
+        for layer in self.mlp_extractor.value_net:
+            h = F.dropout(h, layer.p, training=True) if isinstance(layer, nn.Dropout) else layer(h)
+        values = self.value_net(h).reshape(n_passes, batch)
+        var = values.var(dim=0, unbiased=False)
         return var[0] if single else var

@@ -80,7 +80,7 @@ class ExplicitLevelReset(gym.Wrapper):
     reset with options. The option ``seed`` is taken out and passed as the reset seed
     (so each env of a VecEnv gets its own episode seed).
 
-    An ``EnergyPlusError`` in ``step`` ends the episode (``truncated=True``, info
+    An ``EnergyPlusError`` in ``reset`` (warm-up) or ``step`` ends the episode (``truncated=True``, info
     ``energyplus_error``), is kept in :attr:`failure`, and until the next explicit reset
     ``step`` returns inert transitions (placeholder, reward 0) so the VecEnv's rollout
     can finish; the driver then discards the round.
@@ -101,7 +101,15 @@ class ExplicitLevelReset(gym.Wrapper):
         options = dict(options)
         seed = options.pop("seed", seed)
         self.failure = None
-        obs, info = self.env.reset(seed=seed, options=options)
+        try:
+            obs, info = self.env.reset(seed=seed, options=options)
+        except Exception as exc:  # EnergyPlus can also die in the warm-up
+            if not _is_energyplus_error(exc):
+                raise
+            self.failure = str(exc)
+            self.pending = True
+            return self._placeholder(), {"energyplus_error": self.failure, "seed": seed,
+                                         "start_day": options.get("start_day", "")}
         self.pending = False
         return obs, info
 
@@ -219,9 +227,14 @@ class RoundDriver:
         env.set_options(options)
         obs = env.reset()
         infos = list(env.reset_infos)
-        for c, info in zip(choices, infos):
+        for c, info, opt in zip(choices, infos, options):
             if info.get("deferred"):
                 raise RuntimeError(f"episode {c.episode}: the env deferred an explicit reset")
+            if "energyplus_error" in info:  # died in the warm-up: end_round discards the round
+                if c.phi is None:
+                    c.phi = np.asarray(self.base_level_fn(self.start_day(c.episode)), float)
+                info["config"] = opt.get("config", np.full((len(c.phi), 3), np.nan))
+                continue
             applied = np.asarray(info["level"], float)
             if c.phi is None:
                 c.phi = applied.copy()  # the base level of this window
