@@ -1,0 +1,311 @@
+"""Download EPW files listed in a catalogue: politely, validated, atomically, resumably.
+
+For each catalogue row the ``.epw`` link is fetched (or the ``.zip`` "Download All"
+archive when that is all that is offered, or when the design days are wanted). The
+body streams into a temporary file in the destination folder; it must not be an
+HTML page, must match its Content-Length, and (after extraction from a zip) must be
+accepted by :func:`weatherfit.epw.read_epw`. Only then is it renamed to
+``<dest>/<title>.epw`` (plus ``.ddy``/``.stat`` when kept). Failures are recorded
+with their reason and the run goes on. A SQLite index in the cache folder records
+URL, path, sha256, size, HTTP status and time per file; a rerun skips every file
+whose sha256 still matches (a cache hit makes no request), so an interrupted run
+resumes where it stopped.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+import re
+import shutil
+import sys
+import types
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import requests
+from tqdm.auto import tqdm
+
+from weatherfit.download_index import INDEX_NAME, DownloadIndex
+from weatherfit.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
+                              fetch_file, publish, temp_path, utc_now)
+from weatherfit.checksums import sha256_file
+from weatherfit.paths import resolve_cache
+from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
+                                DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,
+                                make_session)
+
+#: Columns of the outcome table returned by :func:`download`.
+OUTCOME_COLUMNS = ("title", "source", "status", "reason", "url", "path", "kind", "http_status",
+                   "sha256", "bytes", "attempts", "seconds", "extras")
+_SAFE_TITLE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
+_LOCK_NAME = ".weatherfit-download.lock"
+
+
+def _rows(catalog_rows: Any) -> list[dict[str, Any]]:
+    if isinstance(catalog_rows, pd.DataFrame):
+        return catalog_rows.to_dict("records")
+    if isinstance(catalog_rows, pd.Series):
+        return [catalog_rows.to_dict()]
+    if isinstance(catalog_rows, Mapping):
+        return [dict(catalog_rows)]
+    return [dict(r) for r in catalog_rows]
+
+
+def _text(value: Any) -> str | None:
+    if value is None or (isinstance(value, float) and value != value) or value is pd.NA:
+        return None
+    text = str(value).strip()
+    return text or None
+
+
+def download_url(row: Mapping[str, Any], keep_design_days: bool = False,
+                 prefer: str = "epw") -> tuple[str, str | None]:
+    """Which file :func:`download` fetches for a catalogue row: ``(kind, url)``.
+
+    The ``.epw`` link when offered, else the ``.zip``; the zip first when the design
+    days are wanted or ``prefer="zip"``. ``url`` is None when the row has neither.
+    """
+    epw, zurl = _text(row.get("url_epw")), _text(row.get("url_zip"))
+    if keep_design_days or prefer == "zip":
+        return ("zip", zurl) if zurl else ("epw", epw)
+    return ("epw", epw) if epw else ("zip", zurl)
+
+
+def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days: bool,
+          prefer: str) -> tuple[list[FileJob], list[dict]]:
+    jobs, bad = [], []
+    for k, row in enumerate(rows):
+        title = _text(row.get("title")) or ""
+        source = _text(row.get("source")) or "web"
+        out = {"title": title, "source": source, "status": "failed", "order": k}
+        if not _SAFE_TITLE.fullmatch(title) or ".." in title:
+            bad.append({**out, "reason": f"unsafe or empty title {title!r} (a file name is "
+                                         "built from it); row skipped"})
+            continue
+        kind, url = download_url(row, keep_design_days, prefer)
+        if not url:
+            bad.append({**out, "reason": "the catalogue row has no .epw or .zip link"})
+            continue
+        folder = dest if dest is not None else cache_dir / "epw" / source
+        jobs.append(FileJob(k, title, source, url, kind, (folder / f"{title}.epw").resolve(),
+                         keep_design_days and kind == "zip"))
+    return jobs, bad
+
+
+def _cache_hit(job: FileJob, index: DownloadIndex, verify: bool) -> dict[str, Any] | None:
+    """Outcome for a file already present with its recorded sha256, else None."""
+    def usable(rec: dict, path: Path) -> bool:
+        if (rec.get("status") != "ok" or rec.get("title") != job.title
+                or rec.get("source") != job.source or not path.exists()):
+            return False
+        if job.want_extras and not (rec.get("kind") == "zip" and rec["extras"]
+                                    and all(Path(p).exists() for p in rec["extras"])):
+            return False
+        return not verify or sha256_file(path) == rec.get("sha256")
+
+    rec = index.get(job.final)
+    if rec is not None and usable(rec, job.final):
+        return {**rec, "status": "cached", "reason": None, "attempts": 0, "seconds": 0.0}
+    # The same URL fetched earlier into another folder: copy it (no request).
+    for other in index.ok_by_url(job.url):
+        src = Path(other["path"])
+        if src == job.final or not usable(other, src):
+            continue
+        extras = []
+        for p in other["extras"]:
+            target = job.final.with_suffix(Path(p).suffix)
+            tmp = temp_path(job.final.parent, job.title)
+            shutil.copyfile(p, tmp)
+            publish(tmp, target)
+            extras.append(str(target))
+        tmp = temp_path(job.final.parent, job.title)
+        shutil.copyfile(src, tmp)
+        publish(tmp, job.final)
+        copied = {**other, "path": str(job.final), "extras": extras, "fetched_at": utc_now()}
+        index.record(copied)
+        return {**copied, "status": "cached", "reason": f"copied from {src}", "attempts": 0,
+                "seconds": 0.0}
+    return None
+
+
+class _DestLock:
+    """Exclusive lock on a destination folder: two runs must not share temp files."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.fh = None
+
+    def __enter__(self) -> "_DestLock":
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.fh = open(self.folder / _LOCK_NAME, "a+")
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no locking, still correct for a single run
+            return self
+        try:
+            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            self.fh.close()
+            raise RuntimeError(f"another weatherfit download is writing to {self.folder} (lock "
+                               f"{self.folder / _LOCK_NAME}); wait for it or use another --dest") \
+                from exc
+        # Temp files left by a killed run are garbage now that we hold the lock.
+        for stale in self.folder.glob(".*.part"):
+            stale.unlink(missing_ok=True)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fh is not None:
+            self.fh.close()
+
+
+def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
+             dest: str | os.PathLike | None = None, cache: str | os.PathLike | None = None,
+             workers: int = 4, rate: float | None = DEFAULT_RATE, keep_design_days: bool = False,
+             *, prefer: str = "epw", session: requests.Session | None = None,
+             timeout: tuple[float, float] = DEFAULT_TIMEOUT, retries: int = DEFAULT_RETRIES,
+             backoff_factor: float = DEFAULT_BACKOFF_FACTOR, backoff_max: float = DEFAULT_BACKOFF_MAX,
+             retry_after_max: float = DEFAULT_RETRY_AFTER_MAX, max_bytes: int = MAX_DOWNLOAD_BYTES,
+             max_member_bytes: int = MAX_MEMBER_BYTES, verify_cached: bool = True,
+             progress: bool = True,
+             on_result: Callable[[dict[str, Any]], None] | None = None) -> pd.DataFrame:
+    """Download the EPW file of every catalogue row.
+
+    Parameters
+    ----------
+    catalog_rows : rows of :func:`weatherfit.catalog.catalog` (a DataFrame, or mappings
+        with ``title``, ``source``, ``url_epw`` and/or ``url_zip``).
+    dest : folder for ``<title>.epw`` files; default ``<cache>/epw/<source>/``.
+    cache : cache folder holding the download index (default
+        :func:`weatherfit.paths.cache_dir`).
+    workers : concurrent downloads (a bounded thread pool).
+    rate : requests per second per host, every attempt counted; None = unlimited.
+    keep_design_days : fetch the zip and keep ``<title>.ddy`` and ``<title>.stat``.
+    prefer : "epw" (direct file when offered) or "zip".
+    session : HTTP session (default :func:`weatherfit.session.make_session` built from
+        ``rate``, ``retries``, ``backoff_factor``, ``backoff_max``, ``retry_after_max``).
+    timeout : (connect, read) seconds per request.
+    retries : urllib3 retries per request (connection errors, read timeouts, 429, 5xx),
+        and also the number of re-downloads after a failure mid-body.
+    backoff_factor, backoff_max : exponential backoff in seconds.
+    retry_after_max : longest Retry-After honoured, seconds.
+    max_bytes, max_member_bytes : caps on an HTTP body and on one extracted zip member.
+    verify_cached : re-hash cached files before trusting them.
+    progress : tqdm bars for files and bytes.
+    on_result : called in the calling thread with each outcome after it is indexed;
+        an exception raised there stops the run (in-flight files finish or are dropped,
+        and nothing partial is left).
+
+    Returns
+    -------
+    DataFrame of outcomes in input order, columns :data:`OUTCOME_COLUMNS`; ``status`` is
+    "downloaded", "cached" or "failed" (``reason`` says why). ``attrs["index"]`` is
+    the index path.
+    """
+    if prefer not in ("epw", "zip"):
+        raise ValueError(f"prefer must be 'epw' or 'zip', got {prefer!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    cache_dir = resolve_cache(cache)
+    dest_path = Path(dest).expanduser() if dest is not None else None
+    jobs, outcomes = _plan(_rows(catalog_rows), dest_path, cache_dir, keep_design_days, prefer)
+    own = session is None
+    if own:
+        session = make_session(rate=rate, retries=retries, backoff_factor=backoff_factor,
+                               backoff_max=backoff_max, retry_after_max=retry_after_max,
+                               pool_size=workers)
+    index = DownloadIndex(cache_dir / INDEX_NAME)
+    locks = [_DestLock(f) for f in sorted({j.final.parent for j in jobs})]
+    entered: list[_DestLock] = []
+    file_bar = tqdm(total=len(jobs) + len(outcomes), unit="file", desc="EPW files",
+                    disable=not progress, file=sys.stderr)
+    byte_bar = tqdm(unit="B", unit_scale=True, unit_divisor=1024, desc="downloaded",
+                    disable=not progress, file=sys.stderr)
+    ctx = FetchContext(session, timeout, retries, backoff_factor, backoff_max, max_bytes,
+                   max_member_bytes, byte_bar=byte_bar)
+    file_bar.update(len(outcomes))
+
+    def finish(res: dict[str, Any]) -> None:
+        index.record(res)
+        out = {**res, "status": "downloaded" if res["status"] == "ok" else "failed"}
+        outcomes.append(out)
+        file_bar.update(1)
+        if on_result is not None:
+            on_result(out)
+
+    try:
+        for lock in locks:
+            entered.append(lock.__enter__())
+        pending = []
+        for job in jobs:
+            hit = _cache_hit(job, index, verify_cached)
+            if hit is None:
+                pending.append(job)
+                continue
+            hit.update(order=job.order, source=job.source)
+            outcomes.append(hit)
+            file_bar.update(1)
+            if on_result is not None:
+                on_result(hit)
+        order = {id(j): j.order for j in pending}
+        with cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="weatherfit-dl") as pool:
+            futures = {pool.submit(fetch_file, j, ctx): j for j in pending}
+            done: set = set()
+            try:
+                for fut in cf.as_completed(futures):
+                    done.add(fut)
+                    res = fut.result()
+                    if res is not None:
+                        res["order"] = order[id(futures[fut])]
+                        finish(res)
+            except BaseException:
+                ctx.stop.set()
+                pool.shutdown(wait=True, cancel_futures=True)
+                # Files that finished while we were stopping are on disk: index them.
+                for fut, job in futures.items():
+                    if fut in done or fut.cancelled() or fut.exception() is not None:
+                        continue
+                    res = fut.result()
+                    if res is not None and res["status"] == "ok":
+                        index.record(res)
+                raise
+    finally:
+        for lock in entered:
+            lock.__exit__(None, None, None)
+        file_bar.close()
+        byte_bar.close()
+        index.close()
+        if own:
+            session.close()
+    df = pd.DataFrame(sorted(outcomes, key=lambda r: r["order"]))
+    for col in OUTCOME_COLUMNS:
+        if col not in df:
+            df[col] = None
+    df = df[list(OUTCOME_COLUMNS)].reset_index(drop=True)
+    df.attrs["index"] = str(cache_dir / INDEX_NAME)
+    return df
+
+
+def summarize(outcomes: pd.DataFrame) -> str:
+    """Human summary of :func:`download` outcomes: counts, then each failure and its reason."""
+    counts = outcomes["status"].value_counts()
+    total_bytes = int(outcomes.loc[outcomes["status"] == "downloaded", "bytes"].fillna(0).sum())
+    lines = [f"{len(outcomes)} files: {int(counts.get('downloaded', 0))} downloaded "
+             f"({total_bytes / 2**20:.1f} MiB), {int(counts.get('cached', 0))} cached, "
+             f"{int(counts.get('failed', 0))} failed"]
+    for row in outcomes[outcomes["status"] == "failed"].itertuples():
+        lines.append(f"  failed {row.title}: {row.reason}")
+    return "\n".join(lines)
+
+
+class _CallableModule(types.ModuleType):
+    """Lets ``weatherfit.download(...)`` work even after ``import weatherfit.download``
+    has bound the package attribute to this module instead of the function."""
+
+    def __call__(self, *args, **kwargs):
+        return download(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
