@@ -96,9 +96,8 @@ def test_activeplr_every_round_updates():
     s = make_sampler("activeplr", seed=0, config=cfg)
     assert (s.buffer.rho, s.buffer.beta) == (0.1, 0.1)  # ActivePLR defaults
     # new levels come from ascent: give it a context with a policy-free uncertainty
-    import torch
     ctx = LevelContext(s0=np.full((2, 20), 0.5, np.float32), phi_index=(0, 1, 2, 3, 4),
-                       uncertainty_fn=lambda obs, n: (obs[:, :5] ** 2).sum(dim=1) + 0 * n)
+                       uncertainty_fn=lambda obs, n: (obs[:, :5] ** 2).sum(dim=1))
     for _ in range(4):
         round_ = s.next_levels(2, ctx)
         assert all(c.update for c in round_)

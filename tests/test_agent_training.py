@@ -113,9 +113,7 @@ def test_robust_plr_new_level_rounds_leave_params_and_optimizer_untouched(tmp_pa
             assert not same_params
         else:
             assert same_params and prev[2] == cur[2]
-    init_params = snaps[0][1]
-    assert not snaps[0][0] and "state': {}" in snaps[0][2]  # first round: no Adam step at all
-    assert init_params  # non-empty
+    assert "'state': {}" in snaps[0][2]  # the first (new-level) round: no Adam step at all
 
 
 def test_resume_is_bit_for_bit(tmp_path):

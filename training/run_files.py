@@ -7,7 +7,6 @@ the rows an uninterrupted run would have.
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import os
 import platform
@@ -18,6 +17,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from stable_baselines3.common.logger import CSVOutputFormat
+
 
 #: Packages whose versions go into run.json.
 PACKAGES: tuple[str, ...] = ("weatherfit", "numpy", "torch", "stable-baselines3", "gymnasium",
@@ -79,15 +79,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, tuple):
         return list(obj)
     raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def package_versions(packages: Iterable[str] = PACKAGES) -> dict[str, str | None]:

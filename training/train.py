@@ -43,6 +43,7 @@ from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
 from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 HOURS_PER_DAY = 24
@@ -407,7 +408,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "normalizer": normalizer.to_dict(), "base_observation": base_obs.tolist(),
             "base_config": base_config.tolist(), "base_level": base_level.tolist(),
             "weather": {"path": str(weather_path),
-                        "sha256": rf.sha256_file(weather_path) if weather_path.is_file() else None},
+                        "sha256": sha256_file(weather_path) if weather_path.is_file() else None},
             "scenarios": [sc.name for sc in scenarios],
             "packages": rf.package_versions(), "git_commit": rf.git_commit(),
             "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
