@@ -92,6 +92,9 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
         if key not in info:
             raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")
     zip_path = run_dir / info.get("model_file", rf.MODEL_ZIP)
+    if not zip_path.exists():
+        raise FileNotFoundError(f"{zip_path} is missing: the run's status is {info.get('status')!r}; "
+                                "a stopped run gets its model.zip when resumed to the end (--resume)")
     if zip_path.resolve().parent != run_dir.resolve():
         raise ValueError(f"{run_dir / rf.RUN_JSON}: model_file must be a file in the run folder")
     normalizer = ObservationNormalizer.from_dict(info["normalizer"])

@@ -141,6 +141,7 @@ class RoundRecord:
     lengths: list[int] = field(default_factory=list)
     updated: bool = True
     failures: list[str | None] = field(default_factory=list)
+    first_weather: np.ndarray | None = None  # (n, 5) normalised weather of each first obs
 
     @property
     def failed(self) -> bool:
@@ -243,7 +244,8 @@ class RoundDriver:
                                    f"curriculum chose {c.phi.tolist()}")
         model._last_obs = obs
         model._last_episode_starts = np.ones(n, dtype=bool)
-        self.current = RoundRecord(choices, infos, int(model.num_timesteps))
+        self.current = RoundRecord(choices, infos, int(model.num_timesteps),
+                                   first_weather=self.normalizer.phi(np.asarray(obs)))
         return self.current
 
     def end_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:

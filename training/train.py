@@ -7,8 +7,12 @@ folder gets:
 * ``run.json`` — algorithm, seed, every hyperparameter (SB3 defaults included), the
   observation normaliser, the base first observation and configuration, the weather
   file's sha256, package versions, git commit, status and wall time;
-* ``levels.csv`` — one row per training episode: level φ, OU offsets μ, source (base,
-  uniform, ascent, replay), buffer index, score, return, seed, start day;
+* ``levels.csv`` — one row per training episode: level φ (``phi_*``, what the env
+  applied), OU offsets μ (``mu_*``), source (base, uniform, ascent, replay), buffer index,
+  whether the round updated θ, score, return, seed, start day, status (ok / failed /
+  discarded, with the EnergyPlus error) and ``first_obs_*``: the normalised weather of
+  the episode's actual first observation (the warm-up's last hour: the OU noise starts at
+  0 and reverts towards μ over τ, so this is close to φ only for the base level);
 * ``progress.csv`` — SB3's log (one row per round);
 * ``eval_curve.csv`` — timesteps, episode, scenario, reward_mean every ``eval_every``
   episodes (and at the start and the end);
@@ -51,11 +55,13 @@ DAYS_PER_YEAR = 365
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation
 #: is the end of the warm-up, before the noise matters).
 BASE_RESET_SEED = 0
+BASE_RESET_TRIES = 5
 
 LEVEL_COLUMNS: tuple[str, ...] = (
     "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
     *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
-    "score", "episode_return", "episode_length", "seed", "start_day", "status", "error")
+    "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
+    *(f"first_obs_{v}" for v in VARIABLE_NAMES))
 
 
 @dataclass
@@ -215,6 +221,19 @@ def _calendar_fn(base_day_of_week: float) -> Callable[[int], tuple[float, ...]]:
     return fn
 
 
+def _base_reset(env: gym.Env) -> tuple[np.ndarray, dict[str, Any]]:
+    """The base environment's first observation (Jan 1); retried on EnergyPlus failures."""
+    from training.simulation import EnergyPlusError
+
+    errors = []
+    for k in range(BASE_RESET_TRIES):
+        try:
+            return env.reset(seed=BASE_RESET_SEED + k, options={"start_day": 1})
+        except EnergyPlusError as exc:
+            errors.append(str(exc).splitlines()[0])
+    raise RuntimeError(f"the base environment failed to start {BASE_RESET_TRIES} times: {errors}")
+
+
 # -- the run ---------------------------------------------------------------------------
 
 def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
@@ -295,6 +314,8 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
         for k, name in enumerate(VARIABLE_NAMES):
             row[f"phi_{name}"] = repr(float(c.phi[k]))
             row[f"mu_{name}"] = repr(float(mu[k]))
+            row[f"first_obs_{name}"] = ("" if rec.first_weather is None or "energyplus_error" in info
+                                        else repr(float(rec.first_weather[j][k])))
         rows.append(row)
     return rows
 
@@ -355,7 +376,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         base_level = np.asarray(info_run["base_level"], float)
         weather_path = Path(info_run["weather"]["path"])
     else:
-        base_obs, base_info = eval_env.reset(seed=BASE_RESET_SEED, options={"start_day": 1})
+        base_obs, base_info = _base_reset(eval_env)
         eval_env.close()  # one EnergyPlus run per process: end this one before training's
         base_config = np.asarray(base_info["config"], float)
         base_level = np.asarray(base_info["level"], float)
