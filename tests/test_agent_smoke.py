@@ -93,3 +93,23 @@ def test_curve_and_bit_for_bit_resume_on_energyplus(tmp_path):
     pa = torch.load(a / "checkpoints/latest/policy.pt", weights_only=True)
     pb = torch.load(b / "checkpoints/latest/policy.pt", weights_only=True)
     assert all(torch.equal(pa[k], pb[k]) for k in pa)
+
+
+@pytest.mark.slow
+def test_two_environments_in_subprocesses(tmp_path):
+    cfg = TrainConfig(algo="activeplr", timesteps=2 * 2 * 48, seed=0, episode_days=2, n_envs=2,
+                      eval_every=0, checkpoint_every=0)
+    out = train(cfg, tmp_path / "k2", quiet=True)
+    rows = [r for r in read_csv(out / "levels.csv") if r["status"] == "ok"]
+    assert len(rows) == 4 and {r["env_index"] for r in rows} == {"0", "1"}
+    assert len({r["seed"] for r in rows}) == 4
+    load_agent(out).act(np.zeros(20, np.float32))
+
+
+@pytest.mark.slow
+def test_full_year_episode_the_paper_default(tmp_path):
+    cfg = TrainConfig(algo="vanilla", timesteps=8760, seed=0, eval_every=0, checkpoint_every=0)
+    out = train(cfg, tmp_path / "year", quiet=True)
+    rows = [r for r in read_csv(out / "levels.csv") if r["status"] == "ok"]
+    assert len(rows) == 1 and int(rows[0]["episode_length"]) == 8760 and rows[0]["start_day"] == "1"
+    assert json.loads((out / "run.json").read_text())["hyperparameters"]["n_steps"] == 8760
