@@ -41,6 +41,9 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
         g.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name))
     g.add_argument("--n-epochs", type=int, default=d.n_epochs)
     g.add_argument("--batch-size", type=int, default=d.batch_size)
+    g.add_argument("--clip-range-vf", type=float, default=d.clip_range_vf)
+    g.add_argument("--target-kl", type=float, default=d.target_kl)
+    g.add_argument("--no-normalize-advantage", action="store_true")
     g = p.add_argument_group("policy")
     pd_ = PolicyConfig()
     g.add_argument("--activation", choices=("relu", "tanh"), default=pd_.activation)
@@ -74,7 +77,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         torch_threads=args.torch_threads,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
-                      ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm),
+                      ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,
+                      clip_range_vf=args.clip_range_vf, target_kl=args.target_kl,
+                      normalize_advantage=not args.no_normalize_advantage),
         policy=PolicyConfig(hidden_sizes=tuple(args.hidden_sizes), activation=args.activation,
                             dropout=args.dropout, shared_trunk=args.shared_trunk),
         curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
