@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from datetime import datetime, timezone
 from pathlib import Path
@@ -278,6 +279,14 @@ def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
     p = cfg.ppo
     n_steps = cfg.episode_steps
+    with warnings.catch_warnings():
+        # 8760 % 64 != 0: SB3 warns that the last minibatch of each epoch is smaller (56);
+        # that is expected with SB3's default batch size and whole-year rollouts.
+        warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+        return _new_model(cfg, env, p, n_steps)
+
+
+def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> CurriculumPPO:
     return CurriculumPPO(
         MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
         batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,
