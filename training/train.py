@@ -507,6 +507,12 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
             saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
             saved.replace(out / rf.MODEL_ZIP)
+    except BaseException as exc:
+        info = rf.read_json(run_json)
+        info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
+                     "updated": datetime.now(timezone.utc).isoformat()})
+        rf.write_json(run_json, info)
+        raise
     finally:
         bar.close()
         env.close()
