@@ -1,0 +1,242 @@
+"""Resumable, crash-safe store of episode results under ``results/NAME/``.
+
+Layout::
+
+    results/NAME/
+      episodes/<readable>--<key>.<status>.parquet   one row per finished episode (status ok|failed)
+      traces/<readable>--<key>.parquet              per-step traces (``--traces``)
+      errors/<readable>--<key>.txt                  traceback and EnergyPlus .err excerpt of failures
+      episodes.parquet                              all rows, compacted (atomic)
+      manifest.json                                 see :mod:`evaluation.manifest`
+
+Every file is written to a temporary name and moved into place with ``os.replace``,
+so a run killed at any point (even SIGKILL) leaves either the whole file or none;
+a rerun skips the keys that have a file. The status is part of the file name, so
+finding what is done needs a directory listing only, not thousands of reads.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.dataset as pads
+import pyarrow.parquet as pq
+
+from evaluation.schema import KEY_COLUMNS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
+
+STATUSES = ("ok", "failed")
+COMPACTED_NAME = "episodes.parquet"
+KEY_HEX_CHARS = 16  # 64 bits: collisions are negligible for millions of episodes
+
+_FILE_RE = re.compile(r"^(?P<readable>.*)--(?P<key>[0-9a-f]{16})\.(?P<status>ok|failed)\.parquet$")
+_UNSAFE = re.compile(r"[^A-Za-z0-9_-]+")
+
+
+def episode_key(fields: Mapping[str, object]) -> str:
+    """Stable hash of an episode's identity.
+
+    Parameters
+    ----------
+    fields : mapping
+        Must hold every column of :data:`evaluation.schema.KEY_COLUMNS` (ints, strings
+        or None); other entries are ignored.
+
+    Returns
+    -------
+    str
+        16 lowercase hex characters; the same for the same key on any machine.
+    """
+    missing = [c for c in KEY_COLUMNS if c not in fields]
+    if missing:
+        raise ValueError(f"episode key needs {missing}")
+    ident = {c: _plain(fields[c]) for c in KEY_COLUMNS}
+    blob = json.dumps(ident, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:KEY_HEX_CHARS]
+
+
+def _plain(value: object) -> object:
+    # numpy ints/pandas NA must hash like their plain Python counterparts.
+    if value is None or value is pd.NA:
+        return None
+    if isinstance(value, float) and value != value:
+        return None
+    if hasattr(value, "item"):
+        return value.item()
+    return value
+
+
+def readable_name(fields: Mapping[str, object]) -> str:
+    """Human-readable file-name prefix (agent, scenario, fidelity, seed), filesystem safe."""
+    parts = [str(fields["agent"]), str(fields["scenario"]), str(fields["fidelity"]), f"s{fields['eval_seed']}"]
+    return "__".join(_UNSAFE.sub("_", p) for p in parts)[:120]
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def atomic_write_table(table: pa.Table, path: Path) -> None:
+    """Write an Arrow table as parquet to ``path`` atomically."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class ResultStore:
+    """The episodes of one results folder.
+
+    Parameters
+    ----------
+    root : path
+        ``results/NAME``; created if missing.
+    """
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+        self.episodes_dir = self.root / "episodes"
+        self.traces_dir = self.root / "traces"
+        self.errors_dir = self.root / "errors"
+        self.compacted_path = self.root / COMPACTED_NAME
+        self.manifest_path = self.root / "manifest.json"
+
+    # -- reading -----------------------------------------------------------------------
+    def status_by_key(self) -> dict[str, str]:
+        """Status ("ok" or "failed") of every recorded key; "ok" wins if both files exist."""
+        out: dict[str, str] = {}
+        if not self.episodes_dir.is_dir():
+            return out
+        for entry in os.scandir(self.episodes_dir):
+            m = _FILE_RE.match(entry.name)
+            if m is None:
+                continue
+            key, status = m["key"], m["status"]
+            if out.get(key) != "ok":
+                out[key] = status
+        return out
+
+    def episode_files(self) -> list[Path]:
+        """The episode files that count: one per key, the "ok" one when a retry succeeded."""
+        chosen: dict[str, Path] = {}
+        if not self.episodes_dir.is_dir():
+            return []
+        for entry in sorted(os.scandir(self.episodes_dir), key=lambda e: e.name):
+            m = _FILE_RE.match(entry.name)
+            if m is None:
+                continue
+            key = m["key"]
+            if key not in chosen or m["status"] == "ok":
+                chosen[key] = Path(entry.path)
+        return [chosen[k] for k in sorted(chosen)]
+
+    def has_traces(self, fields: Mapping[str, object]) -> bool:
+        """Whether the per-step traces of this episode are on disk."""
+        return self.trace_path(fields).exists()
+
+    def trace_path(self, fields: Mapping[str, object]) -> Path:
+        return self.traces_dir / f"{readable_name(fields)}--{episode_key(fields)}.parquet"
+
+    def read_episodes(self) -> pd.DataFrame:
+        """All recorded rows, read from the per-episode files (not the compacted file)."""
+        files = self.episode_files()
+        if not files:
+            return table_to_frame(SCHEMA.empty_table())
+        table = pads.dataset([str(f) for f in files], schema=SCHEMA, format="parquet").to_table()
+        return table_to_frame(table)
+
+    def is_compacted_stale(self) -> bool:
+        """True when ``episodes.parquet`` is missing or older/smaller than the episode files."""
+        files = self.episode_files()
+        if not self.compacted_path.exists():
+            return bool(files)
+        if not files:
+            return False
+        newest = max(f.stat().st_mtime_ns for f in files)
+        if newest > self.compacted_path.stat().st_mtime_ns:
+            return True
+        return pq.ParquetFile(self.compacted_path).metadata.num_rows != len(files)
+
+    # -- writing -----------------------------------------------------------------------
+    def write_episode(
+        self,
+        row: Mapping[str, object],
+        traces: pa.Table | None = None,
+        error_text: str | None = None,
+    ) -> Path:
+        """Record one finished (or failed) episode.
+
+        Traces are written before the row, so a row on disk implies its traces are too.
+        A successful retry removes the earlier failure record.
+
+        Parameters
+        ----------
+        row : mapping
+            A results row (see :data:`evaluation.schema.SCHEMA`); ``status`` must be ok|failed.
+        traces : pyarrow.Table, optional
+            Per-step traces (:data:`evaluation.schema.TRACE_SCHEMA`).
+        error_text : str, optional
+            Full traceback and .err excerpt of a failure, kept in ``errors/``.
+
+        Returns
+        -------
+        pathlib.Path
+            The episode file.
+        """
+        status = row.get("status")
+        if status not in STATUSES:
+            raise ValueError(f"row status must be one of {STATUSES}, got {status!r}")
+        key = episode_key(row)
+        if row.get("key") not in (None, key):
+            raise ValueError(f"row key {row.get('key')!r} does not match its fields ({key})")
+        row = {**row, "key": key}
+        name = f"{readable_name(row)}--{key}"
+        self.episodes_dir.mkdir(parents=True, exist_ok=True)
+        if traces is not None:
+            self.traces_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_table(traces.cast(TRACE_SCHEMA), self.traces_dir / f"{name}.parquet")
+        if error_text is not None:
+            self.errors_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(self.errors_dir / f"{name}.txt", error_text.encode())
+        path = self.episodes_dir / f"{name}.{status}.parquet"
+        atomic_write_table(rows_to_table([row]), path)
+        if status == "ok":
+            for stale in (self.episodes_dir / f"{name}.failed.parquet", self.errors_dir / f"{name}.txt"):
+                stale.unlink(missing_ok=True)
+        return path
+
+    def compact(self) -> Path:
+        """Write all rows into ``episodes.parquet`` (sorted by key columns), atomically.
+
+        Returns
+        -------
+        pathlib.Path
+            The compacted file.
+        """
+        df = self.read_episodes()
+        df = df.sort_values(["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "key"], kind="stable")
+        table = pa.Table.from_pandas(df, schema=SCHEMA, preserve_index=False)
+        self.root.mkdir(parents=True, exist_ok=True)
+        atomic_write_table(table, self.compacted_path)
+        return self.compacted_path
+
+    def remove_partial_files(self) -> int:
+        """Delete temporary files left by a killed run; returns how many."""
+        n = 0
+        for d in (self.episodes_dir, self.traces_dir, self.errors_dir, self.root):
+            if d.is_dir():
+                for p in d.glob(".*.part"):
+                    p.unlink(missing_ok=True)
+                    n += 1
+        return n
