@@ -1,0 +1,131 @@
+"""Which agents to evaluate: the rule-based and random baselines, and trained run folders.
+
+An agent is given on the command line either as a baseline name (``rbc``,
+``random``) or as a training run folder (``runs/A``: an SB3 zip plus ``run.json``
+with ``algo`` and ``seed``). The run folder's name is the agent's name.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+#: Baseline controllers built by ``training.controllers.make_controller``.
+BASELINES = ("rbc", "random")
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent to evaluate (picklable; the policy itself is built in the worker).
+
+    Attributes
+    ----------
+    name : str
+        Agent name in the results (``rbc``, ``random``, or the run folder's name).
+    algo : str
+        Algorithm (``rbc``, ``random``, or ``run.json``'s ``algo``).
+    train_seed : int or None
+        ``run.json``'s ``seed``; None for the baselines.
+    path : str or None
+        Absolute run folder for trained agents.
+    run_json_sha256 : str or None
+        Hash of ``run.json`` (recorded in the manifest; a changed agent is detected).
+    """
+
+    name: str
+    algo: str
+    train_seed: int | None
+    path: str | None = None
+    run_json_sha256: str | None = None
+
+    @property
+    def is_baseline(self) -> bool:
+        return self.path is None
+
+
+def resolve_agent(spec: str) -> AgentSpec:
+    """Turn a command-line agent spec into an :class:`AgentSpec`.
+
+    Parameters
+    ----------
+    spec : str
+        ``rbc``, ``random`` or a run folder path.
+
+    Returns
+    -------
+    AgentSpec
+
+    Raises
+    ------
+    ValueError
+        When the spec is neither a baseline nor a readable run folder.
+    """
+    path = Path(spec)
+    if spec in BASELINES and not path.is_dir():
+        return AgentSpec(name=spec, algo=spec, train_seed=None)
+    if not path.is_dir():
+        raise ValueError(
+            f"agent {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor a run folder; "
+            "give a folder made by `python -m training train` (with run.json)"
+        )
+    run_json = path / "run.json"
+    if not run_json.is_file():
+        raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
+    raw = run_json.read_bytes()
+    try:
+        meta = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{run_json} is not valid JSON ({exc}); re-run training or fix the file") from None
+    for field in ("algo", "seed"):
+        if field not in meta:
+            raise ValueError(f"{run_json} lacks the field {field!r} (needs algo and seed)")
+    try:
+        seed = int(meta["seed"])
+    except (TypeError, ValueError):
+        raise ValueError(f"{run_json}: field 'seed' must be an integer, got {meta['seed']!r}") from None
+    return AgentSpec(
+        name=path.resolve().name,
+        algo=str(meta["algo"]),
+        train_seed=seed,
+        path=str(path.resolve()),
+        run_json_sha256=hashlib.sha256(raw).hexdigest(),
+    )
+
+
+def resolve_agents(specs: list[str]) -> list[AgentSpec]:
+    """Resolve several specs; agent names must be unique (they key the results)."""
+    agents = [resolve_agent(s) for s in specs]
+    seen: dict[str, str] = {}
+    for spec, a in zip(specs, agents):
+        if a.name in seen:
+            raise ValueError(
+                f"agents {seen[a.name]!r} and {spec!r} would both be called {a.name!r} in the results; "
+                "rename one run folder"
+            )
+        seen[a.name] = spec
+    return agents
+
+
+# Per-process cache: a worker evaluating many episodes of one trained agent loads it once.
+_LOADED: dict[tuple[str, str | None], object] = {}
+
+
+def build_policy(agent: AgentSpec, eval_seed: int) -> object:
+    """Build the policy object (``act(obs)``, ``reset()``) for one episode.
+
+    Baselines are built afresh with ``seed=eval_seed`` (the random controller's draws
+    are then reproducible per evaluation seed); trained agents are loaded once per
+    process with ``training.load_agent``.
+    """
+    if agent.is_baseline:
+        from training.controllers import make_controller
+
+        return make_controller(agent.name, seed=eval_seed)
+    cache_key = (agent.path, agent.run_json_sha256)
+    if cache_key not in _LOADED:
+        from training import load_agent
+
+        _LOADED.clear()  # keep at most one trained policy in memory per worker
+        _LOADED[cache_key] = load_agent(agent.path)
+    return _LOADED[cache_key]

@@ -1,0 +1,217 @@
+"""One episode: one agent on one scenario at one fidelity and evaluation seed.
+
+:func:`run_episode` is what the executors run in their worker processes. It never
+raises for a failing simulation: the failure becomes a results row with
+``status="failed"`` and the error (with the EnergyPlus .err excerpt), so one bad
+episode cannot stop the others.
+"""
+from __future__ import annotations
+
+import datetime as dt
+import os
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+from evaluation.agents import AgentSpec, build_policy
+from evaluation.store import episode_key
+
+#: Simulation timesteps per hour of each fidelity (the paper: 1 h training, 15 min "Sim2Real").
+FIDELITIES = {"1h": 1, "15min": 4}
+REWARD_AGGREGATIONS = ("mean", "last")
+WEATHER_MODES = ("ou", "real")
+ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """Everything a worker needs to run one episode (picklable, no open resources).
+
+    Attributes
+    ----------
+    agent : AgentSpec
+    scenario : weatherfit.scenarios.Scenario
+        Carries the (5, 3) OU config, the EPW to perturb, set name and station info.
+    fidelity : {"1h", "15min"}
+    eval_seed : int
+        Reset seed: the OU noise realisation (common to all agents).
+    episode_days : int or None
+        None = full year.
+    start_day : int or None
+        Day of year 1..365; None = drawn by the env from the reset seed.
+    weather : {"ou", "real"}
+        How the scenarios were loaded (recorded; the scenario already holds its weather).
+    reward_aggregation : {"mean", "last"}
+        How the 4 sub-step rewards of an hour combine at 15 min.
+    traces : bool
+        Return per-step traces too.
+    """
+
+    agent: AgentSpec
+    scenario: Any
+    fidelity: str
+    eval_seed: int
+    episode_days: int | None = None
+    start_day: int | None = None
+    weather: str = "ou"
+    reward_aggregation: str = "mean"
+    traces: bool = False
+
+    def __post_init__(self) -> None:
+        if self.fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {self.fidelity!r}")
+        if self.reward_aggregation not in REWARD_AGGREGATIONS:
+            raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, got {self.reward_aggregation!r}")
+        if self.weather not in WEATHER_MODES:
+            raise ValueError(f"weather must be one of {WEATHER_MODES}, got {self.weather!r}")
+        if self.episode_days is not None and not 1 <= self.episode_days <= 365:
+            raise ValueError(f"episode_days must be in 1..365 (or None for the full year), got {self.episode_days}")
+        if self.start_day is not None and not 1 <= self.start_day <= 365:
+            raise ValueError(f"start_day must be a day of year in 1..365, got {self.start_day}")
+
+    def key_fields(self) -> dict[str, object]:
+        """The episode's key columns (see :data:`evaluation.schema.KEY_COLUMNS`)."""
+        return {
+            "agent": self.agent.name,
+            "scenario": self.scenario.name,
+            "fidelity": self.fidelity,
+            "eval_seed": int(self.eval_seed),
+            "episode_days": self.episode_days,
+            "start_day": self.start_day,
+            "weather": self.weather,
+            "reward_aggregation": self.reward_aggregation,
+        }
+
+    @property
+    def key(self) -> str:
+        return episode_key(self.key_fields())
+
+    def describe(self) -> dict[str, object]:
+        """Key columns plus the descriptive columns of the results row."""
+        s = self.scenario
+        return {
+            "key": self.key,
+            **self.key_fields(),
+            "algo": self.agent.algo,
+            "train_seed": self.agent.train_seed,
+            "scenario_set": s.scenario_set,
+            "station": getattr(s, "station", None),
+            "latitude": _float_or_none(getattr(s, "latitude", None)),
+            "longitude": _float_or_none(getattr(s, "longitude", None)),
+        }
+
+
+@dataclass
+class EpisodeResult:
+    """A results row, optional traces (pyarrow.Table) and the full error text of a failure."""
+
+    row: dict
+    traces: Any = None
+    error_text: str | None = None
+
+
+def _float_or_none(x: object) -> float | None:
+    return None if x is None else float(x)
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = float("nan")) -> EpisodeResult:
+    """The results row of an episode that raised ``exc`` (or whose worker died).
+
+    Parameters
+    ----------
+    task : EpisodeTask
+    exc : BaseException
+        ``training.env.EnergyPlusError`` carries ``err_excerpt`` (the .err file's severe lines).
+    wall_time_s : float
+        Time spent before the failure.
+    """
+    excerpt = getattr(exc, "err_excerpt", None)
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    if excerpt:
+        text += "\n--- EnergyPlus .err excerpt ---\n" + str(excerpt)
+    row = {
+        **task.describe(),
+        "status": "failed",
+        "error": f"{type(exc).__name__}: {exc}"[:ERROR_CHARS],
+        "err_excerpt": None if excerpt is None else str(excerpt)[:ERROR_CHARS],
+        "wall_time_s": wall_time_s,
+        "finished_at": _now(),
+    }
+    return EpisodeResult(row=row, error_text=text)
+
+
+def _limit_threads() -> None:
+    # One episode per core: BLAS/torch threads would only fight over the same cores.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a project dependency
+        return
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+def run_episode(task: EpisodeTask) -> EpisodeResult:
+    """Run one episode with ``training.env.BuildingEnv`` and return its metrics row.
+
+    The env is reset with ``seed=task.eval_seed`` and the scenario's config and weather
+    file; the agent acts once per hour (at 15 min the env holds the action for the
+    four sub-steps).
+
+    Parameters
+    ----------
+    task : EpisodeTask
+
+    Returns
+    -------
+    EpisodeResult
+        ``row["status"]`` is "ok", or "failed" with ``error``/``err_excerpt``.
+    """
+    from evaluation.metrics import episode_metrics, episode_traces
+
+    t0 = time.perf_counter()
+    env = None
+    try:
+        _limit_threads()
+        from training.env import BuildingEnv
+
+        policy = build_policy(task.agent, task.eval_seed)
+        env = BuildingEnv(
+            timesteps_per_hour=FIDELITIES[task.fidelity],
+            reward_aggregation=task.reward_aggregation,
+            episode_days=task.episode_days,
+            start_day=task.start_day,
+        )
+        options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}
+        obs, _ = env.reset(seed=int(task.eval_seed), options=options)
+        policy.reset()
+        rewards: list[float] = []
+        infos: list[dict] = []
+        actions: list = []
+        done = False
+        while not done:
+            action = policy.act(obs)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(float(reward))
+            infos.append(info)
+            if task.traces:
+                actions.append(action)
+            done = terminated or truncated
+        metrics = episode_metrics(rewards, infos)
+        row = {**task.describe(), **metrics, "status": "ok", "wall_time_s": time.perf_counter() - t0,
+               "finished_at": _now()}
+        traces = episode_traces(row, rewards, infos, actions) if task.traces else None
+        return EpisodeResult(row=row, traces=traces)
+    except Exception as exc:  # noqa: BLE001 - every failure becomes a recorded row
+        return failed_result(task, exc, time.perf_counter() - t0)
+    finally:
+        if env is not None:
+            try:
+                env.close()
+            except Exception:  # noqa: BLE001 - closing a failed simulation must not mask its error
+                pass
