@@ -1,0 +1,153 @@
+"""``python -m evaluation``: run evaluations and summarise results folders.
+
+Examples
+--------
+::
+
+    python -m evaluation run --agents runs/A rbc random --scenarios phi0 extreme us120 \\
+        --fidelity 1h 15min --seeds 0 1 2 --out results/NAME
+    python -m evaluation summary results/NAME
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import pandas as pd
+
+from evaluation.episode import FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+
+SCENARIO_SETS = ("phi0", "extreme", "us120")
+
+
+def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:
+    """Scenarios named on the command line: set names and/or single scenario names.
+
+    Parameters
+    ----------
+    tokens : sequence of str
+        ``phi0``, ``extreme``, ``us120`` (whole sets) or scenario names (``drought``, a
+        us120 station stem, ...).
+    weather : {"ou", "real"}
+
+    Returns
+    -------
+    list of weatherfit.scenarios.Scenario
+        In the order given, without duplicates.
+    """
+    from weatherfit.scenarios import load_scenarios
+
+    sets = [t for t in tokens if t in SCENARIO_SETS]
+    singles = [t for t in tokens if t not in SCENARIO_SETS]
+    needed = list(SCENARIO_SETS) if singles else sets
+    loaded = load_scenarios(tuple(dict.fromkeys(needed)), weather=weather)
+    by_name = {s.name: s for s in loaded}
+    unknown = [t for t in singles if t not in by_name]
+    if unknown:
+        examples = [s.name for s in loaded if s.scenario_set != "us120"]
+        raise ValueError(f"unknown scenarios {unknown}; give a set ({', '.join(SCENARIO_SETS)}), "
+                         f"one of {examples} or a us120 station stem")
+    out: dict[str, object] = {}
+    for t in tokens:
+        for s in (loaded if t in SCENARIO_SETS else [by_name[t]]):
+            if t in SCENARIO_SETS and s.scenario_set != t:
+                continue
+            out.setdefault(s.name, s)
+    return list(out.values())
+
+
+def _day(value: str) -> int:
+    d = int(value)
+    if not 1 <= d <= 365:
+        raise argparse.ArgumentTypeError(f"must be a day count/day of year in 1..365, got {d}")
+    return d
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m evaluation", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="evaluate agents on scenarios (resumable)")
+    r.add_argument("--agents", nargs="+", required=True,
+                   help="run folders (with run.json) and/or the baselines rbc, random")
+    r.add_argument("--scenarios", nargs="+", default=list(SCENARIO_SETS),
+                   help="scenario sets (phi0 extreme us120) and/or scenario names; default all sets")
+    r.add_argument("--fidelity", nargs="+", choices=list(FIDELITIES), default=list(FIDELITIES),
+                   help="simulation timestep: 1h (training fidelity) and/or 15min (the Sim2Real proxy)")
+    r.add_argument("--seeds", nargs="+", type=int, default=[0], help="evaluation (reset) seeds")
+    r.add_argument("--out", required=True, help="results folder, e.g. results/NAME")
+    r.add_argument("--executor", choices=["local", "ray"], default="local")
+    r.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    r.add_argument("--workers", type=int, default=None, help="worker processes / CPUs (default: one per core)")
+    r.add_argument("--tasks-per-worker", type=int, default=None,
+                   help="episodes before a worker process is replaced (EnergyPlus leaks memory)")
+    r.add_argument("--episode-days", type=_day, default=None, help="days per episode (default: the full year)")
+    r.add_argument("--start-day", type=_day, default=None,
+                   help="first day of year of short episodes (default: drawn from the eval seed)")
+    r.add_argument("--weather", choices=list(WEATHER_MODES), default="ou",
+                   help="ou: base weather + the scenario's OU noise; real: us120 stations' own EPWs")
+    r.add_argument("--reward-aggregation", choices=list(REWARD_AGGREGATIONS), default="mean",
+                   help="15 min hourly reward: mean of the 4 sub-steps (default) or the last one (original code)")
+    r.add_argument("--traces", action="store_true", help="also write per-step traces to traces/*.parquet")
+    r.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+
+    s = sub.add_parser("summary", help="print the summary table of a results folder")
+    s.add_argument("results", help="results folder or parquet file")
+    return p
+
+
+def _print_table(df: pd.DataFrame) -> None:
+    from evaluation.runner import summary_table
+
+    table = summary_table(df)
+    if table.empty:
+        print("no episodes")
+        return
+    with pd.option_context("display.width", 200, "display.max_rows", 500, "display.float_format", "{:.4g}".format):
+        print(table.to_string(index=False))
+
+
+def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from evaluation.agents import resolve_agents
+    from evaluation.executors import DEFAULT_TASKS_PER_WORKER, make_executor
+    from evaluation.runner import run_evaluation
+
+    if args.start_day is not None and args.episode_days is None:
+        raise ValueError("--start-day needs --episode-days (a full-year episode starts on 1 January)")
+    agents = resolve_agents(args.agents)
+    scenarios = select_scenarios(args.scenarios, weather=args.weather)
+    executor = make_executor(args.executor, workers=args.workers, address=args.address,
+                             tasks_per_worker=args.tasks_per_worker or DEFAULT_TASKS_PER_WORKER)
+    summary = run_evaluation(
+        args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
+        start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
+        traces=args.traces, retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
+    )
+    n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0
+    if not args.quiet:
+        _print_table(summary.results)
+        print(f"{summary.planned} episodes planned, {summary.skipped} already done, {summary.ran} run "
+              f"({summary.ok} ok, {summary.failed} failed) in {summary.wall_time_s:.1f} s -> {args.out}")
+    if n_failed:
+        print(f"{n_failed} episode(s) failed: see {args.out}/errors/ and rerun with --retry-failed",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (1 when any episode failed, 2 on bad input)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return cmd_run(args, argv)
+        from evaluation.analysis import load_results
+
+        _print_table(load_results(args.results))
+        return 0
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,176 @@
+"""``results/NAME/manifest.json``: what produced the results in a folder.
+
+It records the agents (with the sha256 of their ``run.json``), the scenario
+definition files' and each scenario's hashes, the code version, the settings
+and the start/end/wall time of every invocation. A rerun into the same folder
+refuses to mix results of a changed agent or scenario under the same name.
+"""
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import subprocess
+import sys
+from collections.abc import Iterable
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from evaluation.agents import AgentSpec
+from evaluation.store import ResultStore, atomic_write_bytes
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MANIFEST_VERSION = 1
+
+
+class ManifestMismatch(ValueError):
+    """The results folder was produced with a different agent or scenario of the same name."""
+
+
+def now_iso() -> str:
+    """Current UTC time, ISO 8601."""
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def code_version() -> dict[str, str | None]:
+    """Package version and, in a git checkout, ``git describe`` and the commit.
+
+    Returns
+    -------
+    dict
+        version, describe (e.g. ``9d91e49-dirty``), commit (40 hex) — None when unknown.
+    """
+    from importlib import metadata
+
+    try:
+        version = metadata.version("weatherfit")
+    except metadata.PackageNotFoundError:
+        version = None
+    out = {"version": version, "describe": None, "commit": None}
+    for field, args in (("describe", ["describe", "--always", "--dirty", "--tags"]), ("commit", ["rev-parse", "HEAD"])):
+        try:
+            res = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if res.returncode == 0:
+            out[field] = res.stdout.strip()
+    return out
+
+
+@lru_cache(maxsize=512)
+def file_sha256(path: str) -> str:
+    """Hex sha256 of a file (cached: the base EPW is shared by 126 scenarios)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def scenario_record(scenario: Any) -> dict[str, Any]:
+    """Identity of one scenario: set, config, weather file name and hash, and their digest."""
+    weather = Path(scenario.weather)
+    rec = {
+        "scenario_set": scenario.scenario_set,
+        "config": [[float(x) for x in row] for row in scenario.config],
+        "weather_file": weather.name,
+        "weather_sha256": file_sha256(str(weather)) if weather.is_file() else None,
+    }
+    rec["sha256"] = hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()
+    return rec
+
+
+def agent_record(agent: AgentSpec) -> dict[str, Any]:
+    """Identity of one agent for the manifest."""
+    return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
+            "run_json_sha256": agent.run_json_sha256}
+
+
+def read_manifest(store: ResultStore) -> dict[str, Any] | None:
+    """The folder's manifest, or None when there is none yet."""
+    if not store.manifest_path.exists():
+        return None
+    try:
+        return json.loads(store.manifest_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{store.manifest_path} is not valid JSON ({exc}); move it away to start afresh") from None
+
+
+def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec], scenarios: Iterable[Any]) -> None:
+    """Refuse to add episodes of a changed agent or scenario to an existing results folder.
+
+    Raises
+    ------
+    ManifestMismatch
+        Naming the agent/scenario, the old and new hashes and what to do.
+    """
+    if not existing:
+        return
+    old_agents = existing.get("agents", {})
+    for a in agents:
+        old = old_agents.get(a.name)
+        if old is not None and old.get("run_json_sha256") != a.run_json_sha256:
+            raise ManifestMismatch(
+                f"agent {a.name!r} changed since these results were made: run.json sha256 "
+                f"{old.get('run_json_sha256')} -> {a.run_json_sha256} ({a.path}). "
+                "Write to a new --out folder (or delete the folder) to evaluate the new agent."
+            )
+    old_scen = existing.get("scenarios", {})
+    for s in scenarios:
+        old = old_scen.get(s.name)
+        if old is not None and old.get("sha256") != scenario_record(s)["sha256"]:
+            raise ManifestMismatch(
+                f"scenario {s.name!r} changed since these results were made (config or weather file "
+                "differs from manifest.json). Write to a new --out folder."
+            )
+
+
+def write_manifest(
+    store: ResultStore,
+    existing: dict[str, Any] | None,
+    agents: Iterable[AgentSpec],
+    scenarios: Iterable[Any],
+    settings: dict[str, Any],
+    invocation: dict[str, Any],
+) -> dict[str, Any]:
+    """Merge this invocation into the manifest and write it atomically.
+
+    Parameters
+    ----------
+    store : ResultStore
+    existing : dict or None
+        The manifest read at the start (:func:`read_manifest`).
+    agents, scenarios : iterables
+        Of this invocation (added to the earlier ones).
+    settings : dict
+        Fidelities, seeds, episode settings, traces.
+    invocation : dict
+        id (unique per invocation), start_time, end_time (None while running), wall_time_s,
+        argv, executor, counts.
+
+    Returns
+    -------
+    dict
+        The manifest written.
+    """
+    from weatherfit.scenarios import scenario_files
+
+    m = dict(existing or {})
+    m["manifest_version"] = MANIFEST_VERSION
+    m["results"] = store.root.name
+    m.setdefault("agents", {}).update({a.name: agent_record(a) for a in agents})
+    m.setdefault("scenarios", {}).update({s.name: scenario_record(s) for s in scenarios})
+    m["scenario_files"] = scenario_files()
+    m["code_version"] = code_version()
+    m["python"] = sys.version.split()[0]
+    m["settings"] = settings
+    invs = [i for i in m.get("invocations", []) if i.get("id") != invocation.get("id")]
+    invs.append({**invocation, "settings": settings})
+    m["invocations"] = invs
+    m["start_time"] = invs[0]["start_time"]
+    m["end_time"] = invocation.get("end_time")
+    m["wall_time_s"] = sum(i.get("wall_time_s") or 0.0 for i in invs)
+    store.root.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(store.manifest_path, (json.dumps(m, indent=2, sort_keys=False) + "\n").encode())
+    return m

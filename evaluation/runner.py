@@ -1,0 +1,220 @@
+"""Plan the episodes of an evaluation, run the missing ones and record everything.
+
+:func:`run_evaluation` is what ``python -m evaluation run`` calls: it builds the
+agents x scenarios x fidelities x seeds plan, skips the keys already in the
+results folder, runs the rest on an executor, writes each result as it arrives,
+compacts ``episodes.parquet`` and updates ``manifest.json``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from evaluation.agents import AgentSpec
+from evaluation.episode import FIDELITIES, EpisodeResult, EpisodeTask, failed_result, run_episode
+from evaluation.executors import LocalExecutor, RayExecutor
+from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
+from evaluation.store import ResultStore
+
+#: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
+FIDELITY_ORDER = {"15min": 0, "1h": 1}
+
+
+def plan_tasks(
+    agents: Sequence[AgentSpec],
+    scenarios: Sequence[Any],
+    fidelities: Sequence[str],
+    seeds: Sequence[int],
+    episode_days: int | None = None,
+    start_day: int | None = None,
+    weather: str = "ou",
+    reward_aggregation: str = "mean",
+    traces: bool = False,
+) -> list[EpisodeTask]:
+    """Every (agent, scenario, fidelity, seed) episode, in execution order.
+
+    Parameters
+    ----------
+    agents : AgentSpec list
+    scenarios : weatherfit.scenarios.Scenario list (unique names)
+    fidelities : subset of ``("1h", "15min")``
+    seeds : evaluation seeds
+    episode_days, start_day, weather, reward_aggregation, traces
+        See :class:`evaluation.episode.EpisodeTask`.
+
+    Returns
+    -------
+    list of EpisodeTask
+        15 min episodes first; within a fidelity the agents of one (scenario, seed) are
+        adjacent so that partial results are already paired.
+    """
+    for f in fidelities:
+        if f not in FIDELITIES:
+            raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
+    names = [s.name for s in scenarios]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ValueError(f"scenario names must be unique, repeated: {dupes}")
+    tasks = [
+        EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), episode_days=episode_days,
+                    start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces)
+        for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
+        for s in scenarios
+        for seed in dict.fromkeys(seeds)
+        for a in agents
+    ]
+    return tasks
+
+
+@dataclass
+class RunSummary:
+    """What an invocation did and the state of its planned episodes."""
+
+    planned: int
+    skipped: int
+    ran: int
+    ok: int
+    failed: int
+    wall_time_s: float
+    results: pd.DataFrame = field(repr=False)
+    manifest: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def any_failed(self) -> bool:
+        """Whether any planned episode is recorded as failed (now or in an earlier run)."""
+        return bool((self.results["status"] == "failed").any()) if len(self.results) else False
+
+
+def todo_tasks(store: ResultStore, tasks: Sequence[EpisodeTask], retry_failed: bool = False) -> list[EpisodeTask]:
+    """The tasks still to run: not recorded, failed (with ``retry_failed``), or missing traces."""
+    status = store.status_by_key()
+    out = []
+    for t in tasks:
+        s = status.get(t.key)
+        if s is None or (s == "failed" and retry_failed):
+            out.append(t)
+        elif s == "ok" and t.traces and not store.has_traces(t.key_fields()):
+            out.append(t)  # asked for traces this time: rerun to get them
+    return out
+
+
+def summary_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Per agent, scenario set and fidelity: episode counts and mean metrics."""
+    if df.empty:
+        return pd.DataFrame()
+    g = df.groupby(["agent", "scenario_set", "fidelity"], sort=True)
+    out = g.agg(
+        ok=("status", lambda s: int((s == "ok").sum())),
+        failed=("status", lambda s: int((s == "failed").sum())),
+        reward_mean=("reward_mean", "mean"),
+        energy_kwh=("energy_kwh", "mean"),
+        comfort_violation_pct=("comfort_violation_pct", "mean"),
+        comfort_violation_days=("comfort_violation_days", "mean"),
+    )
+    return out.reset_index()
+
+
+def run_evaluation(
+    out: str | Path,
+    agents: Sequence[AgentSpec],
+    scenarios: Sequence[Any],
+    fidelities: Sequence[str] = ("1h", "15min"),
+    seeds: Sequence[int] = (0,),
+    *,
+    episode_days: int | None = None,
+    start_day: int | None = None,
+    weather: str = "ou",
+    reward_aggregation: str = "mean",
+    traces: bool = False,
+    retry_failed: bool = False,
+    executor: LocalExecutor | RayExecutor | None = None,
+    quiet: bool = False,
+    episode_fn: Callable[[EpisodeTask], EpisodeResult] = run_episode,
+    argv: Sequence[str] | None = None,
+) -> RunSummary:
+    """Run (or resume) an evaluation into the results folder ``out``.
+
+    Parameters
+    ----------
+    out : path
+        ``results/NAME``.
+    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, traces
+        The plan (see :func:`plan_tasks`).
+    retry_failed : bool
+        Also rerun the episodes recorded as failed.
+    executor : LocalExecutor or RayExecutor, optional
+        Default: a local pool with one worker per core.
+    quiet : bool
+        No progress bar.
+    episode_fn : callable
+        Runs one task in a worker (picklable); tests inject a fake here.
+    argv : sequence of str, optional
+        Command line, recorded in the manifest.
+
+    Returns
+    -------
+    RunSummary
+    """
+    from tqdm.auto import tqdm
+
+    t0 = time.perf_counter()
+    store = ResultStore(out)
+    store.root.mkdir(parents=True, exist_ok=True)
+    store.remove_partial_files()
+    tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
+                       reward_aggregation, traces)
+    existing = read_manifest(store)
+    check_compatible(existing, agents, scenarios)
+    todo = todo_tasks(store, tasks, retry_failed=retry_failed)
+    executor = executor or LocalExecutor()
+    settings = {"fidelities": list(fidelities), "seeds": [int(s) for s in seeds], "episode_days": episode_days,
+                "start_day": start_day, "weather": weather, "reward_aggregation": reward_aggregation,
+                "traces": traces, "retry_failed": retry_failed}
+    invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
+                  "argv": list(argv) if argv is not None else None, "executor": executor.name,
+                  "workers": getattr(executor, "workers", None), "planned": len(tasks),
+                  "to_run": len(todo)}
+    manifest = write_manifest(store, existing, agents, scenarios, settings, invocation)
+
+    n_ok = n_failed = 0
+    if todo:
+        bar = tqdm(total=len(todo), desc=f"evaluate {store.root.name}", unit="ep", disable=quiet,
+                   file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+        try:
+            for outcome in executor.map_unordered(episode_fn, todo):
+                result = outcome.result
+                if outcome.exception is not None or result is None:
+                    result = failed_result(outcome.task, outcome.exception or RuntimeError("no result"))
+                store.write_episode(result.row, result.traces, result.error_text)
+                if result.row["status"] == "ok":
+                    n_ok += 1
+                else:
+                    n_failed += 1
+                    if not quiet:
+                        bar.write(f"FAILED {outcome.task.agent.name} {outcome.task.scenario.name} "
+                                  f"{outcome.task.fidelity} seed {outcome.task.eval_seed}: {result.row['error']}")
+                bar.set_postfix(ok=n_ok, failed=n_failed, refresh=False)
+                bar.update(1)
+        finally:
+            bar.close()
+
+    store.compact()
+    from evaluation.analysis import load_results
+
+    df = load_results(store.compacted_path)
+    planned_keys = {t.key for t in tasks}
+    df = df[df["key"].isin(planned_keys)].reset_index(drop=True)
+    wall = time.perf_counter() - t0
+    invocation.update(end_time=now_iso(), wall_time_s=wall, ran=n_ok + n_failed, ok=n_ok, failed=n_failed,
+                      episodes_ok=int((df["status"] == "ok").sum()),
+                      episodes_failed=int((df["status"] == "failed").sum()))
+    manifest = write_manifest(store, manifest, agents, scenarios, settings, invocation)
+    return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), ran=n_ok + n_failed, ok=n_ok,
+                      failed=n_failed, wall_time_s=wall, results=df, manifest=manifest)

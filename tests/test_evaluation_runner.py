@@ -1,0 +1,245 @@
+"""Runner, store, executors and CLI with a fake episode function injected at the edge.
+
+The real-EnergyPlus counterparts are in test_evaluation_real.py; these pin down the
+bookkeeping (resume, failures, retries, crashes, manifest, traces, kill-and-resume)
+quickly and deterministically.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from _evaluation_fakes import fake_episode
+from evaluation.agents import AgentSpec, resolve_agent, resolve_agents
+from evaluation.analysis import load_results
+from evaluation.executors import LocalExecutor
+from evaluation.manifest import ManifestMismatch
+from evaluation.runner import plan_tasks, run_evaluation
+from evaluation.store import ResultStore
+from weatherfit.scenarios import load_scenarios
+
+REPO = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+RBC, RANDOM = AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)
+
+
+@pytest.fixture(scope="module")
+def scen():
+    s = {x.name: x for x in load_scenarios(("phi0", "extreme"))}
+    s["broken"] = dataclasses.replace(s["phi0"], name="broken")
+    s["crash"] = dataclasses.replace(s["phi0"], name="crash")
+    return s
+
+
+@pytest.fixture(scope="module")
+def pool():
+    return LocalExecutor(workers=2)
+
+
+def test_plan_order_and_keys(scen):
+    tasks = plan_tasks([RBC, RANDOM], [scen["phi0"], scen["drought"]], ["1h", "15min"], [0, 1], episode_days=2)
+    assert len(tasks) == 16 and len({t.key for t in tasks}) == 16
+    assert [t.fidelity for t in tasks[:8]] == ["15min"] * 8  # slow ones first
+    assert [t.agent.name for t in tasks[:2]] == ["rbc", "random"]  # paired episodes adjacent
+    with pytest.raises(ValueError, match="unknown fidelity"):
+        plan_tasks([RBC], [scen["phi0"]], ["30min"], [0])
+    with pytest.raises(ValueError, match="unique"):
+        plan_tasks([RBC], [scen["phi0"], scen["phi0"]], ["1h"], [0])
+    with pytest.raises(ValueError, match="episode_days"):
+        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], episode_days=400)
+
+
+def test_run_resume_failures_retry_and_manifest(tmp_path, scen, pool):
+    out = tmp_path / "res"
+    args = dict(agents=[RBC, RANDOM], scenarios=[scen["phi0"], scen["broken"], scen["drought"]],
+                fidelities=["1h", "15min"], seeds=[0, 1], episode_days=1, executor=pool, quiet=True,
+                episode_fn=fake_episode)
+    s1 = run_evaluation(out, **args)
+    assert (s1.planned, s1.skipped, s1.ran, s1.failed) == (24, 0, 24, 8)
+    assert s1.any_failed
+    df = s1.results
+    failed = df[df.status == "failed"]
+    assert set(failed.scenario) == {"broken"} and len(df[df.status == "ok"]) == 16
+    assert failed["error"].str.contains("FakeEnergyPlusError: EnergyPlus failed").all()
+    assert failed["err_excerpt"].str.contains("Severe").all()
+    errs = list((out / "errors").glob("*.txt"))
+    assert len(errs) == 8 and "Severe" in errs[0].read_text() and "Traceback" in errs[0].read_text()
+    ok = df[df.status == "ok"]
+    assert (ok.steps == 24).all() and ok.reward_mean.notna().all()
+    # reward = energy term + comfort term, per episode
+    np.testing.assert_allclose(ok.reward_mean, ok.power_penalty_mean + ok.comfort_penalty_mean)
+
+    # Rerun: everything recorded is skipped (failures too, unless asked).
+    s2 = run_evaluation(out, **args)
+    assert (s2.skipped, s2.ran) == (24, 0) and s2.any_failed
+    # --retry-failed reruns exactly the failed ones.
+    s3 = run_evaluation(out, **args, retry_failed=True)
+    assert (s3.skipped, s3.ran, s3.failed) == (16, 8, 8)
+    # ... and once they pass, the failure records are replaced.
+    fixed = dict(args, scenarios=[scen["phi0"], dataclasses.replace(scen["drought"], name="broken"), scen["drought"]])
+    with pytest.raises(ManifestMismatch, match="scenario 'broken' changed"):
+        run_evaluation(out, **fixed, retry_failed=True)
+
+    files = list((out / "episodes").glob("*.parquet"))
+    assert len(files) == 24
+    m = json.loads((out / "manifest.json").read_text())
+    assert set(m["agents"]) == {"rbc", "random"} and m["agents"]["rbc"]["run_json_sha256"] is None
+    assert set(m["scenarios"]) == {"phi0", "broken", "drought"}
+    assert len(m["scenarios"]["phi0"]["weather_sha256"]) == 64
+    assert "data/scenarios/extreme.json" in m["scenario_files"]
+    assert len(m["code_version"]["commit"] or "") == 40
+    assert len(m["invocations"]) == 3 and m["invocations"][2]["ran"] == 8
+    assert m["settings"]["episode_days"] == 1 and m["settings"]["retry_failed"] is True
+    assert m["end_time"] >= m["start_time"] and m["wall_time_s"] > 0
+    # Compacted file is current and complete.
+    assert len(load_results(out)) == 24
+
+
+def test_retry_succeeds_and_replaces_failure(tmp_path, scen, pool, monkeypatch):
+    out, marker = tmp_path / "res", tmp_path / "still-broken"
+    marker.touch()
+    monkeypatch.setenv("EVAL_FAKE_FLAKY", str(marker))
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    flaky = dataclasses.replace(scen["phi0"], name="flaky")
+    s1 = run_evaluation(out, [RBC], [flaky, scen["phi0"]], **kw)
+    assert (s1.ok, s1.failed) == (1, 1) and len(list((out / "errors").glob("*.txt"))) == 1
+    marker.unlink()  # the cause is fixed
+    s2 = run_evaluation(out, [RBC], [flaky, scen["phi0"]], **kw, retry_failed=True)
+    assert (s2.ran, s2.ok) == (1, 1) and not s2.any_failed
+    assert not list((out / "errors").glob("*")) and not list((out / "episodes").glob("*.failed.parquet"))
+    assert (load_results(out)["status"] == "ok").sum() == 2
+
+
+def test_common_random_numbers_and_determinism(tmp_path, scen, pool):
+    kw = dict(fidelities=["1h"], seeds=[0, 1], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    a = run_evaluation(tmp_path / "a", [RBC, RANDOM], [scen["phi0"], scen["cold_snap"]], **kw).results
+    b = run_evaluation(tmp_path / "b", [RBC, RANDOM], [scen["phi0"], scen["cold_snap"]],
+                       **{**kw, "executor": LocalExecutor(workers=1)}).results
+    cols = ["key", "reward_mean", "energy_kwh", "comfort_violation_pct", "comfort_violation_days"]
+    pd.testing.assert_frame_equal(a.sort_values("key")[cols].reset_index(drop=True),
+                                  b.sort_values("key")[cols].reset_index(drop=True))
+    # same (scenario, seed) -> same weather noise -> same power for both agents in the fake
+    e = a.pivot_table(index=["scenario", "eval_seed"], columns="agent", values="energy_kwh")
+    np.testing.assert_allclose(e["rbc"], e["random"])
+
+
+def test_worker_crash_is_isolated(tmp_path, scen, pool):
+    s = run_evaluation(tmp_path / "res", [RBC, RANDOM], [scen["crash"], scen["phi0"]], ["1h"], [0, 1],
+                       episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    df = s.results.set_index(["scenario"])
+    assert (df.loc["crash", "status"] == "failed").all()
+    assert df.loc["crash", "error"].str.contains("WorkerDied").all()
+    assert (df.loc["phi0", "status"] == "ok").all() and len(df.loc["phi0"]) == 4
+
+
+def test_traces_written_and_requested_later(tmp_path, scen, pool):
+    out = tmp_path / "res"
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    run_evaluation(out, [RBC], [scen["phi0"]], **kw)
+    assert not (out / "traces").exists()
+    s = run_evaluation(out, [RBC], [scen["phi0"]], **kw, traces=True)
+    assert s.ran == 1  # rerun to get the traces asked for this time
+    (trace,) = (out / "traces").glob("*.parquet")
+    t = pd.read_parquet(trace)
+    assert len(t) == 24 and t["reward"].mean() == pytest.approx(s.results["reward_mean"].item())
+    assert run_evaluation(out, [RBC], [scen["phi0"]], **kw, traces=True).ran == 0
+
+
+def test_agent_specs(tmp_path):
+    assert resolve_agent("rbc") == RBC
+    run = tmp_path / "ppo_s3"
+    run.mkdir()
+    with pytest.raises(ValueError, match="no run.json"):
+        resolve_agent(str(run))
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 3, "timesteps": 10}))
+    a = resolve_agent(str(run))
+    assert (a.name, a.algo, a.train_seed, len(a.run_json_sha256)) == ("ppo_s3", "ppo", 3, 64)
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "ppo_s3").mkdir()
+    (tmp_path / "x" / "ppo_s3" / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 4}))
+    with pytest.raises(ValueError, match="both be called 'ppo_s3'"):
+        resolve_agents([str(run), str(tmp_path / "x" / "ppo_s3")])
+    (run / "run.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        resolve_agent(str(run))
+    with pytest.raises(ValueError, match="neither a baseline"):
+        resolve_agent("ppo")
+
+
+def test_changed_agent_is_refused(tmp_path, scen, pool):
+    run = tmp_path / "runs" / "ppo_s0"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0}))
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True}))
+    with pytest.raises(ManifestMismatch, match="agent 'ppo_s0' changed"):
+        run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state not in ("Z", "X")
+
+
+def test_kill_and_resume_subprocess(tmp_path):
+    """SIGKILL the driver part way; its workers exit; a rerun ends with every episode once."""
+    out, pids = tmp_path / "res", tmp_path / "pids"
+    pids.mkdir()
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent(f"""
+        import dataclasses
+        from _evaluation_fakes import fake_episode
+        from evaluation.agents import AgentSpec
+        from evaluation.executors import LocalExecutor
+        from evaluation.runner import run_evaluation
+        from weatherfit.scenarios import load_scenarios
+        if __name__ == "__main__":
+            sc = load_scenarios(("phi0", "extreme"))
+            agents = [AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)]
+            s = run_evaluation({str(out)!r}, agents, sc, ["1h"], [0, 1], episode_days=1,
+                               executor=LocalExecutor(workers=2), quiet=True, episode_fn=fake_episode)
+            print("RAN", s.ran, "SKIPPED", s.skipped)
+    """))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS)]), "EVAL_FAKE_SLEEP": "0.4",
+           "EVAL_FAKE_PIDS": str(pids)}
+    proc = subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.PIPE, text=True)
+    episodes = out / "episodes"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 5:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)  # the driver only: its workers must notice and exit
+    proc.wait(timeout=30)
+    done_before = len(list(episodes.glob("*.parquet")))
+    assert 5 <= done_before < 24, "the run was not killed part way"
+    workers = [int(p.name) for p in pids.iterdir()]
+    assert workers
+    deadline = time.monotonic() + 15
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers), "orphaned workers outlived the killed driver"
+
+    res = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"RAN {24 - done_before} SKIPPED {done_before}" in res.stdout
+    files = list(episodes.glob("*.parquet"))
+    assert len(files) == 24 and not list(out.rglob("*.part"))
+    df = load_results(out)
+    assert len(df) == 24 and df["key"].is_unique and (df["status"] == "ok").all()
+    assert len(json.loads((out / "manifest.json").read_text())["invocations"]) == 2
