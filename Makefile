@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install test test-slow dataset benchmark clean
+.PHONY: install test test-slow dataset evaluate benchmark clean
 
 install:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -22,8 +22,20 @@ test-slow:
 dataset:
 	$(PY) -m weatherfit dataset --n 120 --seed 0 --out $(DATASET_DIR) $(if $(SOURCE),--source $(SOURCE),)
 
+# The standard evaluation: every trained run under runs/, both baselines, all 126 scenarios,
+# both fidelities, full-year episodes; resumable (rerun to continue), EVAL_ARGS for e.g.
+# `--executor ray --address auto` or `--episode-days 7`.
+RUNS := $(patsubst %/run.json,%,$(wildcard runs/*/run.json))
+EVAL_OUT ?= results/standard
+EVAL_SEEDS ?= 0 1 2
+EVAL_ARGS ?=
+evaluate:
+	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
+		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
+
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
+	$(PY) benchmarks/bench_evaluation.py
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass
@@ -147,13 +148,39 @@ def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = fl
 
 def _limit_threads() -> None:
     # One episode per core: BLAS/torch threads would only fight over the same cores.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a project dependency
-        return
-    if torch.get_num_threads() != 1:
+    # (Baselines never import torch; don't pay for the import just to configure it.)
+    os.environ["OMP_NUM_THREADS"] = "1"
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+
+
+# Per-process env cache: the env converts the building model and reads the base EPW on its
+# first reset; a worker running many episodes with the same constructor settings reuses it
+# (reset(options=...) sets each episode's config and weather). Dropped after a failure.
+_ENV: dict[tuple, Any] = {}
+
+
+def _env_for(task: EpisodeTask) -> Any:
+    from training.env import BuildingEnv
+
+    settings = (FIDELITIES[task.fidelity], task.reward_aggregation, task.episode_days, task.start_day)
+    if settings not in _ENV:
+        for old in _ENV.values():
+            old.close()
+        _ENV.clear()
+        _ENV[settings] = BuildingEnv(timesteps_per_hour=settings[0], reward_aggregation=settings[1],
+                                     episode_days=settings[2], start_day=settings[3])
+    return _ENV[settings]
+
+
+def _drop_env() -> None:
+    for env in _ENV.values():
+        try:
+            env.close()
+        except Exception:  # noqa: BLE001 - closing a failed simulation must not mask its error
+            pass
+    _ENV.clear()
 
 
 def run_episode(task: EpisodeTask) -> EpisodeResult:
@@ -175,18 +202,11 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     from evaluation.metrics import episode_metrics, episode_traces
 
     t0 = time.perf_counter()
-    env = None
     try:
         _limit_threads()
-        from training.env import BuildingEnv
-
         policy = build_policy(task.agent, task.eval_seed)
-        env = BuildingEnv(
-            timesteps_per_hour=FIDELITIES[task.fidelity],
-            reward_aggregation=task.reward_aggregation,
-            episode_days=task.episode_days,
-            start_day=task.start_day,
-        )
+        _limit_threads()  # loading a trained agent imports torch
+        env = _env_for(task)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}
         obs, _ = env.reset(seed=int(task.eval_seed), options=options)
         policy.reset()
@@ -208,10 +228,5 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         traces = episode_traces(row, rewards, infos, actions) if task.traces else None
         return EpisodeResult(row=row, traces=traces)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a recorded row
+        _drop_env()
         return failed_result(task, exc, time.perf_counter() - t0)
-    finally:
-        if env is not None:
-            try:
-                env.close()
-            except Exception:  # noqa: BLE001 - closing a failed simulation must not mask its error
-                pass

@@ -56,7 +56,7 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 def _init_worker(parent_pid: int) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ["OMP_NUM_THREADS"] = "1"  # one episode per core: no thread oversubscription
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
 

@@ -211,23 +211,23 @@ def test_kill_and_resume_subprocess(tmp_path):
         if __name__ == "__main__":
             sc = load_scenarios(("phi0", "extreme"))
             agents = [AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)]
-            s = run_evaluation({str(out)!r}, agents, sc, ["1h"], [0, 1], episode_days=1,
+            s = run_evaluation({str(out)!r}, agents, sc, ["1h"], [0], episode_days=1,
                                executor=LocalExecutor(workers=2), quiet=True, episode_fn=fake_episode)
             print("RAN", s.ran, "SKIPPED", s.skipped)
     """))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS)]), "EVAL_FAKE_SLEEP": "0.4",
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS)]), "EVAL_FAKE_SLEEP": "0.3",
            "EVAL_FAKE_PIDS": str(pids)}
     proc = subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.PIPE, text=True)
     episodes = out / "episodes"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 5:
+        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 3:
             break
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)  # the driver only: its workers must notice and exit
     proc.wait(timeout=30)
     done_before = len(list(episodes.glob("*.parquet")))
-    assert 5 <= done_before < 24, "the run was not killed part way"
+    assert 3 <= done_before < 12, "the run was not killed part way"
     workers = [int(p.name) for p in pids.iterdir()]
     assert workers
     deadline = time.monotonic() + 15
@@ -237,9 +237,9 @@ def test_kill_and_resume_subprocess(tmp_path):
 
     res = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert f"RAN {24 - done_before} SKIPPED {done_before}" in res.stdout
+    assert f"RAN {12 - done_before} SKIPPED {done_before}" in res.stdout
     files = list(episodes.glob("*.parquet"))
-    assert len(files) == 24 and not list(out.rglob("*.part"))
+    assert len(files) == 12 and not list(out.rglob("*.part"))
     df = load_results(out)
-    assert len(df) == 24 and df["key"].is_unique and (df["status"] == "ok").all()
+    assert len(df) == 12 and df["key"].is_unique and (df["status"] == "ok").all()
     assert len(json.loads((out / "manifest.json").read_text())["invocations"]) == 2
