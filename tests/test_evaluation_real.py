@@ -27,7 +27,6 @@ from weatherfit.epw import read_epw, write_epw
 from weatherfit.scenarios import load_scenarios
 
 pytestmark = pytest.mark.energyplus
-pytest.importorskip("training.controllers", reason="needs the env branch (BuildingEnv and controllers)")
 
 REPO = Path(__file__).resolve().parents[1]
 METRICS = ["steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
