@@ -13,6 +13,7 @@ _EXPORTS = {
     "EnergyPlusError": "training.env",
     "setpoints_to_action": "training.env",
     "make_controller": "training.controllers",
+    "load_agent": "training.agent",
 }
 
 
