@@ -2,12 +2,14 @@
 
 An agent is given on the command line either as a baseline name (``rbc``,
 ``random``) or as a training run folder (``runs/A``: an SB3 zip plus ``run.json``
-with ``algo`` and ``seed``). The run folder's name is the agent's name.
+with ``algo`` and ``seed``). The run's ``name`` in run.json (else the folder's name) is the
+agent's name.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +24,8 @@ class AgentSpec:
     Attributes
     ----------
     name : str
-        Agent name in the results (``rbc``, ``random``, or the run folder's name).
+        Agent name in the results (``rbc``, ``random``, or the run's name: run.json ``name``,
+        else the folder's name).
     algo : str
         Algorithm (``rbc``, ``random``, or ``run.json``'s ``algo``).
     train_seed : int or None
@@ -84,8 +87,11 @@ def resolve_agent(spec: str) -> AgentSpec:
         seed = int(meta["seed"])
     except (TypeError, ValueError):
         raise ValueError(f"{run_json}: field 'seed' must be an integer, got {meta['seed']!r}") from None
+    if meta.get("status", "complete") != "complete":
+        warnings.warn(f"{run_json}: training status is {meta.get('status')!r}, not 'complete'; "
+                      "evaluating the latest saved model", stacklevel=2)
     return AgentSpec(
-        name=path.resolve().name,
+        name=str(meta.get("name") or path.resolve().name),
         algo=str(meta["algo"]),
         train_seed=seed,
         path=str(path.resolve()),

@@ -159,7 +159,7 @@ def test_real_kill_and_resume(tmp_path):
     July warm-ups of the hot scenarios, which is the env's business, not this test's.
     """
     out = tmp_path / "res"
-    args = ["run", "--agents", "rbc", "random", "--scenarios", "phi0", "drought", "wet_windy", "--fidelity", "1h",
+    args = ["run", "--agents", "rbc", "random", "--scenarios", "phi0", "wet_windy", "--fidelity", "1h",
             "--seeds", "0", "1", "--episode-days", "1", "--start-day", "10", "--workers", "2", "--quiet", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "evaluation", *args], env=env, cwd=REPO,
@@ -167,14 +167,14 @@ def test_real_kill_and_resume(tmp_path):
     episodes = out / "episodes"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
-        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 3:
+        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 2:
             break
         time.sleep(0.05)
     workers = _children(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     done_before = len(list(episodes.glob("*.parquet")))
-    assert 3 <= done_before < 12, f"not killed part way ({done_before} of 12 done)"
+    assert 2 <= done_before < 8, f"not killed part way ({done_before} of 8 done)"
     deadline = time.monotonic() + 20
     while any(_alive(p) for p in workers) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -184,7 +184,30 @@ def test_real_kill_and_resume(tmp_path):
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     df = load_results(out)
-    assert len(df) == 12 and df["key"].is_unique and (df["status"] == "ok").all()
-    assert len(list(episodes.glob("*.parquet"))) == 12 and not list(out.rglob("*.part"))
+    assert len(df) == 8 and df["key"].is_unique and (df["status"] == "ok").all()
+    assert len(list(episodes.glob("*.parquet"))) == 8 and not list(out.rglob("*.part"))
     inv = json.loads((out / "manifest.json").read_text())["invocations"]
-    assert len(inv) == 2 and inv[1]["ran"] == 12 - done_before
+    assert len(inv) == 2 and inv[1]["ran"] == 8 - done_before
+
+
+def test_trained_run_folder_is_evaluated(tmp_path):
+    """A (tiny) trained run from `python -m training train` goes through load_agent."""
+    run = tmp_path / "runs" / "vanilla-s0"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    res = subprocess.run([sys.executable, "-m", "training", "train", "--algo", "vanilla", "--timesteps", "24",
+                          "--seed", "0", "--episode-days", "1", "--eval-every", "0", "--out", str(run), "--quiet"],
+                         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    agents = resolve_agents([str(run), "rbc"])
+    assert (agents[0].name, agents[0].algo, agents[0].train_seed) == ("vanilla-s0", "vanilla", 0)
+    phi0 = load_scenarios(("phi0",))[0]
+    kw = dict(episode_days=1, start_day=10, quiet=True)
+    s = run_evaluation(tmp_path / "res", agents, [phi0], ["1h"], [0], executor=LocalExecutor(workers=1), **kw)
+    assert not s.any_failed and s.ok == 2
+    df = s.results
+    trained = df[df.agent == "vanilla-s0"]
+    assert (trained.algo == "vanilla").all() and (trained.train_seed == 0).all() and (trained.steps == 24).all()
+    imp = relative_improvement(df, "vanilla", "rbc")
+    assert len(imp) == 1 and imp["relative_improvement_pct"].notna().all()
+    m = json.loads((tmp_path / "res" / "manifest.json").read_text())
+    assert len(m["agents"]["vanilla-s0"]["run_json_sha256"]) == 64

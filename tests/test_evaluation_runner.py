@@ -196,6 +196,7 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+@pytest.mark.slow  # the real-EnergyPlus kill-and-resume test covers this in the default run
 def test_kill_and_resume_subprocess(tmp_path):
     """SIGKILL the driver part way; its workers exit; a rerun ends with every episode once."""
     out, pids = tmp_path / "res", tmp_path / "pids"
