@@ -69,15 +69,16 @@ def file_sha256(path: str) -> str:
 
 
 def scenario_record(scenario: Any) -> dict[str, Any]:
-    """Identity of one scenario: set, config, weather file name and hash, and their digest."""
+    """Identity of one scenario: set, weather file name and hash, and the digest of those
+    plus its (5, 3) config (the config itself is in the hashed scenario files)."""
     weather = Path(scenario.weather)
     rec = {
         "scenario_set": scenario.scenario_set,
-        "config": [[float(x) for x in row] for row in scenario.config],
         "weather_file": weather.name,
         "weather_sha256": file_sha256(str(weather)) if weather.is_file() else None,
     }
-    rec["sha256"] = hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()
+    config = [[float(x) for x in row] for row in scenario.config]
+    rec["sha256"] = hashlib.sha256(json.dumps({**rec, "config": config}, sort_keys=True).encode()).hexdigest()
     return rec
 
 

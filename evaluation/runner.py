@@ -179,6 +179,7 @@ def run_evaluation(
                 "traces": traces, "retry_failed": retry_failed}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
+                  "address": getattr(executor, "address", None),
                   "workers": getattr(executor, "workers", None), "planned": len(tasks),
                   "to_run": len(todo)}
     manifest = write_manifest(store, existing, agents, scenarios, settings, invocation)
