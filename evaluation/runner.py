@@ -7,6 +7,8 @@ compacts ``episodes.parquet`` and updates ``manifest.json``.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import sys
 import time
 import uuid
@@ -23,6 +25,7 @@ from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
 
+LOCK_NAME = ".lock"
 #: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
 FIDELITY_ORDER = {"15min": 0, "1h": 1}
 
@@ -162,11 +165,33 @@ def run_evaluation(
     -------
     RunSummary
     """
-    from tqdm.auto import tqdm
-
     t0 = time.perf_counter()
     store = ResultStore(out)
     store.root.mkdir(parents=True, exist_ok=True)
+    with _exclusive(store.root / LOCK_NAME):
+        return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
+                           reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv)
+
+
+@contextlib.contextmanager
+def _exclusive(path: Path):
+    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL)."""
+    with open(path, "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
+                             "wait for it or use another --out") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
+                reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv) -> RunSummary:
+    from tqdm.auto import tqdm
+
     store.remove_partial_files()
     tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
                        reward_aggregation, traces)

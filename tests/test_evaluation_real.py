@@ -211,3 +211,16 @@ def test_trained_run_folder_is_evaluated(tmp_path):
     assert len(imp) == 1 and imp["relative_improvement_pct"].notna().all()
     m = json.loads((tmp_path / "res" / "manifest.json").read_text())
     assert len(m["agents"]["vanilla-s0"]["run_json_sha256"]) == 64
+
+
+@pytest.mark.slow
+def test_full_year_episode(tmp_path):
+    """The default episode: a full year, 8760 hourly steps from 1 January."""
+    phi0 = load_scenarios(("phi0",))[0]
+    s = run_evaluation(tmp_path / "res", resolve_agents(["rbc"]), [phi0], ["1h"], [0],
+                       executor=LocalExecutor(workers=1), quiet=True)
+    r = s.results.iloc[0]
+    assert r["status"] == "ok", r["error"]
+    assert r["steps"] == 8760 and (r["first_month"], r["first_day"]) == (1, 1)
+    assert pd.isna(r["episode_days"]) and pd.isna(r["start_day"])
+    assert 0 <= r["comfort_violation_days"] <= 365 and r["energy_kwh"] > 0

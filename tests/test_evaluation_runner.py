@@ -121,6 +121,19 @@ def test_retry_succeeds_and_replaces_failure(tmp_path, scen, pool, monkeypatch):
     assert (load_results(out)["status"] == "ok").sum() == 2
 
 
+def test_concurrent_runs_into_one_folder_are_refused(tmp_path, scen, pool):
+    import fcntl
+
+    out = tmp_path / "res"
+    out.mkdir()
+    with open(out / ".lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running evaluation would
+        with pytest.raises(ValueError, match="another evaluation is writing"):
+            run_evaluation(out, [RBC], [scen["phi0"]], ["1h"], [0], episode_days=1, executor=pool, quiet=True,
+                           episode_fn=fake_episode)
+    assert not (out / "episodes").exists()
+
+
 def test_common_random_numbers_and_determinism(tmp_path, scen, pool):
     kw = dict(fidelities=["1h"], seeds=[0, 1], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
     a = run_evaluation(tmp_path / "a", [RBC, RANDOM], [scen["phi0"], scen["cold_snap"]], **kw).results
