@@ -13,7 +13,9 @@ and checks the three give identical metrics. Usage::
     python benchmarks/bench_evaluation.py [--episodes 8] [--episode-days 7] [--fidelity 1h]
 
 On a machine whose cores are shared with other jobs the speed-up is bounded by the
-cores actually free; the script prints the load average next to the ratios.
+cores actually free; the script prints the load average next to the ratios, and how
+busy the workers were (time inside episodes / (workers x wall time)): a busy pool
+whose episodes each got slower points at CPU contention, not at the harness.
 """
 from __future__ import annotations
 
@@ -44,7 +46,13 @@ def timed(out: Path, executor, args: argparse.Namespace) -> tuple[float, pd.Data
     wall = time.perf_counter() - t0
     if s.any_failed:
         raise SystemExit(f"episodes failed in {out}: {s.results['error'].dropna().unique()[:3]}")
-    return wall, s.results.sort_values("key").set_index("key")[METRICS]
+    return wall, s.results.sort_values("key").set_index("key")[[*METRICS, "wall_time_s"]]
+
+
+def busy(m: pd.DataFrame, wall: float, workers: int) -> str:
+    """Share of the workers' time spent inside episodes (the rest: start-up, hand-over, idle)."""
+    return f"workers busy {100 * m['wall_time_s'].sum() / (workers * wall):.0f}%, " \
+           f"{m['wall_time_s'].mean():.2f} s/episode inside the worker"
 
 
 def main() -> None:
@@ -61,10 +69,10 @@ def main() -> None:
         print(f"{args.episodes} episodes of {args.episode_days} days at {args.fidelity}; "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         t1, m1 = timed(tmp / "local1", LocalExecutor(workers=1), args)
-        print(f"local, 1 worker : {t1:7.1f} s  ({t1 / args.episodes:.2f} s/episode)")
+        print(f"local, 1 worker : {t1:7.1f} s  ({busy(m1, t1, 1)})")
         t2, m2 = timed(tmp / "local2", LocalExecutor(workers=2), args)
-        print(f"local, 2 workers: {t2:7.1f} s  speed-up {t1 / t2:.2f}x (goal >= 1.8x)")
-        pd.testing.assert_frame_equal(m1, m2, check_exact=True)
+        print(f"local, 2 workers: {t2:7.1f} s  speed-up {t1 / t2:.2f}x (goal >= 1.8x)  ({busy(m2, t2, 2)})")
+        pd.testing.assert_frame_equal(m1[METRICS], m2[METRICS], check_exact=True)
         if not args.no_ray:
             import ray
 
@@ -75,9 +83,10 @@ def main() -> None:
                 tr, mr = timed(tmp / "ray", RayExecutor(), args)
             finally:
                 ray.shutdown()
-            pd.testing.assert_frame_equal(m2, mr, check_exact=True)
+            pd.testing.assert_frame_equal(m2[METRICS], mr[METRICS], check_exact=True)
             print(f"ray, 2 CPUs     : {tr:7.1f} s  (+ {t_init:.1f} s ray.init)  "
-                  f"overhead vs local 2 workers {tr / t2:.2f}x, incl. init {(tr + t_init) / t2:.2f}x")
+                  f"overhead vs local 2 workers {tr / t2:.2f}x, incl. init {(tr + t_init) / t2:.2f}x  "
+                  f"({busy(mr, tr, 2)})")
         print(f"load average after: {os.getloadavg()[0]:.1f}; identical metrics on every executor: yes")
 
 

@@ -17,6 +17,7 @@ _EXPORTS = {
     "sim2real_drop": "evaluation.analysis",
     "summarize": "evaluation.analysis",
     "ResultStore": "evaluation.store",
+    "run_evaluation": "evaluation.runner",
 }
 
 

@@ -48,16 +48,23 @@ def load_results(path: str | os.PathLike) -> pd.DataFrame:
     if path.is_dir():
         store = ResultStore(path)
         if store.is_compacted_stale():
-            store.compact()
+            try:
+                store.compact()
+            except OSError:  # a read-only copy of a results folder: read the episode files
+                return store.read_episodes()
         if not store.compacted_path.exists():
             raise FileNotFoundError(
                 f"{path} holds no results (no {store.compacted_path.name} and no episodes/*.parquet); "
-                "run `python -m evaluation run --out {path} ...` first"
+                f"run `python -m evaluation run --out {path} ...` first"
             )
         path = store.compacted_path
     elif not path.exists():
         raise FileNotFoundError(f"no results at {path}: give a results folder or a parquet file")
-    table = pq.read_table(path)
+    return _complete(pq.read_table(path), path)
+
+
+def _complete(table: pa.Table, path: Path) -> pd.DataFrame:
+    """Check a results table and give it every schema column with the schema's dtypes."""
     missing = [c for c in ("agent", "scenario", "fidelity", "eval_seed", "status") if c not in table.column_names]
     if missing:
         raise ValueError(f"{path} is not an evaluation results file: columns {missing} are missing")

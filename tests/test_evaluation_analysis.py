@@ -157,3 +157,16 @@ def test_load_results_errors(tmp_path):
     pd.DataFrame({"a": [1]}).to_parquet(tmp_path / "x.parquet")
     with pytest.raises(ValueError, match="not an evaluation results file"):
         load_results(tmp_path / "x.parquet")
+
+
+def test_load_results_from_a_read_only_folder(tmp_path, df, monkeypatch):
+    store = ResultStore(tmp_path / "res")
+    for r in df.to_dict("records")[:3]:
+        store.write_episode({k: (None if pd.isna(v) else v) for k, v in r.items()})
+
+    def refuse(self):
+        raise PermissionError("read-only file system")
+
+    monkeypatch.setattr(ResultStore, "compact", refuse)
+    out = load_results(tmp_path / "res")
+    assert len(out) == 3 and not store.compacted_path.exists()

@@ -220,6 +220,8 @@ def test_full_year_episode(tmp_path):
     s = run_evaluation(tmp_path / "res", resolve_agents(["rbc"]), [phi0], ["1h"], [0],
                        executor=LocalExecutor(workers=1), quiet=True)
     r = s.results.iloc[0]
+    for folder in re.findall(r"run folder: (\S+)", str(r["error"])):  # the env keeps failed runs
+        shutil.rmtree(folder, ignore_errors=True)
     assert r["status"] == "ok", r["error"]
     assert r["steps"] == 8760 and (r["first_month"], r["first_day"]) == (1, 1)
     assert pd.isna(r["episode_days"]) and pd.isna(r["start_day"])
