@@ -103,7 +103,7 @@ def resolve_agents(specs: list[str]) -> list[AgentSpec]:
     """Resolve several specs; agent names must be unique (they key the results)."""
     agents = [resolve_agent(s) for s in specs]
     seen: dict[str, str] = {}
-    for spec, a in zip(specs, agents):
+    for spec, a in zip(specs, agents, strict=True):
         if a.name in seen:
             raise ValueError(
                 f"agents {seen[a.name]!r} and {spec!r} would both be called {a.name!r} in the results; "

@@ -64,7 +64,7 @@ def episode_metrics(
     months = _column(infos, "month").astype(int)
     days = _column(infos, "day").astype(int)
     n_occ = int(occupied.sum())
-    violated_days = {(m, d) for m, d, v in zip(months, days, violation) if v}
+    violated_days = {(m, d) for m, d, v in zip(months, days, violation, strict=True) if v}
     return {
         "steps": len(r),
         "reward_mean": float(r.mean()),

@@ -26,7 +26,6 @@ from evaluation.analysis import load_results
 from evaluation.executors import LocalExecutor
 from evaluation.manifest import ManifestMismatch
 from evaluation.runner import plan_tasks, run_evaluation
-from evaluation.store import ResultStore
 from weatherfit.scenarios import load_scenarios
 
 REPO = Path(__file__).resolve().parents[1]
