@@ -12,6 +12,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -179,6 +180,10 @@ def test_real_kill_and_resume(tmp_path):
     while any(_alive(p) for p in workers) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(_alive(p) for p in workers), "workers outlived the killed driver"
+    # The episodes killed mid-run left their EnergyPlus run folders (named after the worker pid).
+    for pid in workers:
+        for folder in (Path(tempfile.gettempdir()) / "weatherfit-runs").glob(f"episode-{pid}-*"):
+            shutil.rmtree(folder, ignore_errors=True)
 
     res = subprocess.run([sys.executable, "-m", "evaluation", *args[:-1], str(out)], env=env, cwd=REPO,
                          capture_output=True, text=True, timeout=600)
