@@ -1,0 +1,198 @@
+"""Build a report folder from a results folder: compute, draw, render, write atomically."""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from reports import figures, sections, setup
+from reports.document import Document, Paragraph
+from reports.html import render_html
+from reports.inputs import ReportInputError, Results, load_results
+from reports.markdown import render_markdown
+from reports.style import UNTRAINED, algo_label, algo_order
+
+#: Default reference agent (the paper's method) and the fallback preference when it is absent.
+DEFAULT_REFERENCE = "activeplr"
+REFERENCE_FALLBACK: tuple[str, ...] = ("activeplr", "activerl", "rplr", "dr", "vanilla")
+
+
+def _write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+class Writer:
+    """Writes ``tables/NAME.csv`` and ``figures/NAME.png`` under a folder, atomically each."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        (self.root / "figures").mkdir(parents=True, exist_ok=True)
+        (self.root / "tables").mkdir(parents=True, exist_ok=True)
+        self.drawn: dict[str, list[dict]] = {}
+
+    def table(self, name: str, df: pd.DataFrame) -> str:
+        """Write a table as CSV (full float precision); returns its relative path."""
+        rel = f"tables/{name}.csv"
+        _write_text(self.root / rel, df.to_csv(index=False))
+        return rel
+
+    def figure(self, name: str, fig) -> str:
+        """Record what the figure draws, save it as PNG; returns its relative path."""
+        self.drawn[name] = figures.drawn_data(fig)
+        rel = f"figures/{name}.png"
+        figures.save(fig, self.root / rel)
+        return rel
+
+
+@dataclass
+class BuildResult:
+    """The built report: where it is, its content, and what each figure drew."""
+
+    out_dir: Path
+    document: Document
+    reference: str
+    drawn: dict[str, list[dict]] = field(default_factory=dict)
+    claims: pd.DataFrame | None = None
+
+
+def resolve_reference(ok: pd.DataFrame, requested: str | None) -> tuple[str, str | None]:
+    """The reference agent: the requested algo/agent, else the best-placed trained algorithm.
+
+    Parameters
+    ----------
+    ok : DataFrame
+        Finished episodes.
+    requested : str or None
+        ``--reference-agent`` (an algo or agent name); None means the default, ActivePLR.
+
+    Returns
+    -------
+    tuple
+        The reference name and a note when a fallback was used (else None).
+    """
+    algos, agents = set(ok["algo"]), set(ok["agent"])
+    if requested is not None:
+        if requested in algos or requested in agents:
+            return requested, None
+        raise ReportInputError(
+            f"--reference-agent {requested!r} is not in the results; algorithms: "
+            f"{', '.join(algo_order(algos))}; agents: {', '.join(sorted(agents))}.")
+    if DEFAULT_REFERENCE in algos:
+        return DEFAULT_REFERENCE, None
+    for a in REFERENCE_FALLBACK[1:]:
+        if a in algos:
+            return a, f"{algo_label(DEFAULT_REFERENCE)} is absent from this run"
+    trained = [a for a in algo_order(algos) if a not in UNTRAINED]
+    pick = trained[0] if trained else algo_order(algos)[0]
+    return pick, f"{algo_label(DEFAULT_REFERENCE)} is absent from this run"
+
+
+def _energy_unit(ok: pd.DataFrame) -> str:
+    days = set(ok["episode_days"].dropna().unique())
+    if ok["episode_days"].isna().all() or days == {365.0}:
+        return "kWh per year"
+    if len(days) == 1 and not ok["episode_days"].isna().any():
+        return f"kWh per {next(iter(days)):g}-day episode"
+    return "kWh per episode"
+
+
+def _replace_dir(staging: Path, out: Path) -> None:
+    """Move the finished staging folder into place, replacing an earlier report."""
+    if out.exists():
+        if not out.is_dir():
+            raise ReportInputError(f"--out {out}: exists and is not a folder.")
+        entries = list(out.iterdir())
+        if entries and not (out / "index.html").exists() and not (out / "report.md").exists():
+            raise ReportInputError(
+                f"--out {out}: folder exists and does not hold a report; refusing to replace "
+                "it. Choose an empty or new folder.")
+        old = out.with_name(f".{out.name}.old-{os.getpid()}")
+        os.replace(out, old)
+        os.replace(staging, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(staging, out)
+
+
+def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
+                 quiet: bool = False) -> BuildResult:
+    """Build the report for ``results_dir`` into ``out_dir``.
+
+    Parameters
+    ----------
+    results_dir : str or Path
+        ``results/NAME`` (episodes.parquet, manifest.json).
+    out_dir : str or Path
+        Report folder to create or replace (written into a temporary sibling first).
+    reference : str, optional
+        Reference agent (algorithm or agent name) for the US-120 figures; default ActivePLR.
+    quiet : bool
+        No progress bar.
+
+    Returns
+    -------
+    BuildResult
+    """
+    res: Results = load_results(results_dir)
+    ok = res.ok
+    if ok.empty:
+        raise ReportInputError(f"{results_dir}: every episode failed; nothing to report. See the "
+                               "error column of episodes.parquet.")
+    ref, note = resolve_reference(ok, reference)
+    ref_algos = set(ok.loc[(ok["algo"] == ref) | (ok["agent"] == ref), "algo"])
+    baselines = [a for a in algo_order(ok["algo"].unique()) if a not in ref_algos]
+    ctx = sections.Context(
+        reference=ref, baselines=baselines, runs=res.runs,
+        agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
+        energy_unit=_energy_unit(ok))
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        w = Writer(staging)
+        now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        doc = Document(f"weatherfit report: {res.path.name}",
+                       f"Built {now} from {res.path} by python -m reports build.")
+        steps = [
+            ("headline", lambda: sections.headline(ok, w)),
+            ("setup", lambda: setup.section(res, ref, note, w.table)),
+            ("training curves", lambda: sections.training(ok, ctx, w)),
+            ("per environment", lambda: sections.per_scenario(ok, ctx, w)),
+            ("sim2real", lambda: sections.sim2real(ok, ctx, w)),
+            ("us120", lambda: sections.us120(ok, ctx, w)),
+            ("energy/comfort", lambda: sections.energy_comfort(ok, ctx, w)),
+            ("violation days", lambda: sections.violation_days(ok, ctx, w)),
+            ("ou vs real", lambda: sections.ou_vs_real(ok, ctx, w)),
+            ("failures", lambda: setup.failures_section(res, w.table)),
+        ]
+        for name, make in tqdm(steps, desc="report", unit="section", disable=quiet):
+            doc.add(*make())
+        n_fail = len(res.failed)
+        if n_fail:
+            doc.blocks.insert(0, Paragraph(
+                f"Note: {n_fail} of {len(res.episodes)} episodes failed and are excluded "
+                "(listed under 'Failed episodes')."))
+        _write_text(staging / "index.html", render_html(doc))
+        _write_text(staging / "report.md", render_markdown(doc))
+        claims_df = pd.read_csv(staging / "tables" / "claims.csv")
+        _replace_dir(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return BuildResult(out, doc, ref, w.drawn, claims_df)
+
+
+__all__ = ["BuildResult", "build_report", "resolve_reference"]

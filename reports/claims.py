@@ -1,0 +1,294 @@
+"""The paper's headline claims, each measured on this run's results with a plain verdict.
+
+Verdict rule for a claimed value v with a measured 95 % interval [lo, hi]:
+
+* ``holds`` - the interval contains v and excludes 0 (the effect is real and of the claimed size);
+* ``holds in direction only`` - the interval excludes 0 on v's side but not v (real, other size);
+* ``inconclusive`` - the interval contains both 0 and v (too little data to decide);
+* ``does not hold`` - the interval excludes v and does not show an effect of v's sign;
+* ``not measurable`` - an agent, fidelity or scenario set the claim needs is absent.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from reports import scopes, stats
+from reports.style import algo_label
+
+HOLDS = "holds"
+DIRECTION_ONLY = "holds in direction only"
+INCONCLUSIVE = "inconclusive"
+DOES_NOT_HOLD = "does not hold"
+NOT_MEASURABLE = "not measurable"
+VERDICTS = (HOLDS, DIRECTION_ONLY, INCONCLUSIVE, DOES_NOT_HOLD, NOT_MEASURABLE)
+#: Number of US configurations in the paper's claims.
+US120_SIZE = 120
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One quantitative claim of the paper.
+
+    ``kind`` selects how it is measured: ``improvement`` (paired relative reward improvement of
+    ``a`` over ``b``, mean over units), ``reduction`` (relative reduction of comfort-violation
+    days of ``a`` against ``b``), ``drop`` (Sim2Real drop of ``a``), ``drop_gap`` (drop of ``b``
+    minus drop of ``a``, percentage points), ``median_improvement`` (median over US
+    configurations), ``wins_all`` (``a`` beats every baseline on every US configuration).
+    ``scope`` is ``phi0``, ``handcrafted`` (phi0 + the five extremes) or ``us120``.
+    """
+
+    key: str
+    text: str
+    kind: str
+    paper_value: float
+    a: str
+    b: str | None = None
+    baselines: tuple[str, ...] = ()
+    scope: str = "phi0"
+    approx: bool = False
+    unit: str = "%"
+
+
+PAPER_CLAIMS: tuple[Claim, ...] = (
+    Claim("plr_vs_vanilla_phi0", "ActivePLR gets 9 % more reward than vanilla RL on φ0",
+          "improvement", 9.0, "activeplr", "vanilla"),
+    Claim("plr_vs_rbc_phi0", "ActivePLR gets 24 % more reward than the RBC on φ0",
+          "improvement", 24.0, "activeplr", "rbc"),
+    Claim("plr_vs_vanilla_all6", "Over all 6 handcrafted environments ActivePLR gets 3 % more "
+          "reward than vanilla RL", "improvement", 3.0, "activeplr", "vanilla",
+          scope="handcrafted"),
+    Claim("plr_days_vs_vanilla", "ActivePLR has 15 % fewer comfort-violation days than vanilla "
+          "RL over the 6 environments", "reduction", 15.0, "activeplr", "vanilla",
+          scope="handcrafted"),
+    Claim("activerl_days_vs_vanilla", "ActiveRL has 15 % fewer comfort-violation days than "
+          "vanilla RL over the 6 environments", "reduction", 15.0, "activerl", "vanilla",
+          scope="handcrafted"),
+    Claim("dr_vs_rbc_phi0", "DR gets 9 % more reward than the RBC on φ0",
+          "improvement", 9.0, "dr", "rbc"),
+    Claim("rplr_vs_rbc_phi0", "RPLR gets 9 % more reward than the RBC on φ0",
+          "improvement", 9.0, "rplr", "rbc"),
+    Claim("vanilla_vs_dr_phi0", "Vanilla RL gets 8 % more reward than DR on φ0",
+          "improvement", 8.0, "vanilla", "dr"),
+    Claim("vanilla_vs_rplr_phi0", "Vanilla RL gets 8 % more reward than RPLR on φ0",
+          "improvement", 8.0, "vanilla", "rplr"),
+    Claim("drop_vanilla", "Sim2Real: vanilla RL loses 8.5 % reward at 15 min (6 environments)",
+          "drop", 8.5, "vanilla", scope="handcrafted"),
+    Claim("drop_dr", "Sim2Real: DR loses about 7 % reward at 15 min", "drop", 7.0, "dr",
+          scope="handcrafted", approx=True),
+    Claim("drop_rplr", "Sim2Real: RPLR loses about 7 % reward at 15 min", "drop", 7.0, "rplr",
+          scope="handcrafted", approx=True),
+    Claim("drop_activerl", "Sim2Real: ActiveRL loses 6.1 % reward at 15 min", "drop", 6.1,
+          "activerl", scope="handcrafted"),
+    Claim("drop_activeplr", "Sim2Real: ActivePLR loses 3.1 % reward at 15 min", "drop", 3.1,
+          "activeplr", scope="handcrafted"),
+    Claim("drop_gap_plr_vanilla", "Sim2Real: ActivePLR's drop is 5.4 points smaller than "
+          "vanilla RL's (3.1 % vs 8.5 %)", "drop_gap", 5.4, "activeplr", "vanilla",
+          scope="handcrafted", unit="pp"),
+    Claim("us120_activerl_vs_rbc", "US-120: median improvement of ActiveRL over the RBC is 24 %",
+          "median_improvement", 24.0, "activerl", "rbc", scope="us120"),
+    Claim("us120_activerl_vs_vanilla", "US-120: median improvement of ActiveRL over vanilla RL "
+          "is 5 %", "median_improvement", 5.0, "activerl", "vanilla", scope="us120"),
+    Claim("us120_activerl_wins_all", "US-120: ActiveRL beats every baseline on all 120 "
+          "configurations", "wins_all", float(US120_SIZE), "activerl",
+          baselines=("vanilla", "dr", "rplr", "rbc", "random"), scope="us120",
+          unit="configurations"),
+)
+
+
+def _fmt(x: float, unit: str, signed: bool = True) -> str:
+    if not np.isfinite(x):
+        return "n/a"
+    s = f"{x:+.1f}" if signed else f"{x:.1f}"
+    return s.replace("-", "−") + (" %" if unit == "%" else f" {unit}")
+
+
+def verdict(paper_value: float, est: stats.Estimate | None, unit: str = "%",
+            signed: bool = True) -> tuple[str, str]:
+    """Apply the module's verdict rule to a measured estimate.
+
+    Parameters
+    ----------
+    paper_value : float
+        The paper's value (same unit as the estimate).
+    est : Estimate or None
+        The measurement (None: not measurable).
+    unit : str
+        Unit for the explanation text.
+    signed : bool
+        Write values with an explicit + sign (improvements) or not (drops, reductions).
+
+    Returns
+    -------
+    tuple of str
+        The verdict (one of :data:`VERDICTS`) and a one-sentence explanation.
+    """
+    if est is None:
+        return NOT_MEASURABLE, "No paired episodes to measure it on."
+    pv = _fmt(paper_value, unit, signed)
+    if not est.has_interval:
+        return INCONCLUSIVE, (f"Measured {_fmt(est.value, unit, signed)} from a single "
+                              f"{est.unit_kind}: no uncertainty interval, so no verdict.")
+    ci = f"95 % interval {_fmt(est.ci_low, unit, signed)} to {_fmt(est.ci_high, unit, signed)}"
+    contains = est.ci_low <= paper_value <= est.ci_high
+    sign = np.sign(paper_value)
+    same_side = (est.ci_low > 0) if sign > 0 else (est.ci_high < 0)
+    if contains and est.excludes_zero():
+        return HOLDS, f"The {ci} contains the paper's {pv} and excludes 0."
+    if contains:
+        return INCONCLUSIVE, (f"The {ci} contains both 0 and the paper's {pv}: the data cannot "
+                              "decide.")
+    if same_side:
+        size = "smaller" if abs(est.value) < abs(paper_value) else "larger"
+        return DIRECTION_ONLY, (f"The effect has the paper's sign ({ci}, excludes 0) but is "
+                                f"{size} than the paper's {pv}.")
+    if est.excludes_zero():
+        return DOES_NOT_HOLD, f"The {ci} is on the opposite side of 0 from the paper's {pv}."
+    return DOES_NOT_HOLD, (f"The {ci} excludes the paper's {pv} and includes 0: no effect of "
+                           "the claimed size is seen.")
+
+
+def _scope_rows(ok: pd.DataFrame, scope: str, fidelity: str | None = "1h") -> pd.DataFrame:
+    if scope == "phi0":
+        return scopes.phi0(ok, fidelity or "1h")
+    if scope == "handcrafted":
+        return scopes.handcrafted(ok, fidelity)
+    return scopes.us120(ok)
+
+
+def _missing(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> str | None:
+    """Why a claim cannot be measured, or None."""
+    algos = set(ok["algo"])
+    need = [claim.a] + ([claim.b] if claim.b else [])
+    absent = [algo_label(x) for x in need if x not in algos]
+    if absent:
+        return f"No episodes of {', '.join(absent)} in this results table."
+    if rows.empty:
+        return f"No finished episodes in scope {claim.scope!r}."
+    if claim.kind in ("drop", "drop_gap") and not {"1h", "15min"} <= set(rows["fidelity"]):
+        return "Needs both the 1h and the 15min fidelity; this run has only " + \
+            ", ".join(sorted(set(rows["fidelity"]))) + "."
+    for x in need:
+        if stats.rows_for(rows, x).empty:
+            return f"No finished {algo_label(x)} episodes in scope {claim.scope!r}."
+    return None
+
+
+def _coverage_note(rows: pd.DataFrame, claim: Claim) -> str:
+    if claim.scope == "handcrafted":
+        n = rows["scenario"].nunique()
+        return "" if n == 6 else f" Measured over {n} of the 6 handcrafted environments."
+    if claim.scope == "us120":
+        n = rows["scenario"].nunique()
+        return "" if n == US120_SIZE else f" Measured on {n} of the {US120_SIZE} configurations."
+    return ""
+
+
+def _measure(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> stats.Estimate | None:
+    a = stats.rows_for(rows, claim.a)
+    b = stats.rows_for(rows, claim.b) if claim.b else None
+    if claim.kind == "improvement":
+        return stats.mean_estimate(stats.relative_improvement(a, b), "improvement_pct")
+    if claim.kind == "reduction":
+        return stats.reduction_estimate(a, b, "comfort_violation_days")
+    if claim.kind == "drop":
+        return stats.mean_estimate(stats.sim2real_drop(a), "drop_pct")
+    if claim.kind == "drop_gap":
+        da, db = stats.sim2real_drop(a), stats.sim2real_drop(b)
+        if da.empty or db.empty:
+            return None
+        return stats.difference_estimate(stats.unit_means(db, "drop_pct"),
+                                         stats.unit_means(da, "drop_pct"),
+                                         unit_kind=str(da["unit_kind"].iloc[0]))
+    if claim.kind == "median_improvement":
+        return stats.median_estimate(stats.relative_improvement(a, b), "improvement_pct")
+    raise ValueError(f"unknown claim kind {claim.kind!r}")
+
+
+def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
+    """Count the configurations on which ``a`` beats every present baseline (mean reward)."""
+    present = [b for b in claim.baselines if not stats.rows_for(rows, b).empty]
+    absent = [algo_label(b) for b in claim.baselines if b not in present]
+    if not present:
+        return {"verdict": NOT_MEASURABLE, "explanation": "None of the baselines were evaluated "
+                "on the US configurations.", "value": np.nan}
+    means = rows.groupby(["algo", "scenario"])["reward_mean"].mean().unstack("scenario")
+    if claim.a not in means.index:
+        return {"verdict": NOT_MEASURABLE, "explanation": f"No {algo_label(claim.a)} episodes "
+                "on the US configurations.", "value": np.nan}
+    cols = means.columns[means.loc[[claim.a] + present].notna().all()]
+    best_other = means.loc[present, cols].max()
+    wins = int((means.loc[claim.a, cols] > best_other).sum())
+    n = len(cols)
+    note = _coverage_note(rows[rows["scenario"].isin(cols)], claim)
+    if absent:
+        note += f" Baselines absent from this run: {', '.join(absent)}."
+    text = (f"{algo_label(claim.a)} has a higher mean reward than every baseline on {wins} of "
+            f"{n} configurations ({100 * wins / n:.0f} %).")
+    v = HOLDS if wins == n else DOES_NOT_HOLD
+    return {"verdict": v, "explanation": text + note, "value": float(wins), "n": n}
+
+
+def evaluate_claims(ok: pd.DataFrame,
+                    claims: tuple[Claim, ...] = PAPER_CLAIMS) -> pd.DataFrame:
+    """Measure each claim on the finished episodes.
+
+    Parameters
+    ----------
+    ok : DataFrame
+        Finished episodes (``status == "ok"``).
+    claims : tuple of Claim
+        Claims to check (default: the paper's).
+
+    Returns
+    -------
+    DataFrame
+        One row per claim: ``key``, ``claim``, ``paper``, ``measured`` (text), ``verdict``,
+        ``explanation`` and the numbers ``paper_value``, ``value``, ``sem``, ``ci_low``,
+        ``ci_high``, ``n_units``, ``unit_kind``, ``n_pairs``, ``method``.
+    """
+    out = []
+    for c in claims:
+        fid = None if c.kind in ("drop", "drop_gap") else "1h"
+        rows = _scope_rows(ok, c.scope, fid)
+        paper = ("≈ " if c.approx else "") + (
+            f"{c.paper_value:.0f} of {US120_SIZE}" if c.kind == "wins_all"
+            else _fmt(c.paper_value, c.unit,
+                      signed=c.kind in ("improvement", "median_improvement", "drop_gap")))
+        row = {"key": c.key, "claim": c.text, "paper": paper, "paper_value": c.paper_value,
+               "value": np.nan, "sem": np.nan, "ci_low": np.nan, "ci_high": np.nan,
+               "n_units": 0, "unit_kind": "", "n_pairs": 0, "method": "", "measured": "n/a"}
+        why = _missing(ok, c, rows)
+        if why:
+            out.append({**row, "verdict": NOT_MEASURABLE, "explanation": why})
+            continue
+        if c.kind == "wins_all":
+            w = _wins_all(ok, c, rows)
+            measured = "n/a" if not np.isfinite(w["value"]) else f"{w['value']:.0f} of {w['n']}"
+            out.append({**row, "value": w["value"], "measured": measured,
+                        "verdict": w["verdict"], "explanation": w["explanation"],
+                        "method": "count of configurations where the mean reward (over seeds) "
+                                  "beats every baseline's"})
+            continue
+        est = _measure(ok, c, rows)
+        signed = c.kind in ("improvement", "median_improvement", "drop_gap")
+        v, why = verdict(c.paper_value, est, c.unit, signed)
+        if est is None:
+            out.append({**row, "verdict": v, "explanation": why})
+            continue
+        sem = "" if not np.isfinite(est.sem) else f" ± {est.sem:.1f}"
+        if c.kind == "median_improvement":
+            measured = (f"{_fmt(est.value, c.unit)} [{est.ci_low:.1f}, {est.ci_high:.1f}] "
+                        f"(median, bootstrap 95 %)")
+        else:
+            measured = (f"{_fmt(est.value, c.unit, signed)}{sem} (SEM, {est.n_units} "
+                        f"{est.unit_kind}{'s' if est.n_units != 1 else ''})")
+        out.append({**row, "value": est.value, "sem": est.sem, "ci_low": est.ci_low,
+                    "ci_high": est.ci_high, "n_units": est.n_units, "unit_kind": est.unit_kind,
+                    "n_pairs": est.n_pairs, "method": est.method, "measured": measured,
+                    "verdict": v, "explanation": why + _coverage_note(rows, c)})
+    cols = ["key", "claim", "paper", "measured", "verdict", "explanation", "paper_value",
+            "value", "sem", "ci_low", "ci_high", "n_units", "unit_kind", "n_pairs", "method"]
+    return pd.DataFrame(out, columns=cols)

@@ -1,0 +1,207 @@
+"""The report's result sections (contents 2-9 of issue 7): each computes its table(s), draws its
+figure, writes both and returns the blocks that show them."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from reports import claims, figures, scopes, tables, titles
+from reports.document import Figure, Heading, Paragraph, Table
+from reports.inputs import RunInfo
+from reports.style import algo_label, scenario_label
+
+
+@dataclass
+class Context:
+    """What every section needs besides the episodes."""
+
+    reference: str
+    baselines: list[str]
+    runs: dict[str, RunInfo]
+    agent_algo: dict[str, str]
+    energy_unit: str
+
+
+def _fmt_table(df: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+    """Display copy: floats rounded, algorithm and scenario names readable."""
+    out = df.copy()
+    for c in out.columns:
+        if c in ("algo", "baseline"):
+            out[c] = out[c].map(algo_label)
+        elif c == "scenario":
+            out[c] = out[c].map(scenario_label)
+        elif pd.api.types.is_float_dtype(out[c]):
+            out[c] = out[c].map(lambda v: "" if not np.isfinite(v) else f"{v:.{digits}g}")
+    return out
+
+
+def headline(ok: pd.DataFrame, w) -> list:
+    """Section 8 (shown first): the paper's claims against this run's measurements."""
+    t = claims.evaluate_claims(ok)
+    path = w.table("claims", t)
+    counts = t["verdict"].value_counts()
+    summary = ", ".join(f"{counts[v]} {v}" for v in claims.VERDICTS if v in counts)
+    shown = t[["claim", "paper", "measured", "verdict", "explanation"]].rename(
+        columns={"claim": "paper's claim", "paper": "paper value", "measured": "this run"})
+    return [Heading("Headline: the paper's claims"),
+            Paragraph(f"Each quantitative claim of the paper beside the value measured in this "
+                      f"run, with its uncertainty. Verdicts: {summary}. A claim holds when the "
+                      "95 % interval contains the paper's value and excludes 0; 'holds in "
+                      "direction only' means the effect is real but of a different size; "
+                      "'inconclusive' means the interval contains both 0 and the paper's value. "
+                      "Rewards are compared at the training fidelity (1 h) unless the claim is "
+                      "about Sim2Real; improvements are 100 (R_A − R_B) / |R_B| paired by "
+                      "scenario, evaluation seed and training seed."),
+            Table(shown, "", path, verdict_column="verdict")]
+
+
+def training(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 2: training curves from the runs' eval_curve.csv (paper Fig. A, B)."""
+    blocks: list = [Heading("Training curves")]
+    hand = tables.handcrafted_names(ok) or None
+    df, common = tables.training_curves(ctx.runs, ctx.agent_algo, hand)
+    if df.empty:
+        reasons = sorted({r.problem for r in ctx.runs.values() if r.problem})
+        blocks.append(Paragraph("Not available: no run folder with an eval_curve.csv was found"
+                                + (f" ({'; '.join(reasons[:3])})" if reasons else "")
+                                + ". Untrained baselines have no training curve."))
+        return blocks
+    csv = w.table("training_curves", df)
+    png = w.figure("training_curves",
+                   figures.training_curves(df, titles.training_curves(df), common))
+    blocks.append(Figure(png, "Reward against training timesteps per agent",
+                         "Mean reward per hour during training, mean ± SEM across training seeds"
+                         f" (n in the legend). A: on φ0; B: averaged over "
+                         f"{', '.join(scenario_label(s) for s in common)}.", [csv]))
+    return blocks
+
+
+def per_scenario(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 3: mean reward per agent on phi0 and each extreme (paper appendix figure)."""
+    blocks: list = [Heading("Rewards per environment")]
+    df = tables.per_scenario_rewards(ok)
+    if df.empty:
+        return blocks + [Paragraph("Not available: no finished episodes on φ0 or the extreme "
+                                   "environments.")]
+    csv = w.table("per_scenario_rewards", df)
+    png = w.figure("per_scenario_rewards",
+                   figures.per_scenario_rewards(df, titles.per_scenario(df, ctx.reference)))
+    kinds = sorted(set(df["unit_kind"]))
+    blocks.append(Figure(png, "Mean reward per agent and environment",
+                         "Mean reward per hour (higher is better), ± SEM over "
+                         f"{' / '.join(k + 's' for k in kinds)} (training seeds for trained "
+                         "agents, evaluation seeds for RBC and random).", [csv]))
+    return blocks
+
+
+def sim2real(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 4: relative reward drop from 1 h to 15 min per agent (paper Fig. C)."""
+    blocks: list = [Heading("Sim2Real: 1 h to 15 min")]
+    df = tables.sim2real(ok)
+    if df.empty:
+        return blocks + [Paragraph("Not measurable: needs the handcrafted environments at both "
+                                   "the 1h and the 15min fidelity for the same agents.")]
+    csv = w.table("sim2real_drop", df)
+    png = w.figure("sim2real_drop", figures.sim2real(df, titles.sim2real(df)))
+    blocks.append(Figure(png, "Relative reward drop from the 1 h to the 15 min simulation",
+                         "Drop = 100 (R_1h − R_15min) / |R_1h| per episode pair (same agent, "
+                         "environment and evaluation seed), averaged over the handcrafted "
+                         "environments; mean ± SEM over seeds. Actions are held for the four "
+                         "15-min timesteps.", [csv]))
+    return blocks
+
+
+def us120(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 5: distribution of the reference's improvement over each baseline, and a map."""
+    blocks: list = [Heading("US-120 configurations")]
+    rows = scopes.us120(ok)
+    if rows.empty:
+        return blocks + [Paragraph("Not available: no finished us120 episodes (OU weather, 1h) "
+                                   "in this run.")]
+    per, summ = tables.us120_improvement(ok, ctx.reference, ctx.baselines)
+    if per.empty:
+        return blocks + [Paragraph(f"Not available: {algo_label(ctx.reference)} has no us120 "
+                                   "episodes paired with a baseline.")]
+    csv = w.table("us120_improvement", per)
+    csv_s = w.table("us120_summary", summ)
+    png = w.figure("us120_improvement", figures.us120_improvement(
+        per, summ, ctx.reference, titles.us120(summ, ctx.reference)))
+    n = per["scenario"].nunique()
+    blocks.append(Figure(png, f"Improvement of {algo_label(ctx.reference)} over each baseline "
+                         "on the US configurations",
+                         f"Relative improvement 100 (R_ref − R_base) / |R_base| of "
+                         f"{algo_label(ctx.reference)} on each of {n} configurations (mean over "
+                         "paired seeds; one point per configuration), with violin, box and the "
+                         "share of configurations it wins (improvement > 0). Medians with "
+                         "bootstrap 95 % intervals in the summary table.", [csv, csv_s]))
+    shown = _fmt_table(summ).rename(columns={
+        "median": "median (%)", "ci_low": "95 % low", "ci_high": "95 % high",
+        "wins": "configurations won", "n_configs": "configurations",
+        "win_share_pct": "won (%)", "mean": "mean (%)"})
+    blocks.append(Table(shown, "Median improvement over configurations with a 95 % bootstrap "
+                        "interval (seeds and configurations resampled).", csv_s))
+    if per[["latitude", "longitude"]].notna().all(axis=None):
+        png = w.figure("us120_map", figures.us120_map(per, ctx.reference,
+                                                      titles.us120_map(ctx.reference)))
+        blocks.append(Figure(png, "Station map coloured by improvement",
+                             "Each station at its latitude and longitude (no base map), coloured "
+                             f"by the improvement of {algo_label(ctx.reference)} over the "
+                             "baseline (blue: better, red: worse).", [csv]))
+    else:
+        blocks.append(Paragraph("Station map not drawn: some us120 rows lack latitude/longitude."))
+    return blocks
+
+
+def energy_comfort(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 6: HVAC energy against comfort-violation days per agent and scenario."""
+    blocks: list = [Heading("Energy and comfort")]
+    df = tables.energy_comfort(ok)
+    if df.empty:
+        return blocks + [Paragraph("Not available: no finished 1h episodes.")]
+    csv = w.table("energy_comfort", df)
+    png = w.figure("energy_comfort", figures.energy_comfort(
+        df, titles.energy_comfort(scopes.handcrafted(ok)), ctx.energy_unit))
+    blocks.append(Figure(png, "HVAC energy against comfort-violation days",
+                         "HVAC electricity against days with at least one occupied hour of "
+                         "PPD > 20 % (lower-left is better), 1 h simulation. Mean ± SEM over "
+                         "seeds per agent and environment.", [csv]))
+    return blocks
+
+
+def violation_days(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 7: comfort-violation days per agent and environment."""
+    blocks: list = [Heading("Comfort-violation days")]
+    df = tables.violation_days(ok)
+    if df.empty:
+        return blocks + [Paragraph("Not available: no finished handcrafted 1h episodes.")]
+    csv = w.table("violation_days", df)
+    png = w.figure("violation_days", figures.violation_days(df, titles.violation_days(df)))
+    blocks.append(Figure(png, "Comfort-violation days per agent and environment",
+                         "Days with ASHRAE thermal-comfort violations (occupied and PPD > 20 %),"
+                         " mean ± SEM over seeds; 'Mean of 6' averages the environments. The "
+                         "paper's '15 % fewer violation days than vanilla RL' claim is checked "
+                         "in the headline table.", [csv]))
+    return blocks
+
+
+def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """Section 9 (beyond the paper): OU surrogate against each station's real weather."""
+    both, agree = tables.ou_vs_real(ok)
+    if both.empty:
+        return []
+    csv = w.table("ou_vs_real", both)
+    csv_a = w.table("ou_vs_real_agreement", agree)
+    png = w.figure("ou_vs_real", figures.ou_vs_real(both, titles.ou_vs_real(agree)))
+    r = both["reward_ou"].corr(both["reward_real"])
+    same = agree["same_best"].mean() * 100 if len(agree) else float("nan")
+    return [Heading("OU surrogate against real weather"),
+            Paragraph(f"On {both['scenario'].nunique()} stations evaluated with both the "
+                      f"perturbed Tucson weather (OU) and the station's own EPW: Pearson r of "
+                      f"rewards = {r:.2f}; the same agent is best under both on {same:.0f} % of "
+                      f"stations; median Spearman rank agreement "
+                      f"{np.nanmedian(agree['spearman']) if len(agree) else float('nan'):.2f}."),
+            Figure(png, "Reward under OU against real weather",
+                   "One point per agent and station (mean over seeds); the dashed line is "
+                   "equality.", [csv, csv_a])]

@@ -1,0 +1,205 @@
+"""The report's setup section: agents, scenarios, fidelities, versions, provenance, wall time."""
+from __future__ import annotations
+
+import json
+from datetime import datetime
+
+import numpy as np
+import pandas as pd
+
+from reports.document import Bullets, Heading, Paragraph, Table
+from reports.inputs import Results, manifest_agents
+from reports.style import algo_label, algo_order, scenario_order
+
+#: Longest error excerpt shown in the failures table (the CSV keeps the whole message).
+ERROR_EXCERPT_CHARS = 240
+
+
+def _first(d: dict, *keys, default=None):
+    for k in keys:
+        if k in d and d[k] not in (None, ""):
+            return d[k]
+    return default
+
+
+def _short(x, n: int = 12) -> str:
+    return "" if x in (None, "") else str(x)[:n]
+
+
+def _compact(d) -> str:
+    if not isinstance(d, dict) or not d:
+        return ""
+    return "; ".join(f"{k}={v}" for k, v in d.items())
+
+
+def _duration(start, end) -> str | None:
+    try:
+        t0, t1 = datetime.fromisoformat(str(start)), datetime.fromisoformat(str(end))
+    except (TypeError, ValueError):
+        return None
+    return f"{(t1 - t0).total_seconds() / 3600:.2f} h"
+
+
+def agents_table(res: Results) -> pd.DataFrame:
+    """One row per agent: algorithm, seeds, training budget, hyperparameters, provenance.
+
+    Parameters
+    ----------
+    res : Results
+        Loaded results.
+
+    Returns
+    -------
+    DataFrame
+        Display-ready columns (also written as ``tables/agents.csv``).
+    """
+    ep = res.episodes
+    listed = {a["name"]: a for a in manifest_agents(res.manifest)}
+    counts = ep.groupby(["agent", "status"]).size().unstack(fill_value=0)
+    info = ep.groupby("agent").agg(algo=("algo", "first"), train_seed=("train_seed", "first"))
+    order = sorted(info.index, key=lambda a: (algo_order(info["algo"]).index(info.loc[a, "algo"]),
+                                              str(a)))
+    rows = []
+    for agent in order:
+        run = res.runs.get(agent)
+        rj = run.run_json if run else {}
+        m = listed.get(agent, {})
+        ts = info.loc[agent, "train_seed"]
+        rows.append({
+            "agent": agent, "algorithm": algo_label(str(info.loc[agent, "algo"])),
+            "train seed": "" if pd.isna(ts) else int(ts),
+            "timesteps": _first(rj, "timesteps", "total_timesteps", default=""),
+            "hyperparameters": _compact(_first(rj, "hyperparameters", "hparams", default={})),
+            "run.json sha256": _short(_first(m, "run_json_sha256", "run_json_hash", "hash")),
+            "git commit": _short(_first(rj, "git_commit", "commit")),
+            "versions": _compact(_first(rj, "versions", "package_versions", default={})),
+            "episodes ok": int(counts.loc[agent].get("ok", 0)),
+            "episodes failed": int(counts.loc[agent].get("failed", 0)),
+            "run folder": "" if not run or not run.run_dir else str(run.run_dir),
+            "notes": (run.problem or "") if run else "",
+        })
+    return pd.DataFrame(rows)
+
+
+def agents_display(agents: pd.DataFrame) -> pd.DataFrame:
+    """The agents table grouped by algorithm for reading (the CSV keeps one row per agent)."""
+    rows = []
+    for algo, g in agents.groupby("algorithm", sort=False):
+        def one(col: str, g=g) -> str:
+            vals = [v for v in dict.fromkeys(g[col].astype(str)) if v]
+            return vals[0] if len(vals) == 1 else ("" if not vals else
+                                                   f"differs per seed ({len(vals)} values)")
+        seeds = [str(s) for s in g["train seed"] if str(s) != ""]
+        notes = "; ".join(dict.fromkeys(n for n in g["notes"] if n))
+        rows.append({"algorithm": algo, "agents": ", ".join(g["agent"]),
+                     "train seeds": ", ".join(seeds) or "none (not trained)",
+                     "timesteps": one("timesteps"), "hyperparameters": one("hyperparameters"),
+                     "git commit": one("git commit"), "versions": one("versions"),
+                     "episodes ok": int(g["episodes ok"].sum()),
+                     "episodes failed": int(g["episodes failed"].sum()), "notes": notes})
+    return pd.DataFrame(rows)
+
+
+def scenarios_table(res: Results) -> pd.DataFrame:
+    """One row per scenario set and weather: counts, names, fidelities, seeds, episode length."""
+    ep = res.episodes
+    rows = []
+    for (sset, weather), g in ep.groupby(["scenario_set", "weather"], sort=False):
+        names = scenario_order(g["scenario"].unique())
+        shown = ", ".join(names[:6]) + (f", ... ({len(names) - 6} more)" if len(names) > 6 else "")
+        days = sorted({("full year" if not np.isfinite(d) else f"{d:g}")
+                       for d in g["episode_days"]})
+        starts = sorted({("default" if not np.isfinite(d) else f"{d:g}") for d in g["start_day"]})
+        rows.append({"scenario set": sset, "weather": weather, "scenarios": len(names),
+                     "names": shown, "fidelities": ", ".join(sorted(g["fidelity"].unique())),
+                     "eval seeds": ", ".join(str(s) for s in sorted(g["eval_seed"].unique())),
+                     "episode days": ", ".join(days), "start day": ", ".join(starts),
+                     "episodes": len(g)})
+    order = {"phi0": 0, "extreme": 1, "us120": 2}
+    return pd.DataFrame(rows).sort_values("scenario set", key=lambda s: s.map(order),
+                                          kind="stable").reset_index(drop=True)
+
+
+def failures_table(res: Results) -> pd.DataFrame:
+    """Failed episodes with the error message (full in the CSV, excerpted for display)."""
+    f = res.failed
+    cols = ["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather", "error"]
+    return f[cols].reset_index(drop=True)
+
+
+def section(res: Results, reference: str, reference_note: str | None,
+            write_table) -> list:
+    """Blocks of the setup section; ``write_table(name, df)`` stores CSVs and returns the path."""
+    man = res.manifest
+    ep = res.episodes
+    blocks: list = [Heading("Setup")]
+    code = man.get("code_version")
+    code_s = _compact(code) if isinstance(code, dict) else (str(code) if code else "not recorded")
+    start, end = man.get("start_time"), man.get("end_time")
+    dur = _duration(start, end)
+    wall = float(np.nansum(ep["wall_time_s"])) / 3600
+    facts = [
+        f"Results folder: {res.path}",
+        f"Episodes: {len(ep)} ({int((ep['status'] == 'ok').sum())} finished, "
+        f"{len(res.failed)} failed); agents: {ep['agent'].nunique()}; "
+        f"algorithms: {', '.join(algo_label(a) for a in algo_order(ep['algo'].unique()))}",
+        f"Reference agent for the US-120 figures: {algo_label(reference)}"
+        + (f" ({reference_note})" if reference_note else ""),
+        f"Code version: {code_s}",
+        f"Evaluation started {start or 'n/a'}, ended {end or 'n/a'}"
+        + (f" (elapsed {dur})" if dur else "")
+        + f"; summed episode wall time {wall:.2f} h",
+    ]
+    if res.manifest_problem:
+        facts.append(f"Manifest: {res.manifest_problem} (setup details that live there are "
+                     "missing)")
+    blocks.append(Bullets(facts))
+    blocks.append(Heading("Agents", 3))
+    agents = agents_table(res)
+    blocks.append(Table(agents_display(agents), "One row per algorithm; hyperparameters, "
+                        "versions and commit come from each run's run.json. The full table (one "
+                        "row per agent, with run folders and the manifest's run.json hashes) is "
+                        "the CSV.", write_table("agents", agents)))
+    blocks.append(Heading("Scenarios, fidelities and episodes", 3))
+    scen = scenarios_table(res)
+    blocks.append(Table(scen, "", write_table("scenarios", scen)))
+    settings = man.get("settings")
+    if isinstance(settings, dict) and settings:
+        blocks.append(Paragraph("Evaluation settings (manifest): " + "; ".join(
+            f"{k}={json.dumps(v) if not isinstance(v, str) else v}"
+            for k, v in settings.items())))
+    blocks.append(Heading("Dataset provenance", 3))
+    prov = []
+    ds = man.get("dataset")
+    if isinstance(ds, dict) and ds:
+        prov.append("Dataset: " + _compact(ds))
+    files = man.get("scenario_files")
+    if isinstance(files, dict) and files:
+        prov += [f"{k}: sha256 {_short(v, 16)}" for k, v in files.items()]
+    elif isinstance(files, list) and files:
+        prov += [_compact(x) if isinstance(x, dict) else str(x) for x in files]
+    us = ep[ep["scenario_set"] == "us120"]
+    if len(us):
+        st = us.drop_duplicates("scenario")
+        prov.append(f"US configurations: {len(st)} stations, latitude "
+                    f"{st['latitude'].min():.1f} to {st['latitude'].max():.1f} °N, longitude "
+                    f"{st['longitude'].min():.1f} to {st['longitude'].max():.1f} °E")
+    blocks.append(Bullets(prov) if prov else Paragraph(
+        "No dataset or scenario-file provenance recorded in the manifest."))
+    return blocks
+
+
+def failures_section(res: Results, write_table) -> list:
+    """Blocks listing failed episodes (empty when none failed)."""
+    f = failures_table(res)
+    if f.empty:
+        return []
+    shown = f.copy()
+    shown["error"] = shown["error"].map(
+        lambda e: "" if e is None else (str(e)[:ERROR_EXCERPT_CHARS]
+                                        + ("…" if len(str(e)) > ERROR_EXCERPT_CHARS else "")))
+    return [Heading("Failed episodes"),
+            Paragraph(f"{len(f)} episode(s) failed and are left out of every statistic; pairs "
+                      "that lose a member are dropped. Rerun them with "
+                      "`python -m evaluation run ... --retry-failed`."),
+            Table(shown, "", write_table("failures", f), max_rows=50)]

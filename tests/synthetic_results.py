@@ -1,0 +1,209 @@
+"""Realistic synthetic evaluation results with the real schema, for the report tests.
+
+Writes ``ROOT/results/NAME/{episodes.parquet,manifest.json}`` and ``ROOT/runs/AGENT/{run.json,
+eval_curve.csv}`` as the evaluation harness and the training runs do. Rewards are built from
+per-algorithm cost factors (chosen near the paper's numbers), a per-training-seed effect, a
+common-random-number effect per (scenario, evaluation seed) shared by every agent, a Sim2Real
+drop per algorithm at 15 min, and small per-episode noise; energy and comfort follow the reward.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+EXTREMES = ("drought", "wet_windy", "humid_heatwave", "cold_snap", "erratic")
+TRAINED = ("vanilla", "dr", "rplr", "activerl", "activeplr")
+#: Cost factor (|reward| relative to vanilla) per algorithm: lower is better.
+COST = {"vanilla": 1.0, "dr": 1.08, "rplr": 1.07, "activerl": 0.93, "activeplr": 0.915,
+        "rbc": 1.2, "random": 1.6}
+#: Sim2Real drop in % (paper: 8.5, ~7, ~7, 6.1, 3.1; baselines about 0).
+DROP = {"vanilla": 8.5, "dr": 7.0, "rplr": 7.0, "activerl": 6.1, "activeplr": 3.1,
+        "rbc": 0.3, "random": 0.0}
+#: Share of the reward that is the energy term (RBC saves energy at the cost of comfort).
+ENERGY_SHARE = {"vanilla": 0.45, "dr": 0.5, "rplr": 0.5, "activerl": 0.43, "activeplr": 0.42,
+                "rbc": 0.3, "random": 0.6}
+BASE_REWARD = {"phi0": -0.42, "drought": -1.25, "wet_windy": -0.55, "humid_heatwave": -1.4,
+               "cold_snap": -0.8, "erratic": -0.62}
+STATES = ("AZ", "CA", "TX", "NY", "WA", "MN", "FL", "CO", "IL", "GA", "ME", "MT")
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int = 120,
+                           algos: tuple[str, ...] = TRAINED + ("rbc", "random"),
+                           train_seeds: tuple[int, ...] = (0, 1, 2),
+                           eval_seeds: tuple[int, ...] = (0, 1),
+                           fidelities: tuple[str, ...] = ("1h", "15min"),
+                           n_failed: int = 3, include_real: bool = False,
+                           cost: dict[str, float] | None = None,
+                           drop: dict[str, float] | None = None,
+                           seed_sd: float = 0.02, episode_days: float = 365.0,
+                           seed: int = 0) -> Path:
+    """Write a synthetic results folder and its run folders.
+
+    Parameters
+    ----------
+    root : Path
+        Folder that receives ``results/NAME`` and ``runs/``.
+    name : str
+        Results name.
+    n_stations : int
+        Number of us120 configurations (0 leaves the set out).
+    algos : tuple of str
+        Algorithms; trained ones get one agent per training seed, ``rbc``/``random`` one agent.
+    train_seeds, eval_seeds : tuple of int
+        Seeds.
+    fidelities : tuple of str
+        Subset of ``("1h", "15min")``.
+    n_failed : int
+        Episodes turned into failed rows (NaN metrics, an error message).
+    include_real : bool
+        Also write us120 rows with ``weather="real"`` (1 h only).
+    cost, drop : dict, optional
+        Overrides of :data:`COST` and :data:`DROP`.
+    seed_sd : float
+        Relative standard deviation of the per-training-seed effect.
+    episode_days : float
+        Episode length written into the rows.
+    seed : int
+        Generator seed.
+
+    Returns
+    -------
+    Path
+        The results folder.
+    """
+    rng = np.random.default_rng(seed)
+    cost = {**COST, **(cost or {})}
+    drop = {**DROP, **(drop or {})}
+    root = Path(root)
+    results = root / "results" / name
+    results.mkdir(parents=True, exist_ok=True)
+    hours = 24.0 * episode_days
+    stations = []
+    for i in range(n_stations):
+        st = STATES[i % len(STATES)]
+        lat = float(rng.uniform(25.5, 48.5))
+        lon = float(rng.uniform(-123.5, -69.0))
+        stations.append((f"USA_{st}_Station{i:03d}.{720000 + i}_TMY3", lat, lon))
+    scenarios = [("phi0", "phi0", BASE_REWARD["phi0"], None)]
+    scenarios += [("extreme", s, BASE_REWARD[s], None) for s in EXTREMES]
+    for st, lat, lon in stations:
+        # colder (northern) climates cost more heating; a little station-specific spread
+        base = -0.42 * (1.0 + 0.025 * abs(lat - 32.0)) * float(rng.lognormal(0, 0.08))
+        scenarios.append(("us120", st, base, (lat, lon)))
+    # per (algo, scenario) cost jitter: agents are not uniformly better everywhere
+    agents = []
+    for algo in algos:
+        if algo in ("rbc", "random"):
+            agents.append((algo, algo, None))
+        else:
+            agents += [(f"{algo}_s{s}", algo, s) for s in train_seeds]
+    seed_effect = {a: float(rng.normal(0, seed_sd)) for a, _, s in agents if s is not None}
+    rows = []
+    weathers = ["ou"] + (["real"] if include_real else [])
+    for sset, scen, base, loc in scenarios:
+        jitter = {algo: float(rng.normal(0, 0.03)) for algo in algos}
+        for weather in weathers:
+            if weather == "real" and sset != "us120":
+                continue
+            wfac = 1.0 if weather == "ou" else float(rng.lognormal(0, 0.1))
+            for ev in eval_seeds:
+                crn = float(rng.normal(0, 0.03))  # same noise realisation for every agent
+                for fid in fidelities:
+                    if weather == "real" and fid != "1h":
+                        continue
+                    for agent, algo, ts in agents:
+                        c = cost[algo] * (1 + jitter[algo]) * (1 + seed_effect.get(agent, 0.0))
+                        r = base * wfac * c * (1 + crn) * (1 + float(rng.normal(0, 0.004)))
+                        if fid == "15min":
+                            r *= 1 + (drop[algo] + float(rng.normal(0, 0.4))) / 100.0
+                        power_pen = ENERGY_SHARE.get(algo, 0.45) * r
+                        power_w = -power_pen / 0.5e-4
+                        comfort_pen = r - power_pen
+                        days = float(np.clip(round(-comfort_pen * 160 + rng.normal(0, 4)), 0,
+                                             episode_days))
+                        rows.append({
+                            "agent": agent, "algo": algo, "train_seed": ts,
+                            "scenario_set": sset, "scenario": scen, "fidelity": fid,
+                            "eval_seed": ev, "steps": int(hours), "reward_mean": r,
+                            "reward_sum": r * hours, "energy_kwh": power_w * hours / 1000.0,
+                            "mean_power_w": power_w, "power_penalty_mean": power_pen,
+                            "comfort_penalty_mean": comfort_pen,
+                            "comfort_violation_pct": min(100.0, days / episode_days * 100 * 0.6),
+                            "comfort_violation_days": days,
+                            "ppd_mean_occupied": 12.0 - 8.0 * comfort_pen,
+                            "wall_time_s": float(rng.uniform(40, 90)) * (4 if fid == "15min" else 1),
+                            "status": "ok", "error": None,
+                            "station": scen if loc else None,
+                            "latitude": loc[0] if loc else np.nan,
+                            "longitude": loc[1] if loc else np.nan,
+                            "episode_days": episode_days, "start_day": 1.0, "weather": weather,
+                        })
+    df = pd.DataFrame(rows)
+    df["train_seed"] = df["train_seed"].astype("Int64")
+    metrics = ["steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w",
+               "power_penalty_mean", "comfort_penalty_mean", "comfort_violation_pct",
+               "comfort_violation_days", "ppd_mean_occupied"]
+    if n_failed:
+        idx = rng.choice(len(df), size=n_failed, replace=False)
+        df.loc[idx, metrics] = np.nan
+        df.loc[idx, "status"] = "failed"
+        df.loc[idx, "error"] = ("EnergyPlusError: EnergyPlus exited with code 1\n** Severe  ** "
+                                "Weather file: outdoor dry-bulb out of range (> 70 C)")
+    df.to_parquet(results / "episodes.parquet", index=False)
+
+    runs = root / "runs"
+    manifest_agents = []
+    for agent, algo, ts in agents:
+        entry = {"name": agent, "algo": algo, "train_seed": ts}
+        if ts is not None:
+            run_dir = runs / agent
+            run_dir.mkdir(parents=True, exist_ok=True)
+            run_json = {
+                "algo": algo, "seed": ts, "timesteps": 300_000,
+                "hyperparameters": {"learning_rate": 5e-5, "clip_range": 0.3, "gamma": 0.8,
+                                    "n_epochs": 40, "dropout": 0.1,
+                                    **({"gamma_soft": 0.5, "eta": 0.01} if "active" in algo
+                                       else {})},
+                "versions": {"python": "3.11.9", "torch": "2.13.0",
+                             "stable_baselines3": "2.9.0", "energyplus": "25.2.0"},
+                "git_commit": "0123456789abcdef0123456789abcdef01234567",
+            }
+            (run_dir / "run.json").write_text(json.dumps(run_json, indent=2))
+            curve = []
+            final = {s: BASE_REWARD[s] * cost[algo] * (1 + seed_effect[agent])
+                     for s in ("phi0",) + EXTREMES}
+            for k, t in enumerate(range(0, 300_001, 20_000)):
+                progress = 1 - np.exp(-t / 60_000)
+                for s, f in final.items():
+                    start = BASE_REWARD[s] * 2.0
+                    curve.append({"timesteps": t, "episode": k, "scenario": s,
+                                  "reward_mean": start + (f - start) * progress
+                                  + float(rng.normal(0, 0.01))})
+            pd.DataFrame(curve).to_csv(run_dir / "eval_curve.csv", index=False)
+            entry["run_dir"] = f"runs/{agent}"
+            entry["run_json_sha256"] = _sha(run_dir / "run.json")
+        manifest_agents.append(entry)
+    manifest = {
+        "agents": manifest_agents,
+        "scenario_files": {f"data/scenarios/{s}.json": hashlib.sha256(s.encode()).hexdigest()
+                           for s in ("phi0", "extreme", "us120")},
+        "code_version": {"git_commit": "fedcba9876543210fedcba9876543210fedcba98",
+                         "dirty": False},
+        "settings": {"fidelity": list(fidelities), "seeds": list(eval_seeds),
+                     "episode_days": episode_days, "reward_aggregation": "mean",
+                     "executor": "local", "workers": 2},
+        "dataset": {"path": "data/us_tmy3_ou", "n_stations": n_stations,
+                    "source": "NREL TMY3 via EnergyPlus weather (synthetic test fixture)"},
+        "start_time": "2025-01-01T00:00:00+00:00",
+        "end_time": "2025-01-01T06:30:00+00:00",
+    }
+    (results / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return results
