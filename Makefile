@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install test test-slow dataset benchmark clean
+.PHONY: install test test-slow dataset benchmark report clean
 
 install:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -24,6 +24,12 @@ dataset:
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
+
+# HTML + Markdown comparison report of the standard evaluation (results/zoo from `make evaluate`).
+REPORT_RESULTS ?= results/zoo
+REPORT_OUT ?= reports/out/zoo
+report:
+	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT)
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

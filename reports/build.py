@@ -109,8 +109,8 @@ def _energy_unit(ok: pd.DataFrame) -> str:
     return "kWh per episode"
 
 
-def _replace_dir(staging: Path, out: Path) -> None:
-    """Move the finished staging folder into place, replacing an earlier report."""
+def _check_out(out: Path) -> None:
+    """Refuse an output path that is a file or a folder that does not hold a report."""
     if out.exists():
         if not out.is_dir():
             raise ReportInputError(f"--out {out}: exists and is not a folder.")
@@ -119,6 +119,12 @@ def _replace_dir(staging: Path, out: Path) -> None:
             raise ReportInputError(
                 f"--out {out}: folder exists and does not hold a report; refusing to replace "
                 "it. Choose an empty or new folder.")
+
+
+def _replace_dir(staging: Path, out: Path) -> None:
+    """Move the finished staging folder into place, replacing an earlier report."""
+    if out.exists():
+        _check_out(out)
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         os.replace(out, old)
         os.replace(staging, out)
@@ -159,6 +165,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
         energy_unit=_energy_unit(ok))
     out = Path(out_dir)
+    _check_out(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:

@@ -259,11 +259,13 @@ def energy_comfort(df: pd.DataFrame, title: str, energy_unit: str) -> plt.Figure
     marker = {s: SCENARIO_MARKERS[i % len(SCENARIO_MARKERS)] for i, s in enumerate(scen)}
     ax = axes[0, 0]
     for _, r in hand.iterrows():
+        c = algo_colour(r["algo"], algos)
         ax.errorbar(r["energy_kwh_mean"], r["violation_days_mean"],
                     xerr=_nan0(r["energy_kwh_sem"]), yerr=_nan0(r["violation_days_sem"]),
-                    fmt=marker[r["scenario"]], color=algo_colour(r["algo"], algos), ms=7,
-                    mec="black", mew=0.4, elinewidth=0.8, capsize=2,
-                    gid=gid("energy_comfort", algo=r["algo"], scenario=r["scenario"]))
+                    fmt="none", ecolor=c, elinewidth=0.8, capsize=2)
+        ax.plot([r["energy_kwh_mean"]], [r["violation_days_mean"]], marker[r["scenario"]],
+                color=c, ms=7, mec="black", mew=0.4,
+                gid=gid("energy_comfort", algo=r["algo"], scenario=r["scenario"]))
     ax.set_title("A. Handcrafted environments (± SEM)", fontsize=10, loc="left")
     colour_handles = [Line2D([], [], color=algo_colour(a, algos), marker="o", ls="",
                              label=algo_label(a)) for a in algos]
@@ -346,9 +348,10 @@ def drawn_data(fig: plt.Figure) -> list[dict]:
     list of dict
         ``figure``, ``keys`` (dict from the gid), ``kind`` and the drawn values: ``height``
         for bars, ``x``/``y`` arrays for lines, ``offsets`` (N x 2) and ``array`` (colour values
-        or None) for scatter collections.
+        or None) for scatter collections; ``colour`` (hex; None for colour-mapped scatter).
     """
     from matplotlib.collections import PathCollection
+    from matplotlib.colors import to_hex
     from matplotlib.patches import Rectangle
 
     out = []
@@ -356,14 +359,18 @@ def drawn_data(fig: plt.Figure) -> list[dict]:
         parts = str(art.get_gid()).split("|")
         rec = {"figure": parts[1], "keys": dict(p.split("=", 1) for p in parts[2:])}
         if isinstance(art, Rectangle):
-            rec.update(kind="bar", height=float(art.get_height()))
+            rec.update(kind="bar", height=float(art.get_height()),
+                       colour=to_hex(art.get_facecolor()))
         elif isinstance(art, Line2D):
             rec.update(kind="line", x=np.asarray(art.get_xdata(), float),
-                       y=np.asarray(art.get_ydata(), float))
+                       y=np.asarray(art.get_ydata(), float), colour=to_hex(art.get_color()))
         elif isinstance(art, PathCollection):
             arr = art.get_array()
+            faces = art.get_facecolors()
             rec.update(kind="scatter", offsets=np.asarray(art.get_offsets(), float),
-                       array=None if arr is None else np.asarray(arr, float))
+                       array=None if arr is None else np.asarray(arr, float),
+                       colour=None if arr is not None or len(faces) == 0
+                       else to_hex(faces[0], keep_alpha=False))
         else:
             continue
         out.append(rec)

@@ -10,6 +10,7 @@ that module lands on the evaluation branch; the definitions here follow issue 6.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -257,10 +258,10 @@ def median_estimate(table: pd.DataFrame, value: str, *, n_boot: int = N_BOOTSTRA
     rng = np.random.default_rng(seed)
     iu = rng.integers(0, n_u, size=(n_boot, n_u))
     js = rng.integers(0, n_s, size=(n_boot, n_s))
-    boots = np.empty(n_boot)
-    for k in range(n_boot):
-        sub = mat[np.ix_(iu[k], js[k])]
-        boots[k] = np.median(np.nanmean(sub, axis=0))
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN resampled columns
+        sub = mat[iu[:, :, None], js[:, None, :]]  # (n_boot, n_units, n_scenarios)
+        boots = np.nanmedian(np.nanmean(sub, axis=1), axis=1)
     if n_s * max(n_u, 1) < 2:
         lo = hi = sem = float("nan")
     else:

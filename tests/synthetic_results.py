@@ -43,7 +43,8 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
                            n_failed: int = 3, include_real: bool = False,
                            cost: dict[str, float] | None = None,
                            drop: dict[str, float] | None = None,
-                           seed_sd: float = 0.02, episode_days: float = 365.0,
+                           seed_sd: float = 0.02, jitter_sd: float = 0.03,
+                           noise_sd: float = 0.004, episode_days: float = 365.0,
                            seed: int = 0) -> Path:
     """Write a synthetic results folder and its run folders.
 
@@ -69,6 +70,10 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
         Overrides of :data:`COST` and :data:`DROP`.
     seed_sd : float
         Relative standard deviation of the per-training-seed effect.
+    jitter_sd : float
+        Relative standard deviation of the per-(algorithm, scenario) effect.
+    noise_sd : float
+        Relative standard deviation of the per-episode noise.
     episode_days : float
         Episode length written into the rows.
     seed : int
@@ -109,7 +114,7 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
     rows = []
     weathers = ["ou"] + (["real"] if include_real else [])
     for sset, scen, base, loc in scenarios:
-        jitter = {algo: float(rng.normal(0, 0.03)) for algo in algos}
+        jitter = {algo: float(rng.normal(0, jitter_sd)) for algo in algos}
         for weather in weathers:
             if weather == "real" and sset != "us120":
                 continue
@@ -121,7 +126,7 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
                         continue
                     for agent, algo, ts in agents:
                         c = cost[algo] * (1 + jitter[algo]) * (1 + seed_effect.get(agent, 0.0))
-                        r = base * wfac * c * (1 + crn) * (1 + float(rng.normal(0, 0.004)))
+                        r = base * wfac * c * (1 + crn) * (1 + float(rng.normal(0, noise_sd)))
                         if fid == "15min":
                             r *= 1 + (drop[algo] + float(rng.normal(0, 0.4))) / 100.0
                         power_pen = ENERGY_SHARE.get(algo, 0.45) * r

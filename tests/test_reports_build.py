@@ -1,0 +1,272 @@
+"""Build reports from synthetic results with the real schema and check what they contain."""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from reports import claims
+from reports.build import build_report
+from reports.document import Figure
+from reports.inputs import ReportInputError
+from reports.style import ALGO_COLOURS
+from synthetic_results import make_synthetic_results
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPECTED_FIGURES = {"training_curves", "per_scenario_rewards", "sim2real_drop",
+                    "us120_improvement", "us120_map", "energy_comfort", "violation_days",
+                    "ou_vs_real"}
+
+
+def test_folder_layout(full_report):
+    out = full_report.out_dir
+    assert (out / "index.html").is_file() and (out / "report.md").is_file()
+    pngs = {p.stem for p in (out / "figures").glob("*.png")}
+    assert pngs == EXPECTED_FIGURES
+    csvs = {p.stem for p in (out / "tables").glob("*.csv")}
+    assert {"claims", "agents", "scenarios", "failures", "training_curves",
+            "per_scenario_rewards", "sim2real_drop", "us120_improvement", "us120_summary",
+            "energy_comfort", "violation_days", "ou_vs_real"} <= csvs
+    assert not list(out.parent.glob(".report.tmp-*")), "staging folder left behind"
+    for link in full_report.document.links():
+        assert (out / link).is_file(), link
+
+
+def test_every_png_opens_and_is_not_flat(full_report):
+    for p in (full_report.out_dir / "figures").glob("*.png"):
+        with Image.open(p) as im:
+            im.verify()
+        with Image.open(p) as im:
+            arr = np.asarray(im.convert("RGB"), dtype=float)
+        assert arr.shape[0] > 200 and arr.shape[1] > 300, p.name
+        assert arr.std() > 10, f"{p.name} is (nearly) a single colour"
+        rgb = arr.astype(np.int64).reshape(-1, 3) @ np.array([1 << 16, 1 << 8, 1])
+        assert len(np.unique(rgb)) > 50, p.name
+
+
+def _csv_of_figures(report) -> dict[str, pd.DataFrame]:
+    out = {}
+    for b in report.document.blocks:
+        if isinstance(b, Figure):
+            out[Path(b.png).stem] = pd.read_csv(report.out_dir / b.csv[0])
+    return out
+
+
+def _row(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
+    m = np.ones(len(df), bool)
+    for k, v in keys.items():
+        m &= df[k].astype(str).to_numpy() == v
+    return df[m]
+
+
+def test_every_figure_draws_exactly_its_csv(full_report):
+    """The numbers on each figure's artists equal the rows of the CSV linked beside it."""
+    csvs = _csv_of_figures(full_report)
+    assert set(csvs) == EXPECTED_FIGURES
+    drawn = full_report.drawn
+    for name, df in csvs.items():
+        arts = drawn[name]
+        assert arts, f"{name}: nothing drawn"
+        n_checked = 0
+        for a in arts:
+            k = a["keys"]
+            if name == "training_curves":
+                r = _row(df, k).sort_values("timesteps")
+                np.testing.assert_allclose(a["x"], r["timesteps"])
+                np.testing.assert_allclose(a["y"], r["mean"])
+            elif name in ("per_scenario_rewards", "violation_days"):
+                r = _row(df, k)
+                assert len(r) == 1, (name, k)
+                assert a["height"] == pytest.approx(r["mean"].iloc[0], rel=1e-12)
+            elif name == "sim2real_drop":
+                r = _row(df, {"algo": k["algo"]})
+                col = "drop_mean" if k["panel"] == "drop" else f"reward_{k['fidelity']}_mean"
+                assert a["height"] == pytest.approx(r[col].iloc[0], rel=1e-12)
+            elif name == "us120_improvement":
+                r = _row(df, k).sort_values("scenario")
+                np.testing.assert_allclose(a["offsets"][:, 1], r["improvement_pct"])
+            elif name == "us120_map":
+                r = _row(df, k).sort_values("scenario")
+                np.testing.assert_allclose(a["offsets"], r[["longitude", "latitude"]])
+                np.testing.assert_allclose(a["array"], r["improvement_pct"])
+            elif name == "energy_comfort":
+                r = _row(df, k).sort_values("scenario")
+                xy = (np.column_stack([a["x"], a["y"]]) if a["kind"] == "line"
+                      else a["offsets"])
+                np.testing.assert_allclose(xy, r[["energy_kwh_mean", "violation_days_mean"]])
+            elif name == "ou_vs_real":
+                r = _row(df, k).sort_values("scenario")
+                np.testing.assert_allclose(a["offsets"], r[["reward_ou", "reward_real"]])
+            n_checked += 1
+        assert n_checked == len(arts)
+    # and nothing in the bar tables was left undrawn
+    for name in ("per_scenario_rewards", "violation_days"):
+        assert len([a for a in drawn[name] if a["kind"] == "bar"]) == len(csvs[name])
+    assert sum(len(a["offsets"]) for a in drawn["us120_map"]) == len(csvs["us120_map"])
+
+
+def test_one_colour_per_agent_across_figures(full_report):
+    seen: dict[str, set] = {}
+    for arts in full_report.drawn.values():
+        for a in arts:
+            algo = a["keys"].get("algo") or a["keys"].get("baseline")
+            if algo and a.get("colour"):
+                seen.setdefault(algo, set()).add(a["colour"])
+    assert set(seen) == set(ALGO_COLOURS)
+    for algo, colours in seen.items():
+        assert colours == {ALGO_COLOURS[algo].lower()}, (algo, colours)
+    assert len({next(iter(c)) for c in seen.values()}) == len(seen)  # all distinct
+
+
+def test_claims_table_is_complete_and_plain(full_report):
+    t = full_report.claims
+    assert len(t) == len(claims.PAPER_CLAIMS)
+    assert set(t["verdict"]) <= set(claims.VERDICTS)
+    measured = t[t["verdict"] != claims.NOT_MEASURABLE]
+    assert len(measured) == len(t)  # the synthetic run has every agent and scenario set
+    assert measured["value"].notna().all()
+    # intervals bracket the value for the mean-type claims
+    iv = measured[measured["ci_low"].notna()]
+    assert (iv["ci_low"] <= iv["value"]).all() and (iv["value"] <= iv["ci_high"]).all()
+    md = (full_report.out_dir / "report.md").read_text()
+    for v in t["verdict"]:
+        assert f"**{v}**" in md
+
+
+def test_markdown_links_and_anchors_resolve(full_report):
+    out = full_report.out_dir
+    md = (out / "report.md").read_text()
+    links = re.findall(r"\]\(([^)]+)\)", md)
+    assert links
+    anchors = {"#" + a for a in re.findall(r"^#+ (.+)$", md, flags=re.M)}
+    from reports.document import slug
+    anchors = {"#" + slug(h) for h in re.findall(r"^#{2,} (.+)$", md, flags=re.M)}
+    for link in links:
+        assert not re.match(r"[a-z]+://", link), f"external link {link}"
+        if link.startswith("#"):
+            assert link in anchors, link
+        else:
+            assert (out / link).resolve().is_relative_to(out.resolve())
+            assert (out / link).is_file(), link
+    assert "![" in md
+
+
+def test_html_is_self_contained(full_report):
+    html = (full_report.out_dir / "index.html").read_text()
+    assert "<script" not in html.lower()
+    for attr in re.findall(r'(?:src|href)="([^"]+)"', html):
+        assert not re.match(r"[a-z]+:", attr), f"non-local reference {attr}"
+    assert "cdn" not in html.lower()
+
+
+def test_setup_section_carries_run_metadata(full_report):
+    agents = pd.read_csv(full_report.out_dir / "tables" / "agents.csv")
+    row = agents[agents["agent"] == "activeplr_s1"].iloc[0]
+    assert row["timesteps"] == 300000
+    assert "learning_rate=5e-05" in row["hyperparameters"]
+    assert len(str(row["run.json sha256"])) == 12
+    failures = pd.read_csv(full_report.out_dir / "tables" / "failures.csv")
+    assert len(failures) == 3 and failures["error"].str.contains("EnergyPlusError").all()
+    html = (full_report.out_dir / "index.html").read_text()
+    assert "fedcba9876543210" in html  # code version from the manifest
+    assert "2025-01-01T06:30:00+00:00" in html  # end time
+
+
+def test_partial_results_build_with_not_measurable_sections(tmp_path):
+    """No us120, one fidelity, no run folders, no ActivePLR: the report says so plainly."""
+    res = make_synthetic_results(tmp_path, n_stations=0, algos=("vanilla", "dr", "rbc"),
+                                 fidelities=("1h",), n_failed=0)
+    for run in (tmp_path / "runs").iterdir():
+        (run / "eval_curve.csv").unlink()
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    assert rep.reference == "dr"  # fallback when ActivePLR is absent, stated in the setup
+    html = (rep.out_dir / "index.html").read_text()
+    assert "ActivePLR is absent from this run" in html
+    assert "Not available: no run folder with an eval_curve.csv" in html
+    assert "Not measurable: needs the handcrafted environments at both" in html
+    assert "Not available: no finished us120 episodes" in html
+    t = rep.claims.set_index("key")
+    assert t.loc["plr_vs_vanilla_phi0", "verdict"] == claims.NOT_MEASURABLE
+    assert t.loc["dr_vs_rbc_phi0", "verdict"] != claims.NOT_MEASURABLE
+    assert {p.stem for p in (rep.out_dir / "figures").glob("*.png")} == {
+        "per_scenario_rewards", "energy_comfort", "violation_days"}
+
+
+def test_rebuild_replaces_and_refuses_foreign_folders(tmp_path):
+    res = make_synthetic_results(tmp_path, n_stations=0, n_failed=0, algos=("vanilla", "rbc"),
+                                 fidelities=("1h",))
+    out = tmp_path / "out"
+    build_report(res, out, quiet=True)
+    (out / "stale.txt").write_text("old")
+    build_report(res, out, quiet=True)
+    assert not (out / "stale.txt").exists()
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    with pytest.raises(ReportInputError, match="refusing to replace"):
+        build_report(res, foreign, quiet=True)
+    assert (foreign / "notes.txt").read_text() == "keep me"
+    assert not list(tmp_path.glob(".mine.tmp-*"))
+
+
+def _run_cli(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "reports", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+
+
+def test_cli_builds_and_reports_bad_input(tmp_path):
+    res = make_synthetic_results(tmp_path, n_stations=3, n_failed=1, fidelities=("1h",),
+                                 algos=("vanilla", "activerl", "activeplr", "rbc"))
+    ok = _run_cli("build", str(res), "--out", str(tmp_path / "out"), "--quiet",
+                  "--reference-agent", "activerl")
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout == "" and "%|" not in ok.stderr  # --quiet: no output, no progress bar
+    assert "Improvement of ActiveRL" in (tmp_path / "out" / "index.html").read_text()
+    bad = _run_cli("build", str(res), "--out", str(tmp_path / "o2"), "--reference-agent", "ppo")
+    assert bad.returncode == 2
+    assert "--reference-agent 'ppo' is not in the results" in bad.stderr
+    assert "activeplr" in bad.stderr
+    missing = _run_cli("build", str(tmp_path / "nope"), "--out", str(tmp_path / "o3"))
+    assert missing.returncode == 2 and "results folder not found" in missing.stderr
+
+
+@pytest.mark.parametrize("mutate,message", [
+    (lambda df: df.drop(columns=["comfort_violation_days"]), "missing column(s) "
+     "comfort_violation_days"),
+    (lambda df: df.assign(fidelity="30min"), "column 'fidelity' has value(s) ['30min']"),
+    (lambda df: pd.concat([df, df.iloc[:1]]), "appears 2 times"),
+    (lambda df: df.assign(reward_mean=np.nan), "has status 'ok' but reward_mean nan"),
+    (lambda df: df.assign(train_seed=df["train_seed"].astype("float") + 0.5),
+     "column 'train_seed' must hold integers"),
+])
+def test_bad_episodes_are_named(tmp_path, mutate, message):
+    res = make_synthetic_results(tmp_path, n_stations=2, n_failed=0,
+                                 algos=("vanilla", "rbc"), fidelities=("1h",))
+    path = res / "episodes.parquet"
+    mutate(pd.read_parquet(path)).to_parquet(path, index=False)
+    with pytest.raises(ReportInputError) as err:
+        build_report(res, tmp_path / "out", quiet=True)
+    assert message in str(err.value)
+    assert str(path) in str(err.value)
+
+
+def test_bad_manifest_and_run_json_are_reported_not_fatal(tmp_path):
+    res = make_synthetic_results(tmp_path, n_stations=2, n_failed=0,
+                                 algos=("vanilla", "rbc"), fidelities=("1h",))
+    (tmp_path / "runs" / "vanilla_s0" / "run.json").write_text("{not json")
+    manifest = json.loads((res / "manifest.json").read_text())
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    assert "run.json: not valid JSON" in agents.loc["vanilla_s0", "notes"]
+    (res / "manifest.json").write_text("[1, 2")
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    assert "manifest.json: not valid JSON" in (rep.out_dir / "index.html").read_text()
+    assert manifest["agents"]  # the fixture did have agents before we broke it
