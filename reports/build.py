@@ -101,11 +101,11 @@ def resolve_reference(ok: pd.DataFrame, requested: str | None) -> tuple[str, str
 
 
 def _energy_unit(ok: pd.DataFrame) -> str:
-    days = set(ok["episode_days"].dropna().unique())
-    if ok["episode_days"].isna().all() or days == {365.0}:
+    days = set(ok["episode_days"].dropna().astype(int))
+    if ok["episode_days"].isna().all() or days == {365}:
         return "kWh per year"
     if len(days) == 1 and not ok["episode_days"].isna().any():
-        return f"kWh per {next(iter(days)):g}-day episode"
+        return f"kWh per {next(iter(days))}-day episode"
     return "kWh per episode"
 
 

@@ -160,9 +160,8 @@ def _scope_rows(ok: pd.DataFrame, scope: str, fidelity: str | None = "1h") -> pd
 
 def _missing(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> str | None:
     """Why a claim cannot be measured, or None."""
-    algos = set(ok["algo"])
     need = [claim.a] + ([claim.b] if claim.b else [])
-    absent = [algo_label(x) for x in need if x not in algos]
+    absent = [algo_label(x) for x in need if not stats.has(ok, x)]
     if absent:
         return f"No episodes of {', '.join(absent)} in this results table."
     if rows.empty:
@@ -171,7 +170,7 @@ def _missing(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> str | None:
         return "Needs both the 1h and the 15min fidelity; this run has only " + \
             ", ".join(sorted(set(rows["fidelity"]))) + "."
     for x in need:
-        if stats.rows_for(rows, x).empty:
+        if not stats.has(rows, x):
             return f"No finished {algo_label(x)} episodes in scope {claim.scope!r}."
     return None
 
@@ -187,29 +186,27 @@ def _coverage_note(rows: pd.DataFrame, claim: Claim) -> str:
 
 
 def _measure(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> stats.Estimate | None:
-    a = stats.rows_for(rows, claim.a)
-    b = stats.rows_for(rows, claim.b) if claim.b else None
+    a, b = claim.a, claim.b
     if claim.kind == "improvement":
-        return stats.mean_estimate(stats.relative_improvement(a, b), "improvement_pct")
+        return stats.mean_estimate(stats.improvement_pairs(rows, a, b), stats.IMPROVEMENT)
     if claim.kind == "reduction":
-        return stats.reduction_estimate(a, b, "comfort_violation_days")
+        return stats.reduction_estimate(rows, a, b, "comfort_violation_days")
     if claim.kind == "drop":
-        return stats.mean_estimate(stats.sim2real_drop(a), "drop_pct")
+        return stats.mean_estimate(stats.drop_pairs(rows, a), "drop_pct")
     if claim.kind == "drop_gap":
-        da, db = stats.sim2real_drop(a), stats.sim2real_drop(b)
+        da, db = stats.drop_pairs(rows, a), stats.drop_pairs(rows, b)
         if da.empty or db.empty:
             return None
         return stats.difference_estimate(stats.unit_means(db, "drop_pct"),
-                                         stats.unit_means(da, "drop_pct"),
-                                         unit_kind=str(da["unit_kind"].iloc[0]))
+                                         stats.unit_means(da, "drop_pct"))
     if claim.kind == "median_improvement":
-        return stats.median_estimate(stats.relative_improvement(a, b), "improvement_pct")
+        return stats.median_estimate(stats.improvement_pairs(rows, a, b), stats.IMPROVEMENT)
     raise ValueError(f"unknown claim kind {claim.kind!r}")
 
 
 def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
     """Count the configurations on which ``a`` beats every present baseline (mean reward)."""
-    present = [b for b in claim.baselines if not stats.rows_for(rows, b).empty]
+    present = [b for b in claim.baselines if stats.has(rows, b)]
     absent = [algo_label(b) for b in claim.baselines if b not in present]
     if not present:
         return {"verdict": NOT_MEASURABLE, "explanation": "None of the baselines were evaluated "

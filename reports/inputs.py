@@ -13,21 +13,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-#: Columns every episodes table must have (the evaluation harness's contract).
-REQUIRED_COLUMNS: tuple[str, ...] = (
-    "agent", "algo", "train_seed", "scenario_set", "scenario", "fidelity", "eval_seed", "steps",
-    "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
-    "comfort_penalty_mean", "comfort_violation_pct", "comfort_violation_days",
-    "ppd_mean_occupied", "wall_time_s", "status", "error",
-)
-#: Columns that may be absent (station columns only make sense on us120 rows).
-OPTIONAL_COLUMNS: tuple[str, ...] = (
-    "station", "latitude", "longitude", "episode_days", "start_day", "weather",
+#: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
+#: column a file lacks as nulls, so an absent column shows up here as empty values).
+REQUIRED_FILLED: tuple[str, ...] = (
+    "agent", "algo", "scenario_set", "scenario", "fidelity", "eval_seed", "steps",
+    "reward_mean", "energy_kwh", "comfort_violation_days", "status",
 )
 NUMERIC_COLUMNS: tuple[str, ...] = (
     "steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
     "comfort_penalty_mean", "comfort_violation_pct", "comfort_violation_days",
-    "ppd_mean_occupied", "wall_time_s", "latitude", "longitude", "episode_days", "start_day",
+    "ppd_mean_occupied", "wall_time_s", "latitude", "longitude",
 )
 SCENARIO_SETS: tuple[str, ...] = ("phi0", "extreme", "us120")
 FIDELITIES: tuple[str, ...] = ("1h", "15min")
@@ -62,9 +57,8 @@ class Results:
 
     @property
     def ok(self) -> pd.DataFrame:
-        """Episodes that finished (``status == "ok"``) with a finite reward."""
-        df = self.episodes
-        return df[(df["status"] == "ok") & np.isfinite(df["reward_mean"])]
+        """Episodes that finished (``status == "ok"``)."""
+        return self.episodes[self.episodes["status"] == "ok"]
 
     @property
     def failed(self) -> pd.DataFrame:
@@ -72,86 +66,80 @@ class Results:
         return self.episodes[self.episodes["status"] != "ok"]
 
 
-def load_episodes(path: Path) -> pd.DataFrame:
-    """Read and validate ``episodes.parquet``.
+def _describe(row: pd.Series) -> str:
+    return f"{row['agent']}/{row['scenario']}/{row['fidelity']}/eval seed {row['eval_seed']}"
+
+
+def load_episodes(results_dir: Path) -> pd.DataFrame:
+    """Read a results folder's episodes with ``evaluation.load_results`` and validate them.
 
     Parameters
     ----------
-    path : Path
-        The parquet file (one row per episode).
+    results_dir : Path
+        ``results/NAME`` (``episodes.parquet``, compacted first if per-episode files are newer).
 
     Returns
     -------
     DataFrame
-        Validated table: ``train_seed``/``eval_seed`` as nullable Int64, numeric columns as
-        float, a ``weather`` column (default ``"ou"``), station columns present (NaN if absent).
+        The evaluation schema; metrics as float, ``weather`` defaulting to ``"ou"``.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ReportInputError(
-            f"{path}: no episodes table. Run `python -m evaluation run ... --out {path.parent}` "
-            "first (it writes episodes.parquet when it finishes).")
+    from evaluation.analysis import load_results as evaluation_load_results
+    from evaluation.schema import KEY_COLUMNS
+
+    path = Path(results_dir) / "episodes.parquet"
     try:
-        df = pd.read_parquet(path)
-    except Exception as exc:  # pyarrow raises several types for a corrupt file
-        raise ReportInputError(f"{path}: not a readable parquet file ({exc}).") from exc
-    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
-    if missing:
-        raise ReportInputError(
-            f"{path}: missing column(s) {', '.join(missing)}; the evaluation contract needs "
-            f"{', '.join(REQUIRED_COLUMNS)}. Re-run the evaluation with the current harness.")
+        df = evaluation_load_results(results_dir)
+    except FileNotFoundError as exc:
+        raise ReportInputError(f"{path}: no episodes table ({exc}).") from exc
+    except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+        raise ReportInputError(f"{path}: cannot be read as evaluation results ({exc}).") from exc
     if df.empty:
         raise ReportInputError(f"{path}: the episodes table has no rows.")
     df = df.copy()
-    for col in OPTIONAL_COLUMNS:
-        if col not in df.columns:
-            df[col] = "ou" if col == "weather" else (None if col == "station" else np.nan)
     for col in ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather"):
-        df[col] = df[col].astype("str").str.strip()
-    df["weather"] = df["weather"].replace({"nan": "ou", "None": "ou", "": "ou"})
-    df["station"] = df["station"].astype("object").where(df["station"].notna(), None)
-    df["error"] = df["error"].astype("object").where(df["error"].notna(), None)
+        df[col] = df[col].astype("str").where(df[col].notna(), None)
+    df["weather"] = df["weather"].fillna("ou")
     for col in NUMERIC_COLUMNS:
         try:
             df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
         except (TypeError, ValueError) as exc:
             raise ReportInputError(f"{path}: column {col!r} is not numeric ({exc}).") from exc
-    for col in ("train_seed", "eval_seed"):
+    for col in ("train_seed", "eval_seed", "episode_days", "start_day"):
         values = pd.to_numeric(df[col], errors="coerce")
         bad = df[col].notna() & (values.isna() | (values.fillna(0) % 1 != 0))
         if bad.any():
             raise ReportInputError(
-                f"{path}: column {col!r} must hold integers (or be empty for untrained "
-                f"baselines); got {df.loc[bad, col].iloc[0]!r}.")
+                f"{path}: column {col!r} must hold integers (or be empty); got "
+                f"{df.loc[bad, col].iloc[0]!r} for {_describe(df[bad].iloc[0])}.")
         df[col] = values.astype("Int64")
-    if df["eval_seed"].isna().any():
-        raise ReportInputError(f"{path}: column 'eval_seed' has empty values.")
     for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", FIDELITIES),
                          ("status", STATUSES), ("weather", WEATHERS)):
-        bad = sorted(set(df[col]) - set(allowed))
+        bad = sorted({str(v) for v in df[col]} - set(allowed))
         if bad:
             raise ReportInputError(
                 f"{path}: column {col!r} has value(s) {bad}; allowed: {list(allowed)}.")
     ok = df["status"] == "ok"
-    bad_reward = ok & ~np.isfinite(df["reward_mean"])
-    if bad_reward.any():
-        row = df[bad_reward].iloc[0]
-        raise ReportInputError(
-            f"{path}: episode {row['agent']}/{row['scenario']}/{row['fidelity']}/seed "
-            f"{row['eval_seed']} has status 'ok' but reward_mean {row['reward_mean']}.")
+    for col in REQUIRED_FILLED:
+        empty = ok & df[col].isna()
+        if empty.any():
+            raise ReportInputError(
+                f"{path}: column {col!r} is empty for {int(empty.sum())} finished episode(s) "
+                f"(first: {_describe(df[empty].iloc[0])}); re-run those episodes with the "
+                "current harness.")
     per_agent = df.groupby("agent")["algo"].nunique()
     if (per_agent > 1).any():
         raise ReportInputError(
             f"{path}: agent {per_agent[per_agent > 1].index[0]!r} appears with several algos; "
             "each agent name must belong to one algorithm.")
-    key = ["agent", "scenario", "fidelity", "eval_seed", "weather", "episode_days", "start_day"]
-    dup = df.duplicated(key, keep=False)
-    if dup.any():
-        row = df[dup].iloc[0]
+    key = [c for c in KEY_COLUMNS if c in df.columns]
+    counts = df.groupby(key, dropna=False).size()
+    if (counts > 1).any():
+        k = counts[counts > 1].index[0]
+        first = dict(zip(key, k if isinstance(k, tuple) else (k,)))
         raise ReportInputError(
-            f"{path}: episode {row['agent']}/{row['scenario']}/{row['fidelity']}/seed "
-            f"{row['eval_seed']} appears {int(dup.sum())} times in total for duplicated keys; "
-            "compact the store again (each episode key must appear once).")
+            f"{path}: episode {first['agent']}/{first['scenario']}/{first['fidelity']}/eval seed "
+            f"{first['eval_seed']} appears {int(counts.max())} times; each episode key must "
+            "appear once (compact the results folder again).")
     return df.reset_index(drop=True)
 
 
@@ -179,7 +167,8 @@ def manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
     Parameters
     ----------
     manifest : dict
-        Parsed ``manifest.json``; ``agents`` may be a list of dicts/paths or a name -> dict map.
+        Parsed ``manifest.json``; ``agents`` is a name -> {algo, train_seed, path,
+        run_json_sha256} map (``evaluation.manifest``); a list of dicts is accepted too.
 
     Returns
     -------
@@ -207,7 +196,7 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
     agent : str
         Agent name as in the episodes table.
     raw_dir : str or None
-        The run folder as written in the manifest.
+        The run folder as written in the manifest (``path``).
     results_dir : Path
         The results folder (relative run folders are also looked up from here).
 
@@ -268,7 +257,7 @@ def load_results(path: str | Path) -> Results:
     path = Path(path)
     if not path.is_dir():
         raise ReportInputError(f"{path}: results folder not found.")
-    episodes = load_episodes(path / "episodes.parquet")
+    episodes = load_episodes(path)
     manifest: dict[str, Any] = {}
     problem = None
     mpath = path / "manifest.json"
@@ -284,7 +273,9 @@ def load_results(path: str | Path) -> Results:
     runs: dict[str, RunInfo] = {}
     listed = {a["name"]: a for a in _manifest_agents(manifest)}
     trained = episodes.loc[episodes["train_seed"].notna(), "agent"].unique()
-    for agent in sorted(set(trained) | {n for n, a in listed.items() if a.get("run_dir")}):
-        raw = listed.get(agent, {}).get("run_dir")
+    with_dirs = {n for n, a in listed.items() if a.get("path") or a.get("run_dir")}
+    for agent in sorted(set(trained) | with_dirs):
+        entry = listed.get(agent, {})
+        raw = entry.get("path") or entry.get("run_dir")
         runs[agent] = load_run(agent, raw, path)
     return Results(path, episodes, manifest, problem, runs)

@@ -88,11 +88,10 @@ def per_scenario(ok: pd.DataFrame, ctx: Context, w) -> list:
     csv = w.table("per_scenario_rewards", df)
     png = w.figure("per_scenario_rewards",
                    figures.per_scenario_rewards(df, titles.per_scenario(df, ctx.reference)))
-    kinds = sorted(set(df["unit_kind"]))
     blocks.append(Figure(png, "Mean reward per agent and environment",
-                         "Mean reward per hour (higher is better), ± SEM over "
-                         f"{' / '.join(k + 's' for k in kinds)} (training seeds for trained "
-                         "agents, evaluation seeds for RBC and random).", [csv]))
+                         "Mean reward per hour (higher is better), ± SEM over training seeds "
+                         "(each seed first averaged over its evaluation seeds; the untrained RBC "
+                         "and random controllers have no error bar).", [csv]))
     return blocks
 
 

@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import json
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from reports.document import Bullets, Heading, Paragraph, Table
-from reports.inputs import Results, manifest_agents
+from reports.inputs import FIDELITIES, Results, manifest_agents
 from reports.style import algo_label, algo_order, scenario_order
 
 #: Longest error excerpt shown in the failures table (the CSV keeps the whole message).
@@ -70,9 +71,10 @@ def agents_table(res: Results) -> pd.DataFrame:
             "train seed": "" if pd.isna(ts) else int(ts),
             "timesteps": _first(rj, "timesteps", "total_timesteps", default=""),
             "hyperparameters": _compact(_first(rj, "hyperparameters", "hparams", default={})),
-            "run.json sha256": _short(_first(m, "run_json_sha256", "run_json_hash", "hash")),
+            "run.json sha256": _short(_first(m, "run_json_sha256", "run_json_hash")),
             "git commit": _short(_first(rj, "git_commit", "commit")),
-            "versions": _compact(_first(rj, "versions", "package_versions", default={})),
+            "versions": _compact(_first(rj, "packages", "versions", "package_versions",
+                                        default={})),
             "episodes ok": int(counts.loc[agent].get("ok", 0)),
             "episodes failed": int(counts.loc[agent].get("failed", 0)),
             "run folder": "" if not run or not run.run_dir else str(run.run_dir),
@@ -107,11 +109,11 @@ def scenarios_table(res: Results) -> pd.DataFrame:
     for (sset, weather), g in ep.groupby(["scenario_set", "weather"], sort=False):
         names = scenario_order(g["scenario"].unique())
         shown = ", ".join(names[:6]) + (f", ... ({len(names) - 6} more)" if len(names) > 6 else "")
-        days = sorted({("full year" if not np.isfinite(d) else f"{d:g}")
-                       for d in g["episode_days"]})
-        starts = sorted({("default" if not np.isfinite(d) else f"{d:g}") for d in g["start_day"]})
+        days = sorted({("full year" if pd.isna(d) else str(int(d))) for d in g["episode_days"]})
+        starts = sorted({("from the reset seed" if pd.isna(d) else str(int(d)))
+                         for d in g["start_day"]})
         rows.append({"scenario set": sset, "weather": weather, "scenarios": len(names),
-                     "names": shown, "fidelities": ", ".join(sorted(g["fidelity"].unique())),
+                     "names": shown, "fidelities": ", ".join(f for f in FIDELITIES if f in set(g["fidelity"])),
                      "eval seeds": ", ".join(str(s) for s in sorted(g["eval_seed"].unique())),
                      "episode days": ", ".join(days), "start day": ", ".join(starts),
                      "episodes": len(g)})
@@ -120,11 +122,54 @@ def scenarios_table(res: Results) -> pd.DataFrame:
                                           kind="stable").reset_index(drop=True)
 
 
+def provenance(res: Results) -> list[str]:
+    """Where the scenarios came from: the manifest's file hashes checked against this checkout,
+    and the committed dataset's provenance record when the hashes match."""
+    from weatherfit.paths import DATA_DIR
+    from weatherfit.scenarios import scenario_files
+
+    out = []
+    files = res.manifest.get("scenario_files")
+    try:
+        current = scenario_files()
+    except (OSError, ValueError) as exc:
+        current = {}
+        out.append(f"Scenario files of this checkout unreadable ({exc}).")
+    if isinstance(files, dict) and files:
+        for name, sha in files.items():
+            here = current.get(name)
+            state = ("same as this checkout" if here == sha else
+                     "differs from this checkout" if here else "not in this checkout")
+            out.append(f"{name}: sha256 {_short(sha, 16)} ({state})")
+    else:
+        out.append("The manifest records no scenario-file hashes.")
+    npy = next((k for k in (files or {}) if k.endswith("configurations.npy")), None)
+    if npy and current.get(npy) == files[npy]:
+        prov_path = DATA_DIR.parent / Path(npy).parent / "provenance.json"
+        try:
+            p = json.loads(prov_path.read_text())
+            base = p.get("base", {})
+            out.append(f"Dataset {Path(npy).parent}: {p.get('n')} stations sampled with seed "
+                       f"{p.get('seed')} from {p.get('catalogue_size')} candidates "
+                       f"({p.get('source')}), created {p.get('created')}; base weather "
+                       f"{base.get('station')} (sha256 {_short(base.get('sha256'), 16)}).")
+        except (OSError, ValueError, AttributeError) as exc:
+            out.append(f"Dataset provenance {prov_path} unreadable ({exc}).")
+    us = res.episodes[res.episodes["scenario_set"] == "us120"]
+    if len(us):
+        st = us.drop_duplicates("scenario")
+        out.append(f"US configurations in these results: {len(st)} stations, latitude "
+                   f"{st['latitude'].min():.1f} to {st['latitude'].max():.1f} °N, longitude "
+                   f"{st['longitude'].min():.1f} to {st['longitude'].max():.1f} °E")
+    return out
+
+
 def failures_table(res: Results) -> pd.DataFrame:
     """Failed episodes with the error message (full in the CSV, excerpted for display)."""
     f = res.failed
-    cols = ["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather", "error"]
-    return f[cols].reset_index(drop=True)
+    cols = ["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather", "error",
+            "err_excerpt"]
+    return f[[c for c in cols if c in f.columns]].reset_index(drop=True)
 
 
 def section(res: Results, reference: str, reference_note: str | None,
@@ -138,6 +183,8 @@ def section(res: Results, reference: str, reference_note: str | None,
     start, end = man.get("start_time"), man.get("end_time")
     dur = _duration(start, end)
     wall = float(np.nansum(ep["wall_time_s"])) / 3600
+    man_wall = man.get("wall_time_s")
+    invs = man.get("invocations") if isinstance(man.get("invocations"), list) else []
     facts = [
         f"Results folder: {res.path}",
         f"Episodes: {len(ep)} ({int((ep['status'] == 'ok').sum())} finished, "
@@ -148,8 +195,12 @@ def section(res: Results, reference: str, reference_note: str | None,
         f"Code version: {code_s}",
         f"Evaluation started {start or 'n/a'}, ended {end or 'n/a'}"
         + (f" (elapsed {dur})" if dur else "")
-        + f"; summed episode wall time {wall:.2f} h",
+        + (f"; wall time of the {len(invs)} invocation(s) {float(man_wall) / 3600:.2f} h"
+           if isinstance(man_wall, (int, float)) else "")
+        + f"; summed episode wall time {wall:.2f} h (over parallel workers)",
     ]
+    if man.get("python"):
+        facts.append(f"Python {man['python']} (evaluation)")
     if res.manifest_problem:
         facts.append(f"Manifest: {res.manifest_problem} (setup details that live there are "
                      "missing)")
@@ -169,23 +220,7 @@ def section(res: Results, reference: str, reference_note: str | None,
             f"{k}={json.dumps(v) if not isinstance(v, str) else v}"
             for k, v in settings.items())))
     blocks.append(Heading("Dataset provenance", 3))
-    prov = []
-    ds = man.get("dataset")
-    if isinstance(ds, dict) and ds:
-        prov.append("Dataset: " + _compact(ds))
-    files = man.get("scenario_files")
-    if isinstance(files, dict) and files:
-        prov += [f"{k}: sha256 {_short(v, 16)}" for k, v in files.items()]
-    elif isinstance(files, list) and files:
-        prov += [_compact(x) if isinstance(x, dict) else str(x) for x in files]
-    us = ep[ep["scenario_set"] == "us120"]
-    if len(us):
-        st = us.drop_duplicates("scenario")
-        prov.append(f"US configurations: {len(st)} stations, latitude "
-                    f"{st['latitude'].min():.1f} to {st['latitude'].max():.1f} °N, longitude "
-                    f"{st['longitude'].min():.1f} to {st['longitude'].max():.1f} °E")
-    blocks.append(Bullets(prov) if prov else Paragraph(
-        "No dataset or scenario-file provenance recorded in the manifest."))
+    blocks.append(Bullets(provenance(res)))
     return blocks
 
 
@@ -195,9 +230,12 @@ def failures_section(res: Results, write_table) -> list:
     if f.empty:
         return []
     shown = f.copy()
-    shown["error"] = shown["error"].map(
-        lambda e: "" if e is None else (str(e)[:ERROR_EXCERPT_CHARS]
-                                        + ("…" if len(str(e)) > ERROR_EXCERPT_CHARS else "")))
+    for col in ("error", "err_excerpt"):
+        if col in shown.columns:
+            shown[col] = shown[col].map(
+                lambda e: "" if e is None or pd.isna(e) else (
+                    str(e)[:ERROR_EXCERPT_CHARS]
+                    + ("…" if len(str(e)) > ERROR_EXCERPT_CHARS else "")))
     return [Heading("Failed episodes"),
             Paragraph(f"{len(f)} episode(s) failed and are left out of every statistic; pairs "
                       "that lose a member are dropped. Rerun them with "

@@ -1,12 +1,15 @@
-"""Paired statistics over evaluation episodes: relative improvement, Sim2Real drop, summaries.
+"""Uncertainty for the report: intervals around ``evaluation.analysis``'s paired comparisons.
 
-Agents are selected by algorithm (grouping every training seed) or by agent name. Uncertainty is
-taken over *units*: the training seed for trained agents (the paper's "mean ± SEM over trials"),
-or the evaluation seed for untrained baselines (RBC, random). Comparisons are paired by scenario
-and evaluation seed (common random numbers) and by training seed where both sides have one.
+Pairing and the per-episode definitions come from :mod:`evaluation.analysis` (the one
+implementation in the project): ``relative_improvement`` pairs an agent's episodes with the
+baseline's on scenario, fidelity, evaluation seed and episode settings (common random numbers),
+the baseline averaged over its training seeds; ``sim2real_drop`` pairs the 1 h and 15 min
+episodes of the same agent; ``summarize`` gives mean ± SEM over training seeds.
 
-TODO(lead): unify with ``evaluation.analysis`` (``relative_improvement``, ``sim2real_drop``) once
-that module lands on the evaluation branch; the definitions here follow issue 6.
+This module adds what a claim needs on top: 95 % intervals (t intervals over training seeds,
+bootstrap intervals for medians over configurations), ratio-of-totals reductions and Welch
+comparisons. The *unit* of replication is the training seed; an untrained agent (RBC, random)
+is one unit, so a statistic that rests on it alone has no interval.
 """
 from __future__ import annotations
 
@@ -17,18 +20,18 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-#: Columns that identify one evaluation condition (everything but the agent).
-PAIR_KEYS: tuple[str, ...] = (
-    "scenario_set", "scenario", "fidelity", "weather", "eval_seed", "episode_days", "start_day")
+from evaluation.analysis import relative_improvement, sim2real_drop, summarize
+
 CONFIDENCE: float = 0.95
 N_BOOTSTRAP: int = 2000
+IMPROVEMENT = "relative_improvement_pct"
 
 
 @dataclass(frozen=True)
 class Estimate:
     """A measured quantity with its uncertainty.
 
-    ``value`` is the point estimate, ``sem`` the standard error over ``n_units`` units (NaN with
+    ``value`` is the point estimate, ``sem`` its standard error over ``n_units`` units (NaN with
     fewer than 2), ``ci_low``/``ci_high`` the 95 % interval, ``method`` how it was obtained.
     """
 
@@ -51,139 +54,68 @@ class Estimate:
         return self.has_interval and (self.ci_low > 0 or self.ci_high < 0)
 
 
-def rows_for(df: pd.DataFrame, who: str) -> pd.DataFrame:
-    """Rows of one algorithm (all its training seeds) or, failing that, one agent name.
+def has(df: pd.DataFrame, who: str) -> bool:
+    """Whether ``who`` (an algorithm or an agent name) has rows in ``df``."""
+    return bool(((df["algo"] == who) | (df["agent"] == who)).any())
+
+
+def _with_units(p: pd.DataFrame) -> pd.DataFrame:
+    """Add ``unit`` (the agent's training seed; -1 for an untrained agent) and ``unit_kind``."""
+    p = p.copy()
+    trained = p["train_seed"].notna()
+    p["unit"] = p["train_seed"].astype("Float64").fillna(-1).astype("int64")
+    p["unit_kind"] = np.where(trained, "training seed", "untrained agent")
+    return p
+
+
+def improvement_pairs(df: pd.DataFrame, agent: str, baseline: str,
+                      metric: str = "reward_mean") -> pd.DataFrame:
+    """``evaluation.analysis.relative_improvement`` with units; empty when nothing pairs.
 
     Parameters
     ----------
     df : DataFrame
-        Episodes.
-    who : str
-        An ``algo`` value (e.g. ``"activeplr"``) or an ``agent`` value (e.g. ``"activeplr_s0"``).
-
-    Returns
-    -------
-    DataFrame
-        Possibly empty.
-    """
-    by_algo = df[df["algo"] == who]
-    return by_algo if len(by_algo) else df[df["agent"] == who]
-
-
-def _keyed(rows: pd.DataFrame) -> pd.DataFrame:
-    """Copy with NaN pairing keys filled so that merges match them."""
-    out = rows.copy()
-    for k in ("episode_days", "start_day"):
-        out[k] = out[k].fillna(-1.0)
-    return out
-
-
-def unit_of(rows: pd.DataFrame) -> tuple[pd.Series, str]:
-    """The uncertainty unit of each row: training seed if the agent has one, else eval seed."""
-    if rows["train_seed"].notna().all():
-        return rows["train_seed"].astype("int64"), "training seed"
-    return rows["eval_seed"].astype("int64"), "evaluation seed"
-
-
-def paired(a_rows: pd.DataFrame, b_rows: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """Pair two agents' episodes by condition (and training seed where both have one).
-
-    Parameters
-    ----------
-    a_rows, b_rows : DataFrame
-        Finished episodes of the two sides.
+        Episodes of the scope compared (e.g. phi0 at 1 h).
+    agent, baseline : str
+        Algorithms or agent names.
     metric : str
         Column compared.
 
     Returns
     -------
     DataFrame
-        One row per pair: the pairing keys, ``train_seed_a``, ``train_seed_b``, ``value_a``,
-        ``value_b``, ``unit`` (training seed of A, else of B, else eval seed) and ``unit_kind``.
-        If the two sides' training seeds do not overlap, every seed of A is paired with every
-        seed of B.
+        One row per (agent training seed, pair): ``value``, ``baseline_value``,
+        ``relative_improvement_pct``, ``unit``, ``unit_kind`` and the pair columns.
     """
-    keys = list(PAIR_KEYS)
-    cols = keys + ["train_seed", metric]
-    a = _keyed(a_rows)[cols + ["station", "latitude", "longitude"]].rename(
-        columns={"train_seed": "train_seed_a", metric: "value_a"})
-    b = _keyed(b_rows)[cols].rename(columns={"train_seed": "train_seed_b", metric: "value_b"})
-    seeds_a = set(a["train_seed_a"].dropna())
-    seeds_b = set(b["train_seed_b"].dropna())
-    both_trained = a["train_seed_a"].notna().all() and b["train_seed_b"].notna().all()
-    if both_trained and seeds_a & seeds_b:
-        a, b = a.assign(_seed=a["train_seed_a"]), b.assign(_seed=b["train_seed_b"])
-        out = a.merge(b, on=keys + ["_seed"]).drop(columns="_seed")
-    else:
-        out = a.merge(b, on=keys)
-    if out.empty:
-        return out.assign(unit=pd.Series(dtype="int64"), unit_kind=pd.Series(dtype="str"))
-    if out["train_seed_a"].notna().all():
-        out["unit"], kind = out["train_seed_a"].astype("int64"), "training seed"
-    elif out["train_seed_b"].notna().all():
-        out["unit"], kind = out["train_seed_b"].astype("int64"), "training seed"
-    else:
-        out["unit"], kind = out["eval_seed"].astype("int64"), "evaluation seed"
-    out["unit_kind"] = kind
-    return out.reset_index(drop=True)
+    if not (has(df, agent) and has(df, baseline)):
+        return pd.DataFrame()
+    try:
+        p = relative_improvement(df, agent, baseline, metric)
+    except ValueError:  # no paired episodes
+        return pd.DataFrame()
+    p = p[np.isfinite(p[IMPROVEMENT].astype(float))]
+    return _with_units(p) if len(p) else pd.DataFrame()
 
 
-def relative_improvement(a_rows: pd.DataFrame, b_rows: pd.DataFrame,
-                         metric: str = "reward_mean") -> pd.DataFrame:
-    """Paired relative improvement of A over B, ``100 (R_A - R_B) / |R_B|`` in %.
-
-    Parameters
-    ----------
-    a_rows, b_rows : DataFrame
-        Finished episodes of A and B (select with :func:`rows_for`).
-    metric : str
-        Column compared (higher is better).
+def drop_pairs(df: pd.DataFrame, who: str, metric: str = "reward_mean") -> pd.DataFrame:
+    """Per-pair Sim2Real drop (``evaluation.analysis.sim2real_drop(per="pair")``) of one
+    algorithm or agent, with units; empty when it lacks a fidelity.
 
     Returns
     -------
     DataFrame
-        :func:`paired` with ``improvement_pct``; pairs with ``R_B == 0`` are dropped.
+        ``value_1h``, ``value_15min``, ``drop_pct`` (positive = worse at 15 min), ``unit``,
+        ``unit_kind`` and the pair columns.
     """
-    p = paired(a_rows, b_rows, metric)
-    denom = p["value_b"].abs()
-    p = p[denom > 0].copy()
-    p["improvement_pct"] = 100.0 * (p["value_a"] - p["value_b"]) / p["value_b"].abs()
-    return p.reset_index(drop=True)
-
-
-def sim2real_drop(rows: pd.DataFrame, metric: str = "reward_mean") -> pd.DataFrame:
-    """Relative drop from the 1 h to the 15 min simulation, ``100 (R_1h - R_15min) / |R_1h|``.
-
-    Parameters
-    ----------
-    rows : DataFrame
-        Finished episodes of one algorithm or agent, both fidelities.
-    metric : str
-        Column compared.
-
-    Returns
-    -------
-    DataFrame
-        One row per (agent, scenario, eval seed, ...) present at both fidelities: ``value_1h``,
-        ``value_15min``, ``drop_pct``, ``unit``, ``unit_kind``. Positive = worse at 15 min.
-    """
-    keys = ["agent", "train_seed"] + [k for k in PAIR_KEYS if k != "fidelity"]
-    r = _keyed(rows)
-    h = r[r["fidelity"] == "1h"][keys + [metric]].rename(columns={metric: "value_1h"})
-    q = r[r["fidelity"] == "15min"][keys + [metric]].rename(columns={metric: "value_15min"})
-    h = h.assign(_ts=h["train_seed"].fillna(-1)).drop(columns="train_seed")
-    q = q.assign(_ts=q["train_seed"].fillna(-1)).drop(columns="train_seed")
-    keys2 = [k for k in keys if k != "train_seed"] + ["_ts"]
-    out = h.merge(q, on=keys2)
-    out["train_seed"] = out["_ts"].where(out["_ts"] >= 0).astype("Int64")
-    out = out.drop(columns="_ts")
-    out = out[out["value_1h"].abs() > 0].copy()
-    out["drop_pct"] = 100.0 * (out["value_1h"] - out["value_15min"]) / out["value_1h"].abs()
-    if out.empty:
-        return out.assign(unit=pd.Series(dtype="int64"), unit_kind=pd.Series(dtype="str"))
-    out["unit"], kind = unit_of(out)
-    out["unit_kind"] = kind
-    return out.reset_index(drop=True)
+    rows = df[(df["algo"] == who) | (df["agent"] == who)]
+    if rows.empty:
+        return pd.DataFrame()
+    try:
+        d = sim2real_drop(rows, metric, per="pair")
+    except ValueError:  # one fidelity only, or nothing at both
+        return pd.DataFrame()
+    d = d[np.isfinite(d["drop_pct"].astype(float))]
+    return _with_units(d) if len(d) else pd.DataFrame()
 
 
 def _t_interval(mean: float, sem: float, n: int) -> tuple[float, float]:
@@ -196,6 +128,11 @@ def _t_interval(mean: float, sem: float, n: int) -> tuple[float, float]:
 def unit_means(table: pd.DataFrame, value: str) -> pd.Series:
     """Mean of ``value`` within each unit (over scenarios and evaluation seeds)."""
     return table.groupby("unit")[value].mean()
+
+
+def _kind(table: pd.DataFrame) -> str:
+    kinds = set(table["unit_kind"])
+    return next(iter(kinds)) if len(kinds) == 1 else "unit"
 
 
 def mean_estimate(table: pd.DataFrame, value: str) -> Estimate | None:
@@ -213,7 +150,9 @@ def mean_estimate(table: pd.DataFrame, value: str) -> Estimate | None:
     Estimate or None
         None when the table is empty.
     """
-    table = table[np.isfinite(table[value])]
+    if table.empty:
+        return None
+    table = table[np.isfinite(table[value].astype(float))]
     if table.empty:
         return None
     u = unit_means(table, value)
@@ -221,7 +160,7 @@ def mean_estimate(table: pd.DataFrame, value: str) -> Estimate | None:
     mean = float(u.mean())
     sem = float(u.std(ddof=1) / np.sqrt(n)) if n >= 2 else float("nan")
     lo, hi = _t_interval(mean, sem, n)
-    kind = str(table["unit_kind"].iloc[0])
+    kind = _kind(table)
     return Estimate(mean, sem, lo, hi, n, kind, len(table),
                     f"mean ± SEM over {n} {kind}s; 95 % t interval")
 
@@ -248,76 +187,73 @@ def median_estimate(table: pd.DataFrame, value: str, *, n_boot: int = N_BOOTSTRA
     -------
     Estimate or None
     """
-    table = table[np.isfinite(table[value])]
+    if table.empty:
+        return None
+    table = table[np.isfinite(table[value].astype(float))]
     if table.empty:
         return None
     m = table.pivot_table(index="unit", columns="scenario", values=value, aggfunc="mean")
     mat = m.to_numpy(dtype=float)
     point = float(np.median(np.nanmean(mat, axis=0)))
     n_u, n_s = mat.shape
-    rng = np.random.default_rng(seed)
-    iu = rng.integers(0, n_u, size=(n_boot, n_u))
-    js = rng.integers(0, n_s, size=(n_boot, n_s))
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN resampled columns
-        sub = mat[iu[:, :, None], js[:, None, :]]  # (n_boot, n_units, n_scenarios)
-        boots = np.nanmedian(np.nanmean(sub, axis=1), axis=1)
-    if n_s * max(n_u, 1) < 2:
+    if n_s * n_u < 2:
         lo = hi = sem = float("nan")
     else:
+        rng = np.random.default_rng(seed)
+        iu = rng.integers(0, n_u, size=(n_boot, n_u))
+        js = rng.integers(0, n_s, size=(n_boot, n_s))
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN resampled columns
+            sub = mat[iu[:, :, None], js[:, None, :]]  # (n_boot, n_units, n_scenarios)
+            boots = np.nanmedian(np.nanmean(sub, axis=1), axis=1)
         lo, hi = np.nanpercentile(boots, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)])
         sem = float(np.nanstd(boots, ddof=1))
-    kind = str(table["unit_kind"].iloc[0])
+    kind = _kind(table)
     return Estimate(point, sem, float(lo), float(hi), n_u, kind, len(table),
                     f"median over {n_s} configurations; 95 % bootstrap interval "
                     f"({n_boot} resamples of {n_u} {kind}s × {n_s} configurations)")
 
 
-def scenario_means(table: pd.DataFrame, value: str) -> pd.DataFrame:
-    """Per-scenario mean of ``value`` over units and evaluation seeds (station columns kept)."""
-    keep = [c for c in ("station", "latitude", "longitude") if c in table.columns]
-    agg = {value: "mean", **{c: "first" for c in keep}}
-    return (table.groupby(["scenario"], sort=True).agg(agg).reset_index())
-
-
-def reduction_estimate(a_rows: pd.DataFrame, b_rows: pd.DataFrame,
+def reduction_estimate(df: pd.DataFrame, agent: str, baseline: str,
                        metric: str = "comfort_violation_days") -> Estimate | None:
     """Relative reduction of a total, ``100 (sum_B - sum_A) / sum_B`` per unit, mean ± SEM.
 
-    Used for "fewer comfort-violation days than vanilla over the six environments": sums over
-    the paired scenarios and evaluation seeds of each unit, so that environments with zero
-    violation days do not divide by zero.
+    Used for "fewer comfort-violation days than vanilla over the six environments": the sums
+    run over the paired scenarios and evaluation seeds of each unit, so that environments with
+    zero violation days do not divide by zero.
 
     Parameters
     ----------
-    a_rows, b_rows : DataFrame
-        Finished episodes of A and B.
+    df : DataFrame
+        Episodes of the scope.
+    agent, baseline : str
+        Algorithms or agent names (lower ``metric`` is better).
     metric : str
-        The column summed (lower is better).
+        The column summed.
 
     Returns
     -------
     Estimate or None
     """
-    p = paired(a_rows, b_rows, metric)
+    p = improvement_pairs(df, agent, baseline, metric)
     if p.empty:
         return None
-    sums = p.groupby("unit")[["value_a", "value_b"]].sum()
-    sums = sums[sums["value_b"] > 0]
+    sums = p.groupby("unit")[["value", "baseline_value"]].sum()
+    sums = sums[sums["baseline_value"] > 0]
     if sums.empty:
         return None
     per_unit = pd.DataFrame({
         "unit": sums.index.to_numpy(),
-        "reduction_pct": (100.0 * (sums["value_b"] - sums["value_a"]) / sums["value_b"]).to_numpy(),
-        "unit_kind": p["unit_kind"].iloc[0]})
+        "reduction_pct": (100.0 * (sums["baseline_value"] - sums["value"])
+                          / sums["baseline_value"]).to_numpy(float),
+        "unit_kind": _kind(p)})
     est = mean_estimate(per_unit, "reduction_pct")
-    return None if est is None else Estimate(
-        est.value, est.sem, est.ci_low, est.ci_high, est.n_units, est.unit_kind, len(p),
-        est.method + " (ratio of totals per unit)")
+    return Estimate(est.value, est.sem, est.ci_low, est.ci_high, est.n_units, est.unit_kind,
+                    len(p), est.method + " (ratio of totals per unit)")
 
 
 def difference_estimate(a_units: pd.Series, b_units: pd.Series,
-                        unit_kind: str = "unit") -> Estimate | None:
+                        unit_kind: str = "training seed") -> Estimate | None:
     """Unpaired difference of means ``mean(a) - mean(b)`` with a Welch 95 % interval.
 
     Parameters
@@ -338,8 +274,8 @@ def difference_estimate(a_units: pd.Series, b_units: pd.Series,
     diff = float(a.mean() - b.mean())
     if len(a) < 2 or len(b) < 2:
         return Estimate(diff, float("nan"), float("nan"), float("nan"), min(len(a), len(b)),
-                        unit_kind, len(a) + len(b), "difference of means (too few units for an "
-                        "interval)")
+                        unit_kind, len(a) + len(b), "difference of means (too few units for "
+                        "an interval)")
     va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     se = float(np.sqrt(va + vb))
     if se == 0:
@@ -353,7 +289,7 @@ def difference_estimate(a_units: pd.Series, b_units: pd.Series,
 
 
 def group_summary(rows: pd.DataFrame, metric: str, by: list[str]) -> pd.DataFrame:
-    """Mean ± SEM over units of ``metric`` for each group (e.g. algo × scenario × fidelity).
+    """Mean ± SEM over training seeds per group (``evaluation.analysis.summarize``).
 
     Parameters
     ----------
@@ -367,26 +303,15 @@ def group_summary(rows: pd.DataFrame, metric: str, by: list[str]) -> pd.DataFram
     Returns
     -------
     DataFrame
-        ``by`` + ``mean``, ``sem`` (NaN with one unit), ``n_units``, ``unit_kind``.
+        ``by`` + ``mean``, ``sem`` (NaN with one training seed or an untrained agent),
+        ``n_train_seeds``.
     """
-    out = []
-    for key, g in rows.groupby(by, sort=False):
-        unit, kind = unit_of(g)
-        u = g.assign(unit=unit.to_numpy()).groupby("unit")[metric].mean()
-        n = len(u)
-        key = key if isinstance(key, tuple) else (key,)
-        out.append({**dict(zip(by, key)), "mean": float(u.mean()),
-                    "sem": float(u.std(ddof=1) / np.sqrt(n)) if n >= 2 else float("nan"),
-                    "n_units": n, "unit_kind": kind})
-    return pd.DataFrame(out, columns=[*by, "mean", "sem", "n_units", "unit_kind"])
-
-
-def unit_values(rows: pd.DataFrame, metric: str) -> pd.Series:
-    """Per-unit mean of ``metric`` (over every scenario and evaluation seed in ``rows``)."""
+    cols = [*by, "mean", "sem", "n_train_seeds"]
     if rows.empty:
-        return pd.Series(dtype=float)
-    unit, _ = unit_of(rows)
-    return rows.assign(unit=unit.to_numpy()).groupby("unit")[metric].mean()
+        return pd.DataFrame(columns=cols)
+    s = summarize(rows, by=by, metric=metric)
+    s["n_train_seeds"] = s["n_train_seeds"].astype(int)
+    return s[cols].reset_index(drop=True)
 
 
 def clearly_different(m1: float, s1: float, n1: int, m2: float, s2: float, n2: int) -> bool:
@@ -409,5 +334,5 @@ def clearly_different(m1: float, s1: float, n1: int, m2: float, s2: float, n2: i
     se = np.sqrt(va + vb)
     if se == 0:
         return m1 != m2
-    dof = (va + vb) ** 2 / (va ** 2 / (n1 - 1) + vb ** 2 / (n2 - 1)) if va + vb > 0 else 1
+    dof = (va + vb) ** 2 / (va ** 2 / (n1 - 1) + vb ** 2 / (n2 - 1))
     return bool(abs(m1 - m2) > float(sps.t.ppf(0.5 + CONFIDENCE / 2, dof)) * se)

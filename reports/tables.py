@@ -88,16 +88,15 @@ def training_curves(runs: dict[str, RunInfo], agent_algo: dict[str, str],
 
 
 def per_scenario_rewards(ok: pd.DataFrame) -> pd.DataFrame:
-    """Mean reward ± SEM per algorithm, handcrafted environment and fidelity.
+    """Mean reward ± SEM over training seeds per algorithm, handcrafted environment, fidelity.
 
     Returns
     -------
     DataFrame
-        ``algo``, ``scenario``, ``fidelity``, ``mean``, ``sem``, ``n_units``, ``unit_kind``.
+        ``algo``, ``scenario``, ``fidelity``, ``mean``, ``sem``, ``n_train_seeds``.
     """
     rows = scopes.handcrafted(ok, None)
-    df = stats.group_summary(rows, "reward_mean", ["algo", "scenario", "fidelity"])
-    df = _ordered(df)
+    df = _ordered(stats.group_summary(rows, "reward_mean", ["algo", "scenario", "fidelity"]))
     return df.sort_values("fidelity", key=lambda s: s.map({"1h": 0, "15min": 1}),
                           kind="stable").reset_index(drop=True)
 
@@ -108,25 +107,25 @@ def sim2real(ok: pd.DataFrame) -> pd.DataFrame:
     Returns
     -------
     DataFrame
-        ``algo``, ``drop_mean``, ``drop_sem``, ``n_units``, ``unit_kind``, ``n_pairs``,
-        ``reward_1h_mean``/``_sem``, ``reward_15min_mean``/``_sem`` (mean over environments).
+        ``algo``, ``drop_mean``, ``drop_sem``, ``n_train_seeds``, ``n_pairs``,
+        ``reward_1h_mean``/``_sem``, ``reward_15min_mean``/``_sem`` (means over the paired
+        episodes of each training seed, then over seeds).
     """
     rows = scopes.handcrafted(ok, None)
     out = []
     for algo in algo_order(rows["algo"].unique()):
-        a = stats.rows_for(rows, algo)
-        d = stats.sim2real_drop(a)
+        d = stats.drop_pairs(rows, algo)
         est = stats.mean_estimate(d, "drop_pct")
         if est is None:
             continue
         rec = {"algo": algo, "drop_mean": est.value, "drop_sem": est.sem,
-               "n_units": est.n_units, "unit_kind": est.unit_kind, "n_pairs": est.n_pairs}
+               "n_train_seeds": est.n_units, "n_pairs": est.n_pairs}
         for fid, col in (("1h", "value_1h"), ("15min", "value_15min")):
             e = stats.mean_estimate(d, col)
             rec[f"reward_{fid}_mean"], rec[f"reward_{fid}_sem"] = e.value, e.sem
         out.append(rec)
     return pd.DataFrame(out, columns=[
-        "algo", "drop_mean", "drop_sem", "n_units", "unit_kind", "n_pairs", "reward_1h_mean",
+        "algo", "drop_mean", "drop_sem", "n_train_seeds", "n_pairs", "reward_1h_mean",
         "reward_1h_sem", "reward_15min_mean", "reward_15min_sem"])
 
 
@@ -147,25 +146,25 @@ def us120_improvement(ok: pd.DataFrame, reference: str,
     -------
     DataFrame
         Per configuration: ``baseline``, ``scenario``, ``station``, ``latitude``, ``longitude``,
-        ``improvement_pct`` (mean over paired seeds), ``n_pairs``.
+        ``improvement_pct`` (mean over the reference's training seeds and evaluation seeds),
+        ``n_pairs``.
     DataFrame
-        Per baseline: ``baseline``, ``median``, ``ci_low``, ``ci_high``, ``wins``,
-        ``n_configs``, ``win_share_pct``, ``mean``.
+        Per baseline: ``baseline``, ``median``, ``ci_low``, ``ci_high`` (bootstrap),
+        ``wins``, ``n_configs``, ``win_share_pct``, ``mean``.
     """
     rows = scopes.us120(ok)
-    ref = stats.rows_for(rows, reference)
     per, summ = [], []
     for b in baselines:
-        p = stats.relative_improvement(ref, stats.rows_for(rows, b))
+        p = stats.improvement_pairs(rows, reference, b)
         if p.empty:
             continue
         m = p.groupby("scenario").agg(
             station=("station", "first"), latitude=("latitude", "first"),
-            longitude=("longitude", "first"), improvement_pct=("improvement_pct", "mean"),
-            n_pairs=("improvement_pct", "size")).reset_index()
+            longitude=("longitude", "first"), improvement_pct=(stats.IMPROVEMENT, "mean"),
+            n_pairs=(stats.IMPROVEMENT, "size")).reset_index()
         m.insert(0, "baseline", b)
         per.append(m)
-        est = stats.median_estimate(p, "improvement_pct")
+        est = stats.median_estimate(p, stats.IMPROVEMENT)
         wins = int((m["improvement_pct"] > 0).sum())
         summ.append({"baseline": b, "median": est.value, "ci_low": est.ci_low,
                      "ci_high": est.ci_high, "wins": wins, "n_configs": len(m),
@@ -185,17 +184,17 @@ def energy_comfort(ok: pd.DataFrame) -> pd.DataFrame:
     -------
     DataFrame
         ``algo``, ``scenario_set``, ``scenario``, ``energy_kwh_mean``/``_sem``,
-        ``violation_days_mean``/``_sem``, ``n_units``.
+        ``violation_days_mean``/``_sem``, ``n_train_seeds``.
     """
     rows = ok[(ok["fidelity"] == scopes.TRAIN_FIDELITY) & (ok["weather"] == "ou")]
     keys = ["algo", "scenario_set", "scenario"]
     e = stats.group_summary(rows, "energy_kwh", keys)
     d = stats.group_summary(rows, "comfort_violation_days", keys)
-    df = e.merge(d, on=keys + ["n_units", "unit_kind"], suffixes=("_e", "_d"))
+    df = e.merge(d, on=keys + ["n_train_seeds"], suffixes=("_e", "_d"))
     df = df.rename(columns={"mean_e": "energy_kwh_mean", "sem_e": "energy_kwh_sem",
                             "mean_d": "violation_days_mean", "sem_d": "violation_days_sem"})
     df = df[keys + ["energy_kwh_mean", "energy_kwh_sem", "violation_days_mean",
-                    "violation_days_sem", "n_units", "unit_kind"]]
+                    "violation_days_sem", "n_train_seeds"]]
     return _ordered(df)
 
 
@@ -206,18 +205,13 @@ def violation_days(ok: pd.DataFrame) -> pd.DataFrame:
     -------
     DataFrame
         ``algo``, ``scenario`` (an environment or :data:`MEAN_OF_SIX`), ``mean``, ``sem``,
-        ``n_units``, ``unit_kind``.
+        ``n_train_seeds``.
     """
     rows = scopes.handcrafted(ok)
     df = stats.group_summary(rows, "comfort_violation_days", ["algo", "scenario"])
-    mean_rows = []
-    for algo, g in rows.groupby("algo"):
-        u = stats.unit_values(g, "comfort_violation_days")
-        n = len(u)
-        mean_rows.append({"algo": algo, "scenario": MEAN_OF_SIX, "mean": float(u.mean()),
-                          "sem": float(u.std(ddof=1) / np.sqrt(n)) if n >= 2 else np.nan,
-                          "n_units": n, "unit_kind": stats.unit_of(g)[1]})
-    return _ordered(pd.concat([df, pd.DataFrame(mean_rows)], ignore_index=True))
+    overall = stats.group_summary(rows, "comfort_violation_days", ["algo"])
+    overall.insert(1, "scenario", MEAN_OF_SIX)
+    return _ordered(pd.concat([df, overall], ignore_index=True))
 
 
 def ou_vs_real(ok: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:

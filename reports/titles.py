@@ -13,7 +13,7 @@ from reports.tables import MEAN_OF_SIX
 def _leader(df: pd.DataFrame, key: str, higher: bool) -> tuple[str | None, bool]:
     """The best row's algo and whether it is clearly ahead of the runner-up.
 
-    ``df`` has ``algo``, ``mean``, ``sem``, ``n_units``; ``higher`` says which way is better.
+    ``df`` has ``algo``, ``mean``, ``sem``, ``n_train_seeds``; ``higher`` says which is better.
     """
     d = df.dropna(subset=["mean"]).sort_values("mean", ascending=not higher)
     if len(d) == 0:
@@ -21,8 +21,8 @@ def _leader(df: pd.DataFrame, key: str, higher: bool) -> tuple[str | None, bool]
     if len(d) == 1:
         return str(d.iloc[0][key]), False
     a, b = d.iloc[0], d.iloc[1]
-    clear = stats.clearly_different(a["mean"], a["sem"], int(a["n_units"]), b["mean"], b["sem"],
-                                    int(b["n_units"]))
+    clear = stats.clearly_different(a["mean"], a["sem"], int(a["n_train_seeds"]), b["mean"],
+                                    b["sem"], int(b["n_train_seeds"]))
     return str(a[key]), clear
 
 
@@ -33,7 +33,7 @@ def training_curves(df: pd.DataFrame) -> str:
     if d.empty:
         return base
     last = (d.sort_values("timesteps").groupby("algo").tail(1)
-            .rename(columns={"n_seeds": "n_units"}))
+            .rename(columns={"n_seeds": "n_train_seeds"}))
     best, clear = _leader(last, "algo", higher=True)
     if clear:
         return f"{algo_label(best)} ends training with the highest reward on φ0"
@@ -97,24 +97,19 @@ def us120_map(reference: str) -> str:
 def energy_comfort(ok_hand: pd.DataFrame) -> str:
     """Title for energy vs comfort: an agent clearly lowest on both (over the six environments)."""
     base = "HVAC energy against comfort-violation days"
-    rows = []
-    for algo, g in ok_hand.groupby("algo"):
-        e = stats.unit_values(g, "energy_kwh")
-        d = stats.unit_values(g, "comfort_violation_days")
-        n = len(e)
-        rows.append({"algo": algo, "e": e.mean(), "es": e.std(ddof=1) / np.sqrt(n) if n > 1
-                     else np.nan, "d": d.mean(), "ds": d.std(ddof=1) / np.sqrt(n) if n > 1
-                     else np.nan, "n": n})
-    t = pd.DataFrame(rows)
-    if len(t) < 2:
+    e = stats.group_summary(ok_hand, "energy_kwh", ["algo"]).set_index("algo")
+    d = stats.group_summary(ok_hand, "comfort_violation_days", ["algo"]).set_index("algo")
+    if len(e) < 2:
         return base
-    for algo in t["algo"]:
-        me = t[t["algo"] == algo].iloc[0]
-        others = t[t["algo"] != algo]
-        ok = all(me["e"] < o["e"] and me["d"] < o["d"]
-                 and stats.clearly_different(me["e"], me["es"], me["n"], o["e"], o["es"], o["n"])
-                 and stats.clearly_different(me["d"], me["ds"], me["n"], o["d"], o["ds"], o["n"])
-                 for _, o in others.iterrows())
+    for algo in e.index:
+        others = [o for o in e.index if o != algo]
+        ok = all(
+            e.loc[algo, "mean"] < e.loc[o, "mean"] and d.loc[algo, "mean"] < d.loc[o, "mean"]
+            and stats.clearly_different(*e.loc[algo, ["mean", "sem", "n_train_seeds"]],
+                                        *e.loc[o, ["mean", "sem", "n_train_seeds"]])
+            and stats.clearly_different(*d.loc[algo, ["mean", "sem", "n_train_seeds"]],
+                                        *d.loc[o, ["mean", "sem", "n_train_seeds"]])
+            for o in others)
         if ok:
             return f"{algo_label(algo)} uses the least energy and has the fewest violation days"
     return base + " (no agent is clearly best on both)"

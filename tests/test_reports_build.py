@@ -239,11 +239,11 @@ def test_cli_builds_and_reports_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("mutate,message", [
-    (lambda df: df.drop(columns=["comfort_violation_days"]), "missing column(s) "
-     "comfort_violation_days"),
+    (lambda df: df.drop(columns=["comfort_violation_days"]),
+     "column 'comfort_violation_days' is empty for 64 finished episode(s)"),
     (lambda df: df.assign(fidelity="30min"), "column 'fidelity' has value(s) ['30min']"),
     (lambda df: pd.concat([df, df.iloc[:1]]), "appears 2 times"),
-    (lambda df: df.assign(reward_mean=np.nan), "has status 'ok' but reward_mean nan"),
+    (lambda df: df.assign(reward_mean=np.nan), "column 'reward_mean' is empty for"),
     (lambda df: df.assign(train_seed=df["train_seed"].astype("float") + 0.5),
      "column 'train_seed' must hold integers"),
 ])

@@ -37,9 +37,11 @@ def test_report_from_a_tiny_real_evaluation(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "evaluation", "run", "--agents", "rbc", "random",
          "--scenarios", "phi0", "extreme", "--fidelity", "1h", "15min", "--seeds", "0",
-         "--episode-days", "2", "--workers", "2", "--out", str(results)],
+         # a fixed start day: with the start drawn from the seed (here in July) EnergyPlus's
+         # warm-up currently diverges for 2-day episodes (reported to the environment owner)
+         "--episode-days", "2", "--start-day", "10", "--workers", "2", "--out", str(results)],
         cwd=ROOT, capture_output=True, text=True, timeout=1800)
-    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.returncode == 0, "the evaluation failed:\n" + run.stderr[-3000:]
     rep = build_report(results, tmp_path / "report", quiet=True)
     episodes = pd.read_parquet(results / "episodes.parquet")
     assert set(episodes["algo"]) == {"rbc", "random"}
@@ -47,6 +49,8 @@ def test_report_from_a_tiny_real_evaluation(tmp_path):
     assert (out / "index.html").is_file() and (out / "report.md").is_file()
     assert (out / "figures" / "per_scenario_rewards.png").is_file()
     assert (out / "figures" / "sim2real_drop.png").is_file()
+    assert (out / "figures" / "energy_comfort.png").is_file()
+    assert (out / "figures" / "violation_days.png").is_file()
     t = rep.claims.set_index("key")
     # only the untrained baselines ran: every ActivePLR claim is stated as not measurable
     assert t.loc["plr_vs_rbc_phi0", "verdict"] == claims.NOT_MEASURABLE

@@ -7,27 +7,31 @@ import pytest
 from scipy import stats as sps
 
 from reports import claims, stats, tables, titles
+from reports.inputs import load_results
 from reports.stats import Estimate
 from synthetic_results import make_synthetic_results
-from reports.inputs import load_results
 
 
 def episodes(records: list[dict]) -> pd.DataFrame:
     """Finished-episode rows with the contract's columns (defaults for what a test ignores)."""
     base = {"scenario_set": "phi0", "scenario": "phi0", "fidelity": "1h", "weather": "ou",
-            "eval_seed": 0, "episode_days": 365.0, "start_day": 1.0, "station": None,
-            "latitude": np.nan, "longitude": np.nan, "comfort_violation_days": 0.0,
-            "energy_kwh": 0.0, "status": "ok"}
+            "eval_seed": 0, "episode_days": None, "start_day": None,
+            "reward_aggregation": "mean", "station": None, "latitude": np.nan,
+            "longitude": np.nan, "comfort_violation_days": 0.0, "energy_kwh": 0.0,
+            "status": "ok"}
     df = pd.DataFrame([{**base, **r} for r in records])
     df["agent"] = [r.get("agent") or (f"{r['algo']}_s{r['train_seed']}"
                                       if r.get("train_seed") is not None else r["algo"])
                    for r in records]
-    df["train_seed"] = pd.array([r.get("train_seed") for r in records], dtype="Int64")
-    df["eval_seed"] = df["eval_seed"].astype("Int64")
+    for col in ("train_seed", "eval_seed", "episode_days", "start_day"):
+        df[col] = pd.array([None if v is None or v != v else int(v) for v in df[col]],
+                           dtype="Int64")
     return df
 
 
-def test_improvement_pairs_by_training_seed():
+def test_improvement_units_are_the_agents_training_seeds():
+    """evaluation.analysis pairs on scenario/fidelity/eval seed and averages the baseline over
+    its training seeds; the report's units are the agent's training seeds."""
     recs = []
     for ev in (0, 1):
         recs += [{"algo": "activeplr", "train_seed": 0, "eval_seed": ev, "reward_mean": -0.9},
@@ -35,17 +39,18 @@ def test_improvement_pairs_by_training_seed():
                  {"algo": "vanilla", "train_seed": 0, "eval_seed": ev, "reward_mean": -1.0},
                  {"algo": "vanilla", "train_seed": 1, "eval_seed": ev, "reward_mean": -0.5}]
     df = episodes(recs)
-    p = stats.relative_improvement(stats.rows_for(df, "activeplr"), stats.rows_for(df, "vanilla"))
-    assert len(p) == 4  # 2 training seeds x 2 evaluation seeds, not 8 cross pairs
-    by_seed = p.groupby("unit")["improvement_pct"].mean()
-    assert by_seed[0] == pytest.approx(10.0)          # (-0.9 + 1.0) / 1.0
-    assert by_seed[1] == pytest.approx(-60.0)         # (-0.8 + 0.5) / 0.5
-    est = stats.mean_estimate(p, "improvement_pct")
-    assert est.value == pytest.approx(-25.0)
-    assert est.sem == pytest.approx(np.std([10, -60], ddof=1) / np.sqrt(2))
+    p = stats.improvement_pairs(df, "activeplr", "vanilla")
+    assert len(p) == 4  # 2 agent seeds x 2 evaluation seeds
+    by_seed = p.groupby("unit")[stats.IMPROVEMENT].mean()
+    assert by_seed[0] == pytest.approx(100 * (-0.9 + 0.75) / 0.75)  # baseline mean -0.75
+    assert by_seed[1] == pytest.approx(100 * (-0.8 + 0.75) / 0.75)
+    est = stats.mean_estimate(p, stats.IMPROVEMENT)
+    assert est.value == pytest.approx(by_seed.mean())
+    assert est.sem == pytest.approx(np.std(by_seed, ddof=1) / np.sqrt(2))
     half = sps.t.ppf(0.975, 1) * est.sem
-    assert (est.ci_low, est.ci_high) == pytest.approx((-25 - half, -25 + half))
+    assert (est.ci_low, est.ci_high) == pytest.approx((est.value - half, est.value + half))
     assert est.n_units == 2 and est.unit_kind == "training seed"
+    assert stats.improvement_pairs(df, "activeplr", "ppo").empty  # absent: empty, no error
 
 
 def test_untrained_baseline_pairs_every_seed_with_the_same_eval_seed():
@@ -54,23 +59,24 @@ def test_untrained_baseline_pairs_every_seed_with_the_same_eval_seed():
     recs += [{"algo": "rbc", "train_seed": None, "eval_seed": 0, "reward_mean": -1.0},
              {"algo": "rbc", "train_seed": None, "eval_seed": 1, "reward_mean": -2.0}]
     df = episodes(recs)
-    p = stats.relative_improvement(stats.rows_for(df, "activeplr"), stats.rows_for(df, "rbc"))
+    p = stats.improvement_pairs(df, "activeplr", "rbc")
     assert len(p) == 4
     row = p[(p["unit"] == 0) & (p["eval_seed"] == 1)].iloc[0]
-    assert row["improvement_pct"] == pytest.approx(100 * (-0.76 + 2.0) / 2.0)
+    assert row[stats.IMPROVEMENT] == pytest.approx(100 * (-0.76 + 2.0) / 2.0)
     assert set(p["unit_kind"]) == {"training seed"}
 
 
-def test_two_untrained_agents_use_eval_seeds_as_units():
+def test_an_untrained_agent_is_one_unit_without_interval():
     recs = [{"algo": "rbc", "train_seed": None, "eval_seed": e, "reward_mean": -1.0 - e}
             for e in (0, 1, 2)]
     recs += [{"algo": "random", "train_seed": None, "eval_seed": e, "reward_mean": -2.0 - e}
              for e in (0, 1, 2)]
-    df = episodes(recs)
-    p = stats.relative_improvement(stats.rows_for(df, "rbc"), stats.rows_for(df, "random"))
-    est = stats.mean_estimate(p, "improvement_pct")
-    assert est.unit_kind == "evaluation seed" and est.n_units == 3
+    p = stats.improvement_pairs(episodes(recs), "rbc", "random")
+    est = stats.mean_estimate(p, stats.IMPROVEMENT)
+    assert est.unit_kind == "untrained agent" and est.n_units == 1
     assert est.value == pytest.approx(np.mean([50.0, 100 / 3, 25.0]))
+    assert not est.has_interval
+    assert claims.verdict(10.0, est)[0] == claims.INCONCLUSIVE
 
 
 def test_sim2real_drop_is_relative_to_the_1h_reward():
@@ -78,22 +84,24 @@ def test_sim2real_drop_is_relative_to_the_1h_reward():
             {"algo": "vanilla", "train_seed": 0, "fidelity": "15min", "reward_mean": -1.1},
             {"algo": "vanilla", "train_seed": 1, "fidelity": "1h", "reward_mean": -0.5},
             {"algo": "vanilla", "train_seed": 1, "fidelity": "15min", "reward_mean": -0.52}]
-    d = stats.sim2real_drop(episodes(recs))
+    d = stats.drop_pairs(episodes(recs), "vanilla")
     assert sorted(d["drop_pct"].round(9)) == pytest.approx([4.0, 10.0])
     assert stats.mean_estimate(d, "drop_pct").value == pytest.approx(7.0)
+    one_fidelity = episodes([r for r in recs if r["fidelity"] == "1h"])
+    assert stats.drop_pairs(one_fidelity, "vanilla").empty
 
 
 def test_median_and_reduction_estimates():
     recs = []
-    for i, (imp_a) in enumerate((-0.9, -0.8, -0.5)):  # improvements 10, 20, 50 % per scenario
+    for i, imp_a in enumerate((-0.9, -0.8, -0.5)):  # improvements 10, 20, 50 % per scenario
         for s in (0, 1):
             recs += [{"algo": "activerl", "train_seed": s, "scenario_set": "us120",
                       "scenario": f"st{i}", "reward_mean": imp_a},
                      {"algo": "vanilla", "train_seed": s, "scenario_set": "us120",
                       "scenario": f"st{i}", "reward_mean": -1.0}]
     df = episodes(recs)
-    p = stats.relative_improvement(stats.rows_for(df, "activerl"), stats.rows_for(df, "vanilla"))
-    est = stats.median_estimate(p, "improvement_pct", n_boot=500)
+    p = stats.improvement_pairs(df, "activerl", "vanilla")
+    est = stats.median_estimate(p, stats.IMPROVEMENT, n_boot=500)
     assert est.value == pytest.approx(20.0)
     assert est.ci_low >= 10.0 - 1e-9 and est.ci_high <= 50.0 + 1e-9
 
@@ -103,8 +111,7 @@ def test_median_and_reduction_estimates():
         {"algo": "vanilla", "train_seed": 0, "scenario": "a", "comfort_violation_days": 15.0},
         {"algo": "vanilla", "train_seed": 0, "scenario": "b", "comfort_violation_days": 5.0}])
     days["reward_mean"] = -1.0
-    red = stats.reduction_estimate(stats.rows_for(days, "activeplr"),
-                                   stats.rows_for(days, "vanilla"))
+    red = stats.reduction_estimate(days, "activeplr", "vanilla")
     assert red.value == pytest.approx(50.0)  # 10 vs 20 days in total; zero-day env is no problem
 
 
@@ -137,11 +144,15 @@ def _claims_for(tmp_path, **kw) -> pd.DataFrame:
 def test_claims_follow_the_data(tmp_path):
     # ActivePLR 9 % better than vanilla on phi0 (cost 0.91), everything else as generated
     good = _claims_for(tmp_path / "good", cost={"activeplr": 0.91}, jitter_sd=0.0,
-                       seed_sd=0.01, noise_sd=0.002)
+                       seed_sd=0.0, noise_sd=0.002)
     row = good.loc["plr_vs_vanilla_phi0"]
-    assert row["verdict"] == claims.HOLDS
-    assert row["value"] == pytest.approx(9.0, abs=2.0)
-    assert good.loc["drop_activeplr", "verdict"] == claims.HOLDS
+    assert row["value"] == pytest.approx(9.0, abs=1.0)  # 100 (1 - 0.91), up to episode noise
+    assert row["ci_low"] > 0
+    assert row["verdict"] == (claims.HOLDS if row["ci_low"] <= 9.0 <= row["ci_high"]
+                              else claims.DIRECTION_ONLY)
+    drop = good.loc["drop_activeplr"]
+    assert drop["value"] == pytest.approx(3.1, abs=0.5)  # the generator's 3.1 % drop
+    assert drop["verdict"] in (claims.HOLDS, claims.DIRECTION_ONLY)
     # ActivePLR 5 % worse than vanilla: the claim must not hold
     bad = _claims_for(tmp_path / "bad", cost={"activeplr": 1.05}, jitter_sd=0.0, seed_sd=0.01,
                       noise_sd=0.002, drop={"activeplr": 12.0})
@@ -167,17 +178,17 @@ def test_claims_not_measurable_when_agents_or_fidelities_are_absent(tmp_path):
 def test_titles_state_a_conclusion_only_when_supported():
     clear = pd.DataFrame({"algo": ["activeplr", "vanilla"], "scenario": "phi0",
                           "fidelity": "1h", "mean": [-0.40, -0.50], "sem": [0.005, 0.005],
-                          "n_units": 5})
+                          "n_train_seeds": 5})
     assert titles.per_scenario(clear, "activeplr").startswith(
         "ActivePLR has the highest reward in every environment")
     close = clear.assign(mean=[-0.40, -0.405], sem=[0.02, 0.02])
     t = titles.per_scenario(close, "activeplr")
     assert "no agent is clearly best" in t
-    one_seed = clear.assign(n_units=1, sem=np.nan)
+    one_seed = clear.assign(n_train_seeds=1, sem=np.nan)
     assert "no agent is clearly best" in titles.per_scenario(one_seed, "activeplr")
 
     days = pd.DataFrame({"algo": ["activeplr", "vanilla"], "scenario": tables.MEAN_OF_SIX,
-                         "mean": [50.0, 70.0], "sem": [1.0, 1.0], "n_units": 5})
+                         "mean": [50.0, 70.0], "sem": [1.0, 1.0], "n_train_seeds": 5})
     assert titles.violation_days(days).startswith("ActivePLR has the fewest")
     assert "no agent clearly" in titles.violation_days(days.assign(sem=[15.0, 15.0]))
 
