@@ -185,7 +185,9 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             ("ou vs real", lambda: sections.ou_vs_real(ok, ctx, w)),
             ("failures", lambda: setup.failures_section(res, w.table)),
         ]
-        for name, make in tqdm(steps, desc="report", unit="section", disable=quiet):
+        bar = tqdm(steps, desc="report", unit="section", disable=quiet)
+        for name, make in bar:
+            bar.set_postfix_str(name)
             doc.add(*make())
         n_fail = len(res.failed)
         if n_fail:

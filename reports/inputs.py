@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 #: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema

@@ -112,8 +112,9 @@ def scenarios_table(res: Results) -> pd.DataFrame:
         days = sorted({("full year" if pd.isna(d) else str(int(d))) for d in g["episode_days"]})
         starts = sorted({("from the reset seed" if pd.isna(d) else str(int(d)))
                          for d in g["start_day"]})
+        fids = [f for f in FIDELITIES if f in set(g["fidelity"])]
         rows.append({"scenario set": sset, "weather": weather, "scenarios": len(names),
-                     "names": shown, "fidelities": ", ".join(f for f in FIDELITIES if f in set(g["fidelity"])),
+                     "names": shown, "fidelities": ", ".join(fids),
                      "eval seeds": ", ".join(str(s) for s in sorted(g["eval_seed"].unique())),
                      "episode days": ", ".join(days), "start day": ", ".join(starts),
                      "episodes": len(g)})

@@ -3,10 +3,11 @@
 Writes ``ROOT/results/NAME/{episodes.parquet,manifest.json}`` and ``ROOT/runs/AGENT/{run.json,
 eval_curve.csv}`` as the evaluation harness and the training runs do: rows go through
 ``evaluation.schema.rows_to_table`` (the harness's Arrow schema, keys from
-``evaluation.store.episode_key``) and the manifest has ``evaluation.manifest``'s layout. Rewards are built from
-per-algorithm cost factors (chosen near the paper's numbers), a per-training-seed effect, a
-common-random-number effect per (scenario, evaluation seed) shared by every agent, a Sim2Real
-drop per algorithm at 15 min, and small per-episode noise; energy and comfort follow the reward.
+``evaluation.store.episode_key``) and the manifest has ``evaluation.manifest``'s layout.
+Rewards are built from per-algorithm cost factors (chosen near the paper's numbers), a
+per-training-seed effect, a common-random-number effect per (scenario, evaluation seed) shared by
+every agent, a Sim2Real drop per algorithm at 15 min, and small per-episode noise; energy and
+comfort follow the reward.
 """
 from __future__ import annotations
 
@@ -154,7 +155,8 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
                             "comfort_violation_days": days,
                             "ppd_mean_occupied": 12.0 - 8.0 * comfort_pen,
                             "first_month": 1, "first_day": 1,
-                            "wall_time_s": float(rng.uniform(40, 90)) * (4 if fid == "15min" else 1),
+                            "wall_time_s": float(rng.uniform(40, 90)) * (4 if fid == "15min"
+                                                                         else 1),
                             "status": "ok", "error": None, "err_excerpt": None,
                             "station": scen if loc else None,
                             "latitude": loc[0] if loc else None,
