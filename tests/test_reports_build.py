@@ -199,6 +199,16 @@ def test_partial_results_build_with_not_measurable_sections(tmp_path):
         "per_scenario_rewards", "energy_comfort", "violation_days"}
 
 
+def test_reference_may_be_one_agent(tmp_path):
+    res = make_synthetic_results(tmp_path, n_stations=4, n_failed=0, fidelities=("1h",),
+                                 algos=("vanilla", "activeplr", "rbc"))
+    rep = build_report(res, tmp_path / "out", reference="activeplr_s1", quiet=True)
+    per = pd.read_csv(rep.out_dir / "tables" / "us120_improvement.csv")
+    assert set(per["baseline"]) == {"vanilla", "rbc"}  # its own algorithm is not a baseline
+    assert per.groupby("baseline").size().to_dict() == {"rbc": 4, "vanilla": 4}
+    assert "Improvement of activeplr_s1" in (rep.out_dir / "index.html").read_text()
+
+
 def test_rebuild_replaces_and_refuses_foreign_folders(tmp_path):
     res = make_synthetic_results(tmp_path, n_stations=0, n_failed=0, algos=("vanilla", "rbc"),
                                  fidelities=("1h",))

@@ -204,3 +204,33 @@ def test_clearly_different_needs_two_units_each():
     assert stats.clearly_different(1.0, 0.01, 3, 0.0, 0.01, 3)
     assert not stats.clearly_different(1.0, 0.01, 1, 0.0, 0.01, 3)
     assert not stats.clearly_different(1.0, 0.6, 3, 0.0, 0.6, 3)
+
+
+def test_training_curves_average_seeds_and_leave_gaps_for_failed_evaluations():
+    from reports.inputs import RunInfo
+
+    def curve(times, phi0, drought):
+        rows = []
+        for t, p, d in zip(times, phi0, drought):
+            rows += [{"timesteps": t, "episode": 0, "scenario": "phi0", "reward_mean": p},
+                     {"timesteps": t, "episode": 0, "scenario": "drought", "reward_mean": d}]
+        return pd.DataFrame(rows)
+
+    runs = {
+        "vanilla_s0": RunInfo("vanilla_s0", None, eval_curve=curve(
+            [0, 10, 20], [-1.0, -0.8, -0.6], [-2.0, np.nan, -1.6])),  # drought failed at 10
+        "vanilla_s1": RunInfo("vanilla_s1", None, eval_curve=curve(
+            [0, 20, 30], [-1.2, -0.8, -0.7], [-2.2, -1.8, -1.7])),    # other grid, longer
+    }
+    df, common = tables.training_curves(runs, {"vanilla_s0": "vanilla", "vanilla_s1": "vanilla"},
+                                        ["phi0", "drought"])
+    assert common == ["phi0", "drought"]
+    phi = df[df["panel"] == "phi0"].set_index("timesteps")
+    assert list(phi.index) == [0, 10, 20]  # common range of both seeds, union of their steps
+    assert phi.loc[0, "mean"] == pytest.approx(-1.1)
+    assert phi.loc[10, "mean"] == pytest.approx((-0.8 + -1.0) / 2)  # s1 interpolated at 10
+    assert phi.loc[0, "sem"] == pytest.approx(np.std([-1.0, -1.2], ddof=1) / np.sqrt(2))
+    hand = df[df["panel"] == "handcrafted"].set_index("timesteps")
+    assert list(hand.index) == [0, 20]  # s0 has no complete set at 10: a gap, not a number
+    assert hand.loc[20, "mean"] == pytest.approx(((-0.6 - 1.6) / 2 + (-0.8 - 1.8) / 2) / 2)
+    assert set(df["n_seeds"]) == {2}
