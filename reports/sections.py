@@ -52,8 +52,10 @@ def headline(ok: pd.DataFrame, w) -> list:
                       "direction only' means the effect is real but of a different size; "
                       "'inconclusive' means the interval contains both 0 and the paper's value. "
                       "Rewards are compared at the training fidelity (1 h) unless the claim is "
-                      "about Sim2Real; improvements are 100 (R_A − R_B) / |R_B| paired by "
-                      "scenario, evaluation seed and training seed."),
+                      "about Sim2Real. Improvements are 100 (R_A − R_B) / |R_B| per episode "
+                      "pair (same scenario, fidelity, evaluation seed and episode settings, so "
+                      "the same weather noise), the baseline averaged over its training seeds; "
+                      "the uncertainty is over the agent's training seeds."),
             Table(shown, "", path, verdict_column="verdict")]
 
 

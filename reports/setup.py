@@ -239,6 +239,6 @@ def failures_section(res: Results, write_table) -> list:
                     + ("…" if len(str(e)) > ERROR_EXCERPT_CHARS else "")))
     return [Heading("Failed episodes"),
             Paragraph(f"{len(f)} episode(s) failed and are left out of every statistic; pairs "
-                      "that lose a member are dropped. Rerun them with "
-                      "`python -m evaluation run ... --retry-failed`."),
+                      "that lose a member are dropped. Rerun them with the same "
+                      "python -m evaluation run command plus --retry-failed."),
             Table(shown, "", write_table("failures", f), max_rows=50)]
