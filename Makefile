@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install test test-slow dataset evaluate benchmark clean
+.PHONY: install test test-slow dataset evaluate benchmark report clean
 
 install:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -37,6 +37,12 @@ benchmark:
 	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_agents.py
 	$(PY) benchmarks/bench_evaluation.py
+
+# HTML + Markdown comparison report of the standard evaluation (results/zoo from `make evaluate`).
+REPORT_RESULTS ?= results/zoo
+REPORT_OUT ?= reports/out/zoo
+report:
+	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT)
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

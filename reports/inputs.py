@@ -1,0 +1,280 @@
+"""Load and validate an evaluation's results folder (episodes, manifest, run folders).
+
+The episodes table follows the project's cross-package contract (one row per episode); the
+manifest and run folders are optional: sections that need them say so when they are missing.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+#: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
+#: column a file lacks as nulls, so an absent column shows up here as empty values).
+REQUIRED_FILLED: tuple[str, ...] = (
+    "agent", "algo", "scenario_set", "scenario", "fidelity", "eval_seed", "steps",
+    "reward_mean", "energy_kwh", "comfort_violation_days", "status",
+)
+NUMERIC_COLUMNS: tuple[str, ...] = (
+    "steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
+    "comfort_penalty_mean", "comfort_violation_pct", "comfort_violation_days",
+    "ppd_mean_occupied", "wall_time_s", "latitude", "longitude",
+)
+SCENARIO_SETS: tuple[str, ...] = ("phi0", "extreme", "us120")
+FIDELITIES: tuple[str, ...] = ("1h", "15min")
+STATUSES: tuple[str, ...] = ("ok", "failed")
+WEATHERS: tuple[str, ...] = ("ou", "real")
+
+
+class ReportInputError(ValueError):
+    """A results folder or file that cannot be turned into a report (the message says why)."""
+
+
+@dataclass
+class RunInfo:
+    """One trained agent's run folder: ``run.json`` and its ``eval_curve.csv`` (if present)."""
+
+    agent: str
+    run_dir: Path | None
+    run_json: dict[str, Any] = field(default_factory=dict)
+    eval_curve: pd.DataFrame | None = None
+    problem: str | None = None  # why run.json / eval_curve.csv could not be read
+
+
+@dataclass
+class Results:
+    """Everything a report is built from."""
+
+    path: Path
+    episodes: pd.DataFrame
+    manifest: dict[str, Any]
+    manifest_problem: str | None
+    runs: dict[str, RunInfo]
+
+    @property
+    def ok(self) -> pd.DataFrame:
+        """Episodes that finished (``status == "ok"``)."""
+        return self.episodes[self.episodes["status"] == "ok"]
+
+    @property
+    def failed(self) -> pd.DataFrame:
+        """Episodes recorded as failed."""
+        return self.episodes[self.episodes["status"] != "ok"]
+
+
+def _describe(row: pd.Series) -> str:
+    return f"{row['agent']}/{row['scenario']}/{row['fidelity']}/eval seed {row['eval_seed']}"
+
+
+def load_episodes(results_dir: Path) -> pd.DataFrame:
+    """Read a results folder's episodes with ``evaluation.load_results`` and validate them.
+
+    Parameters
+    ----------
+    results_dir : Path
+        ``results/NAME`` (``episodes.parquet``, compacted first if per-episode files are newer).
+
+    Returns
+    -------
+    DataFrame
+        The evaluation schema; metrics as float, ``weather`` defaulting to ``"ou"``.
+    """
+    from evaluation.analysis import load_results as evaluation_load_results
+    from evaluation.schema import KEY_COLUMNS
+
+    path = Path(results_dir) / "episodes.parquet"
+    try:
+        df = evaluation_load_results(results_dir)
+    except FileNotFoundError as exc:
+        raise ReportInputError(f"{path}: no episodes table ({exc}).") from exc
+    except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+        raise ReportInputError(f"{path}: cannot be read as evaluation results ({exc}).") from exc
+    if df.empty:
+        raise ReportInputError(f"{path}: the episodes table has no rows.")
+    df = df.copy()
+    for col in ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather"):
+        df[col] = df[col].astype("str").where(df[col].notna(), None)
+    df["weather"] = df["weather"].fillna("ou")
+    for col in NUMERIC_COLUMNS:
+        try:
+            df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
+        except (TypeError, ValueError) as exc:
+            raise ReportInputError(f"{path}: column {col!r} is not numeric ({exc}).") from exc
+    for col in ("train_seed", "eval_seed", "episode_days", "start_day"):
+        values = pd.to_numeric(df[col], errors="coerce")
+        bad = df[col].notna() & (values.isna() | (values.fillna(0) % 1 != 0))
+        if bad.any():
+            raise ReportInputError(
+                f"{path}: column {col!r} must hold integers (or be empty); got "
+                f"{df.loc[bad, col].iloc[0]!r} for {_describe(df[bad].iloc[0])}.")
+        df[col] = values.astype("Int64")
+    for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", FIDELITIES),
+                         ("status", STATUSES), ("weather", WEATHERS)):
+        bad = sorted({str(v) for v in df[col]} - set(allowed))
+        if bad:
+            raise ReportInputError(
+                f"{path}: column {col!r} has value(s) {bad}; allowed: {list(allowed)}.")
+    ok = df["status"] == "ok"
+    for col in REQUIRED_FILLED:
+        empty = ok & df[col].isna()
+        if empty.any():
+            raise ReportInputError(
+                f"{path}: column {col!r} is empty for {int(empty.sum())} finished episode(s) "
+                f"(first: {_describe(df[empty].iloc[0])}); re-run those episodes with the "
+                "current harness.")
+    per_agent = df.groupby("agent")["algo"].nunique()
+    if (per_agent > 1).any():
+        raise ReportInputError(
+            f"{path}: agent {per_agent[per_agent > 1].index[0]!r} appears with several algos; "
+            "each agent name must belong to one algorithm.")
+    key = [c for c in KEY_COLUMNS if c in df.columns]
+    counts = df.groupby(key, dropna=False).size()
+    if (counts > 1).any():
+        k = counts[counts > 1].index[0]
+        first = dict(zip(key, k if isinstance(k, tuple) else (k,)))
+        raise ReportInputError(
+            f"{path}: episode {first['agent']}/{first['scenario']}/{first['fidelity']}/eval seed "
+            f"{first['eval_seed']} appears {int(counts.max())} times; each episode key must "
+            "appear once (compact the results folder again).")
+    return df.reset_index(drop=True)
+
+
+def _manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
+    """The manifest's agents as a list of dicts with a ``name`` (list or mapping accepted)."""
+    agents = manifest.get("agents", [])
+    if isinstance(agents, dict):
+        return [{"name": k, **(v if isinstance(v, dict) else {"run_dir": v})}
+                for k, v in agents.items()]
+    out = []
+    for item in agents:
+        if isinstance(item, str):
+            out.append({"name": Path(item).name, "run_dir": item})
+        elif isinstance(item, dict):
+            name = item.get("name") or item.get("agent")
+            if name is None and item.get("run_dir"):
+                name = Path(str(item["run_dir"])).name
+            out.append({**item, "name": str(name)})
+    return out
+
+
+def manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
+    """Agents listed in a manifest, each a dict with at least ``name``.
+
+    Parameters
+    ----------
+    manifest : dict
+        Parsed ``manifest.json``; ``agents`` is a name -> {algo, train_seed, path,
+        run_json_sha256} map (``evaluation.manifest``); a list of dicts is accepted too.
+
+    Returns
+    -------
+    list of dict
+    """
+    return _manifest_agents(manifest)
+
+
+def _resolve_run_dir(raw: str, results_dir: Path) -> Path | None:
+    """Find a run folder named in the manifest: absolute, cwd-relative or results-relative."""
+    p = Path(raw)
+    candidates = [p] if p.is_absolute() else [
+        Path.cwd() / p, results_dir / p, results_dir.parent / p, results_dir.parent.parent / p]
+    for c in candidates:
+        if c.is_dir():
+            return c.resolve()
+    return None
+
+
+def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
+    """Read one agent's run folder (``run.json`` and ``eval_curve.csv``).
+
+    Parameters
+    ----------
+    agent : str
+        Agent name as in the episodes table.
+    raw_dir : str or None
+        The run folder as written in the manifest (``path``).
+    results_dir : Path
+        The results folder (relative run folders are also looked up from here).
+
+    Returns
+    -------
+    RunInfo
+        With ``problem`` set (and no data) when the folder or a file cannot be read.
+    """
+    if not raw_dir:
+        return RunInfo(agent, None, problem="no run folder in the manifest")
+    run_dir = _resolve_run_dir(str(raw_dir), results_dir)
+    if run_dir is None:
+        return RunInfo(agent, None, problem=f"run folder {raw_dir} not found")
+    info = RunInfo(agent, run_dir)
+    problems = []
+    rj = run_dir / "run.json"
+    if rj.is_file():
+        try:
+            data = json.loads(rj.read_text())
+            if not isinstance(data, dict):
+                raise ValueError("top level is not an object")
+            info.run_json = data
+        except ValueError as exc:
+            problems.append(f"{rj}: not valid JSON ({exc})")
+    else:
+        problems.append(f"{rj} missing")
+    curve = run_dir / "eval_curve.csv"
+    if curve.is_file():
+        try:
+            c = pd.read_csv(curve)
+            need = {"timesteps", "scenario", "reward_mean"}
+            if not need <= set(c.columns):
+                raise ValueError(f"needs columns {sorted(need)}, has {list(c.columns)}")
+            c["timesteps"] = pd.to_numeric(c["timesteps"], errors="raise").astype(float)
+            c["reward_mean"] = pd.to_numeric(c["reward_mean"], errors="raise").astype(float)
+            c["scenario"] = c["scenario"].astype("str")
+            info.eval_curve = c
+        except (ValueError, pd.errors.ParserError) as exc:
+            problems.append(f"{curve}: unreadable ({exc})")
+    else:
+        problems.append(f"{curve} missing")
+    info.problem = "; ".join(problems) or None
+    return info
+
+
+def load_results(path: str | Path) -> Results:
+    """Load a results folder for a report.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``results/NAME``: holds ``episodes.parquet`` and (optionally) ``manifest.json``.
+
+    Returns
+    -------
+    Results
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise ReportInputError(f"{path}: results folder not found.")
+    episodes = load_episodes(path)
+    manifest: dict[str, Any] = {}
+    problem = None
+    mpath = path / "manifest.json"
+    if mpath.is_file():
+        try:
+            manifest = json.loads(mpath.read_text())
+            if not isinstance(manifest, dict):
+                raise ValueError("top level is not an object")
+        except ValueError as exc:
+            manifest, problem = {}, f"{mpath}: not valid JSON ({exc})"
+    else:
+        problem = f"{mpath} missing"
+    runs: dict[str, RunInfo] = {}
+    listed = {a["name"]: a for a in _manifest_agents(manifest)}
+    trained = episodes.loc[episodes["train_seed"].notna(), "agent"].unique()
+    with_dirs = {n for n, a in listed.items() if a.get("path") or a.get("run_dir")}
+    for agent in sorted(set(trained) | with_dirs):
+        entry = listed.get(agent, {})
+        raw = entry.get("path") or entry.get("run_dir")
+        runs[agent] = load_run(agent, raw, path)
+    return Results(path, episodes, manifest, problem, runs)
