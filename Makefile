@@ -5,12 +5,19 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install test test-slow dataset evaluate benchmark report clean
+.PHONY: install browser test test-slow dataset evaluate benchmark report clean
 
-install:
+install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
+
+# Headless Chromium for the report's browser test (Debian package; needs root for apt-get).
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else echo "note: install Chromium (Debian: apt-get install chromium) for the report browser test"; fi; }
 
 test:
 	$(PY) -m pytest -q
