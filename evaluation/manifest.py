@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.agents import AgentSpec
-from evaluation.store import ResultStore, atomic_write_bytes
+from evaluation.store import ResultStore
+from weatherfit import atomic
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MANIFEST_VERSION = 1
@@ -173,5 +174,5 @@ def write_manifest(
     m["end_time"] = invocation.get("end_time")
     m["wall_time_s"] = sum(i.get("wall_time_s") or 0.0 for i in invs)
     store.root.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(store.manifest_path, (json.dumps(m, indent=2, sort_keys=False) + "\n").encode())
+    atomic.write_bytes(store.manifest_path, (json.dumps(m, indent=2, sort_keys=False) + "\n").encode())
     return m

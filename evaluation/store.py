@@ -29,6 +29,8 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from evaluation.schema import KEY_COLUMNS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
+from weatherfit import atomic
+from weatherfit.atomic import atomic_path
 
 STATUSES = ("ok", "failed")
 COMPACTED_NAME = "episodes.parquet"
@@ -77,22 +79,10 @@ def readable_name(fields: Mapping[str, object]) -> str:
     return "__".join(_UNSAFE.sub("_", p) for p in parts)[:120]
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def atomic_write_table(table: pa.Table, path: Path) -> None:
     """Write an Arrow table as parquet to ``path`` atomically."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 class ResultStore:
@@ -208,7 +198,7 @@ class ResultStore:
             atomic_write_table(traces.cast(TRACE_SCHEMA), self.traces_dir / f"{name}.parquet")
         if error_text is not None:
             self.errors_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(self.errors_dir / f"{name}.txt", error_text.encode())
+            atomic.write_bytes(self.errors_dir / f"{name}.txt", error_text.encode())
         path = self.episodes_dir / f"{name}.{status}.parquet"
         atomic_write_table(rows_to_table([row]), path)
         if status == "ok":

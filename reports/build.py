@@ -17,21 +17,11 @@ from reports.html import render_html
 from reports.inputs import ReportInputError, Results, load_results
 from reports.markdown import render_markdown
 from reports.style import UNTRAINED, algo_label, algo_order
+from weatherfit import atomic
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.
 DEFAULT_REFERENCE = "activeplr"
 REFERENCE_FALLBACK: tuple[str, ...] = ("activeplr", "activerl", "rplr", "dr", "vanilla")
-
-
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 class Writer:
@@ -46,7 +36,7 @@ class Writer:
     def table(self, name: str, df: pd.DataFrame) -> str:
         """Write a table as CSV (full float precision); returns its relative path."""
         rel = f"tables/{name}.csv"
-        _write_text(self.root / rel, df.to_csv(index=False))
+        atomic.write_text(self.root / rel, df.to_csv(index=False))
         return rel
 
     def figure(self, name: str, fig) -> str:
@@ -194,8 +184,8 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             doc.blocks.insert(0, Paragraph(
                 f"Note: {n_fail} of {len(res.episodes)} episodes failed and are excluded "
                 "(listed under 'Failed episodes')."))
-        _write_text(staging / "index.html", render_html(doc))
-        _write_text(staging / "report.md", render_markdown(doc))
+        atomic.write_text(staging / "index.html", render_html(doc))
+        atomic.write_text(staging / "report.md", render_markdown(doc))
         claims_df = pd.read_csv(staging / "tables" / "claims.csv")
         _replace_dir(staging, out)
     except BaseException:

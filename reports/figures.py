@@ -5,8 +5,6 @@ the table row it shows, so tests can check the drawn numbers against the CSV nex
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -23,6 +21,7 @@ from reports.style import (  # noqa: E402
     FIGURE_DPI, REWARD_LABEL, SCENARIO_MARKERS, algo_colour, algo_label, algo_order,
     scenario_label, scenario_order)
 from reports.tables import MEAN_OF_SIX  # noqa: E402
+from weatherfit.atomic import atomic_path
 
 FIDELITY_LABELS = {"1h": "1 h simulation (training fidelity)",
                    "15min": "15 min simulation (Sim2Real proxy)"}
@@ -36,16 +35,11 @@ def gid(figure: str, **keys) -> str:
 def save(fig: plt.Figure, path: Path) -> Path:
     """Write a figure as PNG atomically (temp file + os.replace) and close it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem, suffix=".png.part", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    plt.close(fig)
+        plt.close(fig)
     return path
 
 

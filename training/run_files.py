@@ -11,12 +11,12 @@ import json
 import os
 import platform
 import subprocess
-import tempfile
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from stable_baselines3.common.logger import CSVOutputFormat
+from weatherfit import atomic
 
 
 #: Packages whose versions go into run.json.
@@ -29,30 +29,9 @@ PROGRESS_CSV = "progress.csv"
 MODEL_ZIP = "model.zip"
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_json(path: Path, data: Mapping[str, Any]) -> None:
     """Atomic, pretty JSON."""
-    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -112,7 +91,7 @@ class CSVAppender:
     def __init__(self, path: Path, columns: Sequence[str]) -> None:
         self.path, self.columns = Path(path), list(columns)
         if not self.path.exists() or self.path.stat().st_size == 0:
-            atomic_write_text(self.path, ",".join(self.columns) + "\n")
+            atomic.write_text(self.path, ",".join(self.columns) + "\n")
         else:
             with open(self.path, newline="") as fh:
                 header = next(csv.reader(fh), [])
@@ -155,7 +134,7 @@ def truncate_rows(path: Path, n_rows: int) -> None:
 
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(rows[:n_rows + 1])
-    atomic_write_text(path, buf.getvalue())
+    atomic.write_text(path, buf.getvalue())
 
 
 class ResumableCSVOutputFormat(CSVOutputFormat):

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 from weatherfit.paths import cache_dir, local_mirror
+from weatherfit import atomic
 from weatherfit.checksums import sha256_bytes
 
 BASE_STEM = "USA_AZ_Davis-Monthan.AFB.722745_TMY3"
@@ -32,12 +33,7 @@ def _store(data: bytes, origin: str, dest: Path) -> Path:
     if digest != BASE_SHA256:
         raise ValueError(f"{origin}: sha256 {digest} is not the base weather file's {BASE_SHA256}; "
                          "the copy is altered - remove it or point WEATHERFIT_MIRROR elsewhere")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, suffix=".part")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, dest)
-    return dest
+    return atomic.write_bytes(dest, data)
 
 
 def _from_sdist(workdir: Path) -> bytes:

@@ -13,7 +13,6 @@ import datetime
 import gzip
 import io
 import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -24,6 +23,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from weatherfit import atomic
 from weatherfit.variables import EPW_FIELDS, EPW_MISSING
 
 #: The 8 EPW header records, in the order the format requires.
@@ -309,14 +309,4 @@ def write_epw(data: pd.DataFrame, metadata: dict[str, Any], path: str | os.PathL
     eol = metadata.get("line_ending", "\n")
     body = data.loc[:, list(EPW_FIELDS)].to_csv(header=False, index=False, lineterminator=eol)
     content = (eol.join(header) + eol).encode(metadata.get("encoding", "utf-8")) + body.encode("ascii")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(gzip.compress(content, mtime=0) if path.name.endswith(".gz") else content)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic.write_bytes(path, gzip.compress(content, mtime=0) if path.name.endswith(".gz") else content)

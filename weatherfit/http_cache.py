@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -20,6 +18,7 @@ from pathlib import Path
 import requests
 
 from weatherfit.session import DEFAULT_TIMEOUT
+from weatherfit import atomic
 
 #: Default freshness of a cached catalogue, seconds (the geojson changes a few times a year).
 DEFAULT_MAX_AGE = 24 * 3600.0
@@ -51,19 +50,6 @@ class CachedDocument:
     sha256: str
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _paths(cache_dir: Path, url: str) -> tuple[Path, Path]:
     key = hashlib.sha256(url.encode()).hexdigest()[:16]
     return cache_dir / f"{key}.body", cache_dir / f"{key}.json"
@@ -88,8 +74,8 @@ def _store(cache_dir: Path, url: str, body: bytes, etag: str | None, last_modifi
     body_path, meta_path = _paths(cache_dir, url)
     meta = {"url": url, "fetched_at": fetched_at, "etag": etag, "last_modified": last_modified,
             "sha256": hashlib.sha256(body).hexdigest(), "bytes": len(body)}
-    _atomic_write(body_path, body)
-    _atomic_write(meta_path, json.dumps(meta, indent=1).encode())
+    atomic.write_bytes(body_path, body, fsync=True)
+    atomic.write_bytes(meta_path, json.dumps(meta, indent=1).encode(), fsync=True)
     return meta
 
 
