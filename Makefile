@@ -24,6 +24,7 @@ dataset:
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
+	$(PY) benchmarks/bench_env.py
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

@@ -259,3 +259,24 @@ def test_gymnasium_check_env(tmp_path):
     env = make_env(tmp_path)
     check_env(env, skip_render_check=True)
     env.close()
+
+
+def test_other_weather_files_and_levels_reach_the_building(tmp_path):
+    import pyenergyplus
+    from pathlib import Path
+
+    denver = next((Path(pyenergyplus.__file__).parent / "data" / "weather").glob("USA_CO_Denver*.epw"))
+    zero = np.tile([0.0, 0.0, 1.0], (5, 1))
+    env = make_env(tmp_path, episode_days=2, start_day=15)
+    _, tucson, _ = run(env, setpoints_to_action(20, 25), options={"config": zero})
+    _, there, info = run(env, setpoints_to_action(20, 25), options={"config": zero, "weather_path": str(denver)})
+    assert info["weather_path"] == str(denver)
+    den, _ = read_epw(denver)
+    np.testing.assert_allclose(there["outdoor_temp"], den["temp_air"].to_numpy()[14 * 24:16 * 24], atol=0.051)
+    assert there["outdoor_temp"].mean() < tucson["outdoor_temp"].mean() - 5
+    # a hot level: mu moves the dry-bulb towards lo + phi (hi - lo) = 42.35 degC
+    _, hot, info = run(env, setpoints_to_action(20, 25), options={"level": [0.8, 0.5, 0.5, 0.5, 0.5]})
+    env.close()
+    assert info["level"][0] == pytest.approx(0.8)
+    assert hot["outdoor_temp"].iloc[24:].mean() > tucson["outdoor_temp"].mean() + 15
+    assert hot["power_w"].sum() > tucson["power_w"].sum()
