@@ -95,6 +95,8 @@ COOLING_RANGE = (22.5, 30.0)
 RAW_SETPOINT_RANGE = (5.0, 40.0)
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
+#: Parsed weather files kept per env (the base one plus a few scenario files).
+WEATHER_CACHE_SIZE = 4
 #: Stream id of the start-day draw (kept apart from the weather-noise stream).
 START_DAY_STREAM = 1
 
@@ -236,7 +238,12 @@ class BuildingEnv(gym.Env):
 
     # -- set-up ---------------------------------------------------------------------
     def _weather(self, path: Path) -> tuple[Any, dict[str, Any]]:
-        if path not in self._weather_cache:
+        """``read_epw`` of ``path``, keeping the last few files (each ~4 MB parsed)."""
+        if path in self._weather_cache:
+            self._weather_cache[path] = self._weather_cache.pop(path)  # most recent last
+        else:
+            if len(self._weather_cache) >= WEATHER_CACHE_SIZE:
+                del self._weather_cache[next(iter(self._weather_cache))]
             self._weather_cache[path] = read_epw(path)
         return self._weather_cache[path]
 
