@@ -5,12 +5,19 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install test test-slow dataset benchmark clean
+.PHONY: install browser test test-slow dataset evaluate benchmark report clean
 
-install:
+install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
+
+# Headless Chromium for the report's browser test (Debian package; needs root for apt-get).
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else echo "note: install Chromium (Debian: apt-get install chromium) for the report browser test"; fi; }
 
 test:
 	$(PY) -m pytest -q
@@ -22,9 +29,28 @@ test-slow:
 dataset:
 	$(PY) -m weatherfit dataset --n 120 --seed 0 --out $(DATASET_DIR) $(if $(SOURCE),--source $(SOURCE),)
 
+# The standard evaluation: every trained run under runs/, both baselines, all 126 scenarios,
+# both fidelities, full-year episodes; resumable (rerun to continue), EVAL_ARGS for e.g.
+# `--executor ray --address auto` or `--episode-days 7`.
+RUNS := $(patsubst %/run.json,%,$(wildcard runs/*/run.json))
+EVAL_OUT ?= results/standard
+EVAL_SEEDS ?= 0 1 2
+EVAL_ARGS ?=
+evaluate:
+	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
+		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
+
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/bench_agents.py
+	$(PY) benchmarks/bench_evaluation.py
+
+# HTML + Markdown comparison report of the standard evaluation (results/zoo from `make evaluate`).
+REPORT_RESULTS ?= results/zoo
+REPORT_OUT ?= reports/out/zoo
+report:
+	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT)
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

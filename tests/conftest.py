@@ -29,3 +29,15 @@ def shared_mirror() -> Path:
     if not SHARED_MIRROR.is_dir():
         pytest.skip(f"needs the offline mirror at {SHARED_MIRROR} (beside the checkout, as in CI)")
     return SHARED_MIRROR
+
+
+@pytest.fixture(scope="session")
+def full_report(tmp_path_factory):
+    """A report built from synthetic results covering every section (120 stations, real
+    weather, failed rows, run folders), built once per session for the report tests."""
+    from reports.build import build_report
+    from synthetic_results import make_synthetic_results
+
+    root = tmp_path_factory.mktemp("synthetic")
+    results = make_synthetic_results(root, include_real=True)
+    return build_report(results, root / "report", quiet=True)

@@ -1,0 +1,338 @@
+"""Uncertainty for the report: intervals around ``evaluation.analysis``'s paired comparisons.
+
+Pairing and the per-episode definitions come from :mod:`evaluation.analysis` (the one
+implementation in the project): ``relative_improvement`` pairs an agent's episodes with the
+baseline's on scenario, fidelity, evaluation seed and episode settings (common random numbers),
+the baseline averaged over its training seeds; ``sim2real_drop`` pairs the 1 h and 15 min
+episodes of the same agent; ``summarize`` gives mean ± SEM over training seeds.
+
+This module adds what a claim needs on top: 95 % intervals (t intervals over training seeds,
+bootstrap intervals for medians over configurations), ratio-of-totals reductions and Welch
+comparisons. The *unit* of replication is the training seed; an untrained agent (RBC, random)
+is one unit, so a statistic that rests on it alone has no interval.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sps
+
+from evaluation.analysis import relative_improvement, sim2real_drop, summarize
+
+CONFIDENCE: float = 0.95
+N_BOOTSTRAP: int = 2000
+IMPROVEMENT = "relative_improvement_pct"
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A measured quantity with its uncertainty.
+
+    ``value`` is the point estimate, ``sem`` its standard error over ``n_units`` units (NaN with
+    fewer than 2), ``ci_low``/``ci_high`` the 95 % interval, ``method`` how it was obtained.
+    """
+
+    value: float
+    sem: float
+    ci_low: float
+    ci_high: float
+    n_units: int
+    unit_kind: str
+    n_pairs: int
+    method: str
+
+    @property
+    def has_interval(self) -> bool:
+        """True when the interval is finite (at least two units)."""
+        return bool(np.isfinite(self.ci_low) and np.isfinite(self.ci_high))
+
+    def excludes_zero(self) -> bool:
+        """True when the interval lies entirely on one side of zero."""
+        return self.has_interval and (self.ci_low > 0 or self.ci_high < 0)
+
+
+def has(df: pd.DataFrame, who: str) -> bool:
+    """Whether ``who`` (an algorithm or an agent name) has rows in ``df``."""
+    return bool(((df["algo"] == who) | (df["agent"] == who)).any())
+
+
+def _with_units(p: pd.DataFrame) -> pd.DataFrame:
+    """Add ``unit`` (the agent's training seed; -1 for an untrained agent) and ``unit_kind``."""
+    p = p.copy()
+    trained = p["train_seed"].notna()
+    p["unit"] = p["train_seed"].astype("Float64").fillna(-1).astype("int64")
+    p["unit_kind"] = np.where(trained, "training seed", "untrained agent")
+    return p
+
+
+def improvement_pairs(df: pd.DataFrame, agent: str, baseline: str,
+                      metric: str = "reward_mean") -> pd.DataFrame:
+    """``evaluation.analysis.relative_improvement`` with units; empty when nothing pairs.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Episodes of the scope compared (e.g. phi0 at 1 h).
+    agent, baseline : str
+        Algorithms or agent names.
+    metric : str
+        Column compared.
+
+    Returns
+    -------
+    DataFrame
+        One row per (agent training seed, pair): ``value``, ``baseline_value``,
+        ``relative_improvement_pct``, ``unit``, ``unit_kind`` and the pair columns.
+    """
+    if not (has(df, agent) and has(df, baseline)):
+        return pd.DataFrame()
+    try:
+        p = relative_improvement(df, agent, baseline, metric)
+    except ValueError:  # no paired episodes
+        return pd.DataFrame()
+    p = p[np.isfinite(p[IMPROVEMENT].astype(float))]
+    return _with_units(p) if len(p) else pd.DataFrame()
+
+
+def drop_pairs(df: pd.DataFrame, who: str, metric: str = "reward_mean") -> pd.DataFrame:
+    """Per-pair Sim2Real drop (``evaluation.analysis.sim2real_drop(per="pair")``) of one
+    algorithm or agent, with units; empty when it lacks a fidelity.
+
+    Returns
+    -------
+    DataFrame
+        ``value_1h``, ``value_15min``, ``drop_pct`` (positive = worse at 15 min), ``unit``,
+        ``unit_kind`` and the pair columns.
+    """
+    rows = df[(df["algo"] == who) | (df["agent"] == who)]
+    if rows.empty:
+        return pd.DataFrame()
+    try:
+        d = sim2real_drop(rows, metric, per="pair")
+    except ValueError:  # one fidelity only, or nothing at both
+        return pd.DataFrame()
+    d = d[np.isfinite(d["drop_pct"].astype(float))]
+    return _with_units(d) if len(d) else pd.DataFrame()
+
+
+def _t_interval(mean: float, sem: float, n: int) -> tuple[float, float]:
+    if n < 2 or not np.isfinite(sem):
+        return float("nan"), float("nan")
+    half = float(sps.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sem
+    return mean - half, mean + half
+
+
+def unit_means(table: pd.DataFrame, value: str) -> pd.Series:
+    """Mean of ``value`` within each unit (over scenarios and evaluation seeds)."""
+    return table.groupby("unit")[value].mean()
+
+
+def _kind(table: pd.DataFrame) -> str:
+    kinds = set(table["unit_kind"])
+    return next(iter(kinds)) if len(kinds) == 1 else "unit"
+
+
+def mean_estimate(table: pd.DataFrame, value: str) -> Estimate | None:
+    """Mean over units of the per-unit mean, ± SEM over units, with a 95 % t interval.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Pairs with ``unit``, ``unit_kind`` and the ``value`` column.
+    value : str
+        Column to summarise.
+
+    Returns
+    -------
+    Estimate or None
+        None when the table is empty.
+    """
+    if table.empty:
+        return None
+    table = table[np.isfinite(table[value].astype(float))]
+    if table.empty:
+        return None
+    u = unit_means(table, value)
+    n = len(u)
+    mean = float(u.mean())
+    sem = float(u.std(ddof=1) / np.sqrt(n)) if n >= 2 else float("nan")
+    lo, hi = _t_interval(mean, sem, n)
+    kind = _kind(table)
+    return Estimate(mean, sem, lo, hi, n, kind, len(table),
+                    f"mean ± SEM over {n} {kind}s; 95 % t interval")
+
+
+def median_estimate(table: pd.DataFrame, value: str, *, n_boot: int = N_BOOTSTRAP,
+                    seed: int = 0) -> Estimate | None:
+    """Median over scenarios of the per-scenario mean, with a two-way bootstrap 95 % interval.
+
+    Each scenario's value is the mean over units and evaluation seeds; the bootstrap resamples
+    units and scenarios independently (percentile interval).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Pairs with ``unit``, ``unit_kind``, ``scenario`` and ``value``.
+    value : str
+        Column to summarise.
+    n_boot : int
+        Bootstrap resamples.
+    seed : int
+        Seed of the bootstrap generator (the report is reproducible).
+
+    Returns
+    -------
+    Estimate or None
+    """
+    if table.empty:
+        return None
+    table = table[np.isfinite(table[value].astype(float))]
+    if table.empty:
+        return None
+    m = table.pivot_table(index="unit", columns="scenario", values=value, aggfunc="mean")
+    mat = m.to_numpy(dtype=float)
+    point = float(np.median(np.nanmean(mat, axis=0)))
+    n_u, n_s = mat.shape
+    if n_s * n_u < 2:
+        lo = hi = sem = float("nan")
+    else:
+        rng = np.random.default_rng(seed)
+        iu = rng.integers(0, n_u, size=(n_boot, n_u))
+        js = rng.integers(0, n_s, size=(n_boot, n_s))
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN resampled columns
+            sub = mat[iu[:, :, None], js[:, None, :]]  # (n_boot, n_units, n_scenarios)
+            boots = np.nanmedian(np.nanmean(sub, axis=1), axis=1)
+        lo, hi = np.nanpercentile(boots, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)])
+        sem = float(np.nanstd(boots, ddof=1))
+    kind = _kind(table)
+    return Estimate(point, sem, float(lo), float(hi), n_u, kind, len(table),
+                    f"median over {n_s} configurations; 95 % bootstrap interval "
+                    f"({n_boot} resamples of {n_u} {kind}s × {n_s} configurations)")
+
+
+def reduction_estimate(df: pd.DataFrame, agent: str, baseline: str,
+                       metric: str = "comfort_violation_days") -> Estimate | None:
+    """Relative reduction of a total, ``100 (sum_B - sum_A) / sum_B`` per unit, mean ± SEM.
+
+    Used for "fewer comfort-violation days than vanilla over the six environments": the sums
+    run over the paired scenarios and evaluation seeds of each unit, so that environments with
+    zero violation days do not divide by zero.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Episodes of the scope.
+    agent, baseline : str
+        Algorithms or agent names (lower ``metric`` is better).
+    metric : str
+        The column summed.
+
+    Returns
+    -------
+    Estimate or None
+    """
+    p = improvement_pairs(df, agent, baseline, metric)
+    if p.empty:
+        return None
+    sums = p.groupby("unit")[["value", "baseline_value"]].sum()
+    sums = sums[sums["baseline_value"] > 0]
+    if sums.empty:
+        return None
+    per_unit = pd.DataFrame({
+        "unit": sums.index.to_numpy(),
+        "reduction_pct": (100.0 * (sums["baseline_value"] - sums["value"])
+                          / sums["baseline_value"]).to_numpy(float),
+        "unit_kind": _kind(p)})
+    est = mean_estimate(per_unit, "reduction_pct")
+    return Estimate(est.value, est.sem, est.ci_low, est.ci_high, est.n_units, est.unit_kind,
+                    len(p), est.method + " (ratio of totals per unit)")
+
+
+def difference_estimate(a_units: pd.Series, b_units: pd.Series,
+                        unit_kind: str = "training seed") -> Estimate | None:
+    """Unpaired difference of means ``mean(a) - mean(b)`` with a Welch 95 % interval.
+
+    Parameters
+    ----------
+    a_units, b_units : Series
+        Per-unit values of the two sides.
+    unit_kind : str
+        What a unit is (for the description).
+
+    Returns
+    -------
+    Estimate or None
+        None when either side is empty.
+    """
+    a, b = a_units.dropna().to_numpy(float), b_units.dropna().to_numpy(float)
+    if len(a) == 0 or len(b) == 0:
+        return None
+    diff = float(a.mean() - b.mean())
+    if len(a) < 2 or len(b) < 2:
+        return Estimate(diff, float("nan"), float("nan"), float("nan"), min(len(a), len(b)),
+                        unit_kind, len(a) + len(b), "difference of means (too few units for "
+                        "an interval)")
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = float(np.sqrt(va + vb))
+    if se == 0:
+        lo = hi = diff
+    else:
+        dof = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+        half = float(sps.t.ppf(0.5 + CONFIDENCE / 2, dof)) * se
+        lo, hi = diff - half, diff + half
+    return Estimate(diff, se, lo, hi, min(len(a), len(b)), unit_kind, len(a) + len(b),
+                    f"difference of means; Welch 95 % interval ({len(a)} and {len(b)} units)")
+
+
+def group_summary(rows: pd.DataFrame, metric: str, by: list[str]) -> pd.DataFrame:
+    """Mean ± SEM over training seeds per group (``evaluation.analysis.summarize``).
+
+    Parameters
+    ----------
+    rows : DataFrame
+        Finished episodes.
+    metric : str
+        Column summarised.
+    by : list of str
+        Grouping columns (``algo`` first).
+
+    Returns
+    -------
+    DataFrame
+        ``by`` + ``mean``, ``sem`` (NaN with one training seed or an untrained agent),
+        ``n_train_seeds``.
+    """
+    cols = [*by, "mean", "sem", "n_train_seeds"]
+    if rows.empty:
+        return pd.DataFrame(columns=cols)
+    s = summarize(rows, by=by, metric=metric)
+    s["n_train_seeds"] = s["n_train_seeds"].astype(int)
+    return s[cols].reset_index(drop=True)
+
+
+def clearly_different(m1: float, s1: float, n1: int, m2: float, s2: float, n2: int) -> bool:
+    """Welch test from summaries: True when the 95 % interval of ``m1 - m2`` excludes 0.
+
+    Parameters
+    ----------
+    m1, s1, n1, m2, s2, n2 : float, float, int
+        Means, standard errors and unit counts of the two groups.
+
+    Returns
+    -------
+    bool
+        False whenever either side has fewer than 2 units or an undefined SEM (no claim
+        without uncertainty).
+    """
+    if n1 < 2 or n2 < 2 or not (np.isfinite(s1) and np.isfinite(s2)):
+        return False
+    va, vb = s1 ** 2, s2 ** 2
+    se = np.sqrt(va + vb)
+    if se == 0:
+        return m1 != m2
+    dof = (va + vb) ** 2 / (va ** 2 / (n1 - 1) + vb ** 2 / (n2 - 1))
+    return bool(abs(m1 - m2) > float(sps.t.ppf(0.5 + CONFIDENCE / 2, dof)) * se)
