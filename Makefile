@@ -42,6 +42,7 @@ evaluate:
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
+	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_agents.py
 	$(PY) benchmarks/bench_evaluation.py
 
