@@ -101,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
     from training.train_cli import add_train_parser
 
     add_train_parser(sub)
+    from training.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return parser
 
 

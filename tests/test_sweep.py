@@ -1,0 +1,40 @@
+"""The training sweep: one run per (algo, seed), resumed and extended by rerunning it."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from training.sweep import plan, sweep
+
+ARGS = ["--episode-days", "1", "--eval-every", "0", "--checkpoint-every", "1"]
+
+
+def _run_json(path):
+    return json.loads((path / "run.json").read_text())
+
+
+def test_plan_names_and_rejects_unknown(tmp_path):
+    runs = plan(["vanilla", "dr"], [0, 2], tmp_path)
+    assert [r.name for r in runs] == ["vanilla-s0", "vanilla-s2", "dr-s0", "dr-s2"]
+    with pytest.raises(ValueError, match="unknown algorithms"):
+        plan(["ppo"], [0], tmp_path)
+
+
+def test_sweep_runs_skips_and_extends(tmp_path):
+    out = tmp_path / "zoo"
+    table = sweep(["vanilla", "rplr"], [0], 24, out, train_args=ARGS, workers=2, quiet=True)
+    assert list(table["status"]) == ["complete", "complete"] and (table["rc"] == 0).all()
+    assert list(table["episodes"]) == [1, 1]
+    first = (out / "vanilla-s0" / "model.zip").stat().st_mtime_ns
+    # Rerun: nothing to do, nothing touched.
+    again = sweep(["vanilla", "rplr"], [0], 24, out, train_args=ARGS, workers=2, quiet=True)
+    assert (again["wall_s"] == 0).all()
+    assert (out / "vanilla-s0" / "model.zip").stat().st_mtime_ns == first
+    # A larger budget resumes the runs from their checkpoints instead of starting over.
+    more = sweep(["vanilla"], [0], 48, out, train_args=ARGS, workers=1, quiet=True)
+    assert more["status"].tolist() == ["complete"] and more["episodes"].tolist() == [2]
+    log = (out / "vanilla-s0" / "train.log").read_text()
+    assert log.count("--resume") == 1
+    levels = (out / "vanilla-s0" / "levels.csv").read_text().strip().splitlines()
+    assert len(levels) == 1 + 2  # header + one row per episode, none repeated

@@ -1,0 +1,181 @@
+"""A training sweep: one run per (algorithm, seed), in parallel, resumable.
+
+Each run is ``python -m training train ... --out OUT/<algo>-s<seed>`` in its own
+process (EnergyPlus allows one simulation per process), on a local pool of workers or
+as Ray tasks on a cluster. A run folder that already holds a ``run.json`` is resumed
+(``--resume``: from its latest checkpoint, bit-for-bit); a complete one is skipped, so
+rerunning the same sweep command continues where it stopped, across sessions.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
+LOG_NAME = "train.log"
+
+
+@dataclass
+class SweepRun:
+    """One (algorithm, seed) run of a sweep."""
+
+    algo: str
+    seed: int
+    out: Path
+
+    @property
+    def name(self) -> str:
+        return self.out.name
+
+    def status(self) -> str:
+        """``new``, or the ``status`` of its run.json (running / stopped / complete / failed)."""
+        run_json = self.out / "run.json"
+        if not run_json.is_file():
+            return "new"
+        try:
+            return str(json.loads(run_json.read_text()).get("status", "unknown"))
+        except ValueError:
+            return "unreadable"
+
+    def needs_work(self, timesteps: int) -> bool:
+        """True unless the run is complete with at least ``timesteps`` steps."""
+        if self.status() != "complete":
+            return True
+        try:
+            done = int(json.loads((self.out / "run.json").read_text()).get("timesteps", 0))
+        except (OSError, ValueError, TypeError):
+            return True
+        return done < timesteps
+
+    def command(self, timesteps: int, train_args: Sequence[str]) -> list[str]:
+        cmd = [sys.executable, "-m", "training", "train", "--algo", self.algo, "--seed", str(self.seed),
+               "--timesteps", str(timesteps), "--out", str(self.out), "--quiet", *train_args]
+        if self.status() != "new":
+            cmd.append("--resume")
+        return cmd
+
+
+def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path) -> list[SweepRun]:
+    """The runs of a sweep, ``OUT/<algo>-s<seed>``."""
+    unknown = [a for a in algos if a not in ALGOS]
+    if unknown:
+        raise ValueError(f"unknown algorithms {unknown}; choose from {ALGOS}")
+    return [SweepRun(a, int(s), Path(out) / f"{a}-s{s}") for a in algos for s in seeds]
+
+
+def _run_local(cmd: list[str], log: str) -> tuple[int, float]:
+    Path(log).parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(log, "a") as fh:
+        fh.write(f"\n$ {' '.join(cmd)}\n")
+        fh.flush()
+        rc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
+    return rc, time.perf_counter() - t0
+
+
+def _episodes(run: SweepRun) -> int | None:
+    try:
+        return int(json.loads((run.out / "run.json").read_text()).get("episodes"))
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str | Path, *,
+          train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
+          address: str | None = None, quiet: bool = False) -> pd.DataFrame:
+    """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, rc, wall_s).
+
+    Parameters
+    ----------
+    algos, seeds : the grid.
+    timesteps : environment steps per run (a larger value than before extends finished runs).
+    out : sweep folder.
+    train_args : extra arguments for ``python -m training train`` (``--episode-days D``,
+        ``--stop-after-episodes N`` ...); they must be the same on every continuation.
+    executor : ``local`` (a pool of ``workers`` processes, default one per core) or ``ray``.
+    address : Ray cluster address (default: start or join a local instance).
+    """
+    import os
+
+    from tqdm import tqdm
+
+    runs = plan(algos, seeds, out)
+    todo = [r for r in runs if r.needs_work(timesteps)]
+    rows: dict[str, dict] = {r.name: {"algo": r.algo, "seed": r.seed, "run": str(r.out), "rc": 0,
+                                     "wall_s": 0.0} for r in runs}
+    cmds = {r.name: r.command(timesteps, train_args) for r in todo}
+    logs = {r.name: str(r.out / LOG_NAME) for r in todo}
+    bar = tqdm(total=len(todo), desc="training runs", unit="run", disable=quiet)
+    if executor == "local":
+        n = workers or os.cpu_count() or 1
+        with ThreadPoolExecutor(max_workers=n) as pool:
+            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name]): r for r in todo}
+            for fut in as_completed(futures):
+                r = futures[fut]
+                rows[r.name]["rc"], rows[r.name]["wall_s"] = fut.result()
+                bar.update()
+    elif executor == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run_local)
+        refs = {remote.remote(cmds[r.name], logs[r.name]): r for r in todo}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            r = refs[done[0]]
+            rows[r.name]["rc"], rows[r.name]["wall_s"] = ray.get(done[0])
+            bar.update()
+    else:
+        raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
+    bar.close()
+    for r in runs:
+        rows[r.name]["status"] = r.status()
+        rows[r.name]["episodes"] = _episodes(r)
+    return pd.DataFrame(list(rows.values()),
+                        columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s"])
+
+
+def add_sweep_parser(sub) -> None:
+    """``python -m training sweep``: the argparse subcommand."""
+    p = sub.add_parser("sweep", help="train one run per (algorithm, seed), in parallel, resumable",
+                       description="Train one run per (algorithm, seed) into OUT/<algo>-s<seed>; rerun "
+                                   "the same command to resume. Arguments after `--` go to every "
+                                   "`python -m training train` (e.g. -- --eval-every 5).")
+    p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--timesteps", type=int, required=True, help="environment steps per run")
+    p.add_argument("--episode-days", type=int, default=None, help="episode windows of D days (default: full years)")
+    p.add_argument("--stop-after-episodes", type=int, default=None,
+                   help="checkpoint and stop each run after this many episodes (continue later)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address")
+    p.add_argument("--workers", type=int, default=None, help="local workers (default: one per core)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("train_args", nargs="*", help="extra arguments for `python -m training train` (after --)")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args) -> int:
+    extra = list(args.train_args)
+    if args.episode_days:
+        extra += ["--episode-days", str(args.episode_days)]
+    if args.stop_after_episodes:
+        extra += ["--stop-after-episodes", str(args.stop_after_episodes)]
+    t0 = time.perf_counter()
+    table = sweep(args.algos, args.seeds, args.timesteps, args.out, train_args=extra, executor=args.executor,
+                  workers=args.workers, address=args.address, quiet=args.quiet)
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
+    print(f"sweep wall time {time.perf_counter() - t0:.0f} s; logs in {args.out}/<run>/{LOG_NAME}")
+    failed = table[(table["rc"] != 0) | (table["status"] == "failed")]
+    return 1 if len(failed) else 0
