@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: install browser test test-slow dataset evaluate benchmark report clean
+.PHONY: zoo evaluate-zoo install browser test test-slow dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -29,16 +29,31 @@ test-slow:
 dataset:
 	$(PY) -m weatherfit dataset --n 120 --seed 0 --out $(DATASET_DIR) $(if $(SOURCE),--source $(SOURCE),)
 
-# The standard evaluation: every trained run under runs/, both baselines, all 126 scenarios,
-# both fidelities, full-year episodes; resumable (rerun to continue), EVAL_ARGS for e.g.
-# `--executor ray --address auto` or `--episode-days 7`.
-RUNS := $(patsubst %/run.json,%,$(wildcard runs/*/run.json))
+# The standard evaluation: every trained run under runs/ (the zoo: runs/zoo/*), both
+# baselines, all 126 scenarios, both fidelities, full-year episodes; resumable (rerun to
+# continue), EVAL_ARGS for e.g. `--executor ray --address auto` or `--episode-days 7`.
+RUNS := $(patsubst %/run.json,%,$(wildcard runs/*/run.json runs/zoo/*/run.json))
 EVAL_OUT ?= results/standard
 EVAL_SEEDS ?= 0 1 2
 EVAL_ARGS ?=
 evaluate:
 	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
 		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
+
+# The committed reproduction at a stated budget (README "Results"): train the zoo, evaluate
+# it, build the report. Each step is resumable: rerun to continue.
+ZOO_TIMESTEPS ?= 20160
+ZOO_DAYS ?= 7
+EVAL_DAYS ?= 14
+ZOO_RUNS = $(patsubst %/run.json,%,$(wildcard runs/zoo/*/run.json))
+zoo:
+	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
+		--timesteps $(ZOO_TIMESTEPS) --episode-days $(ZOO_DAYS) --out runs/zoo -- --eval-every 10
+evaluate-zoo:
+	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios phi0 extreme \
+		--fidelity 1h 15min --seeds 0 1 2 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
+	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios us120 \
+		--fidelity 1h --seeds 0 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
