@@ -5,7 +5,8 @@ For 1 and 4 time steps per hour: one full-year episode with a trivial agent (con
 model and weather file the episode ran, in the same process, with the thermostat schedules
 set to the same constant setpoints (so both simulate the same HVAC operation; the model's
 own setback schedules run much lighter nights and are shown for reference). Prints wall
-times and the ratio episode / plain (goal: <= 1.5).
+times, CPU times (all threads) and the ratios episode / plain (goal: <= 1.5); "best" takes
+the best of each column over the repeats (wall time on a shared machine is noisy).
 
     python benchmarks/bench_env.py [--repeats 2] [--timesteps 1 4]
 """
@@ -29,11 +30,11 @@ from training.simulation import energyplus_api  # noqa: E402
 HEATING, COOLING = 21.0, 24.0
 
 
-def episode(tph: int, root: Path, seed: int) -> tuple[float, float, Path]:
-    """(reset seconds, whole episode seconds, run folder) of one annual episode."""
+def episode(tph: int, root: Path, seed: int) -> tuple[float, float, float, Path]:
+    """(reset s, whole episode s, episode CPU s of all threads, run folder) of one annual episode."""
     env = BuildingEnv(timesteps_per_hour=tph, keep_run_dir=True, run_root=root)
     action = setpoints_to_action(HEATING, COOLING)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     _, info = env.reset(seed=seed)
     t_reset = time.perf_counter() - t0
     steps = 0
@@ -42,10 +43,10 @@ def episode(tph: int, root: Path, seed: int) -> tuple[float, float, Path]:
         steps += 1
         if terminated or truncated:
             break
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
     assert steps == 8760, steps
-    return t_reset, total, Path(info["run_dir"])
+    return t_reset, total, cpu, Path(info["run_dir"])
 
 
 def constant_setpoint_model(run_dir: Path) -> Path:
@@ -63,19 +64,19 @@ def constant_setpoint_model(run_dir: Path) -> Path:
     return path
 
 
-def plain(run_dir: Path, model: Path, tag: str) -> float:
-    """Seconds of EnergyPlus alone on ``model`` with the episode's weather."""
+def plain(run_dir: Path, model: Path, tag: str) -> tuple[float, float]:
+    """(wall s, CPU s) of EnergyPlus alone on ``model`` with the episode's weather."""
     api = energyplus_api()
     out = run_dir / f"plain-{tag}"
     state = api.state_manager.new_state()
     api.runtime.set_console_output_status(state, False)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rc = api.runtime.run_energyplus(state, ["-d", str(out), "-w", str(run_dir / "weather.epw"), str(model)])
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     api.state_manager.delete_state(state)
     if rc != 0:
         raise RuntimeError(f"plain EnergyPlus run failed (rc={rc}); see {out}/eplusout.err")
-    return elapsed
+    return elapsed, cpu
 
 
 def main() -> int:
@@ -85,24 +86,23 @@ def main() -> int:
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-env-"))
     try:
-        print(f"{'steps/h':>7} {'reset s':>8} {'episode s':>10} {'plain s':>8} {'ratio':>6} "
-              f"{'plain(model schedules) s':>25}")
+        print("wall seconds (CPU seconds of the process in brackets); ratio = episode / plain")
+        print(f"{'steps/h':>7} {'reset':>6} {'episode':>14} {'plain':>14} {'ratio':>6} {'cpu ratio':>9} "
+              f"{'plain, model schedules':>23}")
         for tph in args.timesteps:
             rows = []
             for k in range(args.repeats):
                 # interleave episode and plain runs so machine load hits both alike
-                t_reset, t_ep, run_dir = episode(tph, root, seed=k)
-                t_plain = plain(run_dir, constant_setpoint_model(run_dir), "constant")
-                t_sched = plain(run_dir, run_dir / "model.epJSON", "schedules")
-                rows.append((t_reset, t_ep, t_plain, t_sched))
+                t_reset, t_ep, c_ep, run_dir = episode(tph, root, seed=k)
+                t_plain, c_plain = plain(run_dir, constant_setpoint_model(run_dir), "constant")
+                t_sched, _ = plain(run_dir, run_dir / "model.epJSON", "schedules")
+                rows.append((t_reset, t_ep, c_ep, t_plain, c_plain, t_sched))
                 shutil.rmtree(run_dir, ignore_errors=True)
             r = np.array(rows)
-            best_ep, best_plain = r[:, 1].min(), r[:, 2].min()
-            print(f"{tph:>7} {r[:, 0].min():>8.2f} {best_ep:>10.2f} {best_plain:>8.2f} "
-                  f"{best_ep / best_plain:>6.2f} {r[:, 3].min():>25.2f}   (best of {args.repeats})")
-            for t_reset, t_ep, t_plain, t_sched in rows:
-                print(f"{'':>7} {t_reset:>8.2f} {t_ep:>10.2f} {t_plain:>8.2f} {t_ep / t_plain:>6.2f} "
-                      f"{t_sched:>25.2f}   (one run)")
+            for label, row in [("best", r.min(axis=0))] + [("run", x) for x in r]:
+                t_reset, t_ep, c_ep, t_plain, c_plain, t_sched = row
+                print(f"{tph:>7} {t_reset:>6.2f} {t_ep:>6.2f} ({c_ep:>5.2f}) {t_plain:>6.2f} ({c_plain:>5.2f}) "
+                      f"{t_ep / t_plain:>6.2f} {c_ep / c_plain:>9.2f} {t_sched:>23.2f}   {label}")
     finally:
         shutil.rmtree(root, ignore_errors=True)
     return 0

@@ -150,7 +150,7 @@ def setpoints_to_action(heating: float, cooling: float) -> np.ndarray:
 
 def action_to_setpoints(action: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """Heating and cooling setpoints (degC) of an action in [-1, 1]^2 (clipped), heating <= cooling."""
-    a0, a1 = (min(max(float(x), -1.0), 1.0) for x in np.ravel(action))
+    a0, a1 = min(max(float(action[0]), -1.0), 1.0), min(max(float(action[1]), -1.0), 1.0)
     heating = HEATING_RANGE[0] + (a0 + 1) / 2 * (HEATING_RANGE[1] - HEATING_RANGE[0])
     cooling = COOLING_RANGE[0] + (a1 + 1) / 2 * (COOLING_RANGE[1] - COOLING_RANGE[0])
     return min(heating, cooling), cooling
@@ -357,8 +357,10 @@ class BuildingEnv(gym.Env):
     def _setpoints(self, action: Sequence[float] | np.ndarray) -> tuple[float, float]:
         # Plain floats: this runs every step and numpy on two numbers costs more than EnergyPlus' hand-off.
         try:
-            a0, a1 = (float(x) for x in np.ravel(action))
-        except (TypeError, ValueError):
+            a0, a1 = float(action[0]), float(action[1])
+            if len(action) != 2:
+                raise ValueError
+        except (TypeError, ValueError, IndexError):
             raise ValueError(f"an action is 2 numbers, got {action!r}") from None
         if not (math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"an action is 2 finite numbers, got {[a0, a1]}")
@@ -433,19 +435,23 @@ class BuildingEnv(gym.Env):
         self._ppd_cols = np.arange(ppd, ppd + n)
 
     def _observe(self, readings: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Observation (end of the interval) and per-sub-step quantities from raw readings."""
+        """Observation (end of the interval) and per-sub-step quantities from raw readings.
+
+        Few numpy calls on purpose: this runs between two EnergyPlus hand-offs, on caches
+        EnergyPlus has just evicted, and every call costs several microseconds there.
+        """
         agg = readings @ self._mix
         occupants = agg[:, _A_OCC]
         # PPD weighted by occupants; by floor area when the building is empty.
         weighted = (readings[:, self._ppd_cols] * readings[:, self._occ_cols]).sum(axis=1)
-        ppd = np.where(occupants > 0, weighted / np.where(occupants > 0, occupants, 1.0), agg[:, _A_PPD_AREA])
-        agg[:, _A_PPD_AREA] = ppd
+        empty = occupants <= 0
+        agg[:, _A_PPD_AREA] = np.where(empty, agg[:, _A_PPD_AREA], weighted / (occupants + empty))
         obs = np.empty(20, dtype=np.float32)
         obs[0:4] = self._sim.calendar[-1]
         obs[4:19] = agg[-1, _OBS_FROM_AGG]
         power = agg[:, _A_POWER]
-        obs[19] = power.mean()
-        return obs, {"power_w": power, "ppd": ppd, "occupants": occupants,
+        obs[19] = power[0] if len(power) == 1 else power.mean()
+        return obs, {"power_w": power, "ppd": agg[:, _A_PPD_AREA], "occupants": occupants,
                      "heating_setpoint": agg[:, _A_HEAT], "cooling_setpoint": agg[:, _A_COOL],
                      "zone_temp": agg[:, _A_TEMP], "outdoor_temp": agg[:, 0]}
 

@@ -163,6 +163,7 @@ class Simulation:
         self.return_code: int | None = None
         self._buf = np.zeros((self.steps_per_handoff, len(self.sensors)))
         self._action = np.zeros(len(self.actuators))
+        self._applied: list[float] | None = None
         self._sub = 0
         self._handles_ready = False
         self._stopping = False
@@ -215,9 +216,14 @@ class Simulation:
         self.calendar[row] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
 
     def _apply(self, state: Any) -> None:
+        # EnergyPlus keeps an actuator's value until it is set again: only send changes.
+        values = self._action.tolist()
+        if values == self._applied:
+            return
         set_value = self._lib.setActuatorValue
-        for h, v in zip(self._actuator_handles, self._action):
-            set_value(state, h, float(v))
+        for h, v in zip(self._actuator_handles, values):
+            set_value(state, h, v)
+        self._applied = values
 
     def _handoff(self, state: Any) -> None:
         """Give the readings to the agent and block until it sends actuator values."""
