@@ -53,7 +53,7 @@ evaluate-zoo:
 	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios phi0 extreme \
 		--fidelity 1h 15min --seeds 0 1 2 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
 	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios us120 \
-		--fidelity 1h --seeds 0 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
+		--fidelity 1h 15min --seeds 0 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
