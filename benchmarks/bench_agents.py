@@ -60,11 +60,11 @@ def bench_training(episodes: int, episode_days: int, seed: int = 0) -> dict[str,
     out = {}
     with tempfile.TemporaryDirectory(prefix="bench-agents-") as tmp:
         # Untimed warm-up: imports, the cached model conversion, the weather read.
-        train(TrainConfig(algo="vanilla", timesteps=24, seed=seed, episode_days=1, eval_every=0,
+        train(TrainConfig(algo="vanilla", timesteps=24, seed=seed, episode_days=1, n_envs=1, eval_every=0,
                           checkpoint_every=0), Path(tmp) / "warmup", quiet=True)
         for algo in ("vanilla", "activeplr"):
             cfg = TrainConfig(algo=algo, timesteps=episodes * 24 * episode_days, seed=seed,
-                              episode_days=episode_days, eval_every=0, checkpoint_every=0)
+                              episode_days=episode_days, n_envs=1, eval_every=0, checkpoint_every=0)
             t0 = time.perf_counter()
             run = train(cfg, Path(tmp) / algo, quiet=True)
             wall = time.perf_counter() - t0

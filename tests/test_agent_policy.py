@@ -17,16 +17,18 @@ def make_policy(**kw) -> MCDropoutPolicy:
 
 
 def test_architecture_defaults_and_options():
+    # Default: the original code's network, one shared 2 x 256 trunk, Tanh then Dropout(0.1).
     pol = make_policy()
     layers = list(pol.mlp_extractor.value_net)
-    assert [type(m) for m in layers] == [nn.Linear, nn.ReLU, nn.Dropout] * 2
+    assert [type(m) for m in layers] == [nn.Linear, nn.Tanh, nn.Dropout] * 2
     assert [m.out_features for m in layers if isinstance(m, nn.Linear)] == [256, 256]
     assert all(m.p == 0.1 for m in layers if isinstance(m, nn.Dropout))
-    assert pol.mlp_extractor.policy_net is not pol.mlp_extractor.value_net
-    shared = make_policy(activation="tanh", shared_trunk=True, dropout=0.25)
-    assert shared.mlp_extractor.policy_net is shared.mlp_extractor.value_net
-    assert isinstance(list(shared.mlp_extractor.value_net)[1], nn.Tanh)
-    assert list(shared.mlp_extractor.value_net)[2].p == 0.25
+    assert pol.mlp_extractor.policy_net is pol.mlp_extractor.value_net
+    # The paper's text: separate ReLU networks (an option).
+    separate = make_policy(activation="relu", shared_trunk=False, dropout=0.25)
+    assert separate.mlp_extractor.policy_net is not separate.mlp_extractor.value_net
+    assert [type(m) for m in separate.mlp_extractor.value_net] == [nn.Linear, nn.ReLU, nn.Dropout] * 2
+    assert list(separate.mlp_extractor.value_net)[2].p == 0.25
     with pytest.raises(ValueError, match="activation"):
         make_policy(activation="gelu")
 
@@ -80,3 +82,56 @@ def test_rollout_mode_is_deterministic_and_train_mode_is_not():
     pol.set_training_mode(True)
     v1, v2 = pol.predict_values(obs), pol.predict_values(obs)
     assert not torch.equal(v1, v2)
+
+
+def _critic_variance_by_hand(pol, obs, n_passes):
+    """Var over n_passes train-mode passes of trunk -> value head (the critic), drawn in order."""
+    was = pol.training
+    pol.set_training_mode(True)
+    try:
+        h = pol.mlp_extractor.value_net(obs.repeat(n_passes, 1))
+        v = pol.value_net(h).reshape(n_passes, obs.shape[0])
+    finally:
+        pol.set_training_mode(was)
+    return v.var(dim=0, unbiased=False)
+
+
+def test_shared_trunk_uncertainty_is_the_critics_and_differentiable_in_phi():
+    pol = make_policy()  # shared trunk (default)
+    gen = torch.Generator().manual_seed(3)
+    obs = torch.rand(4, 20, generator=gen)
+    torch.manual_seed(11)
+    u = pol.value_uncertainty(obs, n_passes=8)
+    torch.manual_seed(11)  # the same dropout masks, drawn by the modules themselves
+    torch.testing.assert_close(u, _critic_variance_by_hand(pol, obs, 8), rtol=1e-5, atol=1e-12)
+    assert bool((u > 0).all())
+    # The critic's: the value head moves it, the actor's head does not; the trunk does.
+    with torch.no_grad():
+        pol.action_net.weight.mul_(3.0)
+    torch.manual_seed(11)
+    torch.testing.assert_close(pol.value_uncertainty(obs, n_passes=8), u, rtol=0, atol=0)
+    with torch.no_grad():
+        pol.value_net.weight.mul_(2.0)  # V -> 2 V + b: variance x 4
+    torch.manual_seed(11)
+    torch.testing.assert_close(pol.value_uncertainty(obs, n_passes=8), 4 * u, rtol=1e-4, atol=1e-12)
+    with torch.no_grad():
+        pol.mlp_extractor.policy_net[0].weight.mul_(0.5)
+    torch.manual_seed(11)
+    assert not torch.allclose(pol.value_uncertainty(obs, n_passes=8), 4 * u, rtol=1e-3)
+    # Differentiable w.r.t. φ through the shared trunk: autograd matches central differences
+    # (the masks fixed by reseeding, tanh smooth).
+    pol = make_policy()  # float32 (SB3 casts observations to float32)
+    x = torch.rand(20, generator=gen)
+    phi_index = [4, 5, 6, 7, 8]
+
+    def unc(phi):
+        torch.manual_seed(5)
+        return pol.value_uncertainty(x.index_put((torch.tensor(phi_index),), phi), n_passes=10)
+
+    phi = x[phi_index].clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(unc(phi), phi)
+    assert grad.abs().sum() > 0
+    eps = 1e-2
+    fd = torch.stack([(unc(phi.detach() + eps * e) - unc(phi.detach() - eps * e)) / (2 * eps)
+                      for e in torch.eye(5)])
+    torch.testing.assert_close(grad, fd, rtol=5e-2, atol=1e-3 * float(grad.abs().max()))

@@ -44,14 +44,18 @@ def read_csv(path):
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_observations):
-    cfg = TrainConfig(algo=algo, timesteps=96, seed=0, episode_days=2, eval_every=0, checkpoint_every=0)
+    cfg = TrainConfig(algo=algo, timesteps=96, seed=0, episode_days=2, n_envs=1, eval_every=0,
+                      checkpoint_every=0)
     out = train(cfg, tmp_path / algo, quiet=True)
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "complete" and info["num_timesteps"] == 96
     hp = info["hyperparameters"]
     assert (hp["learning_rate"], hp["clip_range"], hp["gamma"], hp["n_epochs"], hp["dropout"]) == \
         (5e-5, 0.3, 0.8, 40, 0.1)
-    assert hp["n_steps"] == 48 and hp["activation"] == "relu" and hp["shared_trunk"] is False
+    # The original code's network and RLlib loss are the defaults.
+    assert hp["n_steps"] == 48 and hp["activation"] == "tanh" and hp["shared_trunk"] is True
+    assert (hp["batch_size"], hp["gae_lambda"], hp["vf_coef"], hp["vf_loss_clip"], hp["kl_coef"],
+            hp["kl_target"], hp["update"], hp["max_grad_norm"]) == (48, 1.0, 1.0, 10.0, 0.2, 0.01, "rllib", None)
     assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
     rows = read_csv(out / "levels.csv")
     # DR's extreme levels can kill EnergyPlus: such rounds are logged and redone
@@ -78,7 +82,8 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
 
 
 def test_curve_and_bit_for_bit_resume_on_energyplus(tmp_path):
-    kw = dict(algo="activeplr", timesteps=4 * 48, seed=1, episode_days=2, eval_every=2, checkpoint_every=2)
+    kw = dict(algo="activeplr", timesteps=4 * 48, seed=1, episode_days=2, n_envs=1, eval_every=2,
+              checkpoint_every=2)
     scen = [s for s in __import__("weatherfit.scenarios", fromlist=["x"]).load_scenarios(("phi0", "extreme"))
             if s.name in ("phi0", "cold_snap")]
     a = train(TrainConfig(**kw), tmp_path / "a", quiet=True, scenarios=scen)
@@ -108,7 +113,7 @@ def test_two_environments_in_subprocesses(tmp_path):
 
 @pytest.mark.slow
 def test_full_year_episode_the_paper_default(tmp_path):
-    cfg = TrainConfig(algo="vanilla", timesteps=8760, seed=0, eval_every=0, checkpoint_every=0)
+    cfg = TrainConfig(algo="vanilla", timesteps=8760, seed=0, n_envs=1, eval_every=0, checkpoint_every=0)
     out = train(cfg, tmp_path / "year", quiet=True)
     rows = [r for r in read_csv(out / "levels.csv") if r["status"] == "ok"]
     assert len(rows) == 1 and int(rows[0]["episode_length"]) == 8760 and rows[0]["start_day"] == "1"

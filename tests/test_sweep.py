@@ -7,7 +7,7 @@ import pytest
 
 from training.sweep import plan, sweep
 
-ARGS = ["--episode-days", "1", "--eval-every", "0", "--checkpoint-every", "1"]
+ARGS = ["--episode-days", "1", "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "1"]
 
 
 def _run_json(path):

@@ -6,8 +6,9 @@ in flight, so it holds everything the future depends on:
 * ``policy.pt`` / ``optimizer.pt``: the policy's and Adam's state dicts;
 * ``torch_rng.pt``: torch's CPU generator (action sampling, dropout masks, ascent);
 * ``state.json``: timestep and update counters, the curriculum (buffer, counters, its
-  RNG), numpy's global RNG (SB3's minibatch permutations), Python's ``random``, SB3's
-  episode-info window (logging), and the number of rows of each CSV at that point.
+  RNG), numpy's global RNG (SB3's minibatch permutations; the RLlib loss draws them from torch's), Python's ``random``, SB3's
+  episode-info window (logging), the PPO subclass's adaptive state (the KL penalty's
+  coefficient) and the number of rows of each CSV at that point.
 
 Episode seeds and start days are functions of (run seed, episode index), and
 evaluation consumes no random stream, so nothing else is needed. Files are written to
@@ -92,6 +93,8 @@ def save_checkpoint(run_dir: Path, model: Any, curriculum_state: dict[str, Any],
             "numpy_rng": _np_state_to_json(np.random.get_state()),
             "python_rng": _py_state_to_json(random.getstate()),
             "curriculum": curriculum_state,
+            # The adaptive KL coefficient (and whatever else the PPO subclass adapts).
+            "algorithm": model.algorithm_state() if hasattr(model, "algorithm_state") else {},
             **extra,
         }
         write_json(tmp / "state.json", state)
@@ -129,4 +132,6 @@ def load_checkpoint(path: Path, model: Any) -> dict[str, Any]:
 
     model.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=model._stats_window_size)
     model.ep_success_buffer = deque(maxlen=model._stats_window_size)
+    if hasattr(model, "load_algorithm_state"):
+        model.load_algorithm_state(state.get("algorithm", {}))
     return state

@@ -1,9 +1,12 @@
 """PPO actor-critic policy with Monte-Carlo dropout and the critic's uncertainty.
 
-The paper's network: two hidden layers of 256 units, each followed by its activation
-and then ``Dropout(p)``, for the actor and for the critic. The paper says ReLU and
-separate networks; the original RLlib code used Tanh and one shared trunk. Both are
-options here (``activation``, ``shared_trunk``), defaults as the paper.
+The network: two hidden layers of 256 units, each followed by its activation and then
+``Dropout(p)``. The original RLlib code (``MODEL_DEFAULTS``: ``vf_share_layers=True``,
+``fcnet_activation`` = Tanh + Dropout) used Tanh and one trunk shared by the actor and
+the critic -- the default here; the paper's text says ReLU and separate networks
+(``activation="relu", shared_trunk=False``). With the shared trunk the critic is the
+value head on that trunk, so the MC-dropout uncertainty below is the critic's through
+the shared layers (their dropout masks included).
 
 SB3 puts the policy in eval mode while collecting rollouts (dropout off, so acting is
 deterministic given the sample) and in train mode for the PPO epochs (dropout on).
@@ -47,12 +50,12 @@ class DropoutMlpExtractor(nn.Module):
     hidden_sizes : hidden layer widths.
     activation : activation class (``nn.ReLU`` or ``nn.Tanh``).
     dropout : dropout probability ``p`` (0 disables dropout).
-    shared_trunk : one network feeds both heads (the original code) instead of two.
+    shared_trunk : one network feeds both heads (the original code, default) instead of two.
     """
 
     def __init__(self, feature_dim: int, hidden_sizes: tuple[int, ...] = HIDDEN_SIZES,
-                 activation: type[nn.Module] = nn.ReLU, dropout: float = DROPOUT,
-                 shared_trunk: bool = False) -> None:
+                 activation: type[nn.Module] = nn.Tanh, dropout: float = DROPOUT,
+                 shared_trunk: bool = True) -> None:
         super().__init__()
         self.shared_trunk = shared_trunk
         self.policy_net = _mlp(feature_dim, tuple(hidden_sizes), activation, dropout)
@@ -85,13 +88,13 @@ class MCDropoutPolicy(ActorCriticPolicy):
     Extra keyword parameters (on top of ``ActorCriticPolicy``'s)
     ----------------------------------------------------------
     hidden_sizes : hidden widths, default (256, 256).
-    activation : "relu" (paper, default) or "tanh" (original code).
+    activation : "tanh" (original code, default) or "relu" (the paper's text).
     dropout : dropout probability, default 0.1.
-    shared_trunk : False (paper, default) or True (original code).
+    shared_trunk : True (original code, default) or False (the paper's text).
     """
 
     def __init__(self, *args: Any, hidden_sizes: tuple[int, ...] = HIDDEN_SIZES,
-                 activation: str = "relu", dropout: float = DROPOUT, shared_trunk: bool = False,
+                 activation: str = "tanh", dropout: float = DROPOUT, shared_trunk: bool = True,
                  **kwargs: Any) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")

@@ -33,9 +33,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import math
+
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
 from training.curricula import LevelChoice, LevelContext, LevelSampler
@@ -284,21 +290,123 @@ class RoundDriver:
         return rec
 
 
+#: log(sqrt(2 pi)), for the diagonal Gaussian's log-density and entropy.
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def rllib_ppo_loss(mean: th.Tensor, log_std: th.Tensor, values: th.Tensor, actions: th.Tensor,
+                   old_log_prob: th.Tensor, old_mean: th.Tensor, old_log_std: th.Tensor,
+                   advantages: th.Tensor, returns: th.Tensor, *, clip_range: float,
+                   vf_coef: float, ent_coef: float, kl_coef: float,
+                   vf_loss_clip: float | None) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    """RLlib 2.2's PPO loss (``ppo_torch_policy.loss``) for a diagonal Gaussian policy.
+
+    Parameters
+    ----------
+    mean, log_std : the current policy's action mean (B, A) and log std (A,) or (B, A).
+    values : (B,) the critic's current predictions.
+    actions, old_log_prob : (B, A) actions taken and (B,) their log-probability when taken.
+    old_mean, old_log_std : the acting policy's mean and log std (for the KL penalty).
+    advantages, returns : (B,) advantages (already standardised) and value targets.
+    clip_range, vf_coef, ent_coef, kl_coef : ε, value-loss and entropy weights, KL weight.
+    vf_loss_clip : clamp of each squared value error (RLlib ``vf_clip_param``; None: off).
+
+    Returns
+    -------
+    (loss, stats): the scalar loss and detached statistics (policy_loss, value_loss,
+    entropy, kl, approx_kl, clip_fraction).
+    """
+    inv_std = th.exp(-log_std)
+    logp = (-0.5 * ((actions - mean) * inv_std) ** 2 - log_std - _LOG_SQRT_2PI).sum(-1)
+    log_ratio = logp - old_log_prob
+    ratio = th.exp(log_ratio)
+    surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1.0 - clip_range, 1.0 + clip_range))
+    vf_loss = (values - returns) ** 2
+    if vf_loss_clip is not None:
+        vf_loss = th.clamp(vf_loss, 0.0, vf_loss_clip)
+    entropy = th.broadcast_to(log_std + 0.5 + _LOG_SQRT_2PI, mean.shape).sum(-1)
+    # KL(old || new) of diagonal Gaussians, summed over action dimensions.
+    kl = (log_std - old_log_std + (th.exp(2.0 * old_log_std) + (old_mean - mean) ** 2) * inv_std ** 2 / 2.0
+          - 0.5).sum(-1).mean()
+    loss = (-surrogate + vf_coef * vf_loss - ent_coef * entropy).mean()
+    if kl_coef > 0.0:
+        loss = loss + kl_coef * kl
+    with th.no_grad():
+        stats = {"policy_loss": -surrogate.mean(), "value_loss": vf_loss.mean(), "entropy": entropy.mean(),
+                 "kl": kl.detach(), "approx_kl": ((ratio - 1.0) - log_ratio).mean(),
+                 "clip_fraction": ((ratio - 1.0).abs() > clip_range).float().mean()}
+    return loss, stats
+
+
+def adapt_kl_coef(kl_coef: float, kl: float, kl_target: float) -> float:
+    """RLlib's adaptive KL coefficient (``KLCoeffMixin.update_kl``).
+
+    Parameters
+    ----------
+    kl_coef : the coefficient used in the update that just ended.
+    kl : that update's mean KL(old || new) over all its minibatches.
+    kl_target : the target KL.
+
+    Returns
+    -------
+    ×1.5 when ``kl > 2 kl_target``, ×0.5 when ``kl < kl_target / 2``, else unchanged.
+    """
+    if kl > 2.0 * kl_target:
+        return kl_coef * 1.5
+    if kl < 0.5 * kl_target:
+        return kl_coef * 0.5
+    return kl_coef
+
+
 class CurriculumPPO(PPO):
     """PPO whose rollouts are curriculum rounds (see the module docstring).
 
     Set :attr:`driver` before ``learn``. ``driver.after_update(model) -> bool`` runs after
     each round's update (evaluation, checkpoints); returning False stops training
     before the next round.
+
+    ``update="rllib"`` (default) replaces SB3's ``PPO.train`` by the loss of RLlib 2.2's
+    ``ppo_torch_policy`` (what the original code ran):
+
+    * advantages standardised once over the whole train batch (SB3: per minibatch);
+    * per epoch one random permutation, cut into ``batch_size`` minibatches; the
+      remainder (fewer than ``batch_size`` samples) is left out, as RLlib does;
+    * loss = mean(-min(r A, clip(r) A) + vf_coef · min((V - R)², vf_loss_clip)
+      - ent_coef · H) + kl_coef · mean KL(π_old || π_new), the KL analytic for the
+      diagonal Gaussian, π_old recomputed once per update (eval mode, as it acted);
+    * after the update ``kl_coef`` adapts (:func:`adapt_kl_coef`) from the mean KL
+      over all minibatches of all epochs (RLlib's learner statistics);
+    * gradient-norm clipping only when ``max_grad_norm`` is set (RLlib: none).
+
+    The minibatch loop indexes tensors gathered once per update (no SB3 RolloutBuffer
+    generator, no torch.distributions objects), so its Python cost per minibatch is a
+    few tensor calls.
     """
 
     driver: RoundDriver | None = None
     _stop = False
 
+    def __init__(self, *args: Any, update: str = "rllib", vf_loss_clip: float | None = 10.0,
+                 kl_coef: float = 0.2, kl_target: float = 0.01, **kwargs: Any) -> None:
+        self.update = update
+        self.vf_loss_clip = None if vf_loss_clip is None else float(vf_loss_clip)
+        self.kl_coef_init = float(kl_coef)
+        self.kl_coef = float(kl_coef)
+        self.kl_target = float(kl_target)
+        super().__init__(*args, **kwargs)
+
     def _excluded_save_params(self) -> list[str]:
         # The driver holds the curriculum, closures and the evaluation env: run state
         # that belongs in checkpoints (JSON), never in the model zip's pickled data.
         return [*super()._excluded_save_params(), "driver", "_stop"]
+
+    def algorithm_state(self) -> dict[str, float]:
+        """What a checkpoint must hold beyond the policy and optimiser (the KL coefficient)."""
+        return {"kl_coef": self.kl_coef}
+
+    def load_algorithm_state(self, state: dict[str, float]) -> None:
+        """Restore :meth:`algorithm_state`'s output."""
+        self.kl_coef = float(state.get("kl_coef", self.kl_coef_init))
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):  # noqa: D102
         if self.driver is None:
@@ -312,12 +420,100 @@ class CurriculumPPO(PPO):
         return ok
 
     def train(self) -> None:  # noqa: D102
-        rec = self.driver.current
+        rec = self.driver.current if self.driver is not None else None
         if rec is not None and not rec.updated:
             # Robust PLR: the new-level round is scored but θ and the optimiser state
             # stay exactly as they are (no zero-gradient Adam step).
             self.logger.record("train/skipped_update", 1)
-        else:
+        elif self.update == "sb3":
             super().train()
-        if self.driver.after_update is not None and not self.driver.after_update(self):
+        else:
+            self._rllib_update()
+        if self.driver is not None and self.driver.after_update is not None and not self.driver.after_update(self):
             self._stop = True
+
+    # -- the RLlib loss ------------------------------------------------------------
+    def _latents(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        pol = self.policy
+        features = pol.extract_features(obs)
+        if pol.share_features_extractor:
+            return pol.mlp_extractor(features)
+        pi_features, vf_features = features
+        return pol.mlp_extractor.forward_actor(pi_features), pol.mlp_extractor.forward_critic(vf_features)
+
+    def _rllib_update(self) -> None:
+        pol, buf = self.policy, self.rollout_buffer
+        if not isinstance(pol.action_dist, DiagGaussianDistribution):
+            raise TypeError("update='rllib' needs a diagonal Gaussian policy (Box actions, no gSDE)")
+        self._update_learning_rate(pol.optimizer)
+        clip = float(self.clip_range(self._current_progress_remaining))
+        clip_vf = None if self.clip_range_vf is None else float(self.clip_range_vf(self._current_progress_remaining))
+        flat = RolloutBuffer.swap_and_flatten
+        obs = th.as_tensor(flat(buf.observations)).float()
+        actions = th.as_tensor(flat(buf.actions)).float()
+        old_values = th.as_tensor(flat(buf.values)).flatten().float()
+        old_logp = th.as_tensor(flat(buf.log_probs)).flatten().float()
+        returns = th.as_tensor(flat(buf.returns)).flatten().float()
+        adv = th.as_tensor(flat(buf.advantages)).flatten().float()
+        if self.normalize_advantage and adv.numel() > 1:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        n = obs.shape[0]
+        with th.no_grad():  # π_old: the policy as it acted (eval mode: dropout off)
+            pol.set_training_mode(False)
+            old_mean = pol.action_net(self._latents(obs)[0])
+            old_log_std = pol.log_std.detach().clone()
+        pol.set_training_mode(True)
+        bs = self.batch_size
+        n_batches = max(1, n // bs)
+        bs = min(bs, n)
+        params = list(pol.parameters())
+        names = ("policy_loss", "value_loss", "entropy", "kl", "approx_kl", "clip_fraction")
+        sums = th.zeros(len(names))
+        count = 0
+        stop = False
+        for epoch in range(self.n_epochs):
+            perm = th.randperm(n)
+            for b in range(n_batches):
+                idx = perm[b * bs:(b + 1) * bs]
+                latent_pi, latent_vf = self._latents(obs[idx])
+                values = pol.value_net(latent_vf).flatten()
+                if clip_vf is not None:  # SB3's prediction clip, off by default
+                    values = old_values[idx] + th.clamp(values - old_values[idx], -clip_vf, clip_vf)
+                loss, stats = rllib_ppo_loss(
+                    pol.action_net(latent_pi), pol.log_std, values, actions[idx], old_logp[idx],
+                    old_mean[idx], old_log_std, adv[idx], returns[idx], clip_range=clip,
+                    vf_coef=self.vf_coef, ent_coef=self.ent_coef, kl_coef=self.kl_coef,
+                    vf_loss_clip=self.vf_loss_clip)
+                sums += th.stack([stats[k] for k in names])
+                count += 1
+                if self.target_kl is not None and float(stats["approx_kl"]) > 1.5 * self.target_kl:
+                    stop = True  # SB3's optional early stop (off by default, as in RLlib)
+                    break
+                pol.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if self.max_grad_norm is not None:
+                    th.nn.utils.clip_grad_norm_(params, self.max_grad_norm)
+                pol.optimizer.step()
+            self._n_updates += 1
+            if stop:
+                break
+        means = dict(zip(names, (sums / max(count, 1)).tolist()))
+        used = self.kl_coef
+        if self.kl_coef > 0.0:
+            self.kl_coef = adapt_kl_coef(self.kl_coef, means["kl"], self.kl_target)
+        explained = explained_variance(buf.values.flatten(), buf.returns.flatten())
+        log = self.logger.record
+        log("train/policy_gradient_loss", means["policy_loss"])
+        log("train/value_loss", means["value_loss"])
+        log("train/entropy_loss", -means["entropy"])
+        log("train/kl", means["kl"])
+        log("train/approx_kl", means["approx_kl"])
+        log("train/clip_fraction", means["clip_fraction"])
+        log("train/kl_coef", used)
+        log("train/kl_coef_next", self.kl_coef)
+        log("train/loss", float(loss.detach()))
+        log("train/explained_variance", explained)
+        log("train/std", float(th.exp(pol.log_std.detach()).mean()))
+        log("train/n_updates", self._n_updates, exclude="tensorboard")
+        log("train/clip_range", clip)
+        log("train/minibatches", count)

@@ -67,30 +67,81 @@ LEVEL_COLUMNS: tuple[str, ...] = (
 
 @dataclass
 class PPOConfig:
-    """PPO settings: the paper's four, SB3's defaults for the rest."""
+    """PPO settings: the original code's (RLlib 2.2 PPO as the original ran it).
+
+    The original (Demosthen/ActiveRL) trained with lr 5e-5, clip 0.3, γ 0.8, 40 SGD
+    epochs of minibatch 128 over train batches of 26,280 transitions, and RLlib's
+    defaults for the rest: GAE λ 1.0, value-loss coefficient 1.0, the value *loss*
+    clipped at 10 (``vf_clip_param``), an adaptive KL penalty (coefficient 0.2,
+    target 0.01), advantages standardised over the whole train batch, no gradient
+    clipping, Adam with torch's eps. ``update="rllib"`` is that loss
+    (:meth:`training.rounds.CurriculumPPO.train`); ``update="sb3"`` is SB3's own
+    ``PPO.train`` (what runs made before this schedule used: their run.json lacks
+    ``update`` and reads back as "sb3").
+
+    Attributes
+    ----------
+    vf_loss_clip : RLlib's ``vf_clip_param``: each sample's squared value error is
+        clamped to at most this (None: no clamp). Not SB3's ``clip_range_vf``, which
+        clips the value *prediction* around the old one (kept as an option).
+    kl_coef, kl_target : initial coefficient of the KL(old || new) penalty and its
+        target; after each update the coefficient is ×1.5 when the update's mean KL
+        exceeded 2·target and ×0.5 when it was below target/2 (0 disables).
+    max_grad_norm : gradient-norm clip (None: none, as RLlib's default).
+    adam_eps : Adam's eps (torch's default, as RLlib; SB3's default is 1e-5).
+    """
 
     learning_rate: float = 5e-5
     clip_range: float = 0.3
     gamma: float = 0.8
     n_epochs: int = 40
-    batch_size: int = 64
-    gae_lambda: float = 0.95
+    batch_size: int = 128
+    gae_lambda: float = 1.0
     ent_coef: float = 0.0
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
+    vf_coef: float = 1.0
+    max_grad_norm: float | None = None
     normalize_advantage: bool = True
     clip_range_vf: float | None = None
     target_kl: float | None = None
+    update: str = "rllib"
+    vf_loss_clip: float | None = 10.0
+    kl_coef: float = 0.2
+    kl_target: float = 0.01
+    adam_eps: float = 1e-8
+
+    def __post_init__(self) -> None:
+        if self.update not in PPO_UPDATES:
+            raise ValueError(f"--ppo-update must be one of {PPO_UPDATES}, got {self.update!r}")
+        if self.update == "sb3" and (self.kl_coef or self.vf_loss_clip is not None):
+            raise ValueError("--ppo-update sb3 has no KL penalty or value-loss clip: "
+                             "pass --kl-coef 0 --vf-loss-clip none, or use --ppo-update rllib")
+        if self.n_epochs < 1 or self.batch_size < 1:
+            raise ValueError(f"--n-epochs and --batch-size must be >= 1, got {self.n_epochs}, {self.batch_size}")
+        if self.kl_coef < 0 or self.kl_target <= 0:
+            raise ValueError(f"--kl-coef must be >= 0 and --kl-target > 0, got {self.kl_coef}, {self.kl_target}")
+
+
+#: PPO update rules: the original's RLlib loss, or SB3's PPO.train unchanged.
+PPO_UPDATES: tuple[str, ...] = ("rllib", "sb3")
+#: What a run.json written before the RLlib loss existed meant (SB3's loss and defaults).
+LEGACY_PPO = {"update": "sb3", "vf_loss_clip": None, "kl_coef": 0.0, "adam_eps": 1e-5,
+              "max_grad_norm": 0.5}
 
 
 @dataclass
 class PolicyConfig:
-    """Network settings (paper: 2 x 256, ReLU, dropout 0.1, separate actor and critic)."""
+    """Network settings (the original code: 2 x 256, Tanh then Dropout(0.1), one shared trunk).
+
+    The paper's text says ReLU and separate actor and critic networks; the original
+    code (RLlib ``MODEL_DEFAULTS``: ``vf_share_layers=True``, ``fcnet_activation`` =
+    Tanh + Dropout) is the default; ``activation="relu", shared_trunk=False`` is the
+    paper's wording.
+    """
 
     hidden_sizes: tuple[int, ...] = (256, 256)
-    activation: str = "relu"
+    activation: str = "tanh"
     dropout: float = 0.1
-    shared_trunk: bool = False
+    shared_trunk: bool = True
     ortho_init: bool = True
     log_std_init: float = 0.0
 
@@ -105,26 +156,28 @@ class TrainConfig:
     timesteps : environment steps to train for (rounded up to whole rounds).
     seed : fixes torch, numpy, the curriculum and the OU noise.
     episode_days : None = full-year episodes; else windows of this many days.
-    n_envs : environments; > 1 runs them in subprocesses.
+    n_envs : environments; > 1 runs them in subprocesses (default 3: with full years,
+        3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
     eval_every : training-curve evaluation every this many episodes (0 = never).
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
-    torch_threads : torch intra-op threads (fixed so results are reproducible).
+    torch_threads : torch intra-op threads (fixed so results are reproducible; 2 = this
+        machine's cores for one run; a sweep of two runs gives each 1).
     """
 
     algo: str
     timesteps: int
     seed: int = 0
     episode_days: int | None = None
-    n_envs: int = 1
+    n_envs: int = 3
     timesteps_per_hour: int = 1
     eval_every: int = 10
     eval_seed: int = 0
     eval_start_day: int | None = None
     checkpoint_every: int = 10
-    torch_threads: int = 1
+    torch_threads: int = 2
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -161,7 +214,10 @@ class TrainConfig:
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
-            d[key] = klass(**{k: v for k, v in d.get(key, {}).items() if k in names})
+            given = {k: v for k, v in d.get(key, {}).items() if k in names}
+            if key == "ppo" and "update" not in given:
+                given = {**LEGACY_PPO, **given}  # a run made with SB3's loss stays one
+            d[key] = klass(**given)
         return cls(**d)
 
 
@@ -248,6 +304,8 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
         "normalize_advantage": model.normalize_advantage, "ent_coef": model.ent_coef,
         "vf_coef": model.vf_coef, "max_grad_norm": model.max_grad_norm, "use_sde": model.use_sde,
         "sde_sample_freq": model.sde_sample_freq, "target_kl": model.target_kl,
+        "update": model.update, "vf_loss_clip": model.vf_loss_clip, "kl_coef": model.kl_coef_init,
+        "kl_target": model.kl_target,
         "stats_window_size": model._stats_window_size, "device": str(model.device),
         "policy_class": f"{type(pol).__module__}.{type(pol).__name__}",
         "optimizer_class": f"{type(pol.optimizer).__module__}.{type(pol.optimizer).__name__}",
@@ -280,19 +338,22 @@ def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
     p = cfg.ppo
     n_steps = cfg.episode_steps
     with warnings.catch_warnings():
-        # 8760 % 64 != 0: SB3 warns that the last minibatch of each epoch is smaller (56);
-        # that is expected with SB3's default batch size and whole-year rollouts.
+        # 26,280 % 128 != 0: SB3 warns that the last minibatch of each epoch is smaller;
+        # expected with whole-year rollouts (the RLlib loss leaves that remainder out).
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
         return _new_model(cfg, env, p, n_steps)
 
 
 def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> CurriculumPPO:
+    policy_kwargs = _policy_kwargs(cfg)
+    policy_kwargs["optimizer_kwargs"] = {"eps": p.adam_eps}
     return CurriculumPPO(
         MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
         batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,
         gae_lambda=p.gae_lambda, clip_range=p.clip_range, clip_range_vf=p.clip_range_vf,
         normalize_advantage=p.normalize_advantage, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
-        max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=_policy_kwargs(cfg),
+        max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=policy_kwargs,
+        update=p.update, vf_loss_clip=p.vf_loss_clip, kl_coef=p.kl_coef, kl_target=p.kl_target,
         seed=cfg.seed, device="cpu", verbose=0)
 
 

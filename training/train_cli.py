@@ -8,11 +8,22 @@ run.json and only ``--timesteps`` may change.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from training.curricula import ALGORITHMS, CurriculumConfig
 from training.plr import SCORE_FUNCTIONS
-from training.train import PolicyConfig, PPOConfig, TrainConfig
+from training.train import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
+
+
+def _optional_float(text: str) -> float | None:
+    """A float, or None for 'none' (an option that can be switched off)."""
+    if text.strip().lower() in ("none", "off"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'none', got {text!r}") from None
 
 
 def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -25,7 +36,9 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/activeplr-s0")
     p.add_argument("--episode-days", type=int, default=None,
                    help="episode length in days with a random start day (default: full years)")
-    p.add_argument("--n-envs", type=int, default=1, help="environments (> 1: subprocesses)")
+    p.add_argument("--n-envs", type=int, default=TrainConfig.n_envs,
+                   help="environments, one episode each per PPO update (> 1: subprocesses; "
+                        "default 3: 3 full years = 26,280 transitions per update)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--stop-after-episodes", type=int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
@@ -33,22 +46,33 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--eval-start-day", type=int, default=None, help="start day of evaluation windows (default 1)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="checkpoint every K episodes")
-    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--torch-threads", type=int, default=TrainConfig.torch_threads,
+                   help="torch threads of the training process (2 = both cores; 1 per run in a 2-run sweep)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    g = p.add_argument_group("PPO (defaults: the paper's; SB3's for the rest)")
+    g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.train.PPOConfig)")
     d = PPOConfig()
-    for name in ("learning_rate", "clip_range", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm"):
+    for name in ("learning_rate", "clip_range", "gamma", "gae_lambda", "ent_coef", "vf_coef",
+                 "kl_coef", "kl_target", "adam_eps"):
         g.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name))
     g.add_argument("--n-epochs", type=int, default=d.n_epochs)
-    g.add_argument("--batch-size", type=int, default=d.batch_size)
-    g.add_argument("--clip-range-vf", type=float, default=d.clip_range_vf)
-    g.add_argument("--target-kl", type=float, default=d.target_kl)
+    g.add_argument("--batch-size", type=int, default=d.batch_size, help="minibatch size")
+    g.add_argument("--ppo-update", choices=PPO_UPDATES, default=d.update,
+                   help="rllib: the original's loss (KL penalty, value-loss clip); sb3: SB3's PPO.train")
+    g.add_argument("--vf-loss-clip", type=_optional_float, default=d.vf_loss_clip,
+                   help="clamp of each squared value error (RLlib vf_clip_param; 'none': off)")
+    g.add_argument("--max-grad-norm", type=_optional_float, default=d.max_grad_norm,
+                   help="gradient-norm clip ('none': off, as RLlib)")
+    g.add_argument("--clip-range-vf", type=float, default=d.clip_range_vf,
+                   help="SB3's clip of the value prediction around the old one (default off)")
+    g.add_argument("--target-kl", type=float, default=d.target_kl, help="SB3's early stop (default off)")
     g.add_argument("--no-normalize-advantage", action="store_true")
-    g = p.add_argument_group("policy")
+    g = p.add_argument_group("policy (defaults: the original code's network)")
     pd_ = PolicyConfig()
     g.add_argument("--activation", choices=("relu", "tanh"), default=pd_.activation)
     g.add_argument("--dropout", type=float, default=pd_.dropout)
-    g.add_argument("--shared-trunk", action="store_true", help="one trunk for actor and critic (original code)")
+    g.add_argument("--shared-trunk", action=argparse.BooleanOptionalAction, default=pd_.shared_trunk,
+                   help="one trunk for actor and critic (original code, default); "
+                        "--no-shared-trunk: two networks (the paper's text)")
     g.add_argument("--hidden-sizes", type=int, nargs="+", default=list(pd_.hidden_sizes))
     g = p.add_argument_group("curricula (PLR defaults depend on --algo)")
     cd = CurriculumConfig()
@@ -79,7 +103,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
                       ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,
                       clip_range_vf=args.clip_range_vf, target_kl=args.target_kl,
-                      normalize_advantage=not args.no_normalize_advantage),
+                      normalize_advantage=not args.no_normalize_advantage, update=args.ppo_update,
+                      vf_loss_clip=args.vf_loss_clip, kl_coef=args.kl_coef, kl_target=args.kl_target,
+                      adam_eps=args.adam_eps),
         policy=PolicyConfig(hidden_sizes=tuple(args.hidden_sizes), activation=args.activation,
                             dropout=args.dropout, shared_trunk=args.shared_trunk),
         curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
@@ -101,7 +127,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.algo is not None and args.algo != cfg.algo:
             raise SystemExit(f"{run_json} is an {cfg.algo} run, not {args.algo}")
     else:
-        cfg = config_from_args(args)
+        try:
+            cfg = config_from_args(args)
+        except ValueError as exc:  # one line naming the flag and the value, exit 2
+            print(f"python -m training train: {exc}", file=sys.stderr)
+            return 2
     out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
                 quiet=args.quiet)
     info = rf.read_json(out / rf.RUN_JSON)
