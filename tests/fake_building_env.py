@@ -15,7 +15,16 @@ from weatherfit.variables import VARIABLES
 
 LO = np.array([v.lower for v in VARIABLES])
 HI = np.array([v.upper for v in VARIABLES])
-BASE_WEATHER = np.array([10.0, 40.0, 180.0, 300.0, 3.0])  # "first hour" of the base weather
+BASE_WEATHER = np.array([10.0, 40.0, 180.0, 300.0, 3.0])  # annual mean of the "first hour"
+#: Seasonal swing of the first hour's weather (drybulb, RH, direction, DNI, wind): a level
+#: made in one window and replayed in another would get another mu (the replay bug).
+SEASONAL = np.array([12.0, 25.0, 90.0, 250.0, 2.0])
+
+
+def first_hour_weather(start_day: int | None) -> np.ndarray:
+    """The base weather at the first hour of an episode starting on ``start_day`` (None: Jan 1)."""
+    day = 1 if start_day is None else int(start_day)
+    return BASE_WEATHER + SEASONAL * np.sin(2 * np.pi * (day - 1) / 365 + np.arange(5))
 WEATHER_INDEX = [OBSERVATION_NAMES.index(n) for n in
                  ("outdoor_temp", "outdoor_rh", "wind_direction", "direct_solar", "wind_speed")]
 MID = {"month": 6, "day": 15, "hour": 12, "day_of_week": 3, "diffuse_solar": 100,
@@ -44,14 +53,15 @@ class FakeBuildingEnv(gym.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         config = self.base.copy()
+        first = first_hour_weather(options.get("start_day"))
         if "level" in options:
             phi = np.asarray(options["level"], float)
             if (phi < 0).any() or (phi > 1).any():
                 raise ValueError("level outside [0, 1]")
-            config[:, 1] = LO + phi * (HI - LO) - BASE_WEATHER
+            config[:, 1] = LO + phi * (HI - LO) - first
         elif "config" in options:
             config = np.asarray(options["config"], float)
-        self.phi = (config[:, 1] + BASE_WEATHER - LO) / (HI - LO)
+        self.phi = (config[:, 1] + first - LO) / (HI - LO)
         self._t, self._return = 0, 0.0
         self._rng = np.random.default_rng(seed)
         self._entry = {"seed": seed, "level": self.phi.copy(), "start_day": options.get("start_day"),

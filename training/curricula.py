@@ -52,6 +52,10 @@ class LevelChoice:
     buffer_index : index in the PLR buffer (replays), else None (new levels get one
         when their score is recorded).
     update : whether this episode may update θ.
+    start_day : the anchor: the day of year whose first hour φ is read against (μ = φ's
+        weather minus the base weather then). Replays carry the anchor of the episode
+        that made the level, so they reproduce its μ and window; new levels get their
+        own episode's start day from the driver. None: not yet set.
     """
 
     episode: int
@@ -59,6 +63,7 @@ class LevelChoice:
     source: str
     buffer_index: int | None = None
     update: bool = True
+    start_day: int | None = None
 
     @property
     def replayed(self) -> bool:
@@ -246,7 +251,8 @@ class PLRSampler(LevelSampler):
     def _replay(self) -> LevelChoice:
         c = self._take_episode()
         i = self.buffer.sample(self.rng, c)
-        return LevelChoice(c, self.buffer.levels[i].copy(), "replay", i, update=True)
+        return LevelChoice(c, self.buffer.levels[i].copy(), "replay", i, update=True,
+                           start_day=self.buffer.anchors[i])
 
     def _decide(self) -> bool:
         return bool(self.rng.random() < self.buffer.replay_probability())
@@ -258,7 +264,8 @@ class PLRSampler(LevelSampler):
         return [self._replay() if self._decide() else self._new(context, j) for j in range(n)]
 
     def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
-        """Replays: replace the level's score. New levels: enter the buffer, scored.
+        """Replays: replace the level's score. New levels: enter the buffer, scored, with
+        the start day they were played from (their anchor).
 
         A level replayed in several environments of one round gets the mean score.
         """
@@ -270,7 +277,8 @@ class PLRSampler(LevelSampler):
             if choice.replayed:
                 replay_scores.setdefault(choice.buffer_index, []).append(float(score))
             else:
-                choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode)
+                choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode,
+                                                      anchor=choice.start_day)
         for index, values in replay_scores.items():
             self.buffer.set_score(index, float(np.mean(values)))
 

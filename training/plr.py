@@ -11,6 +11,10 @@ Definitions (paper, Section "Robust Prioritized Level Replay" and Algorithm 1):
   mean((R_t - V_t)^2) by default, or PLR's ``value_l1`` mean|A_t| and
   ``positive_value_loss`` mean(max(A_t, 0)), with A_t = R_t - V_t the GAE advantages.
 
+A level is stored with its *anchor*, the start day of the episode that made it: φ is
+absolute weather at an episode's first hour, so only a replay from the same first
+hour has the same OU means μ (the same weather, up to the noise draws).
+
 A level enters the buffer when its first score arrives (so an unscored level is never
 replayed); it then counts towards |Λ_seen|. Since d = 1 surely once |Λ_seen| >= N_PLR,
 the buffer holds at most N_PLR levels plus those in flight when it filled.
@@ -68,6 +72,7 @@ class PLRBuffer:
             raise ValueError(f"n_plr must be >= 1, got {n_plr}")
         self.rho, self.beta, self.n_plr = float(rho), float(beta), int(n_plr)
         self.levels: list[np.ndarray] = []
+        self.anchors: list[int | None] = []
         self.scores: list[float] = []
         self.last_played: list[int] = []
 
@@ -115,9 +120,13 @@ class PLRBuffer:
         self.last_played[i] = int(episode)
         return i
 
-    def add(self, phi: np.ndarray, score: float, episode: int) -> int:
-        """Insert a newly scored level played at ``episode``; returns its index."""
+    def add(self, phi: np.ndarray, score: float, episode: int, anchor: int | None = None) -> int:
+        """Insert a newly scored level played at ``episode``; returns its index.
+
+        ``anchor`` is the start day it was played from (None: unknown, e.g. a test).
+        """
         self.levels.append(np.asarray(phi, float).copy())
+        self.anchors.append(None if anchor is None else int(anchor))
         self.scores.append(float(score))
         self.last_played.append(int(episode))
         return len(self) - 1
@@ -129,12 +138,15 @@ class PLRBuffer:
     def state_dict(self) -> dict[str, Any]:
         """JSON-able state (for checkpoints)."""
         return {"rho": self.rho, "beta": self.beta, "n_plr": self.n_plr,
-                "levels": [lv.tolist() for lv in self.levels], "scores": list(self.scores),
+                "levels": [lv.tolist() for lv in self.levels], "anchors": list(self.anchors),
+                "scores": list(self.scores),
                 "last_played": list(self.last_played)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output."""
         self.rho, self.beta, self.n_plr = float(state["rho"]), float(state["beta"]), int(state["n_plr"])
         self.levels = [np.asarray(lv, float) for lv in state["levels"]]
+        # Checkpoints from before anchors were kept: unknown (replayed in their own window).
+        self.anchors = [None if a is None else int(a) for a in state.get("anchors", [None] * len(self.levels))]
         self.scores = [float(s) for s in state["scores"]]
         self.last_played = [int(c) for c in state["last_played"]]

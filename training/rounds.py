@@ -222,8 +222,11 @@ class RoundDriver:
         options = []
         for c in choices:
             opt: dict[str, Any] = {"seed": episode_seed(self.seed, c.episode)}
+            if c.start_day is None:  # a new level: anchored at its own episode's first hour
+                c.start_day = self.start_day(c.episode)
             if self.episode_days is not None:
-                opt["start_day"] = self.start_day(c.episode)
+                # A replay starts where its level was made: same first hour, same μ.
+                opt["start_day"] = c.start_day
             if c.phi is None:
                 opt["config"] = self.base_config.copy()
             else:
@@ -239,7 +242,7 @@ class RoundDriver:
                 raise RuntimeError(f"episode {c.episode}: the env deferred an explicit reset")
             if "energyplus_error" in info:  # died in the warm-up: end_round discards the round
                 if c.phi is None:
-                    c.phi = np.asarray(self.base_level_fn(self.start_day(c.episode)), float)
+                    c.phi = np.asarray(self.base_level_fn(c.start_day), float)
                 info["config"] = opt.get("config", np.full((len(c.phi), 3), np.nan))
                 continue
             applied = np.asarray(info["level"], float)

@@ -9,7 +9,8 @@ folder gets:
   file's sha256, package versions, git commit, status and wall time;
 * ``levels.csv`` — one row per training episode: level φ (``phi_*``, what the env
   applied), OU offsets μ (``mu_*``), source (base, uniform, ascent, replay), buffer index,
-  whether the round updated θ, score, return, seed, start day, status (ok / failed /
+  whether the round updated θ, score, return, seed, start day (a replay starts on the
+  day its level was made, so it has that episode's μ), status (ok / failed /
   discarded, with the EnergyPlus error) and ``first_obs_*``: the normalised weather of
   the episode's actual first observation (the warm-up's last hour: the OU noise starts at
   0 and reverts towards μ over τ, so this is close to φ only for the base level);
