@@ -401,7 +401,7 @@ class CurriculumPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         # The driver holds the curriculum, closures and the evaluation env: run state
         # that belongs in checkpoints (JSON), never in the model zip's pickled data.
-        return [*super()._excluded_save_params(), "driver", "_stop"]
+        return [*super()._excluded_save_params(), "driver", "_stop", "update_threads"]
 
     def algorithm_state(self) -> dict[str, float]:
         """What a checkpoint must hold beyond the policy and optimiser (the KL coefficient)."""
@@ -411,11 +411,22 @@ class CurriculumPPO(PPO):
         """Restore :meth:`algorithm_state`'s output."""
         self.kl_coef = float(state.get("kl_coef", self.kl_coef_init))
 
+    #: torch threads of the PPO update (None: leave torch's setting alone). Acting, level
+    #: generation and evaluation run one sample (or a few) at a time and use one thread:
+    #: a second one only adds a barrier per layer, which costs milliseconds per step
+    #: when the other core is busy (measured: a fake-env year 6 s with 1, 22 s with 2).
+    update_threads: int | None = None
+
+    def _threads(self, n: int | None) -> None:
+        if n is not None and th.get_num_threads() != n:
+            th.set_num_threads(n)
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):  # noqa: D102
         if self.driver is None:
             raise RuntimeError("CurriculumPPO.driver is not set")
         if self._stop:
             return False
+        self._threads(1 if self.update_threads is not None else None)
         self.driver.begin_round(self, env)
         ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:
@@ -428,10 +439,12 @@ class CurriculumPPO(PPO):
             # Robust PLR: the new-level round is scored but θ and the optimiser state
             # stay exactly as they are (no zero-gradient Adam step).
             self.logger.record("train/skipped_update", 1)
-        elif self.update == "sb3":
-            super().train()
         else:
-            self._rllib_update()
+            self._threads(self.update_threads)
+            try:
+                super().train() if self.update == "sb3" else self._rllib_update()
+            finally:
+                self._threads(1 if self.update_threads is not None else None)
         if self.driver is not None and self.driver.after_update is not None and not self.driver.after_update(self):
             self._stop = True
 

@@ -164,8 +164,9 @@ class TrainConfig:
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
-    torch_threads : torch intra-op threads (fixed so results are reproducible; 2 = this
-        machine's cores for one run; a sweep of two runs gives each 1).
+    torch_threads : torch intra-op threads of the PPO update (fixed so results are
+        reproducible; 2 = this machine's cores for one run; a sweep of two runs gives each
+        1). Acting, ascent and evaluation use one thread.
     """
 
     algo: str
@@ -430,7 +431,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             diff = sorted(k for k in new if new[k] != old.get(k))
             raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(1)  # acting and evaluation; the update takes cfg.torch_threads
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
@@ -462,6 +463,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
 
     env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
     model = _build_model(cfg, env)
+    model.update_threads = cfg.torch_threads  # the update only; acting uses one thread
     model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
     curriculum = make_sampler(cfg.algo, cfg.seed, cfg.curriculum)
 
