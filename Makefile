@@ -40,15 +40,22 @@ evaluate:
 	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
 		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
 
-# The committed reproduction at a stated budget (README "Results"): train the zoo, evaluate
-# it, build the report. Each step is resumable: rerun to continue.
-ZOO_TIMESTEPS ?= 20160
-ZOO_DAYS ?= 7
+# The reproduction at a stated budget (README "Results"): train the zoo, evaluate it, build
+# the report. Each step is resumable: rerun to continue. Training uses the default schedule
+# (the original code's: 3 envs x full years = 26,280 transitions per PPO update, 40 epochs
+# of minibatch 128, lr 5e-5; ZOO_TIMESTEPS=262800 is 10 updates per run); ZOO_DAYS=D
+# trains on D-day windows instead. A run folder that exists resumes with the settings its
+# run.json records (the committed runs/zoo: 7-day windows, 1 env, SB3's loss).
+ZOO_TIMESTEPS ?= 262800
+ZOO_DAYS ?=
+ZOO_OUT ?= runs/zoo
+ZOO_TRAIN_ARGS ?= --eval-every 30
 EVAL_DAYS ?= 14
-ZOO_RUNS = $(patsubst %/run.json,%,$(wildcard runs/zoo/*/run.json))
+ZOO_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_OUT)/*/run.json))
 zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
-		--timesteps $(ZOO_TIMESTEPS) --episode-days $(ZOO_DAYS) --out runs/zoo -- --eval-every 10
+		--timesteps $(ZOO_TIMESTEPS) $(if $(ZOO_DAYS),--episode-days $(ZOO_DAYS),) --out $(ZOO_OUT) \
+		-- $(ZOO_TRAIN_ARGS)
 evaluate-zoo:
 	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios phi0 extreme \
 		--fidelity 1h 15min --seeds 0 1 2 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
@@ -59,6 +66,7 @@ benchmark:
 	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_agents.py
+	$(PY) benchmarks/bench_training.py
 	$(PY) benchmarks/bench_evaluation.py
 
 # HTML + Markdown comparison report of the standard evaluation (results/zoo from `make evaluate`).

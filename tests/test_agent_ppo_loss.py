@@ -130,3 +130,31 @@ def test_legacy_run_json_reads_back_as_sb3s_loss():
     assert (cfg.ppo.update, cfg.ppo.kl_coef, cfg.ppo.vf_loss_clip) == ("sb3", 0.0, None)
     with pytest.raises(ValueError, match="--ppo-update sb3"):
         PPOConfig(update="sb3")
+
+
+def test_cli_defaults_are_the_original_schedule_and_bad_values_exit_2(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from training.cli import build_parser
+    from training.train_cli import config_from_args
+
+    args = build_parser().parse_args(["train", "--algo", "vanilla", "--timesteps", "26280", "--out", "x"])
+    cfg = config_from_args(args)
+    assert (cfg.n_envs, cfg.episode_days, cfg.episode_steps * cfg.n_envs) == (3, None, 26280)
+    p = cfg.ppo
+    assert (p.learning_rate, p.clip_range, p.gamma, p.n_epochs, p.batch_size, p.gae_lambda, p.vf_coef,
+            p.vf_loss_clip, p.kl_coef, p.kl_target, p.max_grad_norm, p.update) == \
+        (5e-5, 0.3, 0.8, 40, 128, 1.0, 1.0, 10.0, 0.2, 0.01, None, "rllib")
+    assert (cfg.policy.activation, cfg.policy.shared_trunk, cfg.policy.dropout) == ("tanh", True, 0.1)
+    args = build_parser().parse_args(["train", "--algo", "vanilla", "--timesteps", "1", "--out", "x",
+                                      "--no-shared-trunk", "--activation", "relu", "--vf-loss-clip", "none",
+                                      "--eval-scenarios", "phi0"])
+    cfg = config_from_args(args)
+    assert (cfg.policy.shared_trunk, cfg.ppo.vf_loss_clip, cfg.eval_sets) == (False, None, ("phi0",))
+    res = subprocess.run([sys.executable, "-m", "training", "train", "--algo", "vanilla", "--timesteps", "24",
+                          "--out", str(tmp_path / "bad"), "--kl-target", "0"], capture_output=True, text=True,
+                         timeout=120, cwd=Path(__file__).resolve().parents[1])
+    assert res.returncode == 2 and "--kl-target" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()

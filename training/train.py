@@ -48,7 +48,7 @@ from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
-from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from training.train_eval import CURVE_SETS, EVAL_COLUMNS, curve_scenarios, evaluate_policy
 from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
@@ -161,6 +161,8 @@ class TrainConfig:
         3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
     eval_every : training-curve evaluation every this many episodes (0 = never).
+    eval_sets : scenario sets of the training curve ("phi0", "extreme"; default both, the
+        paper's Fig. 3); ("phi0",) makes each evaluation one episode instead of six.
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
@@ -176,6 +178,7 @@ class TrainConfig:
     n_envs: int = 3
     timesteps_per_hour: int = 1
     eval_every: int = 10
+    eval_sets: tuple[str, ...] = CURVE_SETS
     eval_seed: int = 0
     eval_start_day: int | None = None
     checkpoint_every: int = 10
@@ -197,6 +200,10 @@ class TrainConfig:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
         self.curriculum = self.curriculum.resolved(self.algo)
         self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
+        self.eval_sets = tuple(self.eval_sets)
+        unknown = [s for s in self.eval_sets if s not in CURVE_SETS]
+        if unknown or not self.eval_sets:
+            raise ValueError(f"--eval-scenarios must be some of {CURVE_SETS}, got {list(self.eval_sets)}")
 
     @property
     def episode_steps(self) -> int:
@@ -207,6 +214,7 @@ class TrainConfig:
         """JSON-able form (recorded in run.json, compared on resume)."""
         d = asdict(self)
         d["policy"]["hidden_sizes"] = list(self.policy.hidden_sizes)
+        d["eval_sets"] = list(self.eval_sets)
         return d
 
     @classmethod
@@ -459,7 +467,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     if base_level_fn is None:
         base_level_fn = (_window_level_fn(base_config, weather_path) if cfg.episode_days
                          else (lambda day: base_level))
-    scenarios = curve_scenarios() if scenarios is None and cfg.eval_every else (scenarios or [])
+    scenarios = curve_scenarios(cfg.eval_sets) if scenarios is None and cfg.eval_every else (scenarios or [])
 
     env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
     model = _build_model(cfg, env)
@@ -491,7 +499,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
                                 "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
                                 "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
-                                "eval_every": cfg.eval_every, "eval_seed": cfg.eval_seed,
+                                "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
+                                "eval_seed": cfg.eval_seed,
                                 "eval_start_day": cfg.eval_start_day,
                                 "checkpoint_every": cfg.checkpoint_every,
                                 "torch_threads": cfg.torch_threads}),

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from training.curricula import ALGORITHMS, CurriculumConfig
 from training.plr import SCORE_FUNCTIONS
+from training.train_eval import CURVE_SETS
 from training.train import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
 
 
@@ -43,6 +44,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--stop-after-episodes", type=int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
     p.add_argument("--eval-every", type=int, default=10, help="training-curve evaluation every K episodes (0: off)")
+    p.add_argument("--eval-scenarios", nargs="+", choices=CURVE_SETS, default=list(CURVE_SETS),
+                   help="scenario sets of the training curve (phi0 alone: one episode per evaluation)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--eval-start-day", type=int, default=None, help="start day of evaluation windows (default 1)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="checkpoint every K episodes")
@@ -96,7 +99,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise SystemExit("--algo and --timesteps are required (unless --resume of an existing run)")
     return TrainConfig(
         algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
-        n_envs=args.n_envs, eval_every=args.eval_every, eval_seed=args.eval_seed,
+        n_envs=args.n_envs, eval_every=args.eval_every, eval_sets=tuple(args.eval_scenarios),
+        eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
         torch_threads=args.torch_threads,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
