@@ -18,7 +18,8 @@ def linear_dropout_critic() -> MCDropoutPolicy:
 
     Its dropout variance is p/(1-p) * sum_j phi_j^2: it grows along +phi, a known direction.
     """
-    pol = MCDropoutPolicy(OBS, ACT, lambda _: 1e-3, hidden_sizes=(5,), dropout=P)
+    pol = MCDropoutPolicy(OBS, ACT, lambda _: 1e-3, hidden_sizes=(5,), dropout=P, activation="relu",
+                          shared_trunk=False)
     with torch.no_grad():
         lin = pol.mlp_extractor.value_net[0]
         lin.weight.zero_()
@@ -102,3 +103,34 @@ def test_bad_arguments_are_rejected():
         generate_level(pol.value_uncertainty, s0_with(0.5), PHI_INDEX, method="sgd")
     with pytest.raises(ValueError, match="exceed"):
         generate_level(pol.value_uncertainty, s0_with(0.5), PHI_INDEX, lb=0.8, ub=0.2)
+
+
+def test_diagnostics_at_phi0_and_at_the_end():
+    """Known uncertainty L(φ) = Σ (φ - c)²: L and ‖∇L‖ at φ0, the regulariser, the distance."""
+    c = torch.tensor([0.9, 0.1, 0.8, 0.2, 0.7])
+    idx = list(PHI_INDEX)
+
+    def unc(obs, n_passes):
+        return ((obs[:, idx] - c) ** 2).sum(-1)
+
+    phi0 = 0.4
+    r = generate_level(unc, s0_with(phi0), PHI_INDEX, gamma=0.5, eta=0.02, n_steps=20)
+    start = torch.full((5,), phi0)
+    assert r.uncertainty_start == pytest.approx(float(((start - c) ** 2).sum()), rel=1e-6)
+    assert r.grad_norm_start == pytest.approx(float(torch.linalg.vector_norm(2 * (start - c))), rel=1e-6)
+    dist = float(np.linalg.norm(r.phi - phi0))
+    assert dist > 0.05  # it moved
+    assert r.distance == pytest.approx(dist, rel=1e-5)
+    assert r.regulariser == pytest.approx(0.5 * dist, rel=1e-5)
+    d = r.diagnostics()
+    assert d["ascent_uncertainty_end"] == r.uncertainty[-1] == pytest.approx(float(((torch.as_tensor(r.phi) - c) ** 2).sum()), rel=1e-5)
+
+
+def test_diagnostics_leave_the_ascents_dropout_draws_unchanged():
+    """The φ0 diagnostics put torch's RNG back: Adam's first step sees the same masks."""
+    pol = MCDropoutPolicy(OBS, ACT, lambda _: 1e-3)  # default: shared Tanh trunk, dropout 0.1
+    pol.set_training_mode(False)
+    torch.manual_seed(4)
+    r = generate_level(pol.value_uncertainty, s0_with(0.3), PHI_INDEX, method="adam", n_steps=3, module=pol)
+    assert r.uncertainty_start == r.uncertainty[0] > 0
+    assert r.grad_norm_start > 0

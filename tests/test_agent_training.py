@@ -205,3 +205,37 @@ def test_a_round_energyplus_cannot_finish_is_discarded_and_training_goes_on(tmp_
     for prev, cur in zip(snaps, snaps[1:]):
         if cur[0]:  # a failed round changes nothing
             assert cur[1] == prev[1] and all(torch.equal(a, b) for a, b in zip(prev[2], cur[2]))
+
+
+def test_levels_csv_records_the_ascent_diagnostics(tmp_path):
+    out = run(tmp_path, "activeplr", 6, seed=3, curriculum=CurriculumConfig(n_plr=3, ascent_steps=8))
+    rows = read_csv(out / "levels.csv")
+    ascent = [r for r in rows if r["source"] == "ascent"]
+    replays = [r for r in rows if r["source"] == "replay"]
+    assert ascent and replays
+    for r in ascent:
+        d = {k: float(r[k]) for k in r if k.startswith("ascent_")}
+        assert len(d) == 5 and all(np.isfinite(v) for v in d.values())
+        assert d["ascent_uncertainty_phi0"] > 0 and d["ascent_grad_norm_phi0"] > 0
+        # φ0 of these runs is 0.3 everywhere (base_level_fn); φ is what the env applied.
+        dist = float(np.linalg.norm(phi_of(r) - 0.3))
+        assert d["ascent_distance"] == pytest.approx(dist, rel=1e-4, abs=1e-6)
+        assert d["ascent_regulariser"] == pytest.approx(0.5 * d["ascent_distance"], rel=1e-12)
+    assert all(r[k] == "" for r in replays for k in r if k.startswith("ascent_"))
+
+
+def test_a_run_from_before_the_diagnostics_resumes_with_its_own_header(tmp_path):
+    from training.train import LEGACY_LEVEL_COLUMNS
+
+    kw = dict(curriculum=CurriculumConfig(n_plr=3, ascent_steps=3), checkpoint_every=1)
+    b = run(tmp_path, "activeplr", 4, seed=2, name="old", stop_after_episodes=2, **kw)
+    rows = read_csv(b / "levels.csv")
+    with open(b / "levels.csv", "w", newline="") as fh:  # as an older version wrote it
+        w = csv.DictWriter(fh, fieldnames=LEGACY_LEVEL_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    cfg = TrainConfig.from_dict(json.loads((b / "run.json").read_text())["config"])
+    train(cfg, b, resume=True, env_factory=fake.FakeBuildingEnv, vec_env="dummy", quiet=True,
+          base_level_fn=lambda day: np.full(5, 0.3))
+    after = read_csv(b / "levels.csv")
+    assert len(after) == 4 and list(after[0]) == list(LEGACY_LEVEL_COLUMNS)

@@ -57,6 +57,10 @@ class AscentResult:
     objective : O at the same points.
     multipliers : Lagrange multipliers ([lower..., upper...]) after every step, shape
         (n_steps + 1, 2k) (row 0 = the initial zeros); (n_steps + 1, 0) for "adam".
+    uncertainty_start : L at the start φ0 (the same dropout masks as the first step's).
+    grad_norm_start : ‖∇φ L‖ at φ0 (same masks): how hard the critic pulls away from φ0.
+    distance : ‖φ - anchor‖ of the result (normalised level units).
+    regulariser : γ ‖φ - anchor‖, the soft constraint's value at the result.
     """
 
     phi: np.ndarray
@@ -64,6 +68,22 @@ class AscentResult:
     uncertainty: np.ndarray
     objective: np.ndarray
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    uncertainty_start: float = float("nan")
+    grad_norm_start: float = float("nan")
+    distance: float = float("nan")
+    regulariser: float = float("nan")
+
+    def diagnostics(self) -> dict[str, float]:
+        """The per-level numbers levels.csv records (``ascent_*`` columns)."""
+        return {"ascent_uncertainty_phi0": self.uncertainty_start,
+                "ascent_uncertainty_end": float(self.uncertainty[-1]) if len(self.uncertainty) else float("nan"),
+                "ascent_grad_norm_phi0": self.grad_norm_start, "ascent_regulariser": self.regulariser,
+                "ascent_distance": self.distance}
+
+
+#: levels.csv columns of :meth:`AscentResult.diagnostics`.
+DIAGNOSTIC_COLUMNS: tuple[str, ...] = ("ascent_uncertainty_phi0", "ascent_uncertainty_end",
+                                       "ascent_grad_norm_phi0", "ascent_regulariser", "ascent_distance")
 
 
 class ProjectedExtraAdam(cooper.optim.ExtraAdam):
@@ -186,6 +206,14 @@ def generate_level(uncertainty_fn: UncertaintyFn, s0: np.ndarray, phi_index: tup
     objs: list[float] = []
     mults: list[np.ndarray] = []
     with _FrozenParams(module):
+        # Diagnostics at φ0 with the RNG state put back: the ascent below draws exactly
+        # the dropout masks it would without them.
+        rng = torch.get_rng_state()
+        p0 = phi.detach().clone().requires_grad_(True)
+        u0 = uncertainty_fn(s0_t.index_put((idx,), p0).unsqueeze(0), n_passes).reshape(())
+        (g0,) = torch.autograd.grad(u0, p0)
+        torch.set_rng_state(rng)
+        unc_start, grad_start = float(u0.detach()), float(torch.linalg.vector_norm(g0))
         if method == "cooper":
             cmp = LevelAscentProblem(objective, lb_t, ub_t)
             if project:
@@ -224,6 +252,8 @@ def generate_level(uncertainty_fn: UncertaintyFn, s0: np.ndarray, phi_index: tup
         uncs.append(float(unc))
     trajectory = torch.stack(traj).double().numpy()
     multipliers = np.stack(mults) if mults else np.zeros((len(traj), 0))
+    distance = float(torch.linalg.vector_norm(final - anchor))
     return AscentResult(phi=final.double().numpy(), trajectory=trajectory,
                         uncertainty=np.array(uncs), objective=np.array(objs),
-                        multipliers=multipliers)
+                        multipliers=multipliers, uncertainty_start=unc_start,
+                        grad_norm_start=grad_start, distance=distance, regulariser=gamma * distance)

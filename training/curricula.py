@@ -56,6 +56,8 @@ class LevelChoice:
         weather minus the base weather then). Replays carry the anchor of the episode
         that made the level, so they reproduce its μ and window; new levels get their
         own episode's start day from the driver. None: not yet set.
+    diagnostics : the ascent's numbers for a level made by uncertainty ascent
+        (:meth:`training.ascent.AscentResult.diagnostics`), else None.
     """
 
     episode: int
@@ -64,6 +66,7 @@ class LevelChoice:
     buffer_index: int | None = None
     update: bool = True
     start_day: int | None = None
+    diagnostics: dict[str, float] | None = None
 
     @property
     def replayed(self) -> bool:
@@ -194,7 +197,7 @@ class DomainRandomizationSampler(LevelSampler):
                 for _ in range(n)]
 
 
-def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> np.ndarray:
+def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> asc.AscentResult:
     if context.uncertainty_fn is None:
         raise ValueError("uncertainty ascent needs context.uncertainty_fn (the policy)")
     result = asc.generate_level(
@@ -202,7 +205,7 @@ def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) ->
         eta=config.eta, n_steps=config.ascent_steps, n_passes=config.n_passes,
         method=config.ascent_method, project=config.project, dual_lr=config.dual_lr,
         module=context.module)
-    return result.phi
+    return result
 
 
 class ActiveRLSampler(LevelSampler):
@@ -215,8 +218,12 @@ class ActiveRLSampler(LevelSampler):
         self.config = config or CurriculumConfig()
 
     def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
-        return [LevelChoice(self._take_episode(), _ascent_level(self.config, context, j), "ascent")
-                for j in range(n)]
+        out = []
+        for j in range(n):
+            result = _ascent_level(self.config, context, j)
+            out.append(LevelChoice(self._take_episode(), result.phi, "ascent",
+                                   diagnostics=result.diagnostics()))
+        return out
 
 
 class PLRSampler(LevelSampler):
@@ -244,9 +251,13 @@ class PLRSampler(LevelSampler):
         self.buffer = PLRBuffer(self.config.rho, self.config.beta, self.config.n_plr)
 
     def _new(self, context: LevelContext, slot: int) -> LevelChoice:
-        phi = (self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS) if self.new_levels == "uniform"
-               else _ascent_level(self.config, context, slot))
-        return LevelChoice(self._take_episode(), phi, self.new_levels, None, update=not self.robust)
+        if self.new_levels == "uniform":
+            phi, diagnostics = self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS), None
+        else:
+            result = _ascent_level(self.config, context, slot)
+            phi, diagnostics = result.phi, result.diagnostics()
+        return LevelChoice(self._take_episode(), phi, self.new_levels, None, update=not self.robust,
+                           diagnostics=diagnostics)
 
     def _replay(self) -> LevelChoice:
         c = self._take_episode()

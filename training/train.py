@@ -13,7 +13,9 @@ folder gets:
   day its level was made, so it has that episode's μ), status (ok / failed /
   discarded, with the EnergyPlus error) and ``first_obs_*``: the normalised weather of
   the episode's actual first observation (the warm-up's last hour: the OU noise starts at
-  0 and reverts towards μ over τ, so this is close to φ only for the base level);
+  0 and reverts towards μ over τ, so this is close to φ only for the base level); for
+  levels made by uncertainty ascent ``ascent_*``: the critic's uncertainty at φ0 and at
+  the result, ‖∇φ uncertainty‖ at φ0, the regulariser γ‖φ − φ0‖ and ‖φ − φ0‖;
 * ``progress.csv`` — SB3's log (one row per round);
 * ``eval_curve.csv`` — timesteps, episode, scenario, reward_mean every ``eval_every``
   episodes (and at the start and the end);
@@ -43,6 +45,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from training import run_files as rf
+from training.ascent import DIAGNOSTIC_COLUMNS
 from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
@@ -59,11 +62,13 @@ DAYS_PER_YEAR = 365
 BASE_RESET_SEED = 0
 BASE_RESET_TRIES = 5
 
-LEVEL_COLUMNS: tuple[str, ...] = (
+#: levels.csv before the ascent diagnostics (a run resumed from then keeps this header).
+LEGACY_LEVEL_COLUMNS: tuple[str, ...] = (
     "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
     *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
     "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
     *(f"first_obs_{v}" for v in VARIABLE_NAMES))
+LEVEL_COLUMNS: tuple[str, ...] = (*LEGACY_LEVEL_COLUMNS, *DIAGNOSTIC_COLUMNS)
 
 
 @dataclass
@@ -367,6 +372,13 @@ def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> Cur
         seed=cfg.seed, device="cpu", verbose=0)
 
 
+def _csv_header(path: Path) -> list[str]:
+    import csv
+
+    with open(path, newline="") as fh:
+        return next(csv.reader(fh), [])
+
+
 def _error_summary(text: str) -> str:
     """One line for levels.csv: the Severe/Fatal lines of an EnergyPlus error first."""
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
@@ -396,6 +408,8 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
             row[f"mu_{name}"] = repr(float(mu[k]))
             row[f"first_obs_{name}"] = ("" if rec.first_weather is None or "energyplus_error" in info
                                         else repr(float(rec.first_weather[j][k])))
+        for name in DIAGNOSTIC_COLUMNS:  # new ascent levels only (replays: see their origin row)
+            row[name] = "" if c.diagnostics is None else repr(float(c.diagnostics[name]))
         rows.append(row)
     return rows
 
@@ -489,7 +503,10 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             rf.truncate_rows(out / name, n)
         # Re-open the progress log after cutting it back.
         model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
-    levels_csv = rf.CSVAppender(levels_path, LEVEL_COLUMNS)
+    level_columns = LEVEL_COLUMNS
+    if resume and rf.count_rows(levels_path) and _csv_header(levels_path) == list(LEGACY_LEVEL_COLUMNS):
+        level_columns = LEGACY_LEVEL_COLUMNS  # a run from before the ascent diagnostics
+    levels_csv = rf.CSVAppender(levels_path, level_columns)
     eval_csv = rf.CSVAppender(eval_path, EVAL_COLUMNS)
 
     if not (resume and run_json.exists()):
@@ -535,7 +552,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         state["last_ckpt_episode"] = curriculum.episode
 
     def on_round_end(rec: RoundRecord) -> None:
-        levels_csv.append(_level_rows(rec, state["rounds"]))
+        levels_csv.append([{k: row[k] for k in level_columns} for row in _level_rows(rec, state["rounds"])])
         state["rounds"] += 1
 
     total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
