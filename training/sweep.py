@@ -101,8 +101,6 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     train_args : extra arguments for ``python -m training train`` (``--episode-days D``,
         ``--stop-after-episodes N`` ...); they must be the same on every continuation.
     executor : ``local`` (a pool of ``workers`` processes, default one per core) or ``ray``.
-        Locally each run gets ``cores // parallel runs`` torch threads unless
-        ``train_args`` set ``--torch-threads`` (a resumed run keeps its recorded count).
     address : Ray cluster address (default: start or join a local instance).
     """
     import os
@@ -113,12 +111,6 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     todo = [r for r in runs if r.needs_work(timesteps)]
     rows: dict[str, dict] = {r.name: {"algo": r.algo, "seed": r.seed, "run": str(r.out), "rc": 0,
                                      "wall_s": 0.0} for r in runs}
-    train_args = list(train_args)
-    if executor == "local" and "--torch-threads" not in train_args and todo:
-        # Share the cores among the runs that train at once (one run alone gets them all).
-        cores = os.cpu_count() or 1
-        parallel = min(workers or cores, len(todo))
-        train_args += ["--torch-threads", str(max(1, cores // parallel))]
     cmds = {r.name: r.command(timesteps, train_args) for r in todo}
     logs = {r.name: str(r.out / LOG_NAME) for r in todo}
     bar = tqdm(total=len(todo), desc="training runs", unit="run", disable=quiet)

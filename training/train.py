@@ -172,8 +172,10 @@ class TrainConfig:
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
     torch_threads : torch intra-op threads of the PPO update (fixed so results are
-        reproducible; 2 = this machine's cores for one run; a sweep of two runs gives each
-        1). Acting, ascent and evaluation use one thread.
+        reproducible). Default 1: on this shared 2-core machine a second thread made one
+        epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
+        a thread the scheduler has given away). Acting, ascent and evaluation always use
+        one thread.
     """
 
     algo: str
@@ -187,7 +189,7 @@ class TrainConfig:
     eval_seed: int = 0
     eval_start_day: int | None = None
     checkpoint_every: int = 10
-    torch_threads: int = 2
+    torch_threads: int = 1
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -361,7 +363,8 @@ def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
 
 def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> CurriculumPPO:
     policy_kwargs = _policy_kwargs(cfg)
-    policy_kwargs["optimizer_kwargs"] = {"eps": p.adam_eps}
+    # Fused Adam: the same update rule in one kernel (measured 4.7 vs 5.3 ms per minibatch).
+    policy_kwargs["optimizer_kwargs"] = {"eps": p.adam_eps, **({"fused": True} if p.update == "rllib" else {})}
     return CurriculumPPO(
         MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
         batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,

@@ -50,7 +50,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--eval-start-day", type=int, default=None, help="start day of evaluation windows (default 1)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="checkpoint every K episodes")
     p.add_argument("--torch-threads", type=int, default=TrainConfig.torch_threads,
-                   help="torch threads of the training process (2 = both cores; 1 per run in a 2-run sweep)")
+                   help="torch threads of the PPO update (default 1: a second one is far slower on a busy machine)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.train.PPOConfig)")
     d = PPOConfig()

@@ -1,0 +1,225 @@
+"""Benchmark: training throughput with the default schedule, and where the time goes.
+
+The schedule is ``python -m training train``'s default (the original code's): 3
+environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO update,
+40 epochs of minibatch 128, shared 2x256 Tanh/Dropout trunk, on the default building.
+
+1. **One run using both cores**: ``--updates`` updates of a vanilla run in this process
+   (3 EnergyPlus subprocesses; the update on the default 1 torch thread), instrumented: wall time of
+   the rollouts, of the policy's forward passes inside them, of the rounds' resets, and
+   of the PPO updates.
+2. **A two-run sweep**: ``python -m training sweep`` with two vanilla seeds in parallel
+   (1 torch thread each), the same number of updates; aggregate steps/s over its wall time
+   (process start-up and the base episode included).
+3. **References in the same process**: one annual episode of the environment with a
+   constant action and a plain EnergyPlus run of the same prepared model
+   (``bench_env.episode`` / ``bench_env.plain``): EnergyPlus vs the environment's own
+   overhead; and ActiveRL level generation (N = 91, C = 10) with the default network.
+
+Prints the breakdown table, then as its last line
+``training: N env steps/s (...)`` (N: the one-run rate over its update cycles).
+The machine's load average is printed before and after: the numbers are wall times on a
+shared 2-core machine.
+
+    python benchmarks/bench_training.py [--updates 2] [--skip-sweep] [--skip-references]
+"""
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from training.policy import MCDropoutPolicy  # noqa: E402
+from training.rounds import CurriculumPPO, RoundDriver  # noqa: E402
+from training.train import HOURS_PER_DAY, DAYS_PER_YEAR, TrainConfig, train  # noqa: E402
+
+YEAR = HOURS_PER_DAY * DAYS_PER_YEAR
+
+
+class Timers:
+    """Wall-clock totals of wrapped methods (class-level wrappers; this process only)."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self._undo: list[tuple[type, str, object]] = []
+
+    def wrap(self, cls: type, name: str, key: str) -> None:
+        original = getattr(cls, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.total[key] = self.total.get(key, 0.0) + time.perf_counter() - t0
+                self.calls[key] = self.calls.get(key, 0) + 1
+
+        setattr(cls, name, timed)
+        self._undo.append((cls, name, original))
+
+    def restore(self) -> None:
+        for cls, name, original in reversed(self._undo):
+            setattr(cls, name, original)
+        self._undo.clear()
+
+
+def one_run(updates: int, root: Path, threads: int) -> dict[str, float]:
+    """Train ``updates`` default-schedule updates of a vanilla run, instrumented."""
+    cfg = TrainConfig(algo="vanilla", timesteps=updates * 3 * YEAR, seed=0, eval_every=0,
+                      checkpoint_every=0, torch_threads=threads)
+    timers = Timers()
+    timers.wrap(CurriculumPPO, "collect_rollouts", "rollout")
+    timers.wrap(CurriculumPPO, "train", "update")
+    timers.wrap(RoundDriver, "begin_round", "reset")
+    timers.wrap(MCDropoutPolicy, "forward", "inference")
+    marks: list[float] = []
+    t0 = time.perf_counter()
+    try:
+        train(cfg, root / "one-run", quiet=True, round_hook=lambda m, rec: marks.append(time.perf_counter()))
+    finally:
+        timers.restore()
+    wall = time.perf_counter() - t0
+    info = json.loads((root / "one-run" / "run.json").read_text())
+    steps = int(info["num_timesteps"])
+    cycles = timers.total["rollout"] + timers.total["update"]
+    return {"steps": steps, "wall_s": wall, "cycle_s": cycles, "setup_s": wall - cycles,
+            "rollout_s": timers.total["rollout"], "update_s": timers.total["update"],
+            "reset_s": timers.total["reset"], "inference_s": timers.total["inference"],
+            "inference_calls": timers.calls["inference"], "updates": len(marks),
+            "steps_per_s": steps / cycles, "steps_per_s_wall": steps / wall}
+
+
+def sweep_two(updates: int, root: Path) -> dict[str, float]:
+    """Two vanilla runs in parallel through ``python -m training sweep``; aggregate rate."""
+    from training.sweep import sweep
+
+    t0 = time.perf_counter()
+    table = sweep(["vanilla"], [0, 1], updates * 3 * YEAR, root / "sweep", workers=2, quiet=True,
+                  train_args=["--eval-every", "0", "--checkpoint-every", "0"])
+    wall = time.perf_counter() - t0
+    if not (table["rc"] == 0).all():
+        logs = [str(Path(r) / "train.log") for r in table["run"]]
+        raise RuntimeError(f"a sweep run failed: see {logs}")
+    steps = sum(int(json.loads((Path(r) / "run.json").read_text())["num_timesteps"]) for r in table["run"])
+    threads = [json.loads((Path(r) / "run.json").read_text())["config"]["torch_threads"] for r in table["run"]]
+    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "threads": threads}
+
+
+def references(root: Path) -> dict[str, float]:
+    """One annual env episode (constant action) and plain EnergyPlus on the same model."""
+    import bench_env
+
+    kwargs = {}
+    if "building" in inspect.signature(bench_env.episode).parameters:
+        from training.train import TrainConfig as _T
+
+        kwargs["building"] = getattr(_T, "building", None) or "5zone"
+    reset_s, episode_s, _cpu, run_dir = bench_env.episode(1, root / "ref", 0, **kwargs)
+    model = bench_env.constant_setpoint_model(run_dir)
+    plain_s, _ = bench_env.plain(run_dir, model, "plain")
+    return {"env_reset_s": reset_s, "env_episode_s": episode_s, "plain_s": plain_s}
+
+
+def level_generation(repeats: int = 3) -> float:
+    """Median seconds per ActiveRL level (cooper, N = 91, C = 10) with the default network."""
+    import gymnasium as gym
+
+    from training.ascent import generate_level
+
+    torch.set_num_threads(1)
+    n_obs = 20
+    try:
+        from training.env import OBSERVATION_NAMES
+
+        n_obs = len(OBSERVATION_NAMES)
+    except ImportError:
+        pass
+    pol = MCDropoutPolicy(gym.spaces.Box(0.0, 1.0, (n_obs,), np.float32),
+                          gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 5e-5)
+    pol.set_training_mode(False)
+    s0 = np.full(n_obs, 0.5, np.float32)
+    times = []
+    for k in range(repeats):
+        torch.manual_seed(k)
+        t0 = time.perf_counter()
+        generate_level(pol.value_uncertainty, s0, tuple(range(5)), module=pol)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=int, default=2, help="PPO updates per run (26,280 steps each)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the one-run update (default: the training default)")
+    parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument("--skip-references", action="store_true")
+    parser.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
+    args = parser.parse_args()
+    load0 = os.getloadavg()
+    print(f"cores {os.cpu_count()}, load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    root = Path(tempfile.mkdtemp(prefix="bench-training-")) if args.keep is None else args.keep
+    root.mkdir(parents=True, exist_ok=True)
+    try:
+        ref = {} if args.skip_references else references(root)
+        level_s = level_generation()
+        one = one_run(args.updates, root, args.threads)
+        two = None if args.skip_sweep else sweep_two(args.updates, root)
+    finally:
+        if args.keep is None:
+            shutil.rmtree(root, ignore_errors=True)
+    load1 = os.getloadavg()
+
+    n_up = one["updates"]
+    per_update = {k: one[k] / n_up for k in ("rollout_s", "inference_s", "reset_s", "update_s")}
+    steps_up = 3 * YEAR
+    print(f"\none run, both cores: {n_up} updates x {steps_up:,} steps (3 envs x full year, 40 epochs of 128, "
+          f"update on {args.threads} torch threads)")
+    rows: list[tuple[str, float, str]] = []
+    if ref:
+        eplus = 3 * ref["plain_s"] / 2  # three years on two cores
+        overhead = 3 * max(ref["env_episode_s"] - ref["plain_s"], 0.0) / 2
+        rows += [("EnergyPlus (plain run of the model, 3 years / 2 cores)", eplus, "reference"),
+                 ("env overhead (env episode - plain, 3 years / 2 cores)", overhead, "reference")]
+    other = per_update["rollout_s"] - per_update["inference_s"] - per_update["reset_s"]
+    rows += [("rollout wall (measured)", per_update["rollout_s"], "measured"),
+             ("  of which policy inference (main process)", per_update["inference_s"], "measured"),
+             ("  of which resets / level hand-over", per_update["reset_s"], "measured"),
+             ("  of which waiting on the envs, IPC, SB3 buffer", other, "measured"),
+             ("PPO update (40 epochs x 205 minibatches)", per_update["update_s"], "measured"),
+             ("level generation (ActiveRL/ActivePLR, 3 levels; 0 for vanilla)", 3 * level_s, "measured"),
+             ("per update, vanilla (rollout + update)", per_update["rollout_s"] + per_update["update_s"], "measured")]
+    print(f"{'component':68s} {'s/update':>9s} {'ms/step':>8s}")
+    for name, sec, kind in rows:
+        print(f"{name:68s} {sec:9.2f} {1e3 * sec / steps_up:8.3f}  ({kind})")
+    if ref:
+        print(f"reference episode: reset {ref['env_reset_s']:.2f} s, annual episode {ref['env_episode_s']:.2f} s, "
+              f"plain EnergyPlus {ref['plain_s']:.2f} s ({ref['env_episode_s'] / ref['plain_s']:.2f}x)")
+    print(f"one run: {one['steps']:,} steps, update cycles {one['cycle_s']:.1f} s -> {one['steps_per_s']:.0f} steps/s; "
+          f"whole run {one['wall_s']:.1f} s incl. set-up {one['setup_s']:.1f} s -> {one['steps_per_s_wall']:.0f} steps/s")
+    if two is not None:
+        print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
+              f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate")
+    print(f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    sweep_text = "" if two is None else f"; two-run sweep {two['steps_per_s']:.0f} in aggregate"
+    print(f"training: {one['steps_per_s']:.0f} env steps/s (one run on 2 cores, default schedule, "
+          f"{n_up} updates of 26,280{sweep_text}; load {load0[0]:.1f}->{load1[0]:.1f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
