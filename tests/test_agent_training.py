@@ -239,3 +239,18 @@ def test_a_run_from_before_the_diagnostics_resumes_with_its_own_header(tmp_path)
           base_level_fn=lambda day: np.full(5, 0.3))
     after = read_csv(b / "levels.csv")
     assert len(after) == 4 and list(after[0]) == list(LEGACY_LEVEL_COLUMNS)
+
+
+def test_the_initial_policy_is_kept_as_an_agent_folder(tmp_path):
+    out = run(tmp_path, "vanilla", 2, name="v0")
+    first = load_agent(out / "initial")
+    final = load_agent(out)
+    assert (first.name, first.algo) == ("v0-initial", "vanilla-initial")
+    again = run(tmp_path, "vanilla", 1, name="v1")  # same seed: the same initial weights
+    sa, sb = first.policy.state_dict(), load_agent(again / "initial").policy.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert not all(torch.equal(sa[k], final.policy.state_dict()[k]) for k in sa)  # trained since
+    from evaluation.agents import resolve_agents
+
+    specs = resolve_agents([str(out), str(out / "initial")])
+    assert [s.name for s in specs] == ["v0", "v0-initial"]

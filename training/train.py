@@ -4,6 +4,8 @@
 folder gets:
 
 * ``model.zip`` — the final SB3 model (policy + optimiser);
+* ``initial/`` — the untrained policy as an agent folder of its own (run.json named
+  ``<name>-initial``, algo ``<algo>-initial``, model.zip), to evaluate against the final one;
 * ``run.json`` — algorithm, seed, every hyperparameter (SB3 defaults included), the
   observation normaliser, the base first observation and configuration, the weather
   file's sha256, package versions, git commit, status and wall time;
@@ -57,6 +59,8 @@ from weatherfit.variables import VARIABLE_NAMES
 
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
+#: Sub-folder of a run holding its untrained policy as an agent folder.
+INITIAL_DIR = "initial"
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation
 #: is the end of the warm-up, before the noise matters).
 BASE_RESET_SEED = 0
@@ -375,6 +379,32 @@ def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> Cur
         seed=cfg.seed, device="cpu", verbose=0)
 
 
+def _save_model(model: CurriculumPPO, path: Path) -> None:
+    """``model.save`` to ``path`` atomically (a partial zip never takes its name)."""
+    tmp_zip = path.with_name(f".{path.stem}.part")
+    model.save(tmp_zip)
+    # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
+    saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+    saved.replace(path)
+
+
+def _save_initial(out: Path, model: CurriculumPPO) -> None:
+    """``out/initial``: the untrained policy as an agent folder of its own.
+
+    So the initial policy can be evaluated like any run (``python -m evaluation run
+    --agents RUN RUN/initial ...``): its run.json is the run's, named ``<name>-initial``
+    with algo ``<algo>-initial`` (kept apart from trained agents in the results).
+    """
+    info = rf.read_json(out / rf.RUN_JSON)
+    folder = out / INITIAL_DIR
+    folder.mkdir(exist_ok=True)
+    _save_model(model, folder / rf.MODEL_ZIP)
+    rf.write_json(folder / rf.RUN_JSON, {
+        **info, "name": f"{info['name']}-initial", "algo": f"{info['algo']}-initial",
+        "status": "complete", "num_timesteps": 0, "episodes": 0,
+        "initial_of": info["name"], "model_file": rf.MODEL_ZIP})
+
+
 def _csv_header(path: Path) -> list[str]:
     import csv
 
@@ -536,6 +566,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "packages": rf.package_versions(), "git_commit": rf.git_commit(),
             "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
         })
+    if not (out / INITIAL_DIR / rf.RUN_JSON).exists() and model.num_timesteps == 0:
+        _save_initial(out, model)
 
     eval_start = cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None)
 
@@ -595,11 +627,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
                 run_eval(curriculum.episode)
             if state["last_ckpt_episode"] != curriculum.episode or not (out / rf.MODEL_ZIP).exists():
                 checkpoint()
-            tmp_zip = out / ".model.zip.part"
-            model.save(tmp_zip)
-            # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
-            saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
-            saved.replace(out / rf.MODEL_ZIP)
+            _save_model(model, out / rf.MODEL_ZIP)
     except BaseException as exc:
         info = rf.read_json(run_json)
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
