@@ -94,7 +94,14 @@ def test_training_adapts_the_kl_coefficient_each_update_and_records_it(tmp_path,
     assert int(rows[0]["train/minibatches"]) == 4 * 3  # 24 samples / 8, x 4 epochs
     import json
 
-    hp = json.loads((out / "run.json").read_text())["hyperparameters"]
+    info = json.loads((out / "run.json").read_text())
+    # After the 6th update (whose statistics SB3 never writes): one of the rule's three moves
+    # from the coefficient it used, the halving for the tiny step.
+    c6 = float(rows[-1]["train/kl_coef_next"])
+    assert info["kl_coef_final"] in (pytest.approx(1.5 * c6), pytest.approx(c6), pytest.approx(0.5 * c6))
+    if not grows:
+        assert info["kl_coef_final"] == pytest.approx(0.5 * c6)
+    hp = info["hyperparameters"]
     assert (hp["kl_coef"], hp["kl_target"], hp["vf_loss_clip"], hp["update"]) == (0.2, 0.01, 10.0, "rllib")
 
 

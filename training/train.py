@@ -643,6 +643,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         "status": "complete" if finished else "stopped", "episodes": curriculum.episode,
         "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
         "rounds": state["rounds"], "updated": datetime.now(timezone.utc).isoformat(),
+        "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })
     rf.write_json(run_json, info)
