@@ -89,6 +89,13 @@ class PPOConfig:
     ``PPO.train`` (what runs made before this schedule used: their run.json lacks
     ``update`` and reads back as "sb3").
 
+    Where this differs from RLlib 2.2 (SB3's machinery kept): the Gaussian's log std is
+    a state-independent parameter (RLlib: a second output of the network); weights start
+    from SB3's orthogonal init (RLlib: normc); each epoch draws a fresh permutation of
+    all samples; a year's end is a truncation, bootstrapped with the critic's value of
+    the last observation (RLlib's old-gym ``done`` ends it; with γ = 0.8 this weighs
+    one step); Adam is torch's fused kernel (the same rule).
+
     Attributes
     ----------
     vf_loss_clip : RLlib's ``vf_clip_param``: each sample's squared value error is
