@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from replica_site import ReplicaSite, find_mirror
+from prerequisites import mirror_or_require
+from replica_site import ReplicaSite
 
 LOOPBACK = {"127.0.0.1", "::1", "localhost"}
 #: Environment variables that could point the code elsewhere; cleared in every test.
@@ -62,10 +63,7 @@ def loopback_only(monkeypatch, tmp_path):
 
 @pytest.fixture(scope="session")
 def mirror() -> Path:
-    path = find_mirror()
-    if path is None:
-        pytest.skip("TMY3 mirror (../shared/weather/tmy3 or $WEATHERFIT_MIRROR) not available")
-    return path
+    return mirror_or_require()
 
 
 @pytest.fixture(scope="session")

@@ -83,11 +83,12 @@ SPA_SHELL = (b"<!doctype html>\n<html lang=\"en\">\n<head>\n  <meta charset=\"ut
 
 
 def find_mirror(start: Path | None = None) -> Path | None:
-    """The TMY3 mirror: ``$WEATHERFIT_MIRROR``, else ``shared/weather/tmy3`` beside the
-    repository root or any folder above it (``../shared`` in CI)."""
+    """The TMY3 mirror: ``$WEATHERFIT_MIRROR`` if set (None when it holds no MANIFEST.csv:
+    no silent fallback to another copy), else ``shared/weather/tmy3`` beside the repository
+    root or any folder above it (``../shared`` in CI)."""
     env = os.environ.get("WEATHERFIT_MIRROR")
-    if env and (Path(env) / "MANIFEST.csv").is_file():
-        return Path(env)
+    if env:
+        return Path(env) if (Path(env) / "MANIFEST.csv").is_file() else None
     here = (start or Path(__file__)).resolve()
     for folder in here.parents:
         cand = folder / "shared" / "weather" / "tmy3"

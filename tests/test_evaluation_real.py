@@ -24,6 +24,7 @@ from evaluation.agents import resolve_agents
 from evaluation.analysis import load_results, relative_improvement, sim2real_drop
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.runner import run_evaluation
+from prerequisites import require
 from weatherfit.epw import read_epw, write_epw
 from weatherfit.scenarios import load_scenarios
 
@@ -93,7 +94,10 @@ def test_real_local_evaluation(local_run):
 
 
 def test_real_ray_gives_the_same_metrics(local_run, tmp_path):
-    ray = pytest.importorskip("ray")
+    try:
+        import ray
+    except ImportError:
+        require("needs ray (the dev extra: pip install -e '.[dev]')")
     out, _ = local_run
     local = load_results(out)
     agents = resolve_agents(["rbc", "random"])

@@ -78,13 +78,8 @@ def test_us120_is_the_committed_dataset(scenarios):
     assert get_scenario(us[3].name).name == us[3].name
 
 
-# The station mirror beside the clone (CI), or this machine's shared copy for worktrees elsewhere.
-MIRRORS = [p for p in (REPO.parent / "shared" / "weather" / "tmy3", Path("/work/shared/weather/tmy3")) if p.is_dir()]
-
-
-@pytest.mark.skipif(not MIRRORS, reason="needs the station EPW mirror (../shared/weather/tmy3)")
-def test_us120_real_weather_uses_station_files(monkeypatch):
-    monkeypatch.setenv("WEATHERFIT_MIRROR", str(MIRRORS[0]))
+def test_us120_real_weather_uses_station_files(monkeypatch, shared_mirror):
+    monkeypatch.setenv("WEATHERFIT_MIRROR", str(shared_mirror))
     us = load_scenarios(("us120",), weather="real")
     base = base_config()
     assert len(us) == 120

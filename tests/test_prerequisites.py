@@ -1,0 +1,42 @@
+"""A missing mirror skips locally and fails under CI=true; the base EPW fixture never writes
+into the user's cache."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+# A test that needs the mirror and nothing else (the catalogue built from it).
+MIRROR_TEST = "tests/test_evaluation_scenarios.py::test_us120_real_weather_uses_station_files"
+
+
+def _pytest(tmp_path: Path, **env: str) -> subprocess.CompletedProcess:
+    empty = tmp_path / "no-mirror"
+    empty.mkdir(exist_ok=True)
+    full = {k: v for k, v in os.environ.items() if k != "CI"}
+    full.update(WEATHERFIT_MIRROR=str(empty), **env,
+                PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           "-rsf", MIRROR_TEST], cwd=REPO, env=full, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_missing_mirror_skips_locally_and_fails_in_ci(tmp_path):
+    local = _pytest(tmp_path)
+    assert local.returncode == 0, local.stdout[-2000:]
+    assert "1 skipped" in local.stdout and "needs the TMY3 mirror" in local.stdout
+    ci = _pytest(tmp_path, CI="true")
+    assert ci.returncode == 1, ci.stdout[-2000:]
+    assert "1 error" in ci.stdout and "CI=true" in ci.stdout  # the fixture fails: an error
+
+
+def test_base_epw_is_in_a_temporary_cache(base_epw, tmp_path_factory):
+    from weatherfit.basefile import BASE_SHA256
+    from weatherfit.checksums import sha256_bytes
+
+    assert base_epw.resolve().is_relative_to(tmp_path_factory.getbasetemp().resolve())
+    assert sha256_bytes(base_epw.read_bytes()) == BASE_SHA256
