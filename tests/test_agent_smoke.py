@@ -96,6 +96,7 @@ def test_curve_and_bit_for_bit_resume_on_energyplus(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_two_environments_in_subprocesses(tmp_path):
     cfg = TrainConfig(algo="activeplr", timesteps=2 * 2 * 48, seed=0, episode_days=2, n_envs=2,
                       eval_every=0, checkpoint_every=0)
@@ -107,6 +108,7 @@ def test_two_environments_in_subprocesses(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_full_year_episode_the_paper_default(tmp_path):
     cfg = TrainConfig(algo="vanilla", timesteps=8760, seed=0, eval_every=0, checkpoint_every=0)
     out = train(cfg, tmp_path / "year", quiet=True)

@@ -15,6 +15,9 @@ from weatherfit.catalog import CatalogError, anchors, catalog, parse_energyplus_
 from weatherfit.session import make_session
 from weatherfit.sites import ENERGYPLUS_FILES, resolve_site
 
+# Loopback HTTP against the replica: a hang fails in a minute, not at the global limit.
+pytestmark = pytest.mark.timeout(60)
+
 
 def test_anchor_strings_in_every_spelling():
     url = "https://energyplus-weather.s3.amazonaws.com/a/b/x.epw"

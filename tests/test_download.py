@@ -21,6 +21,9 @@ from weatherfit.epw import read_epw
 from weatherfit.session import user_agent
 
 REPO = Path(__file__).resolve().parents[1]
+# Loopback HTTP against the replica: seconds each; a hang (a stuck lock, a request without a
+# timeout) fails in two minutes rather than at the global limit.
+pytestmark = pytest.mark.timeout(120)
 #: Short timeouts and backoff so that fault tests take fractions of a second.
 FAST = dict(timeout=(5.0, 3.0), backoff_factor=0.02, retries=2, rate=None, progress=False)
 

@@ -223,6 +223,7 @@ def test_trained_run_folder_is_evaluated(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_full_year_episode(tmp_path):
     """The default episode: a full year, 8760 hourly steps from 1 January."""
     phi0 = load_scenarios(("phi0",))[0]

@@ -40,3 +40,23 @@ def test_base_epw_is_in_a_temporary_cache(base_epw, tmp_path_factory):
 
     assert base_epw.resolve().is_relative_to(tmp_path_factory.getbasetemp().resolve())
     assert sha256_bytes(base_epw.read_bytes()) == BASE_SHA256
+
+
+def test_a_global_timeout_is_configured(pytestconfig):
+    assert float(pytestconfig.getini("timeout")) == 600
+    assert pytestconfig.getini("timeout_method") == "thread"
+
+
+def test_the_timeout_ends_a_hung_test(tmp_path):
+    """A test blocked past the limit ends the run with the timeout's stack dump (the method and
+    the ini come from the project's pyproject)."""
+    (tmp_path / "test_hang.py").write_text(
+        "import time\n\ndef test_hangs():\n    time.sleep(120)\n")
+    t0 = __import__("time").monotonic()
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                          "-c", str(REPO / "pyproject.toml"), "--rootdir", str(tmp_path),
+                          "-o", "timeout=2", str(tmp_path / "test_hang.py")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=110)
+    assert res.returncode != 0
+    assert "Timeout" in res.stdout + res.stderr
+    assert __import__("time").monotonic() - t0 < 100

@@ -17,6 +17,9 @@ from PIL import Image
 
 from browser import INSTALL_HINT, Browser, find_chromium
 
+# Headless Chromium on a local report: a hung browser fails in three minutes.
+pytestmark = pytest.mark.timeout(180)
+
 PAGE_PROBE = """
 Promise.all(Array.from(document.images).map(img => img.complete ? null :
     new Promise(done => { img.onload = img.onerror = done; })))

@@ -28,6 +28,7 @@ def _harness_available() -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2400)
 @pytest.mark.energyplus
 def test_report_from_a_tiny_real_evaluation(tmp_path):
     if not _harness_available():

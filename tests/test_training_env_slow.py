@@ -8,7 +8,8 @@ import pytest
 from training.controllers import make_controller
 from training.env import BuildingEnv
 
-pytestmark = [pytest.mark.slow, pytest.mark.energyplus]
+# A full year at 15 min takes a few minutes on two loaded cores.
+pytestmark = [pytest.mark.slow, pytest.mark.energyplus, pytest.mark.timeout(1800)]
 
 
 def run_year(env, controller, **reset):
