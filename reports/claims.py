@@ -7,6 +7,11 @@ Verdict rule for a claimed value v with a measured 95 % interval [lo, hi]:
 * ``inconclusive`` - the interval contains both 0 and v (too little data to decide);
 * ``does not hold`` - the interval excludes v and does not show an effect of v's sign;
 * ``not measurable`` - an agent, fidelity or scenario set the claim needs is absent.
+
+"Beats every baseline on all 120 configurations" is a count: it ``holds`` when all 120 were
+measured against every baseline and won, ``does not hold`` after one loss (or tie), and is
+``inconclusive`` when every measured configuration was won but fewer than 120 (or not all
+baselines) were measured.
 """
 from __future__ import annotations
 
@@ -224,7 +229,15 @@ def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
         note += f" Baselines absent from this run: {', '.join(absent)}."
     text = (f"{algo_label(claim.a)} has a higher mean reward than every baseline on {wins} of "
             f"{n} configurations ({100 * wins / n:.0f} %).")
-    v = HOLDS if wins == n else DOES_NOT_HOLD
+    # One loss refutes "on all"; all wins show it only on all 120 configurations against every
+    # baseline (fewer measured: the rest could hold a loss).
+    if wins < n:
+        v = DOES_NOT_HOLD
+    elif n == US120_SIZE and not absent:
+        v = HOLDS
+    else:
+        v = INCONCLUSIVE
+        note += " Winning on every measured configuration does not show all 120."
     return {"verdict": v, "explanation": text + note, "value": float(wins), "n": n}
 
 

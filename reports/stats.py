@@ -235,9 +235,17 @@ def reduction_estimate(df: pd.DataFrame, agent: str, baseline: str,
     -------
     Estimate or None
     """
-    p = improvement_pairs(df, agent, baseline, metric)
+    # All pairs, also those where the baseline's value is 0 (their relative improvement is not
+    # finite, so improvement_pairs drops them, but their days belong in the totals).
+    if not (has(df, agent) and has(df, baseline)):
+        return None
+    try:
+        p = relative_improvement(df, agent, baseline, metric)
+    except ValueError:  # no paired episodes
+        return None
     if p.empty:
         return None
+    p = _with_units(p)
     sums = p.groupby("unit")[["value", "baseline_value"]].sum()
     sums = sums[sums["baseline_value"] > 0]
     if sums.empty:
