@@ -133,8 +133,70 @@ def test_degenerate_cases_are_flagged_not_crashed():
     assert "constant" in const.flags and not const.ok
     nan = ou.fit_station(np.full(8760, np.nan), y0)
     assert "nan" in nan.flags and not nan.ok
-    walk = np.cumsum(np.abs(np.random.default_rng(1).normal(size=8760)))  # explosive drift, slope >= 1
-    grow = ou.fit_station(y0 + np.exp(np.linspace(0, 30, 8760)), y0)
+    grow = ou.fit_station(y0 + np.exp(np.linspace(0, 30, 8760)), y0)  # explosive: slope > 1
     assert any(f.startswith("nonstationary") for f in grow.flags) and not grow.ok
+    assert grow.slope > 1 and np.isnan([grow.sigma, grow.mu, grow.tau]).all()
     assert ou.fit_base(np.full(8760, 4.0)).flags == ["constant"]
-    assert np.isfinite(ou.fit_station(y0 + walk, y0).slope)
+    # A monotone drift (no mean reversion; slope 0.999997, tau would be 40 years) is flagged,
+    # not turned into numbers.
+    walk = np.cumsum(np.abs(np.random.default_rng(1).normal(size=8760)))
+    drift = ou.fit_station(y0 + walk, y0)
+    assert 1 - 1 / drift.n_pairs < drift.slope < 1
+    assert len(drift.flags) == 1 and drift.flags[0].startswith("nonstationary") and not drift.ok
+    assert np.isnan([drift.sigma, drift.mu, drift.tau]).all()
+
+
+@pytest.mark.parametrize("sigma,tau_hours", [(5.5, 22.3), (74.0, 3.5), (17.3, 20.3)])
+def test_base_fit_recovers_a_known_process_under_a_seasonal_signal(sigma, tau_hours):
+    """One year of an annual cycle plus OU noise of known (sigma, tau): the paper's base recipe
+    (168-h moving average removed, AR(1) of what is left) gives them back.
+
+    The recipe measures tau in units of the series it fitted (dt = 1/len(d), len(d) = 8592 h
+    here). Tolerances: 4 AR(1) standard errors with a = 1 - 1/tau_hours over N pairs,
+    SE(tau)/tau = sqrt((1 - a^2)/N)/(1 - a), SE(sigma)/sigma ~ SE(tau)/(2 tau) + 1/sqrt(2N); the
+    moving average's own effect on the autocorrelation (what is left of x - MA(x)) is below
+    one SE for these tau (about 0.8 h at 22 h).
+    """
+    n = 8760
+    t = np.arange(n)
+    seasonal = 20.0 + 10.0 * np.sin(2 * np.pi * t / n)
+    x = ou.simulate({"drybulb": (sigma, 0.0, tau_hours * DT)}, n, 4)[:, 0]
+    fit = ou.fit_base(seasonal + x)
+    n_d = n - ou.MOVING_AVERAGE_HOURS
+    N = int(ou.FIT_FRACTION * n_d)
+    a = 1 - 1 / tau_hours
+    se_tau = np.sqrt((1 - a * a) / N) / (1 - a) * tau_hours
+    se_sigma = sigma * (se_tau / tau_hours / 2 + 1 / np.sqrt(2 * N))
+    assert fit.flags == [] and fit.n_pairs == N and fit.mu == 0.0
+    assert fit.tau * n_d == pytest.approx(tau_hours, abs=4 * se_tau)
+    assert fit.sigma == pytest.approx(sigma, abs=4 * se_sigma)
+    # the annual cycle is what the moving average is for: without it the fit hardly moves
+    bare = ou.fit_base(x)
+    assert abs(bare.tau - fit.tau) * n_d < se_tau and abs(bare.sigma - fit.sigma) < se_sigma
+
+
+#: The base station's row as published with the paper's code: the first row of
+#: sinergym_wrappers/epw_scraper/US_epw_OU_params.csv in github.com/Demosthen/ActiveRL (commit
+#: b05016b10d3bd001d7b280773056e6c2e876c1f2, unchanged at 9c288c5), written by
+#: process_epws.ipynb's base_OU_params for USA_AZ_Davis-Monthan.AFB.722745_TMY3.
+#: (sigma, mu, tau) per variable; the published mu are rounding residue (~1e-16) of 0.
+PUBLISHED_BASE_ROW = {
+    "drybulb": (5.531731866128253, 5.354165991418429e-16, 0.0025503494379979213),
+    "relhum": (17.312887196077604, 7.655758290299035e-16, 0.0023171275985263765),
+    "winddir": (73.99846538345739, 2.247335012962023e-18, 0.0004022980129103162),
+    "dirnorrad": (339.50655583199057, 1.109979752159573e-16, 0.0009781921717708856),
+    "windspd": (1.6465572511872184, 5.773423839741046e-17, 0.00034504554659700267),
+}
+
+
+def test_base_fit_reproduces_the_published_base_row(base_epw):
+    from weatherfit.variables import EPW_COLUMNS, VARIABLE_NAMES
+
+    df, _ = read_epw(base_epw)
+    assert list(PUBLISHED_BASE_ROW) == list(VARIABLE_NAMES)  # the published column order
+    for name, (sigma, mu, tau) in PUBLISHED_BASE_ROW.items():
+        column = EPW_COLUMNS[VARIABLE_NAMES.index(name)]
+        fit = ou.fit_base(df[column].to_numpy(dtype=float))
+        assert fit.sigma == pytest.approx(sigma, rel=1e-9), name
+        assert fit.tau == pytest.approx(tau, rel=1e-9), name
+        assert fit.mu == pytest.approx(mu, abs=1e-12), name

@@ -116,8 +116,13 @@ def _regress(X: np.ndarray, Y: np.ndarray, held_X: np.ndarray, held_Y: np.ndarra
     slope, intercept, slope_se, intercept_se, resid = _ols(X, Y)
     r2 = _r2(Y, slope * X + intercept)
     r2_held = _r2(held_Y, slope * held_X + intercept) if held_X.size > 1 else float("nan")
+    # slope >= 1 has no mean reversion; a slope so close to 1 that tau exceeds the span fitted
+    # (a drift) has none that this series can show: both are flagged, not turned into numbers.
     if not slope < 1.0:
         flags.append(f"nonstationary (slope {slope:.6g} >= 1)")
+    elif 1.0 / (1.0 - slope) > X.size:
+        flags.append(f"nonstationary (slope {slope:.6g}: tau longer than the {X.size} steps fitted)")
+    if flags:
         fit = OUFit(float("nan"), float("nan"), float("nan"), slope, intercept, slope_se,
                     intercept_se, r2, r2_held, X.size, flags)
         return fit
