@@ -98,11 +98,18 @@ def test_activeplr_every_round_updates():
     # new levels come from ascent: give it a context with a policy-free uncertainty
     ctx = LevelContext(s0=np.full((2, 20), 0.5, np.float32), phi_index=(0, 1, 2, 3, 4),
                        uncertainty_fn=lambda obs, n: (obs[:, :5] ** 2).sum(dim=1))
+    sources = []
     for _ in range(4):
         round_ = s.next_levels(2, ctx)
         assert all(c.update for c in round_)
+        for c in round_:
+            if c.replayed:  # a replay plays the stored level again
+                np.testing.assert_array_equal(c.phi, s.buffer.levels[c.buffer_index])
+        sources.append([c.source for c in round_])
         s.record(round_, [1.0, 2.0])
-    assert {c.source for c in round_} <= {"ascent", "replay"}
+    # the empty buffer is filled by ascent; once it holds N_PLR = 2 levels every draw replays
+    assert sources == [["ascent", "ascent"]] + [["replay", "replay"]] * 3
+    assert len(s.buffer) == 2
 
 
 def test_curriculum_state_roundtrip_reproduces_the_future():

@@ -11,6 +11,11 @@ OBS = gym.spaces.Box(0.0, 1.0, (20,), np.float32)
 ACT = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
+def rand(*shape: int, seed: int = 1) -> torch.Tensor:
+    """Observations in [0, 1) from their own generator (the global one is the policy's)."""
+    return torch.rand(*shape, generator=torch.Generator().manual_seed(seed))
+
+
 def make_policy(**kw) -> MCDropoutPolicy:
     torch.manual_seed(0)
     return MCDropoutPolicy(OBS, ACT, lambda _: 5e-5, **kw)
@@ -32,7 +37,7 @@ def test_architecture_defaults_and_options():
 
 
 def test_uncertainty_positive_with_dropout_zero_without():
-    obs = torch.rand(6, 20)
+    obs = rand(6, 20)
     u = make_policy().value_uncertainty(obs, n_passes=10)
     assert u.shape == (6,)
     assert bool((u > 0).all())
@@ -42,7 +47,7 @@ def test_uncertainty_positive_with_dropout_zero_without():
 
 def test_uncertainty_gradient_wrt_phi_is_finite_and_nonzero():
     pol = make_policy()
-    obs = torch.rand(20)
+    obs = rand(20)
     phi = obs[:5].clone().requires_grad_(True)
     full = torch.cat([phi, obs[5:]])
     u = pol.value_uncertainty(full)
@@ -58,7 +63,7 @@ def test_uncertainty_restores_modes(start_training):
     # A mixed state must come back exactly too.
     pol.mlp_extractor.policy_net[2].train(not start_training)
     before = [m.training for m in pol.modules()]
-    pol.value_uncertainty(torch.rand(3, 20))
+    pol.value_uncertainty(rand(3, 20))
     assert [m.training for m in pol.modules()] == before
 
 
@@ -66,13 +71,13 @@ def test_uncertainty_is_one_batched_pass():
     pol = make_policy()
     calls = []
     pol.value_net.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
-    pol.value_uncertainty(torch.rand(4, 20), n_passes=10)
+    pol.value_uncertainty(rand(4, 20), n_passes=10)
     assert calls == [40]
 
 
 def test_rollout_mode_is_deterministic_and_train_mode_is_not():
     pol = make_policy()
-    obs = torch.rand(3, 20)
+    obs = rand(3, 20)
     pol.set_training_mode(False)
     a1, _, _ = pol(obs, deterministic=True)
     a2, _, _ = pol(obs, deterministic=True)

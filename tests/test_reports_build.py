@@ -127,17 +127,26 @@ def test_one_colour_per_agent_across_figures(full_report):
 
 def test_claims_table_is_complete_and_plain(full_report):
     t = full_report.claims
-    assert len(t) == len(claims.PAPER_CLAIMS)
-    assert set(t["verdict"]) <= set(claims.VERDICTS)
+    assert list(t["key"]) == [c.key for c in claims.PAPER_CLAIMS]
     measured = t[t["verdict"] != claims.NOT_MEASURABLE]
     assert len(measured) == len(t)  # the synthetic run has every agent and scenario set
     assert measured["value"].notna().all()
-    # intervals bracket the value for the mean-type claims
-    iv = measured[measured["ci_low"].notna()]
+    # intervals bracket the value for the interval claims (all but the wins count)
+    iv = measured[measured["key"] != "us120_activerl_wins_all"]
+    assert len(iv) == len(t) - 1 and iv["ci_low"].notna().all()
     assert (iv["ci_low"] <= iv["value"]).all() and (iv["value"] <= iv["ci_high"]).all()
+    # each claim's own row of the markdown table carries its verdict, measurement and reason
     md = (full_report.out_dir / "report.md").read_text()
-    for v in t["verdict"]:
-        assert f"**{v}**" in md
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in md.splitlines()
+            if line.startswith("| ")}
+    for r in t.itertuples():
+        line = rows[r.claim]
+        assert f"| **{r.verdict}** |" in line and r.measured in line, r.key
+        assert r.explanation[:25] in line, r.key
+    # and the summary sentence counts them right
+    (summary,) = re.findall(r"Verdicts: ([^.]+)\.", md)
+    stated = {v: int(n) for n, v in (part.split(" ", 1) for part in summary.split(", "))}
+    assert stated == t["verdict"].value_counts().to_dict()
 
 
 def test_markdown_links_and_anchors_resolve(full_report):
@@ -145,7 +154,6 @@ def test_markdown_links_and_anchors_resolve(full_report):
     md = (out / "report.md").read_text()
     links = re.findall(r"\]\(([^)]+)\)", md)
     assert links
-    anchors = {"#" + a for a in re.findall(r"^#+ (.+)$", md, flags=re.M)}
     from reports.document import slug
     anchors = {"#" + slug(h) for h in re.findall(r"^#{2,} (.+)$", md, flags=re.M)}
     for link in links:

@@ -232,6 +232,7 @@ def test_windows_cross_new_year_and_random_starts_follow_the_seed(tmp_path):
         starts.append(info["start_day"])
     rnd.close()
     assert starts[0] == starts[2] and 1 <= starts[0] <= 365
+    assert starts[1] != starts[0] and 1 <= starts[1] <= 365  # another seed, another window
 
 
 def test_one_simulation_per_process(tmp_path):
