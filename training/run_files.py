@@ -101,7 +101,9 @@ class CSVAppender:
     def append(self, rows: Iterable[Mapping[str, Any]]) -> None:
         """Append rows (missing keys are left empty) and flush."""
         with open(self.path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="raise")
+            # "\n" like the header and truncate_rows: a resumed file must equal an uninterrupted one
+            writer = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="raise",
+                                    lineterminator="\n")
             for row in rows:
                 writer.writerow(row)
 
