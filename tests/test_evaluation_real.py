@@ -25,6 +25,7 @@ from evaluation.analysis import load_results, relative_improvement, sim2real_dro
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.runner import run_evaluation
 from prerequisites import require
+from process_watch import DescendantWatch
 from weatherfit.epw import read_epw, write_epw
 from weatherfit.scenarios import load_scenarios
 
@@ -138,58 +139,42 @@ def test_failing_episode_is_recorded_and_others_go_on(tmp_path):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except FileNotFoundError:
-        return False
-
-
 def test_real_kill_and_resume(tmp_path):
-    """SIGKILL the CLI part way; the rerun completes every episode exactly once (exit 0).
+    """SIGKILL the CLI part way; no worker outlives it; the rerun completes every episode exactly
+    once (exit 0) with the same values as an uninterrupted run.
 
     A fixed January start: (as of the env branch's first version) EnergyPlus diverges in some
     July warm-ups of the hot scenarios, which is the env's business, not this test's.
     """
     out = tmp_path / "res"
     args = ["run", "--agents", "rbc", "random", "--scenarios", "phi0", "wet_windy", "--fidelity", "1h",
-            "--seeds", "0", "1", "--episode-days", "1", "--start-day", "10", "--workers", "2", "--quiet", "--out", str(out)]
+            "--seeds", "0", "1", "--episode-days", "1", "--start-day", "10", "--workers", "2", "--quiet", "--out"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-m", "evaluation", *args], env=env, cwd=REPO,
+    proc = subprocess.Popen([sys.executable, "-m", "evaluation", *args, str(out)], env=env, cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     episodes = out / "episodes"
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and proc.poll() is None:
-        if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 2:
-            break
-        time.sleep(0.05)
-    workers = _children(proc.pid)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
+    # every worker (and anything they start) from the first moment on, also those started late
+    with DescendantWatch(proc.pid) as watch:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            if episodes.is_dir() and len(list(episodes.glob("*.parquet"))) >= 2:
+                break
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
     done_before = len(list(episodes.glob("*.parquet")))
     assert 2 <= done_before < 8, f"not killed part way ({done_before} of 8 done)"
+    assert len(watch.seen) >= 2, "the workers were never seen"
     deadline = time.monotonic() + 20
-    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+    while watch.survivors() and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert not any(_alive(p) for p in workers), "workers outlived the killed driver"
+    assert not watch.survivors(), f"processes outlived the killed driver: {watch.survivors()}"
     # The episodes killed mid-run left their EnergyPlus run folders (named after the worker pid).
-    for pid in workers:
+    for pid in watch.seen:
         for folder in (Path(tempfile.gettempdir()) / "weatherfit-runs").glob(f"episode-{pid}-*"):
             shutil.rmtree(folder, ignore_errors=True)
 
-    res = subprocess.run([sys.executable, "-m", "evaluation", *args[:-1], str(out)], env=env, cwd=REPO,
+    res = subprocess.run([sys.executable, "-m", "evaluation", *args, str(out)], env=env, cwd=REPO,
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     df = load_results(out)
@@ -197,6 +182,14 @@ def test_real_kill_and_resume(tmp_path):
     assert len(list(episodes.glob("*.parquet"))) == 8 and not list(out.rglob("*.part"))
     inv = json.loads((out / "manifest.json").read_text())["invocations"]
     assert len(inv) == 2 and inv[1]["ran"] == 8 - done_before
+    # the values, not only the count: episode for episode what an uninterrupted run gives
+    ref = subprocess.run([sys.executable, "-m", "evaluation", *args, str(tmp_path / "whole")], env=env,
+                         cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert ref.returncode == 0, ref.stderr
+    whole = load_results(tmp_path / "whole")
+    a = df.sort_values("key").set_index("key")[METRICS]
+    b = whole.sort_values("key").set_index("key")[METRICS]
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 
 def test_trained_run_folder_is_evaluated(tmp_path):
