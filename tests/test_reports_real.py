@@ -1,10 +1,9 @@
-"""Slow: a report from a tiny real evaluation (real EnergyPlus episodes via the harness).
-
-Skipped with a reason until the evaluation harness (issue 6) provides
-``python -m evaluation run``; the lead enables it by merging the evaluation branch.
-"""
+"""Slow: a report from a small real evaluation (real EnergyPlus episodes via the harness):
+both baselines, phi0 and the five extremes, both fidelities, 2-day episodes. The default run
+has a 1-day, two-scenario version (tests/test_essentials_smoke.py)."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,22 +17,10 @@ from reports.build import build_report
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _harness_available() -> bool:
-    try:
-        r = subprocess.run([sys.executable, "-m", "evaluation", "run", "--help"], cwd=ROOT,
-                           capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return r.returncode == 0
-
-
 @pytest.mark.slow
 @pytest.mark.timeout(2400)
 @pytest.mark.energyplus
 def test_report_from_a_tiny_real_evaluation(tmp_path):
-    if not _harness_available():
-        pytest.skip("`python -m evaluation run` does not exist yet (issue 6 not merged): "
-                    "no real results to build a report from")
     results = tmp_path / "results" / "tiny"
     run = subprocess.run(
         [sys.executable, "-m", "evaluation", "run", "--agents", "rbc", "random",
@@ -41,7 +28,8 @@ def test_report_from_a_tiny_real_evaluation(tmp_path):
          # a fixed start day: with the start drawn from the seed (here in July) EnergyPlus's
          # warm-up currently diverges for 2-day episodes (reported to the environment owner)
          "--episode-days", "2", "--start-day", "10", "--workers", "2", "--out", str(results)],
-        cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        cwd=ROOT, capture_output=True, text=True, timeout=1800,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])})
     assert run.returncode == 0, "the evaluation failed:\n" + run.stderr[-3000:]
     rep = build_report(results, tmp_path / "report", quiet=True)
     episodes = pd.read_parquet(results / "episodes.parquet")
