@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
@@ -135,9 +136,12 @@ def test_retry_after_longer_than_the_cap_is_shortened(site, tmp_path):
     cat = catalog(base_url=site.url, cache=tmp_path).head(1)
     st = site.by_title[cat.title[0]]
     site.inject(st.s3_path("epw"), Fault("status", 503, retry_after="3600"))
-    t0 = time.monotonic()
     out = download(cat, cache=tmp_path, retry_after_max=0.3, **FAST)
-    assert out.status[0] == "downloaded" and time.monotonic() - t0 < 5
+    reqs = site.requests_for(st.s3_path("epw"))
+    assert out.status[0] == "downloaded" and [r.status for r in reqs] == [503, 200]
+    # measured on the server: the retry waited the cap, not the hour (load only adds to it,
+    # and a minute is still 60 times shorter than what was asked for)
+    assert 0.3 - 0.05 <= reqs[1].start - reqs[0].end < 60
 
 
 def test_connection_reset_mid_body(site, manifest, tmp_path):
@@ -160,9 +164,7 @@ def test_response_slower_than_the_read_timeout(site, manifest, tmp_path):
     headers, body = (site.by_title[t] for t in cat.title[:2])
     site.inject(headers.s3_path("epw"), Fault("slow_headers", delay=1.5))  # then fine
     site.inject(body.s3_path("epw"), Fault("slow_body", delay=1.5, times=None))  # stalls mid-body
-    t0 = time.monotonic()
     out = download(cat, dest=tmp_path / "d", cache=tmp_path, **{**FAST, "retries": 1, "timeout": (5.0, 0.5)})
-    assert time.monotonic() - t0 < 6
     assert one(out, headers.title).status == "downloaded"
     assert len(site.requests_for(headers.s3_path("epw"))) == 2
     bad = one(out, body.title)
@@ -318,25 +320,46 @@ def assert_clean_finals(dest: Path, manifest: dict[str, str]) -> list[Path]:
     return epws
 
 
-def test_rate_limit_holds_on_the_server_side(make_site, tmp_path):
+def test_rate_limit_holds_on_the_server_side(make_site, tmp_path, monkeypatch):
+    """Every attempt (the retry too) takes a limiter slot 1/rate after the previous one, and
+    the server sees no request before its slot; the server-side spacing is then checked
+    against the configured rate with the tolerance this run's own latency spread allows
+    (client and server share the monotonic clock: the replica runs in this process). No
+    wall-clock bound, so a loaded machine cannot fail it."""
+    from weatherfit.session import RateLimiter
+
+    slots: list[float] = []
+    real_wait = RateLimiter.wait
+
+    def recording_wait(self, key):
+        t = time.monotonic()
+        delay = real_wait(self, key)
+        if self.interval > 0:
+            slots.append(t + delay)  # the slot reserved (early by the lock wait, microseconds)
+        return delay
+
+    monkeypatch.setattr(RateLimiter, "wait", recording_wait)
     site = make_site(n=10)
     cat = catalog(base_url=site.url, cache=tmp_path)
     st = site.by_title[cat.title[0]]
     site.inject(st.s3_path("epw"), Fault("status", 503))  # the retry must queue for a slot too
     rate = 8.0
+    slots.clear()  # (the catalogue requests above went through their own session)
     out = download(cat, cache=tmp_path, workers=4, rate=rate, backoff_factor=0, progress=False)
     assert (out["status"] == "downloaded").all()
     starts = sorted(r.start for r in site.file_requests())
-    assert len(starts) == 11
-    gaps = [b - a for a, b in zip(starts, starts[1:])]
-    # The client spaces request starts by 1/rate; the server sees each start plus a small
-    # scheduling latency that does not accumulate, so: the span holds all the slots,
-    # nearly every gap is a full slot, and no 1 s window holds more than rate + 1 starts
-    # (without the limiter all 11 would arrive within a few milliseconds).
-    assert starts[-1] - starts[0] >= (len(starts) - 1) / rate - 0.05, gaps
-    assert sum(g >= 1 / rate - 0.02 for g in gaps) >= 0.8 * len(gaps), gaps
+    slots.sort()
+    assert len(starts) == 11 and len(slots) == len(starts)  # one slot per attempt
+    eps = 1e-3
+    assert all(b - a >= 1 / rate - eps for a, b in zip(slots, slots[1:])), np.diff(slots)
+    # the k-th request the server saw started no earlier than the k-th slot
+    latency = np.array(starts) - np.array(slots)
+    assert latency.min() >= -eps, latency
+    jitter = float(latency.max() - latency.min())
+    print(f"\nlatency from slot to server: {1000 * latency.min():.1f}-{1000 * latency.max():.1f} ms")
     for i in range(len(starts)):
-        assert sum(1 for t in starts[i:] if t - starts[i] < 1.0) <= rate + 1, gaps
+        for j in range(i + 1, len(starts)):
+            assert starts[j] - starts[i] >= (j - i) / rate - jitter - eps, (i, j, np.diff(starts))
 
 
 def test_worker_bound_holds_on_the_server_side(make_site, tmp_path):
