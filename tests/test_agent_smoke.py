@@ -84,15 +84,15 @@ def test_curve_and_bit_for_bit_resume_on_energyplus(tmp_path):
     a = train(TrainConfig(**kw), tmp_path / "a", quiet=True, scenarios=scen)
     b = train(TrainConfig(**kw), tmp_path / "b", quiet=True, scenarios=scen, stop_after_episodes=2)
     train(TrainConfig(**kw), tmp_path / "b", quiet=True, scenarios=scen, resume=True)
-    assert (a / "levels.csv").read_text() == (b / "levels.csv").read_text()
-    assert (a / "eval_curve.csv").read_text() == (b / "eval_curve.csv").read_text()
+    assert (a / "levels.csv").read_bytes() == (b / "levels.csv").read_bytes()
+    assert (a / "eval_curve.csv").read_bytes() == (b / "eval_curve.csv").read_bytes()
     curve = read_csv(a / "eval_curve.csv")
     assert [(r["episode"], r["scenario"]) for r in curve] == [
         (e, s) for e in ("0", "2", "4") for s in ("phi0", "cold_snap")]
     assert all(np.isfinite(float(r["reward_mean"])) and float(r["reward_mean"]) <= 0 for r in curve)
-    pa = torch.load(a / "checkpoints/latest/policy.pt", weights_only=True)
-    pb = torch.load(b / "checkpoints/latest/policy.pt", weights_only=True)
-    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    for name in ("policy.pt", "optimizer.pt"):
+        assert (a / "checkpoints/latest" / name).read_bytes() == \
+            (b / "checkpoints/latest" / name).read_bytes(), name
 
 
 @pytest.mark.slow
