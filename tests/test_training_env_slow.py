@@ -25,15 +25,44 @@ def run_year(env, controller, **reset):
             return steps, power / 1000.0, violations, time.perf_counter() - t0
 
 
+#: Full-year HVAC electricity of the RBC on the base weather, kWh, per building model, from
+#: measured runs (the Small Office, 511 m2 in Tucson: 15,377 kWh at 1 h and 15,945 kWh at
+#: 15 min on 2026-12-14), with a +-25 % band. A new building needs its own measured entry.
+RBC_YEAR_KWH = {"ASHRAE901_OfficeSmall_STD2019_Denver.idf": (11_500, 19_500)}
+
+
+@pytest.fixture(scope="module")
+def rbc_years(tmp_path_factory):
+    out = {}
+    for tph in (1, 4):
+        root = tmp_path_factory.mktemp(f"year{tph}")
+        env = BuildingEnv(timesteps_per_hour=tph, run_root=root)
+        steps, kwh, violations, wall = run_year(env, make_controller("rbc"), seed=0)
+        env.close()
+        print(f"\nfull year at {tph} step(s)/h: {wall:.1f} s, {kwh:.0f} kWh HVAC, {violations} violation hours")
+        out[tph] = (steps, kwh, violations, root)
+    return out
+
+
 @pytest.mark.parametrize("tph", [1, 4])
-def test_full_year_with_the_rbc(tmp_path, tph):
-    env = BuildingEnv(timesteps_per_hour=tph, run_root=tmp_path)
-    steps, kwh, violations, wall = run_year(env, make_controller("rbc"), seed=0)
-    env.close()
-    print(f"\nfull year at {tph} step(s)/h: {wall:.1f} s, {kwh:.0f} kWh HVAC, {violations} violation hours")
+def test_full_year_with_the_rbc(rbc_years, tph):
+    from training.building import MODEL_FILENAME
+
+    steps, kwh, violations, root = rbc_years[tph]
     assert steps == 8760
-    assert 5_000 < kwh < 60_000  # a 511 m2 office in Tucson
-    assert not any(tmp_path.iterdir())
+    assert MODEL_FILENAME in RBC_YEAR_KWH, f"no measured full-year energy for {MODEL_FILENAME} yet"
+    low, high = RBC_YEAR_KWH[MODEL_FILENAME]
+    assert low < kwh < high
+    assert 0 < violations < 8760
+    assert not any(root.iterdir())
+
+
+def test_the_two_fidelities_agree_on_a_year(rbc_years):
+    """Same building, weather and controller: sub-hourly simulation changes energy and comfort
+    by a few per cent (3.7 % and 2.6 % measured), not by a factor."""
+    (_, kwh1, viol1, _), (_, kwh4, viol4, _) = rbc_years[1], rbc_years[4]
+    assert abs(kwh4 - kwh1) / kwh1 < 0.10
+    assert abs(viol4 - viol1) / viol1 < 0.15
 
 
 @pytest.mark.parametrize("tph", [1, 4])
