@@ -250,12 +250,12 @@ def _claim(key: str) -> claims.Claim:
     return c
 
 
-def _trained(algo: str, rewards: list[float], *, scenarios=("phi0",), fidelity="1h",
-             column="reward_mean", **kw) -> list[dict]:
-    """One episode per (training seed, scenario): seed ``s`` gets ``rewards[s]``."""
+def _trained(algo: str, rewards: list[float], *, scenarios=("phi0",),
+             fidelity="1h") -> list[dict]:
+    """One episode per (training seed, scenario) of the handcrafted sets: seed ``s`` gets
+    ``rewards[s]``."""
     return [{"algo": algo, "train_seed": s, "scenario": sc, "fidelity": fidelity,
-             "scenario_set": "phi0" if sc == "phi0" else kw.get("scenario_set", "extreme"),
-             column: r, **{k: v for k, v in kw.items() if k != "scenario_set"}}
+             "scenario_set": "phi0" if sc == "phi0" else "extreme", "reward_mean": r}
             for s, r in enumerate(rewards) for sc in scenarios]
 
 
