@@ -6,9 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from prerequisites import mirror_or_require, require
+from prerequisites import NoSilentSkips, mirror_or_require, require
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config) -> None:
+    config.pluginmanager.register(NoSilentSkips(), "no-silent-skips")
 
 
 @pytest.fixture(scope="session")

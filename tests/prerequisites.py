@@ -37,3 +37,32 @@ def mirror_or_require() -> Path:
         require("needs the TMY3 mirror (../shared/weather/tmy3 beside the checkout, as in CI, "
                 "or $WEATHERFIT_MIRROR)")
     return path
+
+
+#: Skip reasons that are an explicit choice of whoever runs the suite, allowed under CI too.
+EXPLICIT_SKIPS = ("WEATHERFIT_SKIP_BROWSER=1",)
+
+
+class NoSilentSkips:
+    """pytest plugin: under ``CI=true`` a run with any skipped test fails (exit status 1) and
+    lists them, unless the skip reason is one of :data:`EXPLICIT_SKIPS`. A guard for skips
+    added later (an ``importorskip``, a ``skipif``) as much as for the mirror."""
+
+    def __init__(self) -> None:
+        self.skipped: list[tuple[str, str]] = []
+
+    def pytest_runtest_logreport(self, report) -> None:  # noqa: D102
+        if report.skipped and not hasattr(report, "wasxfail"):
+            reason = str(report.longrepr[-1]) if isinstance(report.longrepr, tuple) else str(report.longrepr)
+            if not any(ok in reason for ok in EXPLICIT_SKIPS):
+                self.skipped.append((report.nodeid, reason))
+
+    def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: D102
+        if in_ci() and self.skipped:
+            terminalreporter.section("skipped under CI=true (a failure)", red=True)
+            for nodeid, reason in self.skipped:
+                terminalreporter.line(f"{nodeid}: {reason}")
+
+    def pytest_sessionfinish(self, session, exitstatus) -> None:  # noqa: D102
+        if in_ci() and self.skipped and exitstatus == 0:
+            session.exitstatus = 1

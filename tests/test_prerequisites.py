@@ -60,3 +60,34 @@ def test_the_timeout_ends_a_hung_test(tmp_path):
     assert res.returncode != 0
     assert "Timeout" in res.stdout + res.stderr
     assert __import__("time").monotonic() - t0 < 100
+
+
+def test_any_skip_fails_a_ci_run(tmp_path):
+    """Not only the mirror: under CI=true a skip of any kind (here an importorskip) fails the
+    run, and an explicit WEATHERFIT_SKIP_BROWSER=1 skip does not."""
+    (tmp_path / "conftest.py").write_text(
+        "from prerequisites import NoSilentSkips\n\n"
+        "def pytest_configure(config):\n"
+        "    config.pluginmanager.register(NoSilentSkips(), 'no-silent-skips')\n")
+    (tmp_path / "test_skips.py").write_text(
+        "import pytest\n\n"
+        "def test_ok():\n    pass\n\n"
+        "def test_needs_a_module():\n    pytest.importorskip('no_such_module_here')\n")
+    (tmp_path / "test_browser_optout.py").write_text(
+        "import pytest\n\n"
+        "def test_browser():\n    pytest.skip('WEATHERFIT_SKIP_BROWSER=1 and no Chromium')\n")
+
+    def run(*files: str, ci: bool) -> subprocess.CompletedProcess:
+        env = {k: v for k, v in os.environ.items() if k != "CI"}
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO / "tests"), str(REPO)])
+        if ci:
+            env["CI"] = "true"
+        return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                               "--rootdir", str(tmp_path), *files], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=120)
+
+    assert run("test_skips.py", ci=False).returncode == 0
+    ci = run("test_skips.py", ci=True)
+    assert ci.returncode == 1 and "test_needs_a_module" in ci.stdout, ci.stdout
+    assert "skipped under CI=true" in ci.stdout
+    assert run("test_browser_optout.py", ci=True).returncode == 0
