@@ -1,19 +1,23 @@
 """Benchmark: an annual BuildingEnv episode against a plain EnergyPlus run of the same model.
 
+The building is the env's default (the 5Zone) unless ``--building small_office``.
+
 For 1 and 4 time steps per hour: one full-year episode with a trivial agent (constant
 21/24 degC setpoints), then EnergyPlus alone (no callbacks, no API variables) on the very
 model and weather file the episode ran, in the same process, with the thermostat schedules
 set to the same constant setpoints (so both simulate the same HVAC operation; the model's
 own setback schedules run much lighter nights and are shown for reference). Prints wall
-times, CPU times (all threads) and the ratios episode / plain (goal: <= 1.5); "best" takes
-the best of each column over the repeats (wall time on a shared machine is noisy).
+times, CPU times (all threads) and the ratios episode / plain (goal: <= 1.3); "best" takes
+the best of each column over the repeats (wall time on a shared machine is noisy). The
+machine's load average is printed before and after.
 
-    python benchmarks/bench_env.py [--repeats 2] [--timesteps 1 4]
+    python benchmarks/bench_env.py [--repeats 2] [--timesteps 1 4] [--building 5zone]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -30,9 +34,9 @@ from training.simulation import energyplus_api  # noqa: E402
 HEATING, COOLING = 21.0, 24.0
 
 
-def episode(tph: int, root: Path, seed: int) -> tuple[float, float, float, Path]:
+def episode(tph: int, root: Path, seed: int, building: str) -> tuple[float, float, float, Path]:
     """(reset s, whole episode s, episode CPU s of all threads, run folder) of one annual episode."""
-    env = BuildingEnv(timesteps_per_hour=tph, keep_run_dir=True, run_root=root)
+    env = BuildingEnv(timesteps_per_hour=tph, keep_run_dir=True, run_root=root, building=building)
     action = setpoints_to_action(HEATING, COOLING)
     t0, c0 = time.perf_counter(), time.process_time()
     _, info = env.reset(seed=seed)
@@ -83,7 +87,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2, help="episodes per fidelity (best is reported)")
     parser.add_argument("--timesteps", type=int, nargs="+", default=[1, 4], choices=(1, 4))
+    parser.add_argument("--building", choices=("5zone", "small_office"), default="5zone")
     args = parser.parse_args()
+    print(f"building {args.building}; load average {tuple(round(x, 2) for x in os.getloadavg())} "
+          f"on {os.cpu_count()} cores")
     root = Path(tempfile.mkdtemp(prefix="bench-env-"))
     try:
         print("wall seconds (CPU seconds of the process in brackets); ratio = episode / plain")
@@ -93,7 +100,7 @@ def main() -> int:
             rows = []
             for k in range(args.repeats):
                 # interleave episode and plain runs so machine load hits both alike
-                t_reset, t_ep, c_ep, run_dir = episode(tph, root, seed=k)
+                t_reset, t_ep, c_ep, run_dir = episode(tph, root, seed=k, building=args.building)
                 t_plain, c_plain = plain(run_dir, constant_setpoint_model(run_dir), "constant")
                 t_sched, _ = plain(run_dir, run_dir / "model.epJSON", "schedules")
                 rows.append((t_reset, t_ep, c_ep, t_plain, c_plain, t_sched))
@@ -105,6 +112,7 @@ def main() -> int:
                       f"{t_ep / t_plain:>6.2f} {c_ep / c_plain:>9.2f} {t_sched:>23.2f}   {label}")
     finally:
         shutil.rmtree(root, ignore_errors=True)
+    print(f"load average after {tuple(round(x, 2) for x in os.getloadavg())}")
     return 0
 
 

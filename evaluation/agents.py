@@ -34,6 +34,9 @@ class AgentSpec:
         Absolute run folder for trained agents.
     run_json_sha256 : str or None
         Hash of ``run.json`` (recorded in the manifest; a changed agent is detected).
+    building : str or None
+        Building the run was trained on (``run.json`` config ``building``; runs made before
+        the option ran ``small_office``); None for the baselines (they run on any building).
     """
 
     name: str
@@ -41,6 +44,7 @@ class AgentSpec:
     train_seed: int | None
     path: str | None = None
     run_json_sha256: str | None = None
+    building: str | None = None
 
     @property
     def is_baseline(self) -> bool:
@@ -96,6 +100,7 @@ def resolve_agent(spec: str) -> AgentSpec:
         train_seed=seed,
         path=str(path.resolve()),
         run_json_sha256=hashlib.sha256(raw).hexdigest(),
+        building=str((meta.get("config") or {}).get("building", "small_office")),
     )
 
 

@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ou: base weather + the scenario's OU noise; real: us120 stations' own EPWs")
     r.add_argument("--reward-aggregation", choices=list(REWARD_AGGREGATIONS), default="mean",
                    help="15 min hourly reward: mean of the 4 sub-steps (default) or the last one (original code)")
+    r.add_argument("--building", choices=["5zone", "small_office"], default="5zone",
+                   help="building model (default 5zone, the paper's); one building per --out folder")
     r.add_argument("--traces", action="store_true", help="also write per-step traces to traces/*.parquet")
     r.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
@@ -123,7 +125,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     summary = run_evaluation(
         args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
         start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
-        traces=args.traces, retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
+        traces=args.traces, building=args.building, retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
     )
     n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0
     if not args.quiet:

@@ -47,6 +47,9 @@ class EpisodeTask:
         How the 4 sub-step rewards of an hour combine at 15 min.
     traces : bool
         Return per-step traces too.
+    building : str
+        ``training.building.BUILDINGS`` key. Not a key column: one results folder holds one
+        building (its manifest records which and refuses another).
     """
 
     agent: AgentSpec
@@ -58,6 +61,7 @@ class EpisodeTask:
     weather: str = "ou"
     reward_aggregation: str = "mean"
     traces: bool = False
+    building: str = "5zone"
 
     def __post_init__(self) -> None:
         if self.fidelity not in FIDELITIES:
@@ -164,13 +168,14 @@ _ENV: dict[tuple, Any] = {}
 def _env_for(task: EpisodeTask) -> Any:
     from training.env import BuildingEnv
 
-    settings = (FIDELITIES[task.fidelity], task.reward_aggregation, task.episode_days, task.start_day)
+    settings = (FIDELITIES[task.fidelity], task.reward_aggregation, task.episode_days, task.start_day,
+                task.building)
     if settings not in _ENV:
         for old in _ENV.values():
             old.close()
         _ENV.clear()
         _ENV[settings] = BuildingEnv(timesteps_per_hour=settings[0], reward_aggregation=settings[1],
-                                     episode_days=settings[2], start_day=settings[3])
+                                     episode_days=settings[2], start_day=settings[3], building=settings[4])
     return _ENV[settings]
 
 

@@ -86,7 +86,7 @@ def scenario_record(scenario: Any) -> dict[str, Any]:
 def agent_record(agent: AgentSpec) -> dict[str, Any]:
     """Identity of one agent for the manifest."""
     return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
-            "run_json_sha256": agent.run_json_sha256}
+            "run_json_sha256": agent.run_json_sha256, "building": agent.building}
 
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
@@ -99,8 +99,14 @@ def read_manifest(store: ResultStore) -> dict[str, Any] | None:
         raise ValueError(f"{store.manifest_path} is not valid JSON ({exc}); move it away to start afresh") from None
 
 
-def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec], scenarios: Iterable[Any]) -> None:
-    """Refuse to add episodes of a changed agent or scenario to an existing results folder.
+def manifest_building(manifest: dict[str, Any]) -> str:
+    """The building a results folder's episodes ran on (folders made before the option: the small office)."""
+    return str((manifest.get("settings") or {}).get("building", "small_office"))
+
+
+def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec], scenarios: Iterable[Any],
+                     building: str | None = None) -> None:
+    """Refuse to add episodes of a changed agent or scenario, or of another building, to a results folder.
 
     Raises
     ------
@@ -109,6 +115,10 @@ def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec
     """
     if not existing:
         return
+    if building is not None and manifest_building(existing) != building:
+        raise ManifestMismatch(
+            f"these results ran on the {manifest_building(existing)} building, not {building}: "
+            "write to a new --out folder (one building per results folder)")
     old_agents = existing.get("agents", {})
     for a in agents:
         old = old_agents.get(a.name)

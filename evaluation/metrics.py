@@ -48,7 +48,8 @@ def episode_metrics(
     dict
         steps, reward_mean, reward_sum, energy_kwh (HVAC electricity, kWh), mean_power_w (W),
         power_penalty_mean and comfort_penalty_mean (means of the two reward terms, <= 0, so
-        reward_mean = their sum), comfort_violation_pct (% of occupied steps with PPD > 20;
+        reward_mean = their sum), comfort_violation_pct (the paper's comfort violation time: % of
+        occupied steps with PPD > 20;
         NaN when never occupied), comfort_violation_days (distinct days with any violation),
         ppd_mean_occupied (%, NaN when never occupied), first_month, first_day.
     """

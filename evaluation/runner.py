@@ -40,6 +40,7 @@ def plan_tasks(
     weather: str = "ou",
     reward_aggregation: str = "mean",
     traces: bool = False,
+    building: str = "5zone",
 ) -> list[EpisodeTask]:
     """Every (agent, scenario, fidelity, seed) episode, in execution order.
 
@@ -49,7 +50,7 @@ def plan_tasks(
     scenarios : weatherfit.scenarios.Scenario list (unique names)
     fidelities : subset of ``("1h", "15min")``
     seeds : evaluation seeds
-    episode_days, start_day, weather, reward_aggregation, traces
+    episode_days, start_day, weather, reward_aggregation, traces, building
         See :class:`evaluation.episode.EpisodeTask`.
 
     Returns
@@ -61,13 +62,22 @@ def plan_tasks(
     for f in fidelities:
         if f not in FIDELITIES:
             raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
+    from training.building import BUILDINGS
+
+    if building not in BUILDINGS:
+        raise ValueError(f"unknown building {building!r}; choose from {sorted(BUILDINGS)}")
+    for a in agents:
+        if a.building is not None and a.building != building:
+            raise ValueError(f"agent {a.name!r} ({a.path}) was trained on the {a.building} building; evaluate it "
+                             f"with --building {a.building} (into its own --out folder), not {building}")
     names = [s.name for s in scenarios]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise ValueError(f"scenario names must be unique, repeated: {dupes}")
     tasks = [
         EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), episode_days=episode_days,
-                    start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces)
+                    start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces,
+                    building=building)
         for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
         for s in scenarios
         for seed in dict.fromkeys(seeds)
@@ -136,6 +146,7 @@ def run_evaluation(
     weather: str = "ou",
     reward_aggregation: str = "mean",
     traces: bool = False,
+    building: str = "5zone",
     retry_failed: bool = False,
     executor: LocalExecutor | RayExecutor | None = None,
     quiet: bool = False,
@@ -148,7 +159,7 @@ def run_evaluation(
     ----------
     out : path
         ``results/NAME``.
-    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, traces
+    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, traces, building
         The plan (see :func:`plan_tasks`).
     retry_failed : bool
         Also rerun the episodes recorded as failed.
@@ -170,7 +181,7 @@ def run_evaluation(
     store.root.mkdir(parents=True, exist_ok=True)
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                           reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv)
+                           reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv)
 
 
 @contextlib.contextmanager
@@ -189,19 +200,19 @@ def _exclusive(path: Path):
 
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv) -> RunSummary:
+                reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv) -> RunSummary:
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
     tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                       reward_aggregation, traces)
+                       reward_aggregation, traces, building)
     existing = read_manifest(store)
-    check_compatible(existing, agents, scenarios)
+    check_compatible(existing, agents, scenarios, building)
     todo = todo_tasks(store, tasks, retry_failed=retry_failed)
     executor = executor or LocalExecutor()
     settings = {"fidelities": list(fidelities), "seeds": [int(s) for s in seeds], "episode_days": episode_days,
                 "start_day": start_day, "weather": weather, "reward_aggregation": reward_aggregation,
-                "traces": traces, "retry_failed": retry_failed}
+                "traces": traces, "retry_failed": retry_failed, "building": building}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

@@ -192,12 +192,28 @@ def test_agent_specs(tmp_path):
 def test_changed_agent_is_refused(tmp_path, scen, pool):
     run = tmp_path / "runs" / "ppo_s0"
     run.mkdir(parents=True)
-    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0}))
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": {"building": "5zone"}}))
     kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
     run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
-    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True}))
+    assert json.loads((tmp_path / "res" / "manifest.json").read_text())["settings"]["building"] == "5zone"
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True,
+                                              "config": {"building": "5zone"}}))
     with pytest.raises(ManifestMismatch, match="agent 'ppo_s0' changed"):
         run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+
+
+def test_one_building_per_results_folder_and_agents_keep_theirs(tmp_path, scen, pool):
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    run_evaluation(tmp_path / "res", [RBC], [scen["phi0"]], building="small_office", **kw)
+    with pytest.raises(ManifestMismatch, match="ran on the small_office building, not 5zone"):
+        run_evaluation(tmp_path / "res", [RBC], [scen["phi0"]], **kw)
+    old = tmp_path / "runs" / "old_s0"  # a run from before the option: the small office
+    old.mkdir(parents=True)
+    (old / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": {}}))
+    assert resolve_agent(str(old)).building == "small_office"
+    with pytest.raises(ValueError, match="trained on the small_office building; evaluate it with --building"):
+        plan_tasks([resolve_agent(str(old))], [scen["phi0"]], ["1h"], [0])
+    assert plan_tasks([resolve_agent(str(old))], [scen["phi0"]], ["1h"], [0], building="small_office")
 
 
 def _alive(pid: int) -> bool:

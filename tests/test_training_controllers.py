@@ -4,7 +4,7 @@ import pytest
 
 from training.cli import daily_summary, main
 from training.controllers import RandomController, RuleBasedController, make_controller
-from training.env import OBSERVATION_NAMES, action_to_setpoints
+from training.env import OBSERVATION_NAMES, Setpoints, action_to_setpoints, setpoints_to_action
 
 M, D, OCC = (OBSERVATION_NAMES.index(n) for n in ("month", "day", "occupants"))
 
@@ -17,16 +17,14 @@ def obs(month, day, occupants):
 
 def test_rbc_rules():
     rbc = make_controller("rbc")
-    assert rbc.name == "rbc"
-    raw = RuleBasedController(raw_setpoints=True)
-    assert tuple(raw.act(obs(7, 15, 10))) == (26.0, 29.0)
-    assert tuple(raw.act(obs(6, 1, 10))) == (26.0, 29.0) and tuple(raw.act(obs(9, 30, 3))) == (26.0, 29.0)
-    assert tuple(raw.act(obs(5, 31, 10))) == (20.0, 23.5) and tuple(raw.act(obs(10, 1, 10))) == (20.0, 23.5)
-    assert tuple(raw.act(obs(7, 15, 0))) == (15.0, 30.0)  # nobody in: HVAC idles
-    # in the normalised space heating tops out at 22.5 degC
-    np.testing.assert_allclose(action_to_setpoints(rbc.act(obs(7, 15, 10))), (22.5, 29.0), atol=1e-5)
-    np.testing.assert_allclose(action_to_setpoints(rbc.act(obs(1, 15, 10))), (20.0, 23.5), atol=1e-5)
-    np.testing.assert_allclose(action_to_setpoints(rbc.act(obs(1, 15, 0))), (15.0, 30.0), atol=1e-5)
+    assert rbc.name == "rbc" and isinstance(rbc, RuleBasedController)
+    assert rbc.act(obs(7, 15, 10)) == Setpoints(26.0, 29.0)
+    assert rbc.act(obs(6, 1, 10)) == (26.0, 29.0) and rbc.act(obs(9, 30, 3)) == (26.0, 29.0)
+    assert rbc.act(obs(5, 31, 10)) == (20.0, 23.5) and rbc.act(obs(10, 1, 10)) == (20.0, 23.5)
+    assert rbc.act(obs(7, 15, 0)) == (0.0, 50.0) and rbc.act(obs(1, 15, 0)) == (0.0, 50.0)  # empty: HVAC off
+    # raw setpoints, not squeezed into the agent's ranges (heating 26 > the agent's 22.5)
+    assert isinstance(rbc.act(obs(7, 15, 10)), Setpoints)
+    assert action_to_setpoints(setpoints_to_action(26.0, 29.0)) != (26.0, 29.0)
 
 
 def test_random_controller_ranges_and_seed():
@@ -47,9 +45,15 @@ def test_simulate_cli_prints_a_daily_summary(capsys):
                  "--start-day", "2", "--quiet"]) == 0
     out = capsys.readouterr().out
     lines = out.strip().splitlines()
-    assert lines[0].split()[:5] == ["month", "day", "energy_kwh", "violation_hours", "ppd_mean_occupied"]
-    assert lines[1].split()[:2] == ["1", "2"] and lines[2].split()[:2] == ["1", "3"]
-    assert "rbc on phi0: 48 h" in out
+    assert lines[0].startswith("building: 5ZoneAutoDXVAV (5zone;")
+    assert lines[1].split()[:5] == ["month", "day", "energy_kwh", "violation_hours", "ppd_mean_occupied"]
+    assert lines[2].split()[:2] == ["1", "2"] and lines[3].split()[:2] == ["1", "3"]
+    assert "rbc on phi0: 48 h" in out and "comfort violation time" in out
+    assert main(["simulate", "--controller", "random", "--days", "1", "--building", "small_office",
+                 "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("building: ASHRAE901_OfficeSmall_STD2019_Denver (small_office;")
+    assert "random on phi0: 24 h" in out
     with pytest.raises(SystemExit, match="no scenario"):
         main(["simulate", "--scenario", "no_such_scenario", "--days", "1", "--quiet"])
 

@@ -4,9 +4,10 @@ import pandas as pd
 import pytest
 
 from training import env as env_module
-from training.env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError,
+from training.controllers import RuleBasedController
+from training.env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError, Setpoints,
                           action_to_setpoints, setpoints_to_action)
-from training.simulation import Simulation
+from training.simulation import Sensor, Simulation
 from weatherfit.epw import read_epw
 
 pytestmark = pytest.mark.energyplus
@@ -36,8 +37,9 @@ def test_action_mapping():
     assert action_to_setpoints([5, -5]) == (22.5, 22.5)  # clipped into the space, heating <= cooling
 
 
-def test_observations_named_in_range_and_episode_truncates(tmp_path):
-    env = make_env(tmp_path, episode_days=2)
+@pytest.mark.parametrize("building, peak_occupants", [("5zone", 11), ("small_office", 20)])
+def test_observations_named_in_range_and_episode_truncates(tmp_path, building, peak_occupants):
+    env = make_env(tmp_path, episode_days=2, building=building)
     assert len(env.observation_names) == len(env.observation_units) == 20 == env.observation_space.shape[0]
     assert env.observation_names == OBSERVATION_NAMES and env.observation_units == OBSERVATION_UNITS
     obs, steps, info = run(env, setpoints_to_action(21, 24))
@@ -49,7 +51,7 @@ def test_observations_named_in_range_and_episode_truncates(tmp_path):
     named = pd.DataFrame(obs[1:], columns=OBSERVATION_NAMES)
     assert (named["month"] == 1).all() and set(named["day"]) == {20, 21}
     assert list(named["hour"][:24]) == list(range(24))
-    assert (named["occupants"].max() > 20) and (named["occupants"].min() == 0)
+    assert (named["occupants"].max() >= peak_occupants) and (named["occupants"].min() == 0)
     assert named["ppd"].between(5, 100).all()  # Fanger PPD is at least 5 %
     assert named["clothing"].between(0.4, 1.1).all()
     assert (named["heating_setpoint"].round(3) == 21).all() and (named["cooling_setpoint"].round(3) == 24).all()
@@ -62,7 +64,7 @@ def test_observations_named_in_range_and_episode_truncates(tmp_path):
         assert key in steps.columns
     viol = (steps["occupants"] > 0) & (steps["ppd"] > 20)
     assert (steps["comfort_violation"] == viol).all()
-    assert set(info) >= {"level", "config", "seed", "start_day", "run_dir"}
+    assert set(info) >= {"level", "config", "seed", "start_day", "run_dir"} and info["building"] == building
     assert np.asarray(info["config"]).shape == (5, 3)
     # the reset observation is dated the hour before the episode
     assert tuple(obs[0][:3]) == (1, 19, 23)
@@ -139,7 +141,7 @@ def test_broken_model_raises_with_the_err_excerpt_and_keeps_the_folder(tmp_path,
         model = real(*args, **kwargs)
         # (a People object with a missing schedule segfaults EnergyPlus 25.2 itself; this is a
         # clean Severe + termination)
-        dual = model["ThermostatSetpoint:DualSetpoint"]["Core_ZN DualSPSched"]
+        dual = next(iter(model["ThermostatSetpoint:DualSetpoint"].values()))
         dual["heating_setpoint_temperature_schedule_name"] = "NO_SUCH_SCHEDULE"
         return model
 
@@ -280,3 +282,76 @@ def test_other_weather_files_and_levels_reach_the_building(tmp_path):
     assert info["level"][0] == pytest.approx(0.8)
     assert hot["outdoor_temp"].iloc[24:].mean() > tucson["outdoor_temp"].mean() + 15
     assert hot["power_w"].sum() > tucson["power_w"].sum()
+
+
+def test_the_rbc_sends_raw_setpoints_that_reach_energyplus_unclamped(tmp_path):
+    # a summer weekday and the night around it: occupied hours get 26/29 degC (heating above
+    # the agent's 22.5 limit), empty ones (0, 50) degC
+    env = make_env(tmp_path, episode_days=2, start_day=190)
+    rbc = RuleBasedController()
+    obs, _ = env.reset(seed=0)
+    seen = []
+    for _ in range(env.episode_steps):
+        action = rbc.act(obs)
+        obs, _, _, truncated, info = env.step(action)
+        seen.append((tuple(action), float(obs[OBSERVATION_NAMES.index("heating_setpoint")]),
+                     float(obs[OBSERVATION_NAMES.index("cooling_setpoint")])))
+    env.close()
+    sent = {a for a, _, _ in seen}
+    assert sent == {(26.0, 29.0), (0.0, 50.0)}
+    for (heating, cooling), read_h, read_c in seen:  # SPACE1-1's thermostat, read back from EnergyPlus
+        assert (read_h, read_c) == pytest.approx((heating, cooling), abs=1e-4)
+
+
+def test_rbc_off_leaves_only_the_air_system_running(tmp_path):
+    # (0, 50) degC: the zones ask for neither heating nor cooling, so the zone reheat coils stay
+    # off; the supply fan is always available and the main coils still temper the outdoor air
+    # to the supply setpoint, so the HVAC demand is the fan plus those (measured in January:
+    # fan alone in 40 % of the hours, in total 9 % of a 23/23.5 degC band's demand).
+    main = [Sensor("Fan Electricity Rate", "Supply Fan 1"),
+            Sensor("Cooling Coil Electricity Rate", "Main Cooling Coil 1"),
+            Sensor("Heating Coil Electricity Rate", "Main heating Coil 1")]
+    reheat = [Sensor("Heating Coil Electricity Rate", f"SPACE{k}-1 Zone Coil") for k in range(1, 6)]
+
+    class Probed(BuildingEnv):
+        def _probes(self):
+            sensors, actuators = super()._probes()
+            return sensors[:-1] + main + reheat + sensors[-1:], actuators  # the power stays last
+
+    env = Probed(run_root=tmp_path, episode_days=2, start_day=20)
+    rows = []
+    for action in (Setpoints(0.0, 50.0), Setpoints(23.0, 23.5)):
+        env.reset(seed=3)
+        sim = env._sim  # the env drops it once the episode ends
+        first = len(sim.sensors) - 1 - len(main) - len(reheat)
+        while True:
+            _, _, _, truncated, info = env.step(action)
+            buf = sim._buf[-1]
+            rows.append({"off": action.heating == 0.0, "power": info["power_w"], "fan": buf[first],
+                         "main": buf[first:first + len(main)].sum(),
+                         "reheat": buf[first + len(main):first + len(main) + len(reheat)].sum()})
+            if truncated:
+                break
+    env.close()
+    df = pd.DataFrame(rows)
+    off, on = df[df["off"]], df[~df["off"]]
+    assert (off["reheat"] == 0).all() and (on["reheat"] > 100).any()
+    np.testing.assert_allclose(df["power"], df["main"] + df["reheat"], rtol=1e-6)  # P = fan + coils
+    assert (off["power"] == off["fan"]).mean() > 1 / 3
+    assert off["power"].sum() < 0.15 * on["power"].sum()
+
+
+def test_comfort_scopes_zone_and_building(tmp_path):
+    zone = make_env(tmp_path)
+    building = make_env(tmp_path, comfort="building")
+    _, z, _ = run(zone, setpoints_to_action(17, 28), seed=1)
+    zone.close()
+    _, b, _ = run(building, setpoints_to_action(17, 28), seed=1)
+    building.close()
+    assert len(building.sensed_zones) == 5 and zone.sensed_zones == ("SPACE1-1",)
+    occupied = z["occupants"] > 0
+    assert (b["occupants"] >= z["occupants"]).all() and b["occupants"].max() > z["occupants"].max()
+    assert z.loc[occupied, "ppd"].ne(b.loc[occupied, "ppd"]).any()
+    np.testing.assert_allclose(z["power_w"], b["power_w"])  # same building, same actions
+    with pytest.raises(ValueError, match="comfort must be one of"):
+        BuildingEnv(comfort="everyone")

@@ -31,7 +31,7 @@ def test_full_year_with_the_rbc(tmp_path, tph):
     env.close()
     print(f"\nfull year at {tph} step(s)/h: {wall:.1f} s, {kwh:.0f} kWh HVAC, {violations} violation hours")
     assert steps == 8760
-    assert 5_000 < kwh < 60_000  # a 511 m2 office in Tucson
+    assert 5_000 < kwh < 60_000  # a 464 m2 office in Tucson (the 5Zone: ~14,600 kWh)
     assert not any(tmp_path.iterdir())
 
 

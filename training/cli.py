@@ -17,6 +17,8 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from training.building import BUILDINGS, DEFAULT_BUILDING
+
 
 def scenario_setup(name: str, weather: str = "ou") -> tuple[np.ndarray, Path]:
     """(config, weather_path) of a named scenario (``weatherfit.scenarios``)."""
@@ -65,8 +67,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     config, weather = scenario_setup(args.scenario, args.weather)
     env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
-                      episode_days=args.days, start_day=args.start_day, keep_run_dir=args.keep_run_dir)
+                      episode_days=args.days, start_day=args.start_day, keep_run_dir=args.keep_run_dir,
+                      building=args.building, reward_aggregation=args.reward_aggregation)
     controller = make_controller(args.controller, seed=args.seed)
+    print(building_header(env))
     t0 = time.perf_counter()
     try:
         steps = run_episode(env, controller, args.seed, quiet=args.quiet)
@@ -76,10 +80,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     table = daily_summary(steps)
     with pd.option_context("display.width", 120, "display.max_rows", 400):
         print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    occupied = steps["occupants"] > 0
+    n_occ = int(occupied.sum())
+    violation_pct = 100.0 * float((steps["comfort_violation"] & occupied).sum()) / n_occ if n_occ else float("nan")
     print(f"\n{args.controller} on {args.scenario}: {len(steps)} h, energy {table['energy_kwh'].sum():.1f} kWh, "
-          f"{int(table['violation_hours'].sum())} violation hours, reward {steps['reward'].sum():.2f}, "
+          f"{int(table['violation_hours'].sum())} violation hours, comfort violation time {violation_pct:.1f} % "
+          f"of {n_occ} occupied h, reward {steps['reward'].sum():.2f} (mean {steps['reward'].mean():.4f}/h), "
           f"wall time {wall:.1f} s")
     return 0
+
+
+def building_header(env) -> str:
+    """``building: 5ZoneAutoDXVAV (...)``: which model runs, how it is observed and controlled."""
+    b = env.building
+    return (f"building: {b.label} ({b.key}; {b.description}; power {env.power_source}, comfort {env.comfort}, "
+            f"{env.timesteps_per_hour} step(s)/h)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--days", type=int, default=7, help="episode length in days (default 7)")
     sim.add_argument("--start-day", type=int, default=1, help="day of year of the start (default 1)")
     sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)
+    sim.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
+                     help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
+    sim.add_argument("--reward-aggregation", choices=("mean", "last"), default="mean",
+                     help="at 4 steps/h: hour reward = mean of the sub-steps, or the last one (the original's)")
     sim.add_argument("--seed", type=int, default=0, help="episode seed (weather noise) and controller seed")
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")

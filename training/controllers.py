@@ -1,10 +1,11 @@
 """Baseline controllers with the agent interface: ``act(obs) -> action``, ``reset()``, ``name``.
 
-- :class:`RuleBasedController`: the paper's RBC (Sinergym's 5Zone RBC plus an occupancy
-  rule): June 1 - September 30 heating/cooling 26/29 degC, otherwise 20/23.5 degC;
-  with nobody in the building the widest setpoints the action space allows (15/30 degC),
-  so the HVAC idles. In the normalised action space heating is limited to 22.5 degC,
-  so the summer pair becomes 22.5/29 (``raw_setpoints=True`` sends 26/29 as is).
+- :class:`RuleBasedController`: the paper's RBC, Sinergym 2.1.3's ``RBC5Zone`` as the
+  original code called it, plus the paper's occupancy rule: June 1 - September 30
+  heating/cooling 26/29 degC, otherwise 20/23.5 degC, and (0, 50) degC - the HVAC off -
+  whenever the observed zones (SPACE1-1 for the 5Zone) have no occupants. Its actions are
+  :class:`training.env.Setpoints`, sent to EnergyPlus as they are: the original's RBC
+  bypassed the agent's action ranges (heating 26 degC is above the agent's 22.5).
 - :class:`RandomController`: heating ~ U(15, 22.5), cooling ~ U(22.5, 30) degC.
 
 Observations are the raw ones of :class:`training.env.BuildingEnv` (index 0 month,
@@ -16,31 +17,23 @@ from typing import Any
 
 import numpy as np
 
-from training.env import COOLING_RANGE, HEATING_RANGE, OBSERVATION_NAMES, setpoints_to_action
+from training.env import COOLING_RANGE, HEATING_RANGE, OBSERVATION_NAMES, Setpoints, setpoints_to_action
 
 MONTH, DAY, OCCUPANTS = (OBSERVATION_NAMES.index(n) for n in ("month", "day", "occupants"))
 #: (heating, cooling) degC of the RBC.
 SUMMER_SETPOINTS = (26.0, 29.0)
 WINTER_SETPOINTS = (20.0, 23.5)
-UNOCCUPIED_SETPOINTS = (HEATING_RANGE[0], COOLING_RANGE[1])
+#: With nobody in the observed zones: a band so wide the HVAC stays off.
+UNOCCUPIED_SETPOINTS = (0.0, 50.0)
 #: Summer season, (month, day) inclusive.
 SUMMER_START = (6, 1)
 SUMMER_END = (9, 30)
 
 
 class RuleBasedController:
-    """The paper's rule-based controller (see the module docstring).
-
-    Parameters
-    ----------
-    raw_setpoints : return (heating, cooling) in degC (for ``BuildingEnv(raw_setpoints=True)``)
-        instead of an action in [-1, 1]^2.
-    """
+    """The paper's rule-based controller (see the module docstring)."""
 
     name = "rbc"
-
-    def __init__(self, raw_setpoints: bool = False):
-        self.raw_setpoints = raw_setpoints
 
     def setpoints(self, obs: np.ndarray) -> tuple[float, float]:
         """The (heating, cooling) setpoints in degC for an observation."""
@@ -49,12 +42,9 @@ class RuleBasedController:
         date = (int(round(obs[MONTH])), int(round(obs[DAY])))
         return SUMMER_SETPOINTS if SUMMER_START <= date <= SUMMER_END else WINTER_SETPOINTS
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action for ``obs``."""
-        heating, cooling = self.setpoints(np.asarray(obs))
-        if self.raw_setpoints:
-            return np.array([heating, cooling], dtype=np.float32)
-        return setpoints_to_action(heating, cooling)
+    def act(self, obs: np.ndarray) -> Setpoints:
+        """The raw setpoints for ``obs`` (any env mode applies them unclamped)."""
+        return Setpoints(*self.setpoints(np.asarray(obs)))
 
     def reset(self) -> None:
         """Nothing to reset: the RBC has no state."""

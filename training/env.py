@@ -1,12 +1,16 @@
 """``BuildingEnv``: a Gymnasium environment on the real EnergyPlus engine.
 
-The building is the DOE small office (:mod:`training.building`) sized for the base
-weather (Tucson); each episode runs EnergyPlus on the base EPW (or ``weather_path``)
-plus OU noise drawn from the reset seed (:mod:`training.weather`).
+The building is one of :data:`training.building.BUILDINGS` (default ``"5zone"``,
+Sinergym's 5ZoneAutoDXVAV, the paper's; ``"small_office"`` the DOE small office), sized
+for the base weather (Tucson); each episode runs EnergyPlus on the base EPW (or
+``weather_path``) plus OU noise drawn from the reset seed (:mod:`training.weather`).
 
-Observation: ``Box`` of 20 raw physical values (``env.observation_names`` /
-``env.observation_units``); zone quantities are floor-area-weighted means over the five
-conditioned zones, PPD is weighted by occupants, the occupant count is summed.
+Observation: ``Box`` of 20 raw physical values (:data:`OBSERVATION_NAMES`,
+:data:`OBSERVATION_UNITS`): the calendar, then the 16 variables of Sinergym 2.1.3's 5Zone
+environment (the original code's). Zone entries describe the building's observed zones
+(:attr:`training.building.Building.observed_zones`: SPACE1-1 for the 5Zone, as in the
+original; the floor-area mean of all five zones for the small office), PPD is weighted by
+occupants, the occupant count is summed.
 
 ====  ==================  =========  ==========================================
 idx   name                unit       source
@@ -14,7 +18,8 @@ idx   name                unit       source
 0     month               1-12       calendar of the hour just simulated
 1     day                 1-31
 2     hour                0-23       hour of day (0 = 00:00-01:00)
-3     day_of_week         1-7        1 = Sunday (follows the weather file)
+3     day_of_week         1-7        1 = Sunday (follows the weather file; in
+                                     place of Sinergym's year, constant in TMY)
 4     outdoor_temp        degC       Site Outdoor Air Drybulb Temperature
 5     outdoor_rh          %          Site Outdoor Air Relative Humidity
 6     wind_speed          m/s        Site Wind Speed
@@ -23,31 +28,37 @@ idx   name                unit       source
 9     direct_solar        W/m2       Site Direct Solar Radiation Rate per Area
 10    heating_setpoint    degC       Zone Thermostat Heating Setpoint Temperature
 11    cooling_setpoint    degC       Zone Thermostat Cooling Setpoint Temperature
-12    zone_temp           degC       Zone Mean Air Temperature
-13    zone_mrt            degC       Zone Mean Radiant Temperature
+12    zone_temp           degC       Zone Air Temperature
+13    zone_mrt            degC       Zone Thermal Comfort Mean Radiant Temperature
 14    zone_rh             %          Zone Air Relative Humidity
 15    clothing            clo        Zone Thermal Comfort Clothing Value
 16    ppd                 %          Zone Thermal Comfort Fanger Model PPD
-17    occupants           people     Zone People Occupant Count (sum)
+17    occupants           people     Zone People Occupant Count
 18    people_air_temp     degC       People Air Temperature
-19    hvac_power          W          HVAC electric power, mean over the hour
+19    hvac_power          W          HVAC electric power (see ``power_source``)
 ====  ==================  =========  ==========================================
 
 At 4 time steps per hour the observation is the state at the end of the hour (last
-sub-step) except ``hvac_power``, the hour mean. The reset observation is the state at
-the end of EnergyPlus' warm-up (the state the first hour starts from), dated the hour
-before the episode's first hour; EnergyPlus computes no comfort model and no meters
-during warm-up, so ``clothing``, ``ppd``, ``people_air_temp`` and ``hvac_power`` read 0
-in it. Every one of the ``days * 24`` steps then controls one real simulated hour.
+sub-step); ``hvac_power`` is the hour mean with ``reward_aggregation="mean"`` and the
+last sub-step's with ``"last"`` (the original's convention: observation and reward of the
+last sub-step). The reset observation is the state at the end of EnergyPlus' warm-up
+(the state the first hour starts from), dated the hour before the episode's first hour;
+EnergyPlus computes no comfort model and no meters during warm-up, so ``clothing``,
+``ppd``, ``people_air_temp`` and ``hvac_power`` may read 0 in it. Every one of the
+``days * 24`` steps then controls one real simulated hour.
 
 Action: ``Box(-1, 1, (2,))`` mapped linearly to heating [15, 22.5] degC and cooling
-[22.5, 30] degC for all five zones (``Zone Temperature Control`` actuators); with
-``raw_setpoints=True`` the action is the two setpoints in degC. Heating is clamped to
-<= cooling (EnergyPlus dies on heating > cooling). The agent acts hourly; at 4 time
-steps per hour an action is held for 4 time steps.
+[22.5, 30] degC for all conditioned zones (``Zone Temperature Control`` actuators); with
+``raw_setpoints=True`` the action is the two setpoints in degC (clamped to 5..40). A
+:class:`Setpoints` action is sent to EnergyPlus as is, whatever the mode (the RBC's:
+Sinergym's RBC5Zone sends raw setpoints, e.g. (0, 50) degC to switch the HVAC off).
+Heating is always clamped to <= cooling (EnergyPlus dies on heating > cooling). The
+agent acts hourly; at 4 time steps per hour an action is held for 4 time steps.
 
-Reward (:class:`training.reward.Reward`, the paper's): energy term + comfort term; at
-4 steps per hour the hourly reward is the mean of the sub-step rewards
+Reward (:class:`training.reward.Reward`, the paper's): energy term + comfort term, the
+comfort term on the observed zones' PPD and occupancy (``comfort="building"``: the
+occupant-weighted PPD of every conditioned zone and the building's occupants); at 4
+steps per hour the hourly reward is the mean of the sub-step rewards
 (``reward_aggregation="mean"``) or the last one (``"last"``, the original's).
 
 ``step`` info keys: ``power_w`` (HVAC electric W, hour mean), ``ppd`` (%),
@@ -55,9 +66,10 @@ Reward (:class:`training.reward.Reward`, the paper's): energy term + comfort ter
 ``comfort_violation`` (the hour carries a comfort penalty: occupied and PPD > 20),
 ``month``, ``day``, ``hour``, ``day_of_week``, ``heating_setpoint``,
 ``cooling_setpoint`` (applied, degC), ``zone_temp``, ``outdoor_temp`` (degC), ``step``.
-``ppd``/``occupants``/terms are aggregated like the reward. ``reset`` info keys:
-``level`` (phi used or implied), ``config`` ((5, 3) array), ``seed`` (episode seed),
-``start_day``, ``episode_days``, ``weather_path``, ``run_dir``, ``power_source``.
+``ppd``/``occupants``/terms are those of the reward, aggregated like it. ``reset`` info
+keys: ``level`` (phi used or implied), ``config`` ((5, 3) array), ``seed`` (episode
+seed), ``start_day``, ``episode_days``, ``weather_path``, ``run_dir``, ``power_source``,
+``building``.
 
 An episode ends by time limit: ``truncated=True`` at its last hour (never ``terminated``).
 Failures raise :class:`EnergyPlusError` (``run_dir``, ``err_excerpt``); the run folder
@@ -72,13 +84,13 @@ import shutil
 import tempfile
 import uuid
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import gymnasium as gym
 import numpy as np
 
-from training.building import (ZONES, convert_idf, day_of_year_to_date, design_conditions,
-                               prepare_model, write_model)
+from training.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, design_conditions,
+                               get_building, load_model, people_by_zone, prepare_model, write_model)
 from training.reward import POWER_SOURCES, Reward
 from training.simulation import Actuator, EnergyPlusError, Sensor, Simulation
 from training.weather import base_at, config_to_level, level_to_config, perturb
@@ -86,8 +98,8 @@ from weatherfit.epw import read_epw, write_epw
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
 
-__all__ = ["BuildingEnv", "EnergyPlusError", "setpoints_to_action", "action_to_setpoints",
-           "OBSERVATION_NAMES", "OBSERVATION_UNITS"]
+__all__ = ["BuildingEnv", "EnergyPlusError", "Setpoints", "setpoints_to_action", "action_to_setpoints",
+           "OBSERVATION_NAMES", "OBSERVATION_UNITS", "OBSERVATION_LOW", "OBSERVATION_HIGH"]
 
 HEATING_RANGE = (15.0, 22.5)
 COOLING_RANGE = (22.5, 30.0)
@@ -119,26 +131,43 @@ SITE_VARIABLES: tuple[str, ...] = (
     "Site Wind Direction", "Site Diffuse Solar Radiation Rate per Area",
     "Site Direct Solar Radiation Rate per Area",
 )
+#: Keyed by zone, read for each zone the observation or the reward needs.
 ZONE_VARIABLES: tuple[str, ...] = (
-    "Zone Mean Air Temperature", "Zone Mean Radiant Temperature", "Zone Air Relative Humidity",
-    "Zone People Occupant Count", "Zone Thermostat Heating Setpoint Temperature",
-    "Zone Thermostat Cooling Setpoint Temperature",
+    "Zone Air Temperature", "Zone Air Relative Humidity", "Zone People Occupant Count",
+    "Zone Thermostat Heating Setpoint Temperature", "Zone Thermostat Cooling Setpoint Temperature",
 )
+#: Keyed by the zone's People object.
 PEOPLE_VARIABLES: tuple[str, ...] = (
-    "Zone Thermal Comfort Clothing Value", "Zone Thermal Comfort Fanger Model PPD", "People Air Temperature",
+    "Zone Thermal Comfort Mean Radiant Temperature", "Zone Thermal Comfort Clothing Value",
+    "Zone Thermal Comfort Fanger Model PPD", "People Air Temperature",
 )
 HVAC_METER = "Electricity:HVAC"
 FACILITY_HVAC_VARIABLE = ("Facility Total HVAC Electricity Demand Rate", "Whole Building")
+#: Scopes of the reward's comfort term: the observed zones, or every conditioned zone.
+COMFORT_SCOPES = ("zone", "building")
 
-# Columns of the per-sub-step aggregate (readings @ mix): the six site values, then:
-(_A_HEAT, _A_COOL, _A_TEMP, _A_MRT, _A_RH, _A_CLO, _A_PPD_AREA, _A_OCC, _A_PAT, _A_POWER) = range(6, 16)
-_N_AGG = 16
+# Columns of the per-sub-step aggregate (readings @ mix): the six site values, then the
+# observed zones' means and sums, the power, and the comfort zones' occupants and area-mean PPD.
+(_A_HEAT, _A_COOL, _A_TEMP, _A_MRT, _A_RH, _A_CLO, _A_PPD_AREA, _A_OCC, _A_PAT, _A_POWER,
+ _A_C_OCC, _A_C_PPD_AREA) = range(6, 18)
+_N_AGG = 18
 #: Observation entries 4..18 taken from the last sub-step's aggregate (PPD column holds
 #: the occupant-weighted PPD by then).
 _OBS_FROM_AGG = np.array([0, 1, 2, 3, 4, 5, _A_HEAT, _A_COOL, _A_TEMP, _A_MRT, _A_RH, _A_CLO,
                           _A_PPD_AREA, _A_OCC, _A_PAT])
 
 _episode_counter = itertools.count()
+
+
+class Setpoints(NamedTuple):
+    """An action given as setpoints in degC, sent to EnergyPlus unclamped (heating <= cooling kept).
+
+    The rule-based controller's actions: Sinergym's RBC5Zone sends its setpoints as they
+    are, outside the agent's ranges (e.g. heating 26 degC in summer, (0, 50) degC off).
+    """
+
+    heating: float
+    cooling: float
 
 
 def setpoints_to_action(heating: float, cooling: float) -> np.ndarray:
@@ -156,8 +185,25 @@ def action_to_setpoints(action: Sequence[float] | np.ndarray) -> tuple[float, fl
     return min(heating, cooling), cooling
 
 
+def design_ranges(model: dict[str, Any], zones: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """Building-specific observation ranges for the normaliser, from the model.
+
+    ``occupants``: 0 to the design number of people in ``zones`` when every one of their
+    ``People`` objects gives a count (SPACE1-1 of the 5Zone: 11); otherwise nothing (the
+    normaliser's default range applies).
+    """
+    total = 0.0
+    for obj in model.get("People", {}).values():
+        if obj.get("zone_or_zonelist_or_space_or_spacelist_name") not in zones:
+            continue
+        if obj.get("number_of_people_calculation_method") != "People" or "number_of_people" not in obj:
+            return {}
+        total += float(obj["number_of_people"])
+    return {"occupants": (0.0, total)} if total > 0 else {}
+
+
 class BuildingEnv(gym.Env):
-    """The small office on EnergyPlus with OU weather per episode (see the module docstring).
+    """A building on EnergyPlus with OU weather per episode (see the module docstring).
 
     Parameters
     ----------
@@ -173,9 +219,16 @@ class BuildingEnv(gym.Env):
         neither ``config`` nor ``level``.
     keep_run_dir : keep each episode's run folder (model, weather, EnergyPlus output).
     run_root : parent of the run folders; ``None`` = the system temp folder.
-    reward : reward weights; power_source : ``"meter"`` (Electricity:HVAC) or ``"facility"``.
+    reward : reward weights.
+    power_source : ``"facility"`` (Facility Total HVAC Electricity Demand Rate, the paper's),
+        ``"meter"`` (Electricity:HVAC over the time step) or ``None`` = the building's default
+        (5Zone: facility; small office: meter, its facility rate holds a water heater).
     raw_setpoints : actions are (heating, cooling) in degC instead of [-1, 1].
     base_weather_path : EPW whose design conditions size the HVAC (``None`` = the base EPW).
+    building : ``"5zone"`` (default, the paper's) or ``"small_office"``
+        (:data:`training.building.BUILDINGS`).
+    comfort : ``"zone"`` (the observed zones' PPD and occupants, the paper's) or
+        ``"building"`` (occupant-weighted PPD of every conditioned zone).
     """
 
     metadata = {"render_modes": []}
@@ -186,9 +239,15 @@ class BuildingEnv(gym.Env):
                  episode_days: int | None = None, start_day: int | None = None,
                  level_provider: Callable[[], Sequence[float]] | None = None,
                  keep_run_dir: bool = False, run_root: str | os.PathLike | None = None, *,
-                 reward: Reward | None = None, power_source: str = "meter",
-                 raw_setpoints: bool = False, base_weather_path: str | os.PathLike | None = None):
+                 reward: Reward | None = None, power_source: str | None = None,
+                 raw_setpoints: bool = False, base_weather_path: str | os.PathLike | None = None,
+                 building: str | Building = DEFAULT_BUILDING, comfort: str = "zone"):
         super().__init__()
+        self.building = get_building(building)
+        if power_source is None:
+            power_source = self.building.power_source
+        if comfort not in COMFORT_SCOPES:
+            raise ValueError(f"comfort must be one of {COMFORT_SCOPES}, got {comfort!r}")
         if timesteps_per_hour not in (1, 4):
             raise ValueError(f"timesteps_per_hour must be 1 or 4, got {timesteps_per_hour}")
         if reward_aggregation not in ("mean", "last"):
@@ -210,12 +269,18 @@ class BuildingEnv(gym.Env):
         self.run_root = Path(run_root) if run_root is not None else Path(tempfile.gettempdir()) / "weatherfit-runs"
         self.reward = reward or Reward()
         self.power_source = power_source
+        self.comfort = comfort
+        b = self.building
+        #: Zones whose values are read: the observed ones first, then (comfort="building") the rest.
+        self.sensed_zones = b.observed_zones + tuple(
+            z for z in (b.zones if comfort == "building" else ()) if z not in b.observed_zones)
         self.raw_setpoints = bool(raw_setpoints)
         self._base_weather_path = Path(base_weather_path) if base_weather_path is not None else None
 
         self.observation_names = OBSERVATION_NAMES
         self.observation_units = OBSERVATION_UNITS
         self.observation_space = gym.spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+
         if self.raw_setpoints:
             lo, hi = RAW_SETPOINT_RANGE
             self.action_space = gym.spaces.Box(np.float32(lo), np.float32(hi), shape=(2,), dtype=np.float32)
@@ -224,6 +289,7 @@ class BuildingEnv(gym.Env):
 
         self._weather_cache: dict[Path, tuple[Any, dict[str, Any]]] = {}
         self._model_base: dict[str, Any] | None = None
+        self._sensors_ready = False
         self._people: tuple[str, ...] = ()
         self._sim: Simulation | None = None
         self._run_dir: Path | None = None
@@ -254,27 +320,40 @@ class BuildingEnv(gym.Env):
             self._base_weather_path = base_weather_path()
         return self._base_weather_path
 
+    def _load_model(self) -> dict[str, Any]:
+        if self._model_base is None:
+            self._model_base = load_model(self.building)
+        return self._model_base
+
+    @property
+    def observation_ranges(self) -> dict[str, tuple[float, float]]:
+        """Building-specific physical ranges by observation name, for the normaliser
+        (:func:`design_ranges`: the observed zones' design occupancy)."""
+        return design_ranges(self._load_model(), self.building.observed_zones)
+
     def _ensure_model(self) -> None:
-        if self._model_base is not None:
+        if self._sensors_ready:
             return
         base_df, base_meta = self._weather(self._base_path())
         self._design = design_conditions(base_meta)
         self._site = base_meta
-        self._model_base = convert_idf()
-        people = self._model_base.get("People", {})
-        by_zone = {p["zone_or_zonelist_or_space_or_spacelist_name"]: name for name, p in people.items()}
-        self._people = tuple(by_zone[z] for z in ZONES)
+        self._load_model()
+        self._people = people_by_zone(self._model_base, self.sensed_zones)
         if self.config is None:
             self.config = self.base_config()
         self._sensors, self._actuators = self._probes()
+        self._sensors_ready = True
 
     def _probes(self) -> tuple[list[Sensor], list[Actuator]]:
         sensors = [Sensor(v, "Environment") for v in SITE_VARIABLES]
-        sensors += [Sensor(v, z) for v in ZONE_VARIABLES for z in ZONES]
+        sensors += [Sensor(v, z) for v in ZONE_VARIABLES for z in self.sensed_zones]
         sensors += [Sensor(v, p) for v in PEOPLE_VARIABLES for p in self._people]
-        sensors += [Sensor(HVAC_METER, meter=True), Sensor(*FACILITY_HVAC_VARIABLE)]
-        actuators = [Actuator("Zone Temperature Control", "Heating Setpoint", z) for z in ZONES]
-        actuators += [Actuator("Zone Temperature Control", "Cooling Setpoint", z) for z in ZONES]
+        # Only the power signal the reward uses is requested (every variable costs per step).
+        sensors.append(Sensor(HVAC_METER, meter=True) if self.power_source == "meter"
+                       else Sensor(*FACILITY_HVAC_VARIABLE))
+        zones = self.building.zones
+        actuators = [Actuator("Zone Temperature Control", "Heating Setpoint", z) for z in zones]
+        actuators += [Actuator("Zone Temperature Control", "Cooling Setpoint", z) for z in zones]
         return sensors, actuators
 
     def base_config(self) -> np.ndarray:
@@ -331,11 +410,12 @@ class BuildingEnv(gym.Env):
             episode_weather = write_epw(perturb(weather_df, config, episode_seed, start_hour), weather_meta,
                                         run_dir / "weather.epw")
             model = prepare_model(self._model_base, design=self._design, site=self._site,
-                                  timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days)
+                                  timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days,
+                                  building=self.building)
             model_path = write_model(model, run_dir / "model.epJSON")
             self.episode_steps = days * HOURS_PER_DAY
             self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
-                                   self._actuators, [("Zone Floor Area", z) for z in ZONES],
+                                   self._actuators, [("Zone Floor Area", z) for z in self.sensed_zones],
                                    steps_per_handoff=self.timesteps_per_hour, n_handoffs=self.episode_steps)
             readings = self._sim.start()
         except BaseException:
@@ -343,19 +423,23 @@ class BuildingEnv(gym.Env):
             raise
         self._steps = 0
         self.episodes_run += 1
-        areas = self._sim.internals
-        self._mixing(areas / areas.sum())
+        self._mixing(self._sim.internals)
         obs, _ = self._observe(readings)
         # Warm-up ends on the start day; date the observation the hour before the episode.
         month, day = day_of_year_to_date((start_day - 2) % DAYS_PER_YEAR + 1)
         obs[0], obs[1], obs[2], obs[3] = month, day, 23, (self._sim.calendar[0, 3] - 2) % 7 + 1
         info = {"level": level, "config": config, "seed": episode_seed, "start_day": start_day,
                 "episode_days": days, "weather_path": str(weather_path), "run_dir": str(run_dir),
-                "power_source": self.power_source}
+                "power_source": self.power_source, "building": self.building.key}
         return obs, info
 
     def _setpoints(self, action: Sequence[float] | np.ndarray) -> tuple[float, float]:
         # Plain floats: this runs every step and numpy on two numbers costs more than EnergyPlus' hand-off.
+        if isinstance(action, Setpoints):
+            heating, cooling = float(action.heating), float(action.cooling)
+            if not (math.isfinite(heating) and math.isfinite(cooling)):
+                raise ValueError(f"setpoints must be finite, got {tuple(action)}")
+            return min(heating, cooling), cooling
         try:
             a0, a1 = float(action[0]), float(action[1])
             if len(action) != 2:
@@ -375,7 +459,7 @@ class BuildingEnv(gym.Env):
         if self._sim is None or self._sim.done:
             raise RuntimeError("call reset() before step() (the episode has ended or not started)")
         heating, cooling = self._setpoints(action)
-        n = len(ZONES)
+        n = len(self.building.zones)
         try:
             readings = self._sim.step([heating] * n + [cooling] * n)
         except BaseException:
@@ -406,33 +490,59 @@ class BuildingEnv(gym.Env):
             self._end_episode()
         return obs, energy_term + comfort_term, False, truncated, info
 
-    def _mixing(self, area_weights: np.ndarray) -> None:
-        """Precompute the sensor -> building aggregation (one matrix product per step)."""
-        n = len(ZONES)
+    def _mixing(self, areas: np.ndarray) -> None:
+        """Precompute the sensor -> building aggregation (one matrix product per step).
+
+        ``areas``: floor areas of :attr:`sensed_zones`. Observation columns are floor-area
+        means (sums for occupants) over the observed zones; the comfort columns cover the
+        comfort zones (the observed ones, or all sensed ones for ``comfort="building"``).
+        """
+        n = len(self.sensed_zones)
+        n_obs = len(self.building.observed_zones)
+        observed = np.zeros(n)
+        observed[:n_obs] = areas[:n_obs] / areas[:n_obs].sum()
+        c_zones = n if self.comfort == "building" else n_obs
+        comfort_w = np.zeros(n)
+        comfort_w[:c_zones] = areas[:c_zones] / areas[:c_zones].sum()
         z0, p0 = len(SITE_VARIABLES), len(SITE_VARIABLES) + len(ZONE_VARIABLES) * n
         zone = {v: z0 + k * n for k, v in enumerate(ZONE_VARIABLES)}
         people = {v: p0 + k * n for k, v in enumerate(PEOPLE_VARIABLES)}
         mix = np.zeros((len(self._sensors), _N_AGG))
         mix[np.arange(6), np.arange(6)] = 1.0
+        ppd = people["Zone Thermal Comfort Fanger Model PPD"]
+        occ = zone["Zone People Occupant Count"]
         for col, start in ((_A_HEAT, zone["Zone Thermostat Heating Setpoint Temperature"]),
                            (_A_COOL, zone["Zone Thermostat Cooling Setpoint Temperature"]),
-                           (_A_TEMP, zone["Zone Mean Air Temperature"]),
-                           (_A_MRT, zone["Zone Mean Radiant Temperature"]),
+                           (_A_TEMP, zone["Zone Air Temperature"]),
+                           (_A_MRT, people["Zone Thermal Comfort Mean Radiant Temperature"]),
                            (_A_RH, zone["Zone Air Relative Humidity"]),
                            (_A_CLO, people["Zone Thermal Comfort Clothing Value"]),
                            (_A_PAT, people["People Air Temperature"]),
-                           (_A_PPD_AREA, people["Zone Thermal Comfort Fanger Model PPD"])):
-            mix[start:start + n, col] = area_weights
-        occ = zone["Zone People Occupant Count"]
-        mix[occ:occ + n, _A_OCC] = 1.0
-        if self.power_source == "meter":
-            mix[len(self._sensors) - 2, _A_POWER] = self.timesteps_per_hour / 3600.0  # J per step -> W
-        else:
-            mix[len(self._sensors) - 1, _A_POWER] = 1.0
+                           (_A_PPD_AREA, ppd)):
+            mix[start:start + n, col] = observed
+        mix[occ:occ + n_obs, _A_OCC] = 1.0
+        mix[occ:occ + c_zones, _A_C_OCC] = 1.0
+        mix[ppd:ppd + n, _A_C_PPD_AREA] = comfort_w
+        power = len(self._sensors) - 1
+        # The meter reads J per time step -> W; the facility rate is W already.
+        mix[power, _A_POWER] = self.timesteps_per_hour / 3600.0 if self.power_source == "meter" else 1.0
         self._mix = mix
-        self._occ_cols = np.arange(occ, occ + n)
-        ppd = people["Zone Thermal Comfort Fanger Model PPD"]
-        self._ppd_cols = np.arange(ppd, ppd + n)
+        self._occ_cols = np.arange(occ, occ + n_obs)
+        self._ppd_cols = np.arange(ppd, ppd + n_obs)
+        self._c_occ_cols = np.arange(occ, occ + c_zones)
+        self._c_ppd_cols = np.arange(ppd, ppd + c_zones)
+        self._comfort_is_observed = c_zones == n_obs
+
+    @staticmethod
+    def _occupant_weighted(readings: np.ndarray, agg: np.ndarray, ppd_cols: np.ndarray, occ_cols: np.ndarray,
+                           area_col: int, occ_col: int) -> np.ndarray:
+        """PPD weighted by occupants over some zones; by floor area when they are empty."""
+        if len(ppd_cols) == 1:
+            return agg[:, area_col]  # one zone: its own PPD either way
+        occupants = agg[:, occ_col]
+        weighted = (readings[:, ppd_cols] * readings[:, occ_cols]).sum(axis=1)
+        empty = occupants <= 0
+        return np.where(empty, agg[:, area_col], weighted / (occupants + empty))
 
     def _observe(self, readings: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Observation (end of the interval) and per-sub-step quantities from raw readings.
@@ -441,17 +551,20 @@ class BuildingEnv(gym.Env):
         EnergyPlus has just evicted, and every call costs several microseconds there.
         """
         agg = readings @ self._mix
-        occupants = agg[:, _A_OCC]
-        # PPD weighted by occupants; by floor area when the building is empty.
-        weighted = (readings[:, self._ppd_cols] * readings[:, self._occ_cols]).sum(axis=1)
-        empty = occupants <= 0
-        agg[:, _A_PPD_AREA] = np.where(empty, agg[:, _A_PPD_AREA], weighted / (occupants + empty))
+        ppd = self._occupant_weighted(readings, agg, self._ppd_cols, self._occ_cols, _A_PPD_AREA, _A_OCC)
+        agg[:, _A_PPD_AREA] = ppd
+        if self._comfort_is_observed:
+            c_ppd, c_occ = ppd, agg[:, _A_OCC]
+        else:
+            c_ppd = self._occupant_weighted(readings, agg, self._c_ppd_cols, self._c_occ_cols,
+                                            _A_C_PPD_AREA, _A_C_OCC)
+            c_occ = agg[:, _A_C_OCC]
         obs = np.empty(20, dtype=np.float32)
         obs[0:4] = self._sim.calendar[-1]
         obs[4:19] = agg[-1, _OBS_FROM_AGG]
         power = agg[:, _A_POWER]
-        obs[19] = power[0] if len(power) == 1 else power.mean()
-        return obs, {"power_w": power, "ppd": agg[:, _A_PPD_AREA], "occupants": occupants,
+        obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.mean()
+        return obs, {"power_w": power, "ppd": c_ppd, "occupants": c_occ,
                      "heating_setpoint": agg[:, _A_HEAT], "cooling_setpoint": agg[:, _A_COOL],
                      "zone_temp": agg[:, _A_TEMP], "outdoor_temp": agg[:, 0]}
 

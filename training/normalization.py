@@ -33,8 +33,8 @@ WEATHER_ALIASES: dict[str, tuple[str, ...]] = {
     "windspd": ("wind_spd",),
 }
 
-#: Physical ranges of the non-weather entries of ``BuildingEnv``'s observation (the DOE
-#: small office, 511 m2, five conditioned zones), by name. Why each range:
+#: Physical ranges of the non-weather entries of ``BuildingEnv``'s observation, by name
+#: (the env's ``observation_ranges`` override them per building). Why each range:
 OTHER_RANGES: dict[str, tuple[float, float]] = {
     # Calendar: the natural ranges of the fields (hour 0-23, day of week 1-7).
     "month": (1.0, 12.0),
@@ -58,10 +58,12 @@ OTHER_RANGES: dict[str, tuple[float, float]] = {
     # Clothing insulation: 0 to 2 clo (heavy winter clothing, ASHRAE 55 tables).
     "clothing": (0.0, 2.0),
     # Occupants: the small office's design density (5.38 m2/person over 511 m2) gives
-    # ~ 31 people at peak; 50 leaves headroom without squashing the range.
+    # ~ 31 people at peak; 50 leaves headroom without squashing the range. (The 5Zone's
+    # env gives SPACE1-1's design count, 11, instead.)
     "occupants": (0.0, 50.0),
-    # HVAC electric power, hour mean: the five packaged units' peak cooling plus fans
-    # in the hottest climates stays below ~ 30 kW; beyond is clipped.
+    # HVAC electric power: the small office's five packaged units' peak cooling plus
+    # fans, and the 5Zone's DX coil, fan and electric reheat, stay below ~ 30 kW in
+    # the hottest climates; beyond is clipped.
     "hvac_power": (0.0, 30000.0),
 }
 
@@ -190,7 +192,9 @@ class NormalizeObservation(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, normalizer: ObservationNormalizer | None = None) -> None:
         super().__init__(env)
         names = tuple(getattr(env.unwrapped, "observation_names"))
-        self.normalizer = normalizer or build_normalizer(names, env.observation_space)
+        # The env's building-specific ranges (e.g. the observed zone's design occupancy).
+        ranges = getattr(env.unwrapped, "observation_ranges", None)
+        self.normalizer = normalizer or build_normalizer(names, env.observation_space, ranges)
         if tuple(self.normalizer.names) != names:
             raise ValueError(f"normaliser names {self.normalizer.names} differ from the env's {names}")
         self.observation_space = gym.spaces.Box(0.0, 1.0, (len(names),), dtype=np.float32)

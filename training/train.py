@@ -107,6 +107,7 @@ class TrainConfig:
     episode_days : None = full-year episodes; else windows of this many days.
     n_envs : environments; > 1 runs them in subprocesses.
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
+    building : ``training.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
     eval_every : training-curve evaluation every this many episodes (0 = never).
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
@@ -120,6 +121,7 @@ class TrainConfig:
     episode_days: int | None = None
     n_envs: int = 1
     timesteps_per_hour: int = 1
+    building: str = "5zone"
     eval_every: int = 10
     eval_seed: int = 0
     eval_start_day: int | None = None
@@ -138,6 +140,10 @@ class TrainConfig:
             raise ValueError(f"--episode-days must be 1..365, got {self.episode_days}")
         if self.n_envs < 1:
             raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
+        from training.building import BUILDINGS
+
+        if self.building not in BUILDINGS:
+            raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
         self.curriculum = self.curriculum.resolved(self.algo)
@@ -158,6 +164,8 @@ class TrainConfig:
     def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
+        # Runs recorded before the building option ran the small office.
+        d.setdefault("building", "small_office")
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
@@ -372,7 +380,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
-              "run_root": str(out / "tmp"), **(env_kwargs or {})}
+              "building": cfg.building, "run_root": str(out / "tmp"), **(env_kwargs or {})}
 
     # The evaluation env (main process) also plays the base episode that gives s0.
     eval_env = NormalizeObservation(factory(**kwargs))
@@ -427,6 +435,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
                                 "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
                                 "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
+                                "building": cfg.building,
                                 "eval_every": cfg.eval_every, "eval_seed": cfg.eval_seed,
                                 "eval_start_day": cfg.eval_start_day,
                                 "checkpoint_every": cfg.checkpoint_every,

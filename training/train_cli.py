@@ -26,6 +26,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--episode-days", type=int, default=None,
                    help="episode length in days with a random start day (default: full years)")
     p.add_argument("--n-envs", type=int, default=1, help="environments (> 1: subprocesses)")
+    p.add_argument("--building", choices=("5zone", "small_office"), default="5zone",
+                   help="building model (default 5zone, the paper's)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--stop-after-episodes", type=int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
@@ -72,7 +74,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise SystemExit("--algo and --timesteps are required (unless --resume of an existing run)")
     return TrainConfig(
         algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
-        n_envs=args.n_envs, eval_every=args.eval_every, eval_seed=args.eval_seed,
+        n_envs=args.n_envs, building=args.building, eval_every=args.eval_every, eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
         torch_threads=args.torch_threads,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
