@@ -106,3 +106,20 @@ def test_sinergym_dict_config_is_accepted(base):
     diff = out["temp_air"].to_numpy() - df["temp_air"].to_numpy()
     assert diff[500:].mean() == pytest.approx(2.0, abs=0.3)
     assert out["relative_humidity"].equals(df["relative_humidity"])
+
+
+def test_the_episode_writer_writes_what_write_epw_writes(base, tmp_path):
+    from training.weather import EpisodeWeatherWriter
+
+    df, meta = base
+    writer = EpisodeWeatherWriter(df, meta)
+    config = BASE_CFG
+    for seed, start in ((0, 0), (7, 24 * 200)):
+        frame = perturb(df, config, seed, start)
+        fast = writer.write(frame, tmp_path / "fast.epw")
+        slow = write_epw(frame, meta, tmp_path / "slow.epw")
+        assert fast.read_bytes() == slow.read_bytes()
+    hot = perturb(df, np.tile([5.0, 30.0, 0.01], (5, 1)), 1, 0)  # clipped values too
+    assert writer.write(hot, tmp_path / "fast.epw").read_bytes() == write_epw(hot, meta, tmp_path / "s.epw").read_bytes()
+    with pytest.raises(ValueError, match="rows"):
+        writer.write(df.iloc[:100], tmp_path / "short.epw")

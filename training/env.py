@@ -93,8 +93,8 @@ from training.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, 
                                get_building, load_model, people_by_zone, prepare_model, write_model)
 from training.reward import POWER_SOURCES, Reward
 from training.simulation import Actuator, EnergyPlusError, Sensor, Simulation
-from training.weather import base_at, config_to_level, level_to_config, perturb
-from weatherfit.epw import read_epw, write_epw
+from training.weather import EpisodeWeatherWriter, base_at, config_to_level, level_to_config, perturb
+from weatherfit.epw import read_epw
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
 
@@ -288,6 +288,7 @@ class BuildingEnv(gym.Env):
             self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
         self._weather_cache: dict[Path, tuple[Any, dict[str, Any]]] = {}
+        self._writers: dict[Path, EpisodeWeatherWriter] = {}
         self._model_base: dict[str, Any] | None = None
         self._sensors_ready = False
         self._people: tuple[str, ...] = ()
@@ -309,7 +310,9 @@ class BuildingEnv(gym.Env):
             self._weather_cache[path] = self._weather_cache.pop(path)  # most recent last
         else:
             if len(self._weather_cache) >= WEATHER_CACHE_SIZE:
-                del self._weather_cache[next(iter(self._weather_cache))]
+                oldest = next(iter(self._weather_cache))
+                del self._weather_cache[oldest]
+                self._writers.pop(oldest, None)
             self._weather_cache[path] = read_epw(path)
         return self._weather_cache[path]
 
@@ -407,8 +410,10 @@ class BuildingEnv(gym.Env):
             f"episode-{os.getpid()}-{next(_episode_counter):05d}-{uuid.uuid4().hex[:8]}")
         run_dir.mkdir(parents=True, exist_ok=True)
         try:
-            episode_weather = write_epw(perturb(weather_df, config, episode_seed, start_hour), weather_meta,
-                                        run_dir / "weather.epw")
+            if weather_path not in self._writers:
+                self._writers[weather_path] = EpisodeWeatherWriter(weather_df, weather_meta)
+            episode_weather = self._writers[weather_path].write(
+                perturb(weather_df, config, episode_seed, start_hour), run_dir / "weather.epw")
             model = prepare_model(self._model_base, design=self._design, site=self._site,
                                   timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days,
                                   building=self.building)

@@ -26,13 +26,16 @@ base configuration.
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from weatherfit import atomic
 from weatherfit.ou import as_config, simulate
-from weatherfit.variables import EPW_COLUMNS, HOUR_IN_YEARS, VARIABLES
+from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, VARIABLES
 
 HOURS_PER_YEAR = 8760
 #: Bounds of the phi <-> mu mapping (the paper's bounds table), in VARIABLES order.
@@ -144,3 +147,67 @@ def describe(config: np.ndarray) -> dict[str, Any]:
     """A configuration as ``{variable: [sigma, mu, tau]}`` (JSON friendly)."""
     cfg = as_config(config)
     return {v.name: [float(x) for x in cfg[k]] for k, v in enumerate(VARIABLES)}
+
+
+#: The fields :func:`perturb` changes, in file order, with how they are written (one decimal
+#: for temperatures and wind speed, integers for RH, beam and direction - what
+#: ``weatherfit.epw.write_epw`` writes for the frames ``perturb`` returns).
+PERTURBED_FIELDS: tuple[tuple[str, str], ...] = (
+    ("temp_air", "{:.1f}"), ("temp_dew", "{:.1f}"), ("relative_humidity", "{:d}"), ("dni", "{:d}"),
+    ("wind_direction", "{:d}"), ("wind_speed", "{:.1f}"),
+)
+
+
+class EpisodeWeatherWriter:
+    """Writes perturbed copies of one base EPW, byte for byte what ``write_epw`` writes, ~10x faster.
+
+    ``write_epw`` formats all 35 fields of 8760 rows through pandas (~0.2 s, most of an
+    episode reset's own time); an episode changes six of them. The base rows are formatted
+    once, cut around those six, and each episode only formats the six.
+
+    Parameters
+    ----------
+    base : ``read_epw`` frame of the base file.
+    metadata : its ``read_epw`` metadata (header lines, line ending, encoding).
+    """
+
+    def __init__(self, base: pd.DataFrame, metadata: dict[str, Any]):
+        self.header = list(metadata["header"])
+        self.eol = metadata.get("line_ending", "\n")
+        self.encoding = metadata.get("encoding", "utf-8")
+        body = base.loc[:, list(EPW_FIELDS)].to_csv(header=False, index=False, lineterminator="\n")
+        rows = body.split("\n")[:-1]
+        cut = [EPW_FIELDS.index(f) for f, _ in PERTURBED_FIELDS]
+        if cut != sorted(cut):
+            raise ValueError("PERTURBED_FIELDS must be in file order")
+        bounds = [-1] + cut + [len(EPW_FIELDS)]
+        # pieces[k][row]: the text between perturbed fields k-1 and k (commas included)
+        pieces: list[list[str]] = [[] for _ in range(len(cut) + 1)]
+        for row in rows:
+            parts = row.split(",")
+            if len(parts) != len(EPW_FIELDS):
+                raise ValueError(f"an EPW row has {len(parts)} fields, not {len(EPW_FIELDS)}: {row[:60]!r}")
+            for k in range(len(cut) + 1):
+                lo, hi = bounds[k] + 1, bounds[k + 1]
+                text = ",".join(parts[lo:hi])
+                pieces[k].append(("," if k else "") + text + ("," if k < len(cut) and hi > lo else ""))
+        self._pieces = pieces
+        # "{0}{7:.1f}{1}{8:.1f}{2}...": piece 0, value 0, piece 1, ... (pieces come first in
+        # the arguments, then the values)
+        n = len(PERTURBED_FIELDS)
+        self._template = "{0}" + "".join("{" + str(n + 1 + k) + fmt[1:] + "{" + str(k + 1) + "}"
+                                         for k, (_, fmt) in enumerate(PERTURBED_FIELDS))
+        self.n_rows = len(rows)
+
+    def write(self, data: pd.DataFrame, path: str | os.PathLike) -> Path:
+        """Write ``data`` (a :func:`perturb` frame of the same base) as an EPW, atomically."""
+        if len(data) != self.n_rows:
+            raise ValueError(f"data has {len(data)} rows, the base {self.n_rows}")
+        cols = []
+        for field, fmt in PERTURBED_FIELDS:
+            values = data[field].to_numpy()
+            cols.append(values.astype(np.int64).tolist() if fmt == "{:d}" else values.astype(float).tolist())
+        fmt = self._template.format
+        lines = [fmt(*parts) for parts in zip(*self._pieces, *cols)]
+        content = self.eol.join(self.header + lines) + self.eol
+        return atomic.write_bytes(Path(path), content.encode(self.encoding))
