@@ -432,7 +432,7 @@ class BuildingEnv(gym.Env):
         obs, _ = self._observe(readings)
         # Warm-up ends on the start day; date the observation the hour before the episode.
         month, day = day_of_year_to_date((start_day - 2) % DAYS_PER_YEAR + 1)
-        obs[0], obs[1], obs[2], obs[3] = month, day, 23, (self._sim.calendar[0, 3] - 2) % 7 + 1
+        obs[0], obs[1], obs[2], obs[3] = month, day, 23, (self._sim.calendar[3] - 2) % 7 + 1
         info = {"level": level, "config": config, "seed": episode_seed, "start_day": start_day,
                 "episode_days": days, "weather_path": str(weather_path), "run_dir": str(run_dir),
                 "power_source": self.power_source, "building": self.building.key}
@@ -472,18 +472,25 @@ class BuildingEnv(gym.Env):
             raise
         self._steps += 1
         obs, sub = self._observe(readings)
-        energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
-        self.substeps = {**sub, "reward": energy + comfort}
         k = len(readings)
-        if self.reward_aggregation == "last" or k == 1:
-            energy_term, comfort_term = float(energy[-1]), float(comfort[-1])
-            ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
+        if k == 1:
+            # Plain floats: numpy on 1-element arrays costs more here than it computes.
+            power, ppd, occupants = float(sub["power_w"][0]), float(sub["ppd"][0]), float(sub["occupants"][0])
+            energy_term, comfort_term = self.reward.scalar_terms(power, ppd, occupants)
+            self.substeps = {**sub, "reward": np.array([energy_term + comfort_term])}
         else:
-            energy_term, comfort_term = float(energy.sum()) / k, float(comfort.sum()) / k
-            ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
-        cal = self._sim.calendar[-1].tolist()
+            energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
+            self.substeps = {**sub, "reward": energy + comfort}
+            power = float(sub["power_w"].sum()) / k
+            if self.reward_aggregation == "last":
+                energy_term, comfort_term = float(energy[-1]), float(comfort[-1])
+                ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
+            else:
+                energy_term, comfort_term = float(energy.sum()) / k, float(comfort.sum()) / k
+                ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
+        cal = self._sim.calendar.tolist()
         info = {
-            "power_w": float(sub["power_w"].sum()) / k, "ppd": ppd,
+            "power_w": power, "ppd": ppd,
             "occupants": occupants, "energy_term": energy_term,
             "comfort_term": comfort_term, "comfort_violation": comfort_term < 0,
             "month": cal[0], "day": cal[1], "hour": cal[2], "day_of_week": cal[3],
@@ -537,6 +544,17 @@ class BuildingEnv(gym.Env):
         self._c_occ_cols = np.arange(occ, occ + c_zones)
         self._c_ppd_cols = np.arange(ppd, ppd + c_zones)
         self._comfort_is_observed = c_zones == n_obs
+        # One observed zone and comfort on it (the 5Zone's default): every entry is one
+        # reading, so a gather replaces the matrix product.
+        self._direct = n_obs == 1 and self._comfort_is_observed
+        if self._direct:
+            cols = np.argmax(mix != 0, axis=0)  # the one sensor behind each aggregate column
+            self._obs_idx = cols[_OBS_FROM_AGG]
+            self._power_idx, self._power_scale = power, mix[power, _A_POWER]
+            self._ppd_idx, self._occ_idx = ppd, occ
+            self._heat_idx = zone["Zone Thermostat Heating Setpoint Temperature"]
+            self._cool_idx = zone["Zone Thermostat Cooling Setpoint Temperature"]
+            self._temp_idx = zone["Zone Air Temperature"]
 
     @staticmethod
     def _occupant_weighted(readings: np.ndarray, agg: np.ndarray, ppd_cols: np.ndarray, occ_cols: np.ndarray,
@@ -555,6 +573,17 @@ class BuildingEnv(gym.Env):
         Few numpy calls on purpose: this runs between two EnergyPlus hand-offs, on caches
         EnergyPlus has just evicted, and every call costs several microseconds there.
         """
+        if self._direct:
+            obs = np.empty(20, dtype=np.float32)
+            obs[0:4] = self._sim.calendar
+            obs[4:19] = readings[-1, self._obs_idx]
+            power = readings[:, self._power_idx] * self._power_scale
+            obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.mean()
+            return obs, {"power_w": power, "ppd": readings[:, self._ppd_idx],
+                         "occupants": readings[:, self._occ_idx],
+                         "heating_setpoint": readings[:, self._heat_idx],
+                         "cooling_setpoint": readings[:, self._cool_idx],
+                         "zone_temp": readings[:, self._temp_idx], "outdoor_temp": readings[:, 0]}
         agg = readings @ self._mix
         ppd = self._occupant_weighted(readings, agg, self._ppd_cols, self._occ_cols, _A_PPD_AREA, _A_OCC)
         agg[:, _A_PPD_AREA] = ppd
@@ -565,7 +594,7 @@ class BuildingEnv(gym.Env):
                                             _A_C_PPD_AREA, _A_C_OCC)
             c_occ = agg[:, _A_C_OCC]
         obs = np.empty(20, dtype=np.float32)
-        obs[0:4] = self._sim.calendar[-1]
+        obs[0:4] = self._sim.calendar
         obs[4:19] = agg[-1, _OBS_FROM_AGG]
         power = agg[:, _A_POWER]
         obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.mean()

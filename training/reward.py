@@ -50,3 +50,10 @@ class Reward:
         penalised = (occupants > 0) & (ppd > self.ppd_threshold)
         comfort = (-(1.0 - self.energy_weight) * self.lambda_comfort) * (ppd * penalised)
         return energy, comfort
+
+    def scalar_terms(self, power_w: float, ppd: float, occupants: float) -> tuple[float, float]:
+        """:meth:`terms` of one time step, in plain floats (the env's hot path at 1 step/h)."""
+        energy = (-self.energy_weight * self.lambda_energy) * power_w
+        penalised = occupants > 0 and ppd > self.ppd_threshold
+        comfort = (-(1.0 - self.energy_weight) * self.lambda_comfort) * ppd if penalised else 0.0
+        return energy, comfort

@@ -154,15 +154,16 @@ class Simulation:
         self.steps_per_handoff = int(steps_per_handoff)
         self.n_handoffs = int(n_handoffs)
         self.internals = np.full(len(self.internal_names), np.nan)
-        #: Calendar of each sub-step of the last hand-off: month, day, hour, day of week.
-        self.calendar = np.zeros((self.steps_per_handoff, 4), dtype=np.int64)
+        #: Calendar of the last sub-step of the last hand-off: month, day, hour, day of week.
+        self.calendar = np.zeros(4, dtype=np.int64)
+        self._last_row = self.steps_per_handoff - 1
         #: Completed hand-off intervals (agent steps) so far.
         self.steps_done = 0
         self.done = False
         self._started = False
         self.return_code: int | None = None
         self._buf = np.zeros((self.steps_per_handoff, len(self.sensors)))
-        self._action = np.zeros(len(self.actuators))
+        self._action: list[float] = [0.0] * len(self.actuators)
         self._applied: list[float] | None = None
         self._sub = 0
         self._handles_ready = False
@@ -212,12 +213,16 @@ class Simulation:
     def _read(self, state: Any, row: int) -> None:
         # One list assignment: per-item numpy stores cost more than the ctypes reads.
         self._buf[row] = [f(state, h) for f, h in self._readers]
+        if row == self._last_row:  # the calendar of the hand-off's last sub-step only
+            self._read_calendar(state)
+
+    def _read_calendar(self, state: Any) -> None:
         ex = self._lib
-        self.calendar[row] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
+        self.calendar[:] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
 
     def _apply(self, state: Any) -> None:
         # EnergyPlus keeps an actuator's value until it is set again: only send changes.
-        values = self._action.tolist()
+        values = self._action
         if values == self._applied:
             return
         set_value = self._lib.setActuatorValue
@@ -241,16 +246,13 @@ class Simulation:
     def _on_timestep(self, state: Any) -> None:
         if self._stopping:
             return
+        # Until the initial hand-off (sizing, warm-up: thousands of calls) and past the
+        # expected end, nothing to do. `_started` is set at the end of the weather run
+        # period's warm-up, so no ctypes query of the simulation kind or the warm-up flag
+        # is needed per time step.
+        if not self._started or self.steps_done >= self.n_handoffs:
+            return
         try:
-            lib = self._lib
-            if not self._handles_ready:
-                if not lib.apiDataFullyReady(state):
-                    return
-                self._resolve_handles(state)
-            if lib.kindOfSim(state) != KIND_RUN_PERIOD_WEATHER or lib.warmupFlag(state):
-                return
-            if not self._started or self.steps_done >= self.n_handoffs:
-                return  # before the initial hand-off, or past the expected end (checked later)
             self._read(state, self._sub)
             self._sub += 1
             if self._sub == self.steps_per_handoff:
@@ -272,6 +274,7 @@ class Simulation:
             if not self._handles_ready:
                 self._resolve_handles(state)
             self._read(state, 0)
+            self._read_calendar(state)
             self._started = True  # the initial hand-off (the agent's reset)
             self._handoff(state)
         except BaseException as exc:  # noqa: BLE001
@@ -324,7 +327,10 @@ class Simulation:
         """Apply actuator values for the next hand-off interval and return its readings."""
         if self.done or self._closed:
             raise RuntimeError("the simulation has ended; start a new one")
-        self._action[:] = values
+        values = [float(v) for v in values]
+        if len(values) != len(self.actuators):
+            raise ValueError(f"{len(values)} actuator values for {len(self.actuators)} actuators")
+        self._action = values
         self._act_ready.release()
         self._wait()
         if self._finished:
