@@ -3,7 +3,8 @@
 The building is the env's default (the 5Zone) unless ``--building small_office``.
 
 For 1 and 4 time steps per hour: one full-year episode with a trivial agent (constant
-21/24 degC setpoints), then EnergyPlus alone (no callbacks, no API variables) on the very
+21/24 degC setpoints) on an env that has run one reset already (its one-time loading of
+the model and weather is not an episode's cost), then EnergyPlus alone (no callbacks, no API variables) on the very
 model and weather file the episode ran, in the same process, with the thermostat schedules
 set to the same constant setpoints (so both simulate the same HVAC operation; the model's
 own setback schedules run much lighter nights and are shown for reference). Prints wall
@@ -38,6 +39,9 @@ def episode(tph: int, root: Path, seed: int, building: str) -> tuple[float, floa
     """(reset s, whole episode s, episode CPU s of all threads, run folder) of one annual episode."""
     env = BuildingEnv(timesteps_per_hour=tph, keep_run_dir=True, run_root=root, building=building)
     action = setpoints_to_action(HEATING, COOLING)
+    # Warm the env as training does (one env, many episodes): the model, the parsed weather
+    # and its writer are loaded once, at the first reset, not per episode.
+    env.reset(seed=seed + 1000)
     t0, c0 = time.perf_counter(), time.process_time()
     _, info = env.reset(seed=seed)
     t_reset = time.perf_counter() - t0

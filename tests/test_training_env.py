@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 
 from training import env as env_module
-from training.controllers import RuleBasedController
+from training.controllers import RandomController, RuleBasedController
 from training.env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError, Setpoints,
                           action_to_setpoints, setpoints_to_action)
 from training.simulation import Sensor, Simulation
@@ -355,3 +355,28 @@ def test_comfort_scopes_zone_and_building(tmp_path):
     np.testing.assert_allclose(z["power_w"], b["power_w"])  # same building, same actions
     with pytest.raises(ValueError, match="comfort must be one of"):
         BuildingEnv(comfort="everyone")
+
+
+@pytest.mark.parametrize("building", ["5zone", "small_office"])
+def test_reading_only_what_sub_steps_need_changes_nothing(tmp_path, building):
+    # At 4 steps/h only the reward's and `substeps`' sensors are read at the first three
+    # sub-steps; observations, rewards, infos and sub-steps must equal reading everything.
+    def episode(partial):
+        env = make_env(tmp_path, timesteps_per_hour=4, building=building, start_day=150)
+        if not partial:
+            env._substep_sensors = lambda: None
+        obs, _ = env.reset(seed=1)
+        policy = RandomController(seed=0)
+        out = [obs]
+        while True:
+            obs, reward, _, truncated, info = env.step(policy.act(obs))
+            out.append((obs, reward, info, {k: v.copy() for k, v in env.substeps.items()}))
+            if truncated:
+                env.close()
+                return out
+
+    partial, full = episode(True), episode(False)
+    assert np.array_equal(partial[0], full[0])
+    for (o1, r1, i1, s1), (o2, r2, i2, s2) in zip(partial[1:], full[1:], strict=True):
+        assert np.array_equal(o1, o2) and r1 == r2 and i1 == i2
+        assert all(np.array_equal(s1[k], s2[k]) for k in s2)

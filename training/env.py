@@ -359,6 +359,21 @@ class BuildingEnv(gym.Env):
         actuators += [Actuator("Zone Temperature Control", "Cooling Setpoint", z) for z in zones]
         return sensors, actuators
 
+    def _substep_sensors(self) -> list[int]:
+        """Sensors the per-sub-step quantities need (reward inputs and :attr:`substeps`): the
+        outdoor dry-bulb, the zones' setpoints, air temperature, occupants and PPD, the power.
+        The observation's other entries come from the last sub-step alone."""
+        n = len(self.sensed_zones)
+        z0, p0 = len(SITE_VARIABLES), len(SITE_VARIABLES) + len(ZONE_VARIABLES) * n
+        idx = [0, len(self._sensors) - 1]
+        for v in ("Zone Air Temperature", "Zone People Occupant Count",
+                  "Zone Thermostat Heating Setpoint Temperature", "Zone Thermostat Cooling Setpoint Temperature"):
+            start = z0 + ZONE_VARIABLES.index(v) * n
+            idx += range(start, start + n)
+        start = p0 + PEOPLE_VARIABLES.index("Zone Thermal Comfort Fanger Model PPD") * n
+        idx += range(start, start + n)
+        return idx
+
     def base_config(self) -> np.ndarray:
         """The base configuration (sigma, 0, tau) used for levels and when ``config`` is None."""
         if not hasattr(self, "_base_cfg"):
@@ -421,7 +436,8 @@ class BuildingEnv(gym.Env):
             self.episode_steps = days * HOURS_PER_DAY
             self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
                                    self._actuators, [("Zone Floor Area", z) for z in self.sensed_zones],
-                                   steps_per_handoff=self.timesteps_per_hour, n_handoffs=self.episode_steps)
+                                   steps_per_handoff=self.timesteps_per_hour, n_handoffs=self.episode_steps,
+                                   substep_sensors=self._substep_sensors())
             readings = self._sim.start()
         except BaseException:
             self._abandon(failed=True)

@@ -134,6 +134,9 @@ class Simulation:
     internals : ``(type, key)`` internal variables read once (e.g. zone floor areas).
     steps_per_handoff : zone time steps between two hand-offs (the action repeat).
     n_handoffs : hand-offs in the run after the initial one (agent steps per episode).
+    substep_sensors : indices of the sensors read at every time step; the others are read
+        only at a hand-off's last time step (their earlier rows hold stale values). ``None``
+        = all at every time step.
 
     Usage: ``first = sim.start()`` returns the readings at the end of warm-up (shape
     ``(1, n_sensors)``); then ``sim.step(values)`` applies actuator values and returns
@@ -144,7 +147,7 @@ class Simulation:
     def __init__(self, model: str | os.PathLike, weather: str | os.PathLike, out_dir: str | os.PathLike,
                  sensors: Sequence[Sensor], actuators: Sequence[Actuator],
                  internals: Sequence[tuple[str, str]] = (), *, steps_per_handoff: int = 1,
-                 n_handoffs: int = 8760):
+                 n_handoffs: int = 8760, substep_sensors: Sequence[int] | None = None):
         self.model = Path(model)
         self.weather = Path(weather)
         self.out_dir = Path(out_dir)
@@ -153,6 +156,8 @@ class Simulation:
         self.internal_names = tuple(internals)
         self.steps_per_handoff = int(steps_per_handoff)
         self.n_handoffs = int(n_handoffs)
+        self.substep_sensors = (None if substep_sensors is None
+                                else np.array(sorted(set(int(i) for i in substep_sensors)), dtype=np.intp))
         self.internals = np.full(len(self.internal_names), np.nan)
         #: Calendar of the last sub-step of the last hand-off: month, day, hour, day of week.
         self.calendar = np.zeros(4, dtype=np.int64)
@@ -205,16 +210,22 @@ class Simulation:
         lib = ex.api
         self._readers = [(lib.getMeterValue if s.meter else lib.getVariableValue, h)
                          for s, h in zip(self.sensors, hs)]
+        subset = self.substep_sensors if self.substep_sensors is not None else range(len(self.sensors))
+        self._sub_readers = [self._readers[i] for i in subset]
         self._actuator_handles = ha
         for j, h in enumerate(hi):
             self.internals[j] = lib.getInternalVariableValue(state, h)
         self._handles_ready = True
 
-    def _read(self, state: Any, row: int) -> None:
+    def _read(self, state: Any, row: int, full: bool = False) -> None:
         # One list assignment: per-item numpy stores cost more than the ctypes reads.
-        self._buf[row] = [f(state, h) for f, h in self._readers]
-        if row == self._last_row:  # the calendar of the hand-off's last sub-step only
+        if full or row == self._last_row:  # everything, and the calendar, at the hand-off's last sub-step
+            self._buf[row] = [f(state, h) for f, h in self._readers]
             self._read_calendar(state)
+        elif self.substep_sensors is None:
+            self._buf[row] = [f(state, h) for f, h in self._readers]
+        else:  # earlier sub-steps: what is needed per sub-step only
+            self._buf[row, self.substep_sensors] = [f(state, h) for f, h in self._sub_readers]
 
     def _read_calendar(self, state: Any) -> None:
         ex = self._lib
@@ -273,8 +284,7 @@ class Simulation:
                 return
             if not self._handles_ready:
                 self._resolve_handles(state)
-            self._read(state, 0)
-            self._read_calendar(state)
+            self._read(state, 0, full=True)  # the reset observation: everything, calendar too
             self._started = True  # the initial hand-off (the agent's reset)
             self._handoff(state)
         except BaseException as exc:  # noqa: BLE001
