@@ -502,7 +502,9 @@ class BuildingEnv(gym.Env):
                 energy_term, comfort_term = float(energy[-1]), float(comfort[-1])
                 ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
             else:
-                energy_term, comfort_term = float(energy.sum()) / k, float(comfort.sum()) / k
+                # the energy term is linear in power: its mean is the mean power's term
+                energy_term = self.reward.scalar_terms(power, 0.0, 0.0)[0]
+                comfort_term = float(comfort.sum()) / k
                 ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
         cal = self._sim.calendar.tolist()
         info = {
@@ -594,7 +596,7 @@ class BuildingEnv(gym.Env):
             obs[0:4] = self._sim.calendar
             obs[4:19] = readings[-1, self._obs_idx]
             power = readings[:, self._power_idx] * self._power_scale
-            obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.mean()
+            obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.sum() / len(power)
             return obs, {"power_w": power, "ppd": readings[:, self._ppd_idx],
                          "occupants": readings[:, self._occ_idx],
                          "heating_setpoint": readings[:, self._heat_idx],
@@ -613,7 +615,7 @@ class BuildingEnv(gym.Env):
         obs[0:4] = self._sim.calendar
         obs[4:19] = agg[-1, _OBS_FROM_AGG]
         power = agg[:, _A_POWER]
-        obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.mean()
+        obs[19] = power[-1] if len(power) == 1 or self.reward_aggregation == "last" else power.sum() / len(power)
         return obs, {"power_w": power, "ppd": c_ppd, "occupants": c_occ,
                      "heating_setpoint": agg[:, _A_HEAT], "cooling_setpoint": agg[:, _A_COOL],
                      "zone_temp": agg[:, _A_TEMP], "outdoor_temp": agg[:, 0]}
