@@ -25,10 +25,11 @@ def run_year(env, controller, **reset):
             return steps, power / 1000.0, violations, time.perf_counter() - t0
 
 
-#: Full-year HVAC electricity of the RBC on the base weather, kWh, per building model, from
-#: measured runs (the Small Office, 511 m2 in Tucson: 15,377 kWh at 1 h and 15,945 kWh at
-#: 15 min on 2026-12-14), with a +-25 % band. A new building needs its own measured entry.
-RBC_YEAR_KWH = {"ASHRAE901_OfficeSmall_STD2019_Denver.idf": (11_500, 19_500)}
+#: Full-year HVAC electricity of the RBC on the base weather, kWh, per building key, from
+#: measured runs with a +-25 % band: the Small Office (511 m2 in Tucson: 15,377 kWh at 1 h and
+#: 15,945 kWh at 15 min) and the 5Zone (463.6 m2: ~14,600 kWh at 1 h). A new building needs its
+#: own measured entry.
+RBC_YEAR_KWH = {"small_office": (11_500, 19_500), "5zone": (10_950, 18_250)}
 
 
 @pytest.fixture(scope="module")
@@ -46,12 +47,12 @@ def rbc_years(tmp_path_factory):
 
 @pytest.mark.parametrize("tph", [1, 4])
 def test_full_year_with_the_rbc(rbc_years, tph):
-    from training.building import MODEL_FILENAME
+    from training.building import DEFAULT_BUILDING
 
     steps, kwh, violations, root = rbc_years[tph]
     assert steps == 8760
-    assert MODEL_FILENAME in RBC_YEAR_KWH, f"no measured full-year energy for {MODEL_FILENAME} yet"
-    low, high = RBC_YEAR_KWH[MODEL_FILENAME]
+    assert DEFAULT_BUILDING in RBC_YEAR_KWH, f"no measured full-year energy for {DEFAULT_BUILDING} yet"
+    low, high = RBC_YEAR_KWH[DEFAULT_BUILDING]
     assert low < kwh < high
     assert 0 < violations < 8760
     assert not any(root.iterdir())

@@ -134,6 +134,9 @@ class Simulation:
     internals : ``(type, key)`` internal variables read once (e.g. zone floor areas).
     steps_per_handoff : zone time steps between two hand-offs (the action repeat).
     n_handoffs : hand-offs in the run after the initial one (agent steps per episode).
+    substep_sensors : indices of the sensors read at every time step; the others are read
+        only at a hand-off's last time step (their earlier rows hold stale values). ``None``
+        = all at every time step.
 
     Usage: ``first = sim.start()`` returns the readings at the end of warm-up (shape
     ``(1, n_sensors)``); then ``sim.step(values)`` applies actuator values and returns
@@ -144,7 +147,7 @@ class Simulation:
     def __init__(self, model: str | os.PathLike, weather: str | os.PathLike, out_dir: str | os.PathLike,
                  sensors: Sequence[Sensor], actuators: Sequence[Actuator],
                  internals: Sequence[tuple[str, str]] = (), *, steps_per_handoff: int = 1,
-                 n_handoffs: int = 8760):
+                 n_handoffs: int = 8760, substep_sensors: Sequence[int] | None = None):
         self.model = Path(model)
         self.weather = Path(weather)
         self.out_dir = Path(out_dir)
@@ -153,16 +156,19 @@ class Simulation:
         self.internal_names = tuple(internals)
         self.steps_per_handoff = int(steps_per_handoff)
         self.n_handoffs = int(n_handoffs)
+        self.substep_sensors = (None if substep_sensors is None
+                                else np.array(sorted(set(int(i) for i in substep_sensors)), dtype=np.intp))
         self.internals = np.full(len(self.internal_names), np.nan)
-        #: Calendar of each sub-step of the last hand-off: month, day, hour, day of week.
-        self.calendar = np.zeros((self.steps_per_handoff, 4), dtype=np.int64)
+        #: Calendar of the last sub-step of the last hand-off: month, day, hour, day of week.
+        self.calendar = np.zeros(4, dtype=np.int64)
+        self._last_row = self.steps_per_handoff - 1
         #: Completed hand-off intervals (agent steps) so far.
         self.steps_done = 0
         self.done = False
         self._started = False
         self.return_code: int | None = None
         self._buf = np.zeros((self.steps_per_handoff, len(self.sensors)))
-        self._action = np.zeros(len(self.actuators))
+        self._action: list[float] = [0.0] * len(self.actuators)
         self._applied: list[float] | None = None
         self._sub = 0
         self._handles_ready = False
@@ -204,20 +210,30 @@ class Simulation:
         lib = ex.api
         self._readers = [(lib.getMeterValue if s.meter else lib.getVariableValue, h)
                          for s, h in zip(self.sensors, hs)]
+        subset = self.substep_sensors if self.substep_sensors is not None else range(len(self.sensors))
+        self._sub_readers = [self._readers[i] for i in subset]
         self._actuator_handles = ha
         for j, h in enumerate(hi):
             self.internals[j] = lib.getInternalVariableValue(state, h)
         self._handles_ready = True
 
-    def _read(self, state: Any, row: int) -> None:
+    def _read(self, state: Any, row: int, full: bool = False) -> None:
         # One list assignment: per-item numpy stores cost more than the ctypes reads.
-        self._buf[row] = [f(state, h) for f, h in self._readers]
+        if full or row == self._last_row:  # everything, and the calendar, at the hand-off's last sub-step
+            self._buf[row] = [f(state, h) for f, h in self._readers]
+            self._read_calendar(state)
+        elif self.substep_sensors is None:
+            self._buf[row] = [f(state, h) for f, h in self._readers]
+        else:  # earlier sub-steps: what is needed per sub-step only
+            self._buf[row, self.substep_sensors] = [f(state, h) for f, h in self._sub_readers]
+
+    def _read_calendar(self, state: Any) -> None:
         ex = self._lib
-        self.calendar[row] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
+        self.calendar[:] = (ex.month(state), ex.dayOfMonth(state), ex.hour(state), ex.dayOfWeek(state))
 
     def _apply(self, state: Any) -> None:
         # EnergyPlus keeps an actuator's value until it is set again: only send changes.
-        values = self._action.tolist()
+        values = self._action
         if values == self._applied:
             return
         set_value = self._lib.setActuatorValue
@@ -241,16 +257,13 @@ class Simulation:
     def _on_timestep(self, state: Any) -> None:
         if self._stopping:
             return
+        # Until the initial hand-off (sizing, warm-up: thousands of calls) and past the
+        # expected end, nothing to do. `_started` is set at the end of the weather run
+        # period's warm-up, so no ctypes query of the simulation kind or the warm-up flag
+        # is needed per time step.
+        if not self._started or self.steps_done >= self.n_handoffs:
+            return
         try:
-            lib = self._lib
-            if not self._handles_ready:
-                if not lib.apiDataFullyReady(state):
-                    return
-                self._resolve_handles(state)
-            if lib.kindOfSim(state) != KIND_RUN_PERIOD_WEATHER or lib.warmupFlag(state):
-                return
-            if not self._started or self.steps_done >= self.n_handoffs:
-                return  # before the initial hand-off, or past the expected end (checked later)
             self._read(state, self._sub)
             self._sub += 1
             if self._sub == self.steps_per_handoff:
@@ -271,7 +284,7 @@ class Simulation:
                 return
             if not self._handles_ready:
                 self._resolve_handles(state)
-            self._read(state, 0)
+            self._read(state, 0, full=True)  # the reset observation: everything, calendar too
             self._started = True  # the initial hand-off (the agent's reset)
             self._handoff(state)
         except BaseException as exc:  # noqa: BLE001
@@ -324,7 +337,10 @@ class Simulation:
         """Apply actuator values for the next hand-off interval and return its readings."""
         if self.done or self._closed:
             raise RuntimeError("the simulation has ended; start a new one")
-        self._action[:] = values
+        values = [float(v) for v in values]
+        if len(values) != len(self.actuators):
+            raise ValueError(f"{len(values)} actuator values for {len(self.actuators)} actuators")
+        self._action = values
         self._act_ready.release()
         self._wait()
         if self._finished:
