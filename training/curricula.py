@@ -52,6 +52,12 @@ class LevelChoice:
     buffer_index : index in the PLR buffer (replays), else None (new levels get one
         when their score is recorded).
     update : whether this episode may update θ.
+    start_day : the anchor: the day of year whose first hour φ is read against (μ = φ's
+        weather minus the base weather then). Replays carry the anchor of the episode
+        that made the level, so they reproduce its μ and window; new levels get their
+        own episode's start day from the driver. None: not yet set.
+    diagnostics : the ascent's numbers for a level made by uncertainty ascent
+        (:meth:`training.ascent.AscentResult.diagnostics`), else None.
     """
 
     episode: int
@@ -59,6 +65,8 @@ class LevelChoice:
     source: str
     buffer_index: int | None = None
     update: bool = True
+    start_day: int | None = None
+    diagnostics: dict[str, float] | None = None
 
     @property
     def replayed(self) -> bool:
@@ -189,7 +197,7 @@ class DomainRandomizationSampler(LevelSampler):
                 for _ in range(n)]
 
 
-def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> np.ndarray:
+def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> asc.AscentResult:
     if context.uncertainty_fn is None:
         raise ValueError("uncertainty ascent needs context.uncertainty_fn (the policy)")
     result = asc.generate_level(
@@ -197,7 +205,7 @@ def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) ->
         eta=config.eta, n_steps=config.ascent_steps, n_passes=config.n_passes,
         method=config.ascent_method, project=config.project, dual_lr=config.dual_lr,
         module=context.module)
-    return result.phi
+    return result
 
 
 class ActiveRLSampler(LevelSampler):
@@ -210,8 +218,12 @@ class ActiveRLSampler(LevelSampler):
         self.config = config or CurriculumConfig()
 
     def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
-        return [LevelChoice(self._take_episode(), _ascent_level(self.config, context, j), "ascent")
-                for j in range(n)]
+        out = []
+        for j in range(n):
+            result = _ascent_level(self.config, context, j)
+            out.append(LevelChoice(self._take_episode(), result.phi, "ascent",
+                                   diagnostics=result.diagnostics()))
+        return out
 
 
 class PLRSampler(LevelSampler):
@@ -239,14 +251,19 @@ class PLRSampler(LevelSampler):
         self.buffer = PLRBuffer(self.config.rho, self.config.beta, self.config.n_plr)
 
     def _new(self, context: LevelContext, slot: int) -> LevelChoice:
-        phi = (self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS) if self.new_levels == "uniform"
-               else _ascent_level(self.config, context, slot))
-        return LevelChoice(self._take_episode(), phi, self.new_levels, None, update=not self.robust)
+        if self.new_levels == "uniform":
+            phi, diagnostics = self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS), None
+        else:
+            result = _ascent_level(self.config, context, slot)
+            phi, diagnostics = result.phi, result.diagnostics()
+        return LevelChoice(self._take_episode(), phi, self.new_levels, None, update=not self.robust,
+                           diagnostics=diagnostics)
 
     def _replay(self) -> LevelChoice:
         c = self._take_episode()
         i = self.buffer.sample(self.rng, c)
-        return LevelChoice(c, self.buffer.levels[i].copy(), "replay", i, update=True)
+        return LevelChoice(c, self.buffer.levels[i].copy(), "replay", i, update=True,
+                           start_day=self.buffer.anchors[i])
 
     def _decide(self) -> bool:
         return bool(self.rng.random() < self.buffer.replay_probability())
@@ -258,7 +275,8 @@ class PLRSampler(LevelSampler):
         return [self._replay() if self._decide() else self._new(context, j) for j in range(n)]
 
     def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
-        """Replays: replace the level's score. New levels: enter the buffer, scored.
+        """Replays: replace the level's score. New levels: enter the buffer, scored, with
+        the start day they were played from (their anchor).
 
         A level replayed in several environments of one round gets the mean score.
         """
@@ -270,7 +288,8 @@ class PLRSampler(LevelSampler):
             if choice.replayed:
                 replay_scores.setdefault(choice.buffer_index, []).append(float(score))
             else:
-                choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode)
+                choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode,
+                                                      anchor=choice.start_day)
         for index, values in replay_scores.items():
             self.buffer.set_score(index, float(np.mean(values)))
 

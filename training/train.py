@@ -4,15 +4,20 @@
 folder gets:
 
 * ``model.zip`` — the final SB3 model (policy + optimiser);
+* ``initial/`` — the untrained policy as an agent folder of its own (run.json named
+  ``<name>-initial``, algo ``<algo>-initial``, model.zip), to evaluate against the final one;
 * ``run.json`` — algorithm, seed, every hyperparameter (SB3 defaults included), the
   observation normaliser, the base first observation and configuration, the weather
   file's sha256, package versions, git commit, status and wall time;
 * ``levels.csv`` — one row per training episode: level φ (``phi_*``, what the env
   applied), OU offsets μ (``mu_*``), source (base, uniform, ascent, replay), buffer index,
-  whether the round updated θ, score, return, seed, start day, status (ok / failed /
+  whether the round updated θ, score, return, seed, start day (a replay starts on the
+  day its level was made, so it has that episode's μ), status (ok / failed /
   discarded, with the EnergyPlus error) and ``first_obs_*``: the normalised weather of
   the episode's actual first observation (the warm-up's last hour: the OU noise starts at
-  0 and reverts towards μ over τ, so this is close to φ only for the base level);
+  0 and reverts towards μ over τ, so this is close to φ only for the base level); for
+  levels made by uncertainty ascent ``ascent_*``: the critic's uncertainty at φ0 and at
+  the result, ‖∇φ uncertainty‖ at φ0, the regulariser γ‖φ − φ0‖ and ‖φ − φ0‖;
 * ``progress.csv`` — SB3's log (one row per round);
 * ``eval_curve.csv`` — timesteps, episode, scenario, reward_mean every ``eval_every``
   episodes (and at the start and the end);
@@ -42,55 +47,111 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from training import run_files as rf
+from training.ascent import DIAGNOSTIC_COLUMNS
 from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
-from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from training.train_eval import CURVE_SETS, EVAL_COLUMNS, curve_scenarios, evaluate_policy
 from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
+#: Sub-folder of a run holding its untrained policy as an agent folder.
+INITIAL_DIR = "initial"
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation
 #: is the end of the warm-up, before the noise matters).
 BASE_RESET_SEED = 0
 BASE_RESET_TRIES = 5
 
-LEVEL_COLUMNS: tuple[str, ...] = (
+#: levels.csv before the ascent diagnostics (a run resumed from then keeps this header).
+LEGACY_LEVEL_COLUMNS: tuple[str, ...] = (
     "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
     *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
     "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
     *(f"first_obs_{v}" for v in VARIABLE_NAMES))
+LEVEL_COLUMNS: tuple[str, ...] = (*LEGACY_LEVEL_COLUMNS, *DIAGNOSTIC_COLUMNS)
 
 
 @dataclass
 class PPOConfig:
-    """PPO settings: the paper's four, SB3's defaults for the rest."""
+    """PPO settings: the original code's (RLlib 2.2 PPO as the original ran it).
+
+    The original (Demosthen/ActiveRL) trained with lr 5e-5, clip 0.3, γ 0.8, 40 SGD
+    epochs of minibatch 128 over train batches of 26,280 transitions, and RLlib's
+    defaults for the rest: GAE λ 1.0, value-loss coefficient 1.0, the value *loss*
+    clipped at 10 (``vf_clip_param``), an adaptive KL penalty (coefficient 0.2,
+    target 0.01), advantages standardised over the whole train batch, no gradient
+    clipping, Adam with torch's eps. ``update="rllib"`` is that loss
+    (:meth:`training.rounds.CurriculumPPO.train`); ``update="sb3"`` is SB3's own
+    ``PPO.train`` (what runs made before this schedule used: their run.json lacks
+    ``update`` and reads back as "sb3").
+
+    Attributes
+    ----------
+    vf_loss_clip : RLlib's ``vf_clip_param``: each sample's squared value error is
+        clamped to at most this (None: no clamp). Not SB3's ``clip_range_vf``, which
+        clips the value *prediction* around the old one (kept as an option).
+    kl_coef, kl_target : initial coefficient of the KL(old || new) penalty and its
+        target; after each update the coefficient is ×1.5 when the update's mean KL
+        exceeded 2·target and ×0.5 when it was below target/2 (0 disables).
+    max_grad_norm : gradient-norm clip (None: none, as RLlib's default).
+    adam_eps : Adam's eps (torch's default, as RLlib; SB3's default is 1e-5).
+    """
 
     learning_rate: float = 5e-5
     clip_range: float = 0.3
     gamma: float = 0.8
     n_epochs: int = 40
-    batch_size: int = 64
-    gae_lambda: float = 0.95
+    batch_size: int = 128
+    gae_lambda: float = 1.0
     ent_coef: float = 0.0
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
+    vf_coef: float = 1.0
+    max_grad_norm: float | None = None
     normalize_advantage: bool = True
     clip_range_vf: float | None = None
     target_kl: float | None = None
+    update: str = "rllib"
+    vf_loss_clip: float | None = 10.0
+    kl_coef: float = 0.2
+    kl_target: float = 0.01
+    adam_eps: float = 1e-8
+
+    def __post_init__(self) -> None:
+        if self.update not in PPO_UPDATES:
+            raise ValueError(f"--ppo-update must be one of {PPO_UPDATES}, got {self.update!r}")
+        if self.update == "sb3" and (self.kl_coef or self.vf_loss_clip is not None):
+            raise ValueError("--ppo-update sb3 has no KL penalty or value-loss clip: "
+                             "pass --kl-coef 0 --vf-loss-clip none, or use --ppo-update rllib")
+        if self.n_epochs < 1 or self.batch_size < 1:
+            raise ValueError(f"--n-epochs and --batch-size must be >= 1, got {self.n_epochs}, {self.batch_size}")
+        if self.kl_coef < 0 or self.kl_target <= 0:
+            raise ValueError(f"--kl-coef must be >= 0 and --kl-target > 0, got {self.kl_coef}, {self.kl_target}")
+
+
+#: PPO update rules: the original's RLlib loss, or SB3's PPO.train unchanged.
+PPO_UPDATES: tuple[str, ...] = ("rllib", "sb3")
+#: What a run.json written before the RLlib loss existed meant (SB3's loss and defaults).
+LEGACY_PPO = {"update": "sb3", "vf_loss_clip": None, "kl_coef": 0.0, "adam_eps": 1e-5,
+              "max_grad_norm": 0.5}
 
 
 @dataclass
 class PolicyConfig:
-    """Network settings (paper: 2 x 256, ReLU, dropout 0.1, separate actor and critic)."""
+    """Network settings (the original code: 2 x 256, Tanh then Dropout(0.1), one shared trunk).
+
+    The paper's text says ReLU and separate actor and critic networks; the original
+    code (RLlib ``MODEL_DEFAULTS``: ``vf_share_layers=True``, ``fcnet_activation`` =
+    Tanh + Dropout) is the default; ``activation="relu", shared_trunk=False`` is the
+    paper's wording.
+    """
 
     hidden_sizes: tuple[int, ...] = (256, 256)
-    activation: str = "relu"
+    activation: str = "tanh"
     dropout: float = 0.1
-    shared_trunk: bool = False
+    shared_trunk: bool = True
     ortho_init: bool = True
     log_std_init: float = 0.0
 
@@ -105,24 +166,32 @@ class TrainConfig:
     timesteps : environment steps to train for (rounded up to whole rounds).
     seed : fixes torch, numpy, the curriculum and the OU noise.
     episode_days : None = full-year episodes; else windows of this many days.
-    n_envs : environments; > 1 runs them in subprocesses.
+    n_envs : environments; > 1 runs them in subprocesses (default 3: with full years,
+        3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
     building : ``training.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
     eval_every : training-curve evaluation every this many episodes (0 = never).
+    eval_sets : scenario sets of the training curve ("phi0", "extreme"; default both, the
+        paper's Fig. 3); ("phi0",) makes each evaluation one episode instead of six.
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
-    torch_threads : torch intra-op threads (fixed so results are reproducible).
+    torch_threads : torch intra-op threads of the PPO update (fixed so results are
+        reproducible). Default 1: on this shared 2-core machine a second thread made one
+        epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
+        a thread the scheduler has given away). Acting, ascent and evaluation always use
+        one thread.
     """
 
     algo: str
     timesteps: int
     seed: int = 0
     episode_days: int | None = None
-    n_envs: int = 1
+    n_envs: int = 3
     timesteps_per_hour: int = 1
     building: str = "5zone"
     eval_every: int = 10
+    eval_sets: tuple[str, ...] = CURVE_SETS
     eval_seed: int = 0
     eval_start_day: int | None = None
     checkpoint_every: int = 10
@@ -148,6 +217,10 @@ class TrainConfig:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
         self.curriculum = self.curriculum.resolved(self.algo)
         self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
+        self.eval_sets = tuple(self.eval_sets)
+        unknown = [s for s in self.eval_sets if s not in CURVE_SETS]
+        if unknown or not self.eval_sets:
+            raise ValueError(f"--eval-scenarios must be some of {CURVE_SETS}, got {list(self.eval_sets)}")
 
     @property
     def episode_steps(self) -> int:
@@ -158,6 +231,7 @@ class TrainConfig:
         """JSON-able form (recorded in run.json, compared on resume)."""
         d = asdict(self)
         d["policy"]["hidden_sizes"] = list(self.policy.hidden_sizes)
+        d["eval_sets"] = list(self.eval_sets)
         return d
 
     @classmethod
@@ -169,7 +243,10 @@ class TrainConfig:
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
-            d[key] = klass(**{k: v for k, v in d.get(key, {}).items() if k in names})
+            given = {k: v for k, v in d.get(key, {}).items() if k in names}
+            if key == "ppo" and "update" not in given:
+                given = {**LEGACY_PPO, **given}  # a run made with SB3's loss stays one
+            d[key] = klass(**given)
         return cls(**d)
 
 
@@ -256,6 +333,8 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
         "normalize_advantage": model.normalize_advantage, "ent_coef": model.ent_coef,
         "vf_coef": model.vf_coef, "max_grad_norm": model.max_grad_norm, "use_sde": model.use_sde,
         "sde_sample_freq": model.sde_sample_freq, "target_kl": model.target_kl,
+        "update": model.update, "vf_loss_clip": model.vf_loss_clip, "kl_coef": model.kl_coef_init,
+        "kl_target": model.kl_target,
         "stats_window_size": model._stats_window_size, "device": str(model.device),
         "policy_class": f"{type(pol).__module__}.{type(pol).__name__}",
         "optimizer_class": f"{type(pol.optimizer).__module__}.{type(pol.optimizer).__name__}",
@@ -288,20 +367,57 @@ def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
     p = cfg.ppo
     n_steps = cfg.episode_steps
     with warnings.catch_warnings():
-        # 8760 % 64 != 0: SB3 warns that the last minibatch of each epoch is smaller (56);
-        # that is expected with SB3's default batch size and whole-year rollouts.
+        # 26,280 % 128 != 0: SB3 warns that the last minibatch of each epoch is smaller;
+        # expected with whole-year rollouts (the RLlib loss leaves that remainder out).
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
         return _new_model(cfg, env, p, n_steps)
 
 
 def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> CurriculumPPO:
+    policy_kwargs = _policy_kwargs(cfg)
+    # Fused Adam: the same update rule in one kernel (measured 4.7 vs 5.3 ms per minibatch).
+    policy_kwargs["optimizer_kwargs"] = {"eps": p.adam_eps, **({"fused": True} if p.update == "rllib" else {})}
     return CurriculumPPO(
         MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
         batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,
         gae_lambda=p.gae_lambda, clip_range=p.clip_range, clip_range_vf=p.clip_range_vf,
         normalize_advantage=p.normalize_advantage, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
-        max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=_policy_kwargs(cfg),
+        max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=policy_kwargs,
+        update=p.update, vf_loss_clip=p.vf_loss_clip, kl_coef=p.kl_coef, kl_target=p.kl_target,
         seed=cfg.seed, device="cpu", verbose=0)
+
+
+def _save_model(model: CurriculumPPO, path: Path) -> None:
+    """``model.save`` to ``path`` atomically (a partial zip never takes its name)."""
+    tmp_zip = path.with_name(f".{path.stem}.part")
+    model.save(tmp_zip)
+    # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
+    saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+    saved.replace(path)
+
+
+def _save_initial(out: Path, model: CurriculumPPO) -> None:
+    """``out/initial``: the untrained policy as an agent folder of its own.
+
+    So the initial policy can be evaluated like any run (``python -m evaluation run
+    --agents RUN RUN/initial ...``): its run.json is the run's, named ``<name>-initial``
+    with algo ``<algo>-initial`` (kept apart from trained agents in the results).
+    """
+    info = rf.read_json(out / rf.RUN_JSON)
+    folder = out / INITIAL_DIR
+    folder.mkdir(exist_ok=True)
+    _save_model(model, folder / rf.MODEL_ZIP)
+    rf.write_json(folder / rf.RUN_JSON, {
+        **info, "name": f"{info['name']}-initial", "algo": f"{info['algo']}-initial",
+        "status": "complete", "num_timesteps": 0, "episodes": 0,
+        "initial_of": info["name"], "model_file": rf.MODEL_ZIP})
+
+
+def _csv_header(path: Path) -> list[str]:
+    import csv
+
+    with open(path, newline="") as fh:
+        return next(csv.reader(fh), [])
 
 
 def _error_summary(text: str) -> str:
@@ -333,6 +449,8 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
             row[f"mu_{name}"] = repr(float(mu[k]))
             row[f"first_obs_{name}"] = ("" if rec.first_weather is None or "energyplus_error" in info
                                         else repr(float(rec.first_weather[j][k])))
+        for name in DIAGNOSTIC_COLUMNS:  # new ascent levels only (replays: see their origin row)
+            row[name] = "" if c.diagnostics is None else repr(float(c.diagnostics[name]))
         rows.append(row)
     return rows
 
@@ -376,7 +494,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             diff = sorted(k for k in new if new[k] != old.get(k))
             raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(1)  # acting and evaluation; the update takes cfg.torch_threads
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
@@ -404,10 +522,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     if base_level_fn is None:
         base_level_fn = (_window_level_fn(base_config, weather_path) if cfg.episode_days
                          else (lambda day: base_level))
-    scenarios = curve_scenarios() if scenarios is None and cfg.eval_every else (scenarios or [])
+    scenarios = curve_scenarios(cfg.eval_sets) if scenarios is None and cfg.eval_every else (scenarios or [])
 
     env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
     model = _build_model(cfg, env)
+    model.update_threads = cfg.torch_threads  # the update only; acting uses one thread
     model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
     curriculum = make_sampler(cfg.algo, cfg.seed, cfg.curriculum)
 
@@ -425,7 +544,10 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             rf.truncate_rows(out / name, n)
         # Re-open the progress log after cutting it back.
         model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
-    levels_csv = rf.CSVAppender(levels_path, LEVEL_COLUMNS)
+    level_columns = LEVEL_COLUMNS
+    if resume and rf.count_rows(levels_path) and _csv_header(levels_path) == list(LEGACY_LEVEL_COLUMNS):
+        level_columns = LEGACY_LEVEL_COLUMNS  # a run from before the ascent diagnostics
+    levels_csv = rf.CSVAppender(levels_path, level_columns)
     eval_csv = rf.CSVAppender(eval_path, EVAL_COLUMNS)
 
     if not (resume and run_json.exists()):
@@ -436,7 +558,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
                                 "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
                                 "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
                                 "building": cfg.building,
-                                "eval_every": cfg.eval_every, "eval_seed": cfg.eval_seed,
+                                "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
+                                "eval_seed": cfg.eval_seed,
                                 "eval_start_day": cfg.eval_start_day,
                                 "checkpoint_every": cfg.checkpoint_every,
                                 "torch_threads": cfg.torch_threads}),
@@ -452,6 +575,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "packages": rf.package_versions(), "git_commit": rf.git_commit(),
             "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
         })
+    if not (out / INITIAL_DIR / rf.RUN_JSON).exists() and model.num_timesteps == 0:
+        _save_initial(out, model)
 
     eval_start = cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None)
 
@@ -471,7 +596,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         state["last_ckpt_episode"] = curriculum.episode
 
     def on_round_end(rec: RoundRecord) -> None:
-        levels_csv.append(_level_rows(rec, state["rounds"]))
+        levels_csv.append([{k: row[k] for k in level_columns} for row in _level_rows(rec, state["rounds"])])
         state["rounds"] += 1
 
     total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
@@ -511,11 +636,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
                 run_eval(curriculum.episode)
             if state["last_ckpt_episode"] != curriculum.episode or not (out / rf.MODEL_ZIP).exists():
                 checkpoint()
-            tmp_zip = out / ".model.zip.part"
-            model.save(tmp_zip)
-            # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
-            saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
-            saved.replace(out / rf.MODEL_ZIP)
+            _save_model(model, out / rf.MODEL_ZIP)
     except BaseException as exc:
         info = rf.read_json(run_json)
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
@@ -531,6 +652,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         "status": "complete" if finished else "stopped", "episodes": curriculum.episode,
         "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
         "rounds": state["rounds"], "updated": datetime.now(timezone.utc).isoformat(),
+        "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })
     rf.write_json(run_json, info)
