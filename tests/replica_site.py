@@ -203,7 +203,8 @@ class Fault:
         Content-Length announced), ``slow_headers`` / ``slow_body`` (sleep ``delay``
         seconds before the headers / after ``after`` bytes), ``html`` (the app shell with
         200), ``bad_epw`` (an EPW cut to 100 data rows, consistent Content-Length),
-        ``zip_no_epw``, ``zip_traversal`` (a member named ``../<title>.epw``).
+        ``zip_no_epw``, ``zip_traversal`` (a member named ``../<title>.epw``), ``redirect``
+        (``status`` 301/302/307 to ``location``, absolute or relative).
     times : how many requests it applies to (None = every request).
     """
 
@@ -213,6 +214,7 @@ class Fault:
     after: int | None = None
     delay: float = 0.0
     times: int | None = 1
+    location: str | None = None
 
 
 @dataclass
@@ -456,6 +458,8 @@ class ReplicaSite:
             time.sleep(self.delay)
         if fault is not None and fault.kind == "slow_headers":
             time.sleep(fault.delay)
+        if fault is not None and fault.kind == "redirect":
+            return self._send(h, rec, fault.status, {"Location": fault.location or "/"}, b"", head)
         if fault is not None and fault.kind == "status":
             body = (b"<html><body><h1>Service Unavailable</h1></body></html>" if fault.status >= 500
                     else b"<html><body><h1>Error</h1></body></html>")

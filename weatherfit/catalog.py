@@ -262,7 +262,7 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     url = site.catalog_url(country if source == "onebuilding" else None, page)
     cache_dir = resolve_cache(cache) / "catalog"
     own = session is None
-    session = session or make_session()
+    session = session or make_session(allowed_hosts=site.allowed_hosts())
     try:
         doc = fetch_document(session, url, cache_dir, max_age=max_age, timeout=timeout)
     finally:
@@ -274,7 +274,7 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
         df = parse_onebuilding_page(doc.body, url, site)
     out = filter_catalog(df, country, state, dataset)
     out.attrs.update(catalog_url=url, fetched_at=doc.fetched_at, how=doc.how, sha256=doc.sha256,
-                     source=source)
+                     source=source, allowed_hosts=sorted(site.allowed_hosts()))
     return out
 
 

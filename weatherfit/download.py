@@ -34,11 +34,11 @@ from weatherfit.checksums import sha256_file
 from weatherfit.paths import resolve_cache
 from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
                                 DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,
-                                make_session)
+                                make_session, refusal)
 
 #: Columns of the outcome table returned by :func:`download`.
-OUTCOME_COLUMNS = ("title", "source", "status", "reason", "url", "path", "kind", "http_status",
-                   "sha256", "bytes", "attempts", "seconds", "extras")
+OUTCOME_COLUMNS = ("title", "source", "status", "reason", "url", "final_url", "path", "kind",
+                   "http_status", "sha256", "bytes", "attempts", "seconds", "extras")
 _SAFE_TITLE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
 _LOCK_NAME = ".weatherfit-download.lock"
 
@@ -73,8 +73,23 @@ def download_url(row: Mapping[str, Any], keep_design_days: bool = False,
     return ("epw", epw) if epw else ("zip", zurl)
 
 
+class DestinationBusy(RuntimeError):
+    """Another run holds the destination folder's lock (nothing was done)."""
+
+
+def default_allowed_hosts(sources: Iterable[str]) -> frozenset[str]:
+    """The hosts of the configured sites of ``sources`` (environment overrides included)."""
+    from weatherfit.sites import SOURCES, resolve_site
+
+    out: set[str] = set()
+    for source in sources:
+        if source in SOURCES:
+            out |= resolve_site(source).allowed_hosts()
+    return frozenset(out)
+
+
 def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days: bool,
-          prefer: str) -> tuple[list[FileJob], list[dict]]:
+          prefer: str, allowed: frozenset[str] | None = None) -> tuple[list[FileJob], list[dict]]:
     jobs, bad = [], []
     for k, row in enumerate(rows):
         title = _text(row.get("title")) or ""
@@ -88,9 +103,21 @@ def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days
         if not url:
             bad.append({**out, "reason": "the catalogue row has no .epw or .zip link"})
             continue
+        why = refusal(url, allowed)
+        if why:  # a catalogue link to another host (or with user info) is never fetched
+            bad.append({**out, "url": url, "reason": f"refused: {why}"})
+            continue
         folder = dest if dest is not None else cache_dir / "epw" / source
-        jobs.append(FileJob(k, title, source, url, kind, (folder / f"{title}.epw").resolve(),
-                         keep_design_days and kind == "zip"))
+        # Resolve the folder only: a symlink at the file name itself must not be followed.
+        final = folder.resolve() / f"{title}.epw"
+        links = [p for p in (final, final.with_suffix(".ddy"), final.with_suffix(".stat"))
+                 if p.is_symlink()]
+        if links:
+            bad.append({**out, "url": url, "path": str(final),
+                        "reason": f"refused: {links[0]} is a symbolic link; it is not followed or "
+                                  "replaced (remove it, or choose another --dest)"})
+            continue
+        jobs.append(FileJob(k, title, source, url, kind, final, keep_design_days and kind == "zip"))
     return jobs, bad
 
 
@@ -148,7 +175,7 @@ class _DestLock:
             fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             self.fh.close()
-            raise RuntimeError(f"another weatherfit download is writing to {self.folder} (lock "
+            raise DestinationBusy(f"another weatherfit download is writing to {self.folder} (lock "
                                f"{self.folder / _LOCK_NAME}); wait for it or use another --dest") \
                 from exc
         # Temp files left by a killed run are garbage now that we hold the lock.
@@ -170,7 +197,8 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
              retry_after_max: float = DEFAULT_RETRY_AFTER_MAX, max_bytes: int = MAX_DOWNLOAD_BYTES,
              max_member_bytes: int = MAX_MEMBER_BYTES, verify_cached: bool = True,
              progress: bool = True,
-             on_result: Callable[[dict[str, Any]], None] | None = None) -> pd.DataFrame:
+             on_result: Callable[[dict[str, Any]], None] | None = None,
+             allowed_hosts: Iterable[str] | None = None) -> pd.DataFrame:
     """Download the EPW file of every catalogue row.
 
     Parameters
@@ -197,6 +225,10 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     on_result : called in the calling thread with each outcome after it is indexed;
         an exception raised there stops the run (in-flight files finish or are dropped,
         and nothing partial is left).
+    allowed_hosts : ``host:port`` keys that may be contacted, every redirect hop included
+        (default: those :func:`weatherfit.catalog.catalog` recorded in the rows'
+        ``attrs``, else the configured sites of the rows' sources). A link elsewhere is
+        refused with its reason, not fetched.
 
     Returns
     -------
@@ -210,12 +242,18 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         raise ValueError(f"workers must be >= 1, got {workers}")
     cache_dir = resolve_cache(cache)
     dest_path = Path(dest).expanduser() if dest is not None else None
-    jobs, outcomes = _plan(_rows(catalog_rows), dest_path, cache_dir, keep_design_days, prefer)
+    rows = _rows(catalog_rows)
+    if allowed_hosts is None:
+        recorded = getattr(catalog_rows, "attrs", {}).get("allowed_hosts")
+        allowed_hosts = recorded if recorded is not None else default_allowed_hosts(
+            {_text(r.get("source")) or "" for r in rows})
+    allowed = frozenset(allowed_hosts)
+    jobs, outcomes = _plan(rows, dest_path, cache_dir, keep_design_days, prefer, allowed)
     own = session is None
     if own:
         session = make_session(rate=rate, retries=retries, backoff_factor=backoff_factor,
                                backoff_max=backoff_max, retry_after_max=retry_after_max,
-                               pool_size=workers)
+                               pool_size=workers, allowed_hosts=allowed)
     index = DownloadIndex(cache_dir / INDEX_NAME)
     locks = [_DestLock(f) for f in sorted({j.final.parent for j in jobs})]
     entered: list[_DestLock] = []

@@ -20,7 +20,7 @@ INDEX_NAME = "downloads.sqlite"
 FIELDS: tuple[str, ...] = (
     "path", "url", "title", "source", "kind", "sha256", "bytes", "download_bytes",
     "download_sha256", "http_status", "status", "reason", "fetched_at", "etag",
-    "last_modified", "extras",
+    "last_modified", "extras", "final_url",
 )
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS downloads (
@@ -39,7 +39,8 @@ CREATE TABLE IF NOT EXISTS downloads (
     fetched_at TEXT,            -- ISO 8601 UTC
     etag TEXT,
     last_modified TEXT,
-    extras TEXT                 -- JSON list of sibling files kept (.ddy, .stat)
+    extras TEXT,                -- JSON list of sibling files kept (.ddy, .stat)
+    final_url TEXT              -- where the body came from after redirects
 );
 CREATE INDEX IF NOT EXISTS downloads_url ON downloads(url);
 """
@@ -61,6 +62,9 @@ class DownloadIndex:
             self._conn = sqlite3.connect(self.path, timeout=30, check_same_thread=False)
             with self._conn:
                 self._conn.executescript(_SCHEMA)
+                have = {r[1] for r in self._conn.execute("PRAGMA table_info(downloads)")}
+                if "final_url" not in have:  # an index written before redirects were recorded
+                    self._conn.execute("ALTER TABLE downloads ADD COLUMN final_url TEXT")
         except sqlite3.DatabaseError as exc:
             raise RuntimeError(f"{self.path}: not a usable download index ({exc}); move it "
                                "aside or delete it (files are re-verified and re-indexed)") from exc

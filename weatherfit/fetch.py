@@ -25,7 +25,7 @@ from typing import Any
 import requests
 
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
-from weatherfit.session import retries_used
+from weatherfit.session import URLRefused, retries_used
 
 
 #: Largest HTTP body accepted (a TMY3 zip is ~0.5 MB, an EPW ~1.7 MB).
@@ -134,6 +134,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
+    except URLRefused as exc:  # another host, user info, or an https -> http redirect
+        raise _Permanent(str(exc)) from exc
     except requests.RequestException as exc:
         # urllib3 already retried connection errors and timeouts before this point.
         raise _Permanent(f"request failed after retries: {_describe(exc)}") from exc
@@ -186,7 +188,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
             if why:
                 raise _Permanent(why, 200)
         return {"http_status": 200, "download_bytes": n, "download_sha256": h.hexdigest(),
-                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified")}
+                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified"),
+                "final_url": resp.url}
 
 
 def _describe(exc: BaseException) -> str:

@@ -1,13 +1,22 @@
 """A polite HTTP client for public weather sites: one ``requests.Session`` with a
 descriptive User-Agent, retries with exponential backoff that honour ``Retry-After``,
 and a per-host rate limit that every attempt (retries included) goes through.
+
+The session is also confined: given the configured sites' hosts
+(:meth:`weatherfit.sites.Site.allowed_hosts`) it sends no request elsewhere. The
+check is made on every request the session sends, and ``requests`` sends each
+redirect hop through the same path, so a redirect to another host, a URL with user
+info (``https://real.host@127.0.0.1/``) and an https -> http downgrade are refused
+with :class:`URLRefused` before any connection is made.
 """
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterable
 from importlib import metadata
 from typing import Any
+from urllib.parse import urljoin, urlsplit
 
 import requests
 from requests.adapters import HTTPAdapter
@@ -26,6 +35,8 @@ DEFAULT_RETRY_AFTER_MAX = 120.0
 #: Requests per second per host (strict spacing: one request start per 1/rate s).
 DEFAULT_RATE = 4.0
 RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
+#: Redirect hops followed per request (each checked against the allowed hosts).
+MAX_REDIRECTS = 5
 _FALLBACK_URL = "https://github.com/weatherfit/weatherfit"
 
 
@@ -48,6 +59,62 @@ def host_key(url: str) -> str:
     p = parse_url(url)
     port = p.port or {"http": 80, "https": 443}.get(p.scheme or "", 0)
     return f"{(p.host or '').lower()}:{port}"
+
+
+class URLRefused(requests.exceptions.InvalidURL):
+    """A URL outside the configured sites (or with user info, or an https -> http
+    redirect) was not requested. The message says which URL and why."""
+
+
+def refusal(url: str, allowed: Iterable[str] | None) -> str | None:
+    """Why ``url`` may not be requested (None if it may).
+
+    Parameters
+    ----------
+    url : absolute URL.
+    allowed : ``host:port`` keys (:func:`host_key`) that may be contacted; None = any host
+        (the scheme and user-info rules still apply).
+    """
+    try:
+        parts = urlsplit(url)
+        parts.port  # noqa: B018 - raises on a malformed port
+    except ValueError as exc:
+        return f"malformed URL {url!r} ({exc})"
+    if parts.scheme not in ("http", "https"):
+        return f"{url!r} is not an http(s) URL"
+    if parts.username is not None or parts.password is not None or "@" in parts.netloc:
+        return (f"{url!r} carries user info before '@' (it would go to {parts.hostname!r}, "
+                "not the host it names first)")
+    if allowed is not None and host_key(url) not in set(allowed):
+        return (f"{url!r} is on host {host_key(url)}, not one of the configured sites "
+                f"({', '.join(sorted(allowed))})")
+    return None
+
+
+class ConfinedSession(requests.Session):
+    """A ``requests.Session`` that only sends requests to ``allowed_hosts``.
+
+    ``requests`` follows redirects itself (urllib3's ``redirect=`` setting does not
+    apply) by calling :meth:`send` once per hop, so checking there covers every hop;
+    :meth:`get_redirect_target` also refuses an https -> http downgrade.
+    """
+
+    allowed_hosts: frozenset[str] | None = None
+
+    def send(self, request, **kwargs):  # noqa: D102 - requests' contract
+        why = refusal(request.url, self.allowed_hosts)
+        if why:
+            raise URLRefused(f"refused: {why}", request=request)
+        return super().send(request, **kwargs)
+
+    def get_redirect_target(self, resp):  # noqa: D102
+        target = super().get_redirect_target(resp)
+        if target is not None:
+            nxt = urljoin(resp.url, target)
+            if urlsplit(resp.url).scheme == "https" and urlsplit(nxt).scheme == "http":
+                raise URLRefused(f"refused: redirect from {resp.url} to {nxt} downgrades https to "
+                                 "http", request=resp.request, response=resp)
+        return target
 
 
 class RateLimiter:
@@ -125,7 +192,8 @@ def make_session(rate: float | None = DEFAULT_RATE, retries: int = DEFAULT_RETRI
                  backoff_factor: float = DEFAULT_BACKOFF_FACTOR,
                  backoff_max: float = DEFAULT_BACKOFF_MAX,
                  retry_after_max: float = DEFAULT_RETRY_AFTER_MAX,
-                 pool_size: int = 4) -> requests.Session:
+                 pool_size: int = 4,
+                 allowed_hosts: Iterable[str] | None = None) -> requests.Session:
     """A ``requests.Session`` set up to be a polite client.
 
     Parameters
@@ -136,6 +204,8 @@ def make_session(rate: float | None = DEFAULT_RATE, retries: int = DEFAULT_RETRI
         the first retry is immediate unless the server sent Retry-After).
     retry_after_max : longest honoured Retry-After, seconds.
     pool_size : connections kept per host (match the worker count).
+    allowed_hosts : ``host:port`` keys the session may contact (every redirect hop
+        included); None = any host. The scraper passes the configured sites'.
 
     Returns
     -------
@@ -151,7 +221,9 @@ def make_session(rate: float | None = DEFAULT_RATE, retries: int = DEFAULT_RETRI
         backoff_factor=backoff_factor, backoff_max=backoff_max,
         respect_retry_after_header=True, raise_on_status=False,
     )
-    session = requests.Session()
+    session = ConfinedSession()
+    session.allowed_hosts = frozenset(allowed_hosts) if allowed_hosts is not None else None
+    session.max_redirects = MAX_REDIRECTS
     adapter = _RateLimitedAdapter(limiter, max_retries=retry, pool_connections=4,
                                   pool_maxsize=max(1, pool_size), pool_block=True)
     session.mount("http://", adapter)

@@ -46,6 +46,13 @@ def _check_base(url: str, what: str) -> str:
     if parts.scheme not in ("http", "https") or not parts.netloc:
         raise ValueError(f"{what} {url!r} is not an http(s) URL; expected e.g. "
                          "http://127.0.0.1:8765 or https://mirror.example.org/weather")
+    if "@" in parts.netloc:
+        raise ValueError(f"{what} {url!r} carries user info before '@'; give the mirror's plain "
+                         "http(s)://host[:port] URL")
+    try:
+        parts.port  # noqa: B018 - raises on a malformed port
+    except ValueError as exc:
+        raise ValueError(f"{what} {url!r} has a malformed port ({exc})") from None
     return url.rstrip("/")
 
 
@@ -65,6 +72,15 @@ class Site:
     base: str
     hosts: dict[str, str] = field(default_factory=dict)
     overridden: bool = False
+
+    def allowed_hosts(self) -> frozenset[str]:
+        """``host:port`` keys this source may contact: each upstream host, or its mirror."""
+        upstream = ((ENERGYPLUS_SITE, "https://www.energyplus.net", ENERGYPLUS_FILES)
+                    if self.source == "energyplus"
+                    else (ONEBUILDING_SITE, "https://www.climate.onebuilding.org"))
+        from weatherfit.session import host_key
+
+        return frozenset(host_key(self.hosts.get(_host(u), u)) for u in upstream)
 
     def rewrite(self, url: str) -> str:
         """Map an absolute upstream URL onto its mirror (unchanged if not overridden)."""

@@ -65,7 +65,7 @@ class WebSource(EPWSource):
                                                  backoff_factor=backoff_factor, timeout=timeout)
         # One session for the catalogue and every batch: one rate limiter, one pool.
         self._session = make_session(rate=rate, retries=retries, backoff_factor=backoff_factor,
-                                     pool_size=workers)
+                                     pool_size=workers, allowed_hosts=self.site.allowed_hosts())
         self._catalog: pd.DataFrame | None = None
         self.failures: dict[str, str] = {}
         self.outcomes = pd.DataFrame()
