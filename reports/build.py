@@ -18,6 +18,7 @@ from reports.inputs import ReportInputError, Results, load_results
 from reports.markdown import render_markdown
 from reports.style import UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
+from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, write_marker
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.
 DEFAULT_REFERENCE = "activeplr"
@@ -99,24 +100,26 @@ def _energy_unit(ok: pd.DataFrame) -> str:
     return "kWh per episode"
 
 
-def _check_out(out: Path) -> None:
-    """Refuse an output path that is a file or a folder that does not hold a report."""
-    if out.exists():
-        if not out.is_dir():
-            raise ReportInputError(f"--out {out}: exists and is not a folder.")
-        entries = list(out.iterdir())
-        if entries and not (out / "index.html").exists() and not (out / "report.md").exists():
-            raise ReportInputError(
-                f"--out {out}: folder exists and does not hold a report; refusing to replace "
-                "it. Choose an empty or new folder.")
+#: Every entry of a report folder, and those that identify one built before folders were marked.
+REPORT_ENTRIES = ("index.html", "report.md", "figures", "tables")
+REPORT_SIGNATURE = ("index.html", "report.md")
 
 
-def _replace_dir(staging: Path, out: Path) -> None:
+def _check_out(out: Path, force: bool = False) -> None:
+    """Refuse an output path that is a file, or a folder holding anything but a report of ours."""
+    try:
+        check_replaceable(out, "report", REPORT_ENTRIES, REPORT_SIGNATURE, force=force)
+    except FolderRefused as exc:
+        raise ReportInputError(str(exc)) from None
+
+
+def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
     """Move the finished staging folder into place, replacing an earlier report."""
     if out.exists():
-        _check_out(out)
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        os.replace(out, old)
+        _check_out(out, force)
+        # A fresh name: never remove a leftover folder that might not be ours.
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        os.replace(out, old / out.name)
         os.replace(staging, out)
         shutil.rmtree(old, ignore_errors=True)
     else:
@@ -124,7 +127,7 @@ def _replace_dir(staging: Path, out: Path) -> None:
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
-                 quiet: bool = False) -> BuildResult:
+                 quiet: bool = False, force: bool = False) -> BuildResult:
     """Build the report for ``results_dir`` into ``out_dir``.
 
     Parameters
@@ -137,11 +140,19 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         Reference agent (algorithm or agent name) for the US-120 figures; default ActivePLR.
     quiet : bool
         No progress bar.
+    force : bool
+        Replace ``out_dir`` even if it holds files this function did not write.
 
     Returns
     -------
     BuildResult
+
+    Raises
+    ------
+    ReportInputError
+        Bad results, or ``out_dir`` is a file or holds files that are not a report of ours.
     """
+    _check_out(Path(out_dir), force)  # before the (long) load and computation
     res: Results = load_results(results_dir)
     ok = res.ok
     if ok.empty:
@@ -155,9 +166,9 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
         energy_unit=_energy_unit(ok))
     out = Path(out_dir)
-    _check_out(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    normal_mode(staging, directory=True)  # mkdtemp makes it private (0700)
     try:
         w = Writer(staging)
         now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -187,7 +198,8 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         atomic.write_text(staging / "index.html", render_html(doc))
         atomic.write_text(staging / "report.md", render_markdown(doc))
         claims_df = pd.read_csv(staging / "tables" / "claims.csv")
-        _replace_dir(staging, out)
+        write_marker(staging, "report")
+        _replace_dir(staging, out, force)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

@@ -118,3 +118,18 @@ def test_a_symlink_at_the_destination_name_is_not_followed(site, tmp_path):
     assert (dest / f"{title}.epw").is_symlink()
     assert out.loc[title, "status"] == "failed" and "symbolic link" in out.loc[title, "reason"]
     assert out.loc[cat.loc[1, "title"], "status"] == "downloaded"
+
+
+def test_published_files_get_normal_permissions(site, tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        cat = catalog(base_url=site.url, cache=tmp_path).head(1)
+        out = download(cat, dest=tmp_path / "d", cache=tmp_path, keep_design_days=True, **FAST)
+    finally:
+        os.umask(old)
+    files = [out.loc[0, "path"], *out.loc[0, "extras"]]
+    assert len(files) == 3
+    for f in files:
+        assert oct(os.stat(f).st_mode & 0o777) == oct(0o644), f  # not mkstemp's 0600

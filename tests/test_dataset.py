@@ -142,4 +142,6 @@ def test_cli_fit_and_summary(packaged_weather, base_epw):
 
 def test_cli_dataset_failure_is_clear(tmp_path):
     res = _cli("dataset", "--source", "packaged", "--out", str(tmp_path / "x"), "--quiet")
-    assert res.returncode == 1 and "US TMY3 stations" in res.stderr and not (tmp_path / "x").exists()
+    # Refused before any fit (the source is too small for --n): exit 2, one line.
+    assert res.returncode == 2 and "US TMY3 stations" in res.stderr and not (tmp_path / "x").exists()
+    assert len(res.stderr.strip().splitlines()) == 1

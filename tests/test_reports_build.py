@@ -214,15 +214,26 @@ def test_rebuild_replaces_and_refuses_foreign_folders(tmp_path):
                                  fidelities=("1h",))
     out = tmp_path / "out"
     build_report(res, out, quiet=True)
+    first = (out / "index.html").stat().st_mtime_ns
+    assert (out / ".weatherfit-folder.json").is_file()
+    assert oct((out / "figures").stat().st_mode & 0o777) != oct(0o700)  # not mkdtemp's private mode
+    build_report(res, out, quiet=True)  # our own report: replaced
+    assert (out / "index.html").stat().st_mtime_ns >= first
+    # A file the user put beside the report is never deleted: refused, unless --force.
     (out / "stale.txt").write_text("old")
-    build_report(res, out, quiet=True)
+    with pytest.raises(ReportInputError, match="'stale.txt'.*did not write"):
+        build_report(res, out, quiet=True)
+    assert (out / "stale.txt").read_text() == "old" and (out / "index.html").is_file()
+    build_report(res, out, quiet=True, force=True)
     assert not (out / "stale.txt").exists()
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("keep me")
-    with pytest.raises(ReportInputError, match="refusing to replace"):
+    (foreign / "index.html").write_text("<p>my own page</p>")  # a report's name is not enough
+    with pytest.raises(ReportInputError, match="did not write"):
         build_report(res, foreign, quiet=True)
     assert (foreign / "notes.txt").read_text() == "keep me"
+    assert (foreign / "index.html").read_text() == "<p>my own page</p>"
     assert not list(tmp_path.glob(".mine.tmp-*"))
 
 

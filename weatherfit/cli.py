@@ -7,18 +7,26 @@ from pathlib import Path
 
 import pandas as pd
 
+from weatherfit.cli_args import OneLineParser, fraction, positive_int, refuse, seed_int
+
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from weatherfit.dataset import DatasetError, build_dataset
+    from weatherfit.dataset import DatasetError, DatasetRefused, build_dataset
+    from weatherfit.epw import EPWError
 
     log = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
     try:
         out = build_dataset(args.source, n=args.n, seed=args.seed, out=args.out, base_path=args.base,
                             fit_fraction=args.fit_fraction, force=args.force, progress=not args.quiet,
                             log=log)
-    except (DatasetError, FileNotFoundError) as exc:
+    except (DatasetRefused, FileNotFoundError, NotADirectoryError, EPWError) as exc:
+        return refuse("weatherfit dataset", exc)  # refused before any station was fitted
+    except DatasetError as exc:
         print(f"weatherfit dataset: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("weatherfit dataset: interrupted; nothing was replaced", file=sys.stderr)
+        return 130
     if not args.quiet:
         print(f"wrote {out}")
     return 0
@@ -27,15 +35,20 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_fit(args: argparse.Namespace) -> int:
     from weatherfit.basefile import base_weather_path
     from weatherfit.dataset import BaseWeather, fit_file
+    from weatherfit.dataset import DatasetError
     from weatherfit.epw import EPWError
 
-    base = BaseWeather.read(args.base if args.base else base_weather_path())
+    try:
+        base = BaseWeather.read(args.base if args.base else base_weather_path())
+    except (DatasetError, EPWError, OSError) as exc:
+        return refuse("weatherfit fit: --base", exc)
     frames, status = [], 0
     for path in args.stations:
+        # One bad file is reported on its own line; the others are still fitted.
         try:
             frames.append(fit_file(path, base, fit_fraction=args.fit_fraction))
         except (EPWError, OSError) as exc:
-            print(f"weatherfit fit: {exc}", file=sys.stderr)
+            print(f"weatherfit fit: {' '.join(str(exc).split())}", file=sys.stderr)
             status = 1
     if frames:
         df = pd.concat(frames, ignore_index=True)
@@ -49,7 +62,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 def _cmd_summary(args: argparse.Namespace) -> int:
     from weatherfit.dataset import load_dataset
 
-    df = load_dataset(args.dir)
+    try:
+        df = load_dataset(args.dir)
+    except (FileNotFoundError, ValueError) as exc:
+        return refuse("weatherfit summary", exc)
     q = df.groupby("variable", sort=False)[["sigma", "mu", "tau_hours"]].quantile([0.0, 0.25, 0.5, 0.75, 1.0])
     q.index.names = ["variable", "quantile"]
     n = df["station"].nunique()
@@ -71,19 +87,21 @@ def build_parser() -> argparse.ArgumentParser:
     from weatherfit import ou
     from weatherfit.dataset import DEFAULT_DATASET_DIR, N_STATIONS, SEED
 
-    parser = argparse.ArgumentParser(prog="python -m weatherfit", description=__doc__)
+    parser = OneLineParser(prog="python -m weatherfit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("dataset", help="build the n x 5 x 3 OU configuration dataset")
     p.add_argument("--source", default=None,
                    help="folder of EPWs, 'packaged', 'energyplus' or 'onebuilding' "
                         "(default: $WEATHERFIT_MIRROR, ../shared/weather/tmy3, else packaged)")
-    p.add_argument("--n", type=int, default=N_STATIONS, help="number of stations (default %(default)s)")
-    p.add_argument("--seed", type=int, default=SEED, help="sampling seed (default %(default)s)")
+    p.add_argument("--n", type=positive_int, default=N_STATIONS, help="number of stations (default %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=SEED, help="sampling seed (default %(default)s)")
     p.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder (default %(default)s)")
     p.add_argument("--base", type=Path, default=None, help="base EPW (default: Tucson Davis-Monthan TMY3)")
-    p.add_argument("--fit-fraction", type=float, default=ou.FIT_FRACTION)
-    p.add_argument("--force", action="store_true", help="allow replacing a larger dataset")
+    p.add_argument("--fit-fraction", type=fraction, default=ou.FIT_FRACTION,
+                   help="share of the year fitted, the rest held out, in (0, 1] (default %(default)s)")
+    p.add_argument("--force", action="store_true",
+                   help="allow replacing a larger dataset, or a non-empty folder this tool did not write")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_dataset)
 
@@ -91,12 +109,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stations", nargs="+", type=Path)
     p.add_argument("--base", type=Path, default=None)
     p.add_argument("--format", choices=["csv", "json"], default="csv")
-    p.add_argument("--fit-fraction", type=float, default=ou.FIT_FRACTION)
+    p.add_argument("--fit-fraction", type=fraction, default=ou.FIT_FRACTION,
+                   help="share of the year fitted, in (0, 1] (default %(default)s)")
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("summary", help="quantiles of sigma, mu, tau and the worst fits of a dataset")
     p.add_argument("dir", nargs="?", type=Path, default=None)
-    p.add_argument("--worst", type=int, default=5)
+    p.add_argument("--worst", type=positive_int, default=5)
     p.set_defaults(func=_cmd_summary)
 
     try:  # the scraping commands (catalog, scrape)

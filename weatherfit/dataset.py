@@ -15,6 +15,7 @@ Files of a dataset folder:
 """
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import os
@@ -32,8 +33,11 @@ from weatherfit import ou
 from weatherfit.epw import EPWError, read_epw
 from weatherfit.paths import DATA_DIR, REPO_ROOT
 from weatherfit.sources import EPWSource, file_stem, resolve_source
-from weatherfit.variables import EPW_COLUMNS, EPW_MISSING, PARAMETERS, VARIABLE_NAMES, VARIABLES
+from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL_RANGES, VARIABLE_NAMES,
+                                  VARIABLES)
 from weatherfit.checksums import sha256_file
+from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
+from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, write_marker
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -44,8 +48,19 @@ PARAMETER_COLUMNS = ["station", "wmo", "state", "city", "latitude", "longitude",
                      "slope", "slope_se", "intercept", "intercept_se", "flags"]
 
 
+#: Every entry of a dataset folder (see the module docstring), and those that identify
+#: one written before folders were marked.
+DATASET_FILES = ("parameters.csv", "base_parameters.csv", "configurations.npy", "configurations.json",
+                 "provenance.json")
+DATASET_SIGNATURE = ("configurations.json", "provenance.json", "parameters.csv")
+
+
 class DatasetError(RuntimeError):
     """The dataset cannot be built as asked (the message says why and what to do)."""
+
+
+class DatasetRefused(DatasetError):
+    """The build was refused before any work (bad value, folder not ours, folder in use)."""
 
 
 def _aligned(df: pd.DataFrame, base: pd.DataFrame, path: str) -> pd.DataFrame:
@@ -62,11 +77,19 @@ def _aligned(df: pd.DataFrame, base: pd.DataFrame, path: str) -> pd.DataFrame:
 
 
 def _missing_problems(df: pd.DataFrame) -> list[str]:
+    """Missing-value markers, then physically impossible values, per fitted variable."""
     problems = []
     for var in VARIABLES:
-        count = int((df[var.epw_field].to_numpy() >= EPW_MISSING[var.epw_field]).sum())
-        if count:
-            problems.append(f"{count} missing-value markers in {var.epw_field} ({var.name})")
+        vals = df[var.epw_field].to_numpy()
+        missing = vals >= EPW_MISSING[var.epw_field]
+        if missing.any():
+            problems.append(f"{int(missing.sum())} missing-value markers in {var.epw_field} ({var.name})")
+        lo, hi = PHYSICAL_RANGES[var.epw_field]
+        bad = np.flatnonzero(~missing & ((vals < lo) | (vals > hi)))
+        if bad.size:
+            problems.append(f"{bad.size} physically impossible values in {var.epw_field} ({var.name}), "
+                            f"outside {lo:g}..{hi:g} {var.unit} (first: {vals[bad[0]]:g} on data row "
+                            f"{bad[0] + 1}, line {bad[0] + 9})")
     return problems
 
 
@@ -172,6 +195,13 @@ def _existing_size(out: Path) -> int:
         return 0
 
 
+def _check_out(out: Path, force: bool) -> None:
+    try:
+        check_replaceable(out, "dataset", DATASET_FILES, DATASET_SIGNATURE, force=force)
+    except FolderRefused as exc:
+        raise DatasetRefused(str(exc)) from None
+
+
 def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_STATIONS, seed: int = SEED,
                   out: str | Path = DEFAULT_DATASET_DIR, base_path: str | Path | None = None,
                   fit_fraction: float = ou.FIT_FRACTION, force: bool = False, progress: bool = True,
@@ -181,28 +211,69 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
     Parameters
     ----------
     source : see :func:`weatherfit.sources.resolve_source`.
-    n : number of stations (distinct WMO numbers, base excluded).
-    seed : seed of the sampling (uniform without replacement).
-    out : destination folder; replaced as a whole only once the new build is complete.
+    n : number of stations (distinct WMO numbers, base excluded), >= 1.
+    seed : seed of the sampling (uniform without replacement), >= 0.
+    out : destination folder; replaced as a whole only once the new build is complete,
+        and only if it is absent, empty or a dataset folder holding nothing else.
     base_path : base EPW; default :func:`weatherfit.basefile.base_weather_path`.
-    fit_fraction : fit window share (the rest gives ``r2_heldout``).
-    force : allow replacing a dataset with more stations than ``n``.
+    fit_fraction : fit window share in (0, 1] (the rest gives ``r2_heldout``).
+    force : allow replacing a dataset with more stations than ``n``, or a non-empty
+        folder this function did not write.
     progress : tqdm progress bar.
     log : where messages go.
 
     Returns
     -------
     The dataset folder.
+
+    Raises
+    ------
+    DatasetRefused
+        Before any work: a bad value, ``out`` holds other files, another build holds
+        ``out``'s lock, or the source offers fewer than ``n`` stations.
+    DatasetError
+        Too few stations survived the fits (``out`` is left as it was).
     """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise DatasetRefused(f"--n {n!r}: the number of stations must be a whole number >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise DatasetRefused(f"--seed {seed!r}: the sampling seed must be a whole number >= 0")
+    if not (isinstance(fit_fraction, (int, float)) and 0.0 < fit_fraction <= 1.0):  # NaN fails too
+        raise DatasetRefused(f"--fit-fraction {fit_fraction!r}: must be a number in (0, 1]")
+    out = Path(out)
+    _check_out(out, force)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        lock = FolderLock(out / LOCK_NAME, "another dataset build")
+    except FolderBusy as exc:
+        raise DatasetRefused(str(exc)) from None
+    try:
+        return _build_locked(source, n=n, seed=seed, out=out, base_path=base_path,
+                             fit_fraction=fit_fraction, force=force, progress=progress, log=log)
+    except BaseException:
+        if created:  # leave no trace of a build that did not finish: only our lock file is there
+            lock.release()
+            (out / LOCK_NAME).unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+    finally:
+        lock.release()
+
+
+def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, out: Path,
+                  base_path: str | Path | None, fit_fraction: float, force: bool, progress: bool,
+                  log: Callable[[str], None]) -> Path:
+    """:func:`build_dataset` once ``out``'s lock is held."""
     from tqdm import tqdm
 
     from weatherfit.basefile import base_weather_path
 
-    out = Path(out)
     existing = _existing_size(out)
     if existing > n and not force:
-        raise DatasetError(f"{out} already holds a dataset of {existing} stations; building {n} would "
-                           "replace it with a smaller one. Choose another --out, or pass --force")
+        raise DatasetRefused(f"{out} already holds a dataset of {existing} stations; building {n} would "
+                             "replace it with a smaller one. Choose another --out, or pass --force")
     src = resolve_source(source)
     if hasattr(src, "progress"):  # a web source's download bars follow --quiet too
         src.progress = progress
@@ -213,7 +284,7 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
     catalogue = catalogue[(catalogue["stem"] != base_stem) & (catalogue["wmo"] != str(base.meta["wmo"]))]
     catalogue = catalogue.reset_index(drop=True)
     if len(catalogue) < n:
-        raise DatasetError(
+        raise DatasetRefused(
             f"{src.describe()} offers {len(catalogue)} US TMY3 stations besides the base; {n} are needed. "
             "Point the build at more: SOURCE=DIR (or --source DIR) with a folder of EPWs, "
             "WEATHERFIT_MIRROR=DIR, --source energyplus (the EnergyPlus website), or ask for fewer with "
@@ -284,13 +355,19 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         np.save(tmp / "configurations.npy", values)
         (tmp / "configurations.json").write_text(json.dumps(configurations, indent=1) + "\n")
         (tmp / "provenance.json").write_text(json.dumps(provenance, indent=1) + "\n")
-        old = out.with_name(f".{out.name}.old")
-        if old.exists():
-            shutil.rmtree(old)
+        write_marker(tmp, "dataset", stations=n)
+        for f in tmp.iterdir():
+            normal_mode(f, directory=False)
+        normal_mode(tmp, directory=True)  # mkdtemp made it private (0700)
+        _check_out(out, force)  # again, just before: a user may have added files meanwhile
         if out.exists():
-            os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
+            # A fresh name each time: never remove a leftover folder that might not be ours.
+            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+            os.replace(out, old / out.name)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -12,6 +12,7 @@ from __future__ import annotations
 import datetime
 import gzip
 import io
+import math
 import os
 import zipfile
 import zlib
@@ -35,8 +36,10 @@ HEADER_RECORDS: tuple[str, ...] = (
 DATE_FIELDS: tuple[str, ...] = ("year", "month", "day", "hour", "minute")
 #: Fields read as text (they are codes, not numbers).
 TEXT_FIELDS: tuple[str, ...] = ("data_source_unct", "present_weather_codes")
-#: Largest EPW member read out of a zip archive (a TMY3 EPW is ~1.7 MB).
+#: Largest EPW read (plain, or decompressed from a zip or gzip; a TMY3 EPW is ~1.7 MB).
 MAX_EPW_BYTES: int = 64 * 1024 * 1024
+#: Time zones that exist (hours from UTC), per the EPW LOCATION record.
+TZ_RANGE: tuple[float, float] = (-12.0, 14.0)
 N_FIELDS = len(EPW_FIELDS)
 
 
@@ -93,7 +96,14 @@ def _read_bytes(path: Path) -> bytes:
         if len(data) > MAX_EPW_BYTES:
             raise EPWError(f"{path}: decompressed size exceeds {MAX_EPW_BYTES} bytes")
         return data
-    return path.read_bytes()
+    size = path.stat().st_size
+    if size > MAX_EPW_BYTES:
+        raise EPWError(f"{path}: {size} bytes, over the {MAX_EPW_BYTES}-byte cap for an EPW")
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_EPW_BYTES + 1)  # the file may grow between stat and read
+    if len(data) > MAX_EPW_BYTES:
+        raise EPWError(f"{path}: over the {MAX_EPW_BYTES}-byte cap for an EPW")
+    return data
 
 
 def _parse_location(line: str, path: Path) -> dict[str, Any]:
@@ -106,17 +116,31 @@ def _parse_location(line: str, path: Path) -> dict[str, Any]:
     except ValueError as exc:
         raise EPWError(f"{path}: line 1: LOCATION latitude/longitude/time zone/elevation "
                        f"must be numbers, got {parts[6:10]}") from exc
+    for i, name, value, lo, hi in ((6, "latitude", lat, -90.0, 90.0),
+                                   (7, "longitude", lon, -180.0, 180.0),
+                                   (8, "time zone", tz, *TZ_RANGE)):
+        if not lo <= value <= hi:  # also false for NaN
+            raise EPWError(f"{path}: line 1: LOCATION {name} = {parts[i]!r}, outside {lo:g}..{hi:g}")
+    if not np.isfinite(elev):
+        raise EPWError(f"{path}: line 1: LOCATION elevation = {parts[9]!r} is not a finite number")
     return {
         "city": parts[1], "state": parts[2], "country": parts[3], "source": parts[4],
         "wmo": parts[5], "latitude": lat, "longitude": lon, "tz": tz, "elevation": elev,
     }
 
 
-def _diagnose_rows(lines: list[str], path: Path) -> None:
+def _diagnose_rows(lines: list[bytes], path: Path) -> None:
     """Slow path: find the first bad data line and raise a precise error."""
     text_idx = {EPW_FIELDS.index(f) for f in TEXT_FIELDS}
-    for k, line in enumerate(lines):
+    for k, raw_line in enumerate(lines):
         lineno = k + 9
+        try:
+            line = raw_line.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            field = raw_line[:exc.start].count(b",")
+            name = EPW_FIELDS[field] if field < N_FIELDS else "past the last field"
+            raise EPWError(f"{path}: line {lineno}: field {field + 1} ({name}) is not valid UTF-8 "
+                           f"(byte {raw_line[exc.start:exc.start + 1]!r})") from None
         fields = line.split(",")
         if len(fields) != N_FIELDS:
             raise EPWError(f"{path}: line {lineno}: {len(fields)} fields, expected {N_FIELDS}")
@@ -124,10 +148,13 @@ def _diagnose_rows(lines: list[str], path: Path) -> None:
             if j in text_idx:
                 continue
             try:
-                float(value)
+                number = float(value)
             except ValueError:
                 raise EPWError(f"{path}: line {lineno}: field {j + 1} ({EPW_FIELDS[j]}) "
                                f"is not a number: {value!r}") from None
+            if not math.isfinite(number):  # "nan" / "inf" parse as floats (pyarrow: as nulls)
+                raise EPWError(f"{path}: line {lineno}: field {j + 1} ({EPW_FIELDS[j]}) "
+                               f"is {value.strip()}, not a finite number")
 
 
 def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
@@ -192,6 +219,7 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
     if n not in (8760, 8784):
         raise EPWError(f"{path}: {n} data rows after the 8 header lines; expected 8760 "
                        "(or 8784 for a leap year): the file is truncated or has extra rows")
+    _check_values(df, path)
     for col, lo, hi in (("month", 1, 12), ("day", 1, 31), ("hour", 1, 24)):
         vals = df[col].to_numpy()
         bad = np.flatnonzero((vals < lo) | (vals > hi))
@@ -206,8 +234,8 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
     return df, meta
 
 
-def _body_lines(body: bytes) -> list[str]:
-    lines = body.decode("utf-8", "replace").splitlines()
+def _body_lines(body: bytes) -> list[bytes]:
+    lines = body.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
     return lines
@@ -242,6 +270,25 @@ def _parse_body(body: bytes, path: Path, columns: Sequence[str] | None = None) -
         raise EPWError(f"{path}: data rows could not be parsed (columns {bad_type})")
     return pd.DataFrame({name: table.column(name).to_numpy() if name not in TEXT_FIELDS
                          else pd.array(table.column(name).to_pylist(), dtype="str") for name in wanted})
+
+
+def _check_values(df: pd.DataFrame, path: Path) -> None:
+    """NaN/inf in any numeric field, or a fractional date field, is an error (with its line)."""
+    for col in df.columns:
+        if col in TEXT_FIELDS:
+            continue
+        vals = df[col].to_numpy()
+        if not np.issubdtype(vals.dtype, np.floating):
+            continue  # integers are finite and whole
+        bad = np.flatnonzero(~np.isfinite(vals))
+        if bad.size:
+            raise EPWError(f"{path}: line {bad[0] + 9}: field {EPW_FIELDS.index(col) + 1} ({col}) "
+                           f"is {float(vals[bad[0]])!r}, not a finite number")
+        if col in DATE_FIELDS:
+            bad = np.flatnonzero(vals != np.floor(vals))
+            if bad.size:
+                raise EPWError(f"{path}: line {bad[0] + 9}: {col} = {float(vals[bad[0]])!r} is not a whole "
+                               "number")
 
 
 _CUM_DAYS = np.array([0, 31, 59, 90, 120, 151, 181, 212, 243, 273, 304, 334], dtype=np.int64)

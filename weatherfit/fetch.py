@@ -25,6 +25,7 @@ from typing import Any
 import requests
 
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
+from weatherfit.ownership import normal_mode
 from weatherfit.session import URLRefused, retries_used
 
 
@@ -97,9 +98,11 @@ def temp_path(dest: Path, title: str) -> Path:
 
 
 def publish(tmp: Path, final: Path) -> None:
-    """fsync then atomically rename ``tmp`` to ``final``."""
+    """fsync then atomically rename ``tmp`` to ``final`` (with the usual permissions:
+    ``mkstemp`` made it 0600)."""
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
+    normal_mode(tmp, directory=False)
     os.replace(tmp, final)
 
 

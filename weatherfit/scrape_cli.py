@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from weatherfit.cli_args import (int_range, nonnegative_float, nonnegative_int, positive_float,
+                                 positive_int, refuse, seed_int)
 from weatherfit.http_cache import DEFAULT_MAX_AGE
 from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
                                 DEFAULT_TIMEOUT)
@@ -49,7 +51,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", type=Path, default=None,
                    help="cache folder (default $WEATHERFIT_CACHE, $XDG_CACHE_HOME/weatherfit or "
                         "~/.cache/weatherfit)")
-    p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE,
+    p.add_argument("--max-age", type=nonnegative_float, default=DEFAULT_MAX_AGE,
                    help="seconds the cached catalogue is used before revalidating (default %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
 
@@ -65,6 +67,9 @@ def _catalog(args: argparse.Namespace) -> pd.DataFrame:
 
 def cmd_catalog(args: argparse.Namespace) -> int:
     """``python -m weatherfit catalog``: print or write the catalogue."""
+    bad = _bad_urls(args)
+    if bad:
+        return refuse("weatherfit catalog", bad)
     try:
         df = _catalog(args)
     except (RuntimeError, ValueError, OSError) as exc:
@@ -101,18 +106,37 @@ def sample_rows(df: pd.DataFrame, n: int | None, seed: int) -> pd.DataFrame:
     return df.loc[sorted(order)].reset_index(drop=True)
 
 
+def _bad_urls(args: argparse.Namespace) -> str | None:
+    """Why ``--base-url`` / ``--files-url`` (or their variables) are unusable, else None."""
+    from weatherfit.sites import resolve_site
+
+    try:
+        resolve_site(args.source, args.base_url, args.files_url)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def cmd_scrape(args: argparse.Namespace) -> int:
     """``python -m weatherfit scrape``: download a sample of the catalogue.
 
-    Exit status 0 when at least one usable EPW was obtained (downloaded or cached),
-    1 when none was (or the catalogue could not be read), 130 on Ctrl-C.
+    Exit status 0 when every sampled file was obtained (downloaded or cached), 1 when
+    any failed (the summary lists them; rerun to retry) or the catalogue could not be
+    read or matched nothing, 2 when refused before any work (bad value, the destination
+    folder in use by another run), 130 on Ctrl-C.
     """
-    from weatherfit.download import download, summarize
+    from weatherfit.download import DestinationBusy, download, summarize
 
+    bad = _bad_urls(args)
+    if bad:
+        return refuse("weatherfit scrape", bad)
     try:
         cat = _catalog(args)
+    except KeyboardInterrupt:
+        print("weatherfit scrape: interrupted while reading the catalogue", file=sys.stderr)
+        return 130
     except (RuntimeError, ValueError, OSError) as exc:
-        print(f"weatherfit scrape: {exc}", file=sys.stderr)
+        print(f"weatherfit scrape: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     rows = sample_rows(cat, None if args.all else args.n, args.seed)
     if rows.empty:
@@ -123,11 +147,13 @@ def cmd_scrape(args: argparse.Namespace) -> int:
         out = download(rows, dest=args.dest, cache=args.cache, workers=args.workers, rate=args.rate,
                        keep_design_days=args.keep_design_days, prefer=args.prefer,
                        timeout=tuple(args.timeout), retries=args.retries, backoff_factor=args.backoff,
-                       progress=not args.quiet)
+                       progress=not args.quiet, allowed_hosts=cat.attrs.get("allowed_hosts"))
     except KeyboardInterrupt:
         print("weatherfit scrape: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
-    except RuntimeError as exc:  # e.g. another run holds the destination folder
+    except DestinationBusy as exc:  # another run holds the destination folder: nothing done
+        return refuse("weatherfit scrape", exc)
+    except RuntimeError as exc:
         print(f"weatherfit scrape: {exc}", file=sys.stderr)
         return 1
     if args.report:
@@ -135,8 +161,8 @@ def cmd_scrape(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summarize(out), file=sys.stderr)
         print(f"index: {out.attrs['index']}", file=sys.stderr)
-    usable = out["status"].isin(["downloaded", "cached"]).sum()
-    return 0 if usable else 1
+    # 0 only when every file is usable: scripts and make can tell a partial failure.
+    return 0 if out["status"].isin(["downloaded", "cached"]).all() else 1
 
 
 def add_catalog_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -158,19 +184,19 @@ def add_scrape_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParse
                                    "(rate limit, retries, User-Agent), validated, resumable.")
     _add_common(p)
     how = p.add_mutually_exclusive_group()
-    how.add_argument("--n", type=int, default=N_SAMPLE,
+    how.add_argument("--n", type=positive_int, default=N_SAMPLE,
                      help="number of locations sampled (default %(default)s)")
     how.add_argument("--all", action="store_true", help="every location of the catalogue")
-    p.add_argument("--seed", type=int, default=SEED, help="sampling seed (default %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=SEED, help="sampling seed (default %(default)s)")
     p.add_argument("--dest", type=Path, default=None,
                    help="folder for the EPWs (default <cache>/epw/<source>/)")
-    p.add_argument("--workers", type=int, default=4, help="concurrent downloads (default %(default)s)")
-    p.add_argument("--rate", type=float, default=DEFAULT_RATE,
+    p.add_argument("--workers", type=int_range(1, 64), default=4, help="concurrent downloads (default %(default)s)")
+    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE,
                    help="requests per second per host (default %(default)s)")
-    p.add_argument("--retries", type=int, default=DEFAULT_RETRIES)
-    p.add_argument("--backoff", type=float, default=DEFAULT_BACKOFF_FACTOR,
+    p.add_argument("--retries", type=nonnegative_int, default=DEFAULT_RETRIES)
+    p.add_argument("--backoff", type=nonnegative_float, default=DEFAULT_BACKOFF_FACTOR,
                    help="exponential backoff factor, seconds (default %(default)s)")
-    p.add_argument("--timeout", type=float, nargs=2, metavar=("CONNECT", "READ"),
+    p.add_argument("--timeout", type=positive_float, nargs=2, metavar=("CONNECT", "READ"),
                    default=DEFAULT_TIMEOUT, help="timeouts in seconds (default %(default)s)")
     p.add_argument("--keep-design-days", action="store_true",
                    help="fetch the zip and keep <title>.ddy and <title>.stat beside the EPW")

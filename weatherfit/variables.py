@@ -42,6 +42,15 @@ EPW_MISSING: dict[str, float] = {
     "ceiling_height": 99999.0,
 }
 
+#: Physically possible values of the five fitted fields (EnergyPlus's EPW field ranges
+#: for dry bulb, humidity, wind; direct normal radiation cannot exceed the solar
+#: constant, ~1367 W/m2). A value outside, below the missing marker, is an error in the
+#: file (e.g. -9999 written for "missing"), never fed into a fit.
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
+    "temp_air": (-70.0, 70.0), "relative_humidity": (0.0, 110.0),
+    "wind_direction": (0.0, 360.0), "dni": (0.0, 1400.0), "wind_speed": (0.0, 40.0),
+}
+
 
 @dataclass(frozen=True)
 class WeatherVariable:
