@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from evaluation.episode import FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
 
 SCENARIO_SETS = ("phi0", "extreme", "us120")
 
@@ -57,15 +58,8 @@ def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:
     return list(out.values())
 
 
-def _day(value: str) -> int:
-    d = int(value)
-    if not 1 <= d <= 365:
-        raise argparse.ArgumentTypeError(f"must be a day count/day of year in 1..365, got {d}")
-    return d
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m evaluation", description=__doc__.split("\n")[0])
+    p = OneLineParser(prog="python -m evaluation", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="evaluate agents on scenarios (resumable)")
@@ -75,20 +69,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario sets (phi0 extreme us120) and/or scenario names; default all sets")
     r.add_argument("--fidelity", nargs="+", choices=list(FIDELITIES), default=list(FIDELITIES),
                    help="simulation timestep: 1h (training fidelity) and/or 15min (the Sim2Real proxy)")
-    r.add_argument("--seeds", nargs="+", type=int, default=[0], help="evaluation (reset) seeds")
+    r.add_argument("--seeds", nargs="+", type=seed_int, default=[0], help="evaluation (reset) seeds")
     r.add_argument("--out", required=True, help="results folder, e.g. results/NAME")
     r.add_argument("--executor", choices=["local", "ray"], default="local")
     r.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
-    r.add_argument("--workers", type=int, default=None, help="worker processes / CPUs (default: one per core)")
-    r.add_argument("--tasks-per-worker", type=int, default=None,
+    r.add_argument("--workers", type=int_range(1, 1024), default=None, help="worker processes / CPUs (default: one per core)")
+    r.add_argument("--tasks-per-worker", type=positive_int, default=None,
                    help="episodes before a worker process is replaced (EnergyPlus leaks memory)")
-    r.add_argument("--episode-days", type=_day, default=None, help="days per episode (default: the full year)")
-    r.add_argument("--start-day", type=_day, default=None,
+    r.add_argument("--episode-days", type=day_of_year, default=None, help="days per episode (default: the full year)")
+    r.add_argument("--start-day", type=day_of_year, default=None,
                    help="first day of year of short episodes (default: drawn from the eval seed)")
     r.add_argument("--weather", choices=list(WEATHER_MODES), default="ou",
                    help="ou: base weather + the scenario's OU noise; real: us120 stations' own EPWs")
     r.add_argument("--reward-aggregation", choices=list(REWARD_AGGREGATIONS), default="mean",
                    help="15 min hourly reward: mean of the 4 sub-steps (default) or the last one (original code)")
+    r.add_argument("--episode-timeout", type=positive_float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of every episode; past it the episode is recorded as failed "
+                        "(timeout) and its worker replaced (default: 10x an upper estimate of the "
+                        "episode's time, e.g. about 20 min for a full year at 1 h)")
     r.add_argument("--traces", action="store_true", help="also write per-step traces to traces/*.parquet")
     r.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
@@ -124,6 +122,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
         start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
         traces=args.traces, retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
+        episode_timeout=args.episode_timeout,
     )
     n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0
     if not args.quiet:
@@ -149,5 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _print_table(load_results(args.results))
         return 0
     except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return refuse(f"python -m evaluation {args.command}", exc)
+    except KeyboardInterrupt:
+        print(f"python -m evaluation {args.command}: interrupted; finished episodes are kept, rerun "
+              "the same command to resume", file=sys.stderr)
+        return 130

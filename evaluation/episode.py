@@ -23,6 +23,14 @@ FIDELITIES = {"1h": 1, "15min": 4}
 REWARD_AGGREGATIONS = ("mean", "last")
 WEATHER_MODES = ("ou", "real")
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
+#: An upper estimate of one episode's wall time: start-up plus seconds per simulated day.
+#: Measured on the zoo's 4,692 episodes (2 cores): median 0.054 s/day at 1 h and 0.070 s/day
+#: at 15 min, at most 0.43 s/day; the estimate takes a few times that, for a loaded
+#: machine or a larger building.
+EPISODE_STARTUP_S = 30.0
+EPISODE_S_PER_DAY = {"1h": 0.25, "15min": 1.0}
+#: The default wall-clock limit is this many times the estimate.
+TIMEOUT_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -120,6 +128,16 @@ def _now() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
 
 
+def default_timeout(task: EpisodeTask) -> float:
+    """The default wall-clock limit of ``task``'s episode, in seconds.
+
+    :data:`TIMEOUT_FACTOR` times (start-up + days x seconds per day at its fidelity):
+    e.g. 1,212 s for a full year at 1 h, 3,950 s at 15 min, 440 s for 14 days at 15 min.
+    """
+    days = task.episode_days or 365
+    return TIMEOUT_FACTOR * (EPISODE_STARTUP_S + days * EPISODE_S_PER_DAY[task.fidelity])
+
+
 def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = float("nan")) -> EpisodeResult:
     """The results row of an episode that raised ``exc`` (or whose worker died).
 
@@ -133,12 +151,14 @@ def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = fl
     """
     excerpt = getattr(exc, "err_excerpt", None)
     text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    # A wall-clock limit has its own reason, "timeout", first in the error column.
+    reason = "timeout" if isinstance(exc, TimeoutError) else type(exc).__name__
     if excerpt:
         text += "\n--- EnergyPlus .err excerpt ---\n" + str(excerpt)
     row = {
         **task.describe(),
         "status": "failed",
-        "error": f"{type(exc).__name__}: {exc}"[:ERROR_CHARS],
+        "error": f"{reason}: {exc}"[:ERROR_CHARS],
         "err_excerpt": None if excerpt is None else str(excerpt)[:ERROR_CHARS],
         "wall_time_s": wall_time_s,
         "finished_at": _now(),

@@ -9,11 +9,19 @@ node lost). The same function on the same tasks gives the same results on both.
 EnergyPlus keeps global state per process, so each worker process runs one
 episode at a time and workers are recycled after a number of episodes
 (``tasks_per_worker``) because the engine leaks about 0.9 MB per run.
+
+Every task has a wall-clock limit (``timeout``: seconds, or a function of the task).
+A task still running at its limit is yielded with :class:`EpisodeTimeout` and its
+worker is killed and replaced: locally the pool's processes are killed (a process
+pool cannot lose one worker without breaking) and the other tasks in flight are
+started again; on Ray the task is cancelled with ``force=True``, which kills its
+worker process.
 """
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 from collections import deque
@@ -27,6 +35,30 @@ from typing import Any
 DEFAULT_TASKS_PER_WORKER = 25
 #: How often a local worker checks that the parent is still alive, in seconds.
 PARENT_POLL_S = 1.0
+
+
+#: Longest wait between two checks of the tasks' deadlines, in seconds.
+DEADLINE_POLL_S = 1.0
+#: A local task's limit counts from when its worker starts it; until the worker reports
+#: that (a new worker first imports the project), from its submission plus this grace.
+STARTUP_GRACE_S = 120.0
+_STARTS: Any = None  # in a worker: shared doubles, start time of each task (0 = not started)
+
+
+class EpisodeTimeout(TimeoutError):
+    """A task ran past its wall-clock limit; its worker was killed."""
+
+
+def _limit(timeout: float | Callable[[Any], float] | None, task: Any) -> float:
+    if timeout is None:
+        return float("inf")
+    return float(timeout(task) if callable(timeout) else timeout)
+
+
+def _timed_out(task: Any, limit: float, elapsed: float) -> "Outcome":
+    return Outcome(task, exception=EpisodeTimeout(
+        f"the episode ran {elapsed:.0f} s, past its wall-clock limit of {limit:.0f} s; its worker "
+        "was killed (raise the limit with --episode-timeout)"))
 
 
 @dataclass
@@ -55,9 +87,22 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
-def _init_worker(parent_pid: int) -> None:
+def _init_worker(parent_pid: int, starts: Any = None) -> None:
+    global _STARTS
     os.environ["OMP_NUM_THREADS"] = "1"  # one episode per core: no thread oversubscription
+    _STARTS = starts
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+
+
+def _run_task(fn: Callable[[Any], Any], index: int, task: Any) -> Any:
+    """In a worker: report the start of task ``index`` (its time limit counts from here), run it.
+
+    A lock-free shared array, not a queue: a worker killed mid-report must not leave a
+    half-written message or a held lock behind. CLOCK_MONOTONIC is system-wide on Linux.
+    """
+    if _STARTS is not None:
+        _STARTS[index] = time.monotonic()
+    return fn(task)
 
 
 class LocalExecutor:
@@ -83,22 +128,24 @@ class LocalExecutor:
     ) -> None:
         if context not in ("spawn", "forkserver"):
             raise ValueError(f"context must be 'spawn' or 'forkserver' (never fork with EnergyPlus), got {context!r}")
-        self.workers = workers or default_workers()
+        # None means one per core; 0 is an error, not a silent fallback.
+        self.workers = default_workers() if workers is None else int(workers)
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
         self.tasks_per_worker = tasks_per_worker
         self.context = context
 
-    def _pool(self, n_tasks: int) -> ProcessPoolExecutor:
+    def _pool(self, n_tasks: int, starts: Any = None) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
             max_workers=max(1, min(self.workers, n_tasks)),
             mp_context=mp.get_context(self.context),
             initializer=_init_worker,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), starts),
             max_tasks_per_child=self.tasks_per_worker,
         )
 
-    def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Outcome]:
+    def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any],
+                      timeout: float | Callable[[Any], float] | None = None) -> Iterator[Outcome]:
         """Run ``fn`` on every task; yield outcomes as they complete.
 
         A worker crash (segfault, OOM kill) breaks the whole pool in
@@ -106,25 +153,64 @@ class LocalExecutor:
         beside it. The tasks in flight become suspects: the pool is rebuilt for the
         remaining tasks, and each suspect is then rerun alone in a one-worker pool, where
         a second crash is conclusive and is yielded as the task's exception.
+
+        ``timeout`` (seconds, or task -> seconds; None = no limit) bounds each task from
+        when its worker starts it (reported by the worker; until then from its submission
+        plus :data:`STARTUP_GRACE_S`). A task past its limit is yielded with
+        :class:`EpisodeTimeout`; the pool's worker processes are killed and the pool
+        rebuilt, and the other tasks that were in flight are run again (they are not
+        suspects).
         """
         pending = deque(range(len(tasks)))
         suspects: deque[int] = deque()
+        starts = (mp.get_context(self.context).RawArray("d", max(1, len(tasks)))
+                  if timeout is not None else None)
         while pending or suspects:
             solo = not pending
             source = suspects if solo else pending
             width = 1 if solo else min(self.workers, len(source))
-            pool = self._pool(width)
+            pool = self._pool(width, starts)
             futures: dict = {}
+            deadlines: dict = {}
             broken = False
+
+            def begun(fut) -> float:
+                t = starts[futures[fut]] if starts is not None else 0.0
+                return t if t > 0 else deadlines[fut][0] + STARTUP_GRACE_S
+
             try:
                 while True:
                     # One task per worker in flight: a crash implicates as few tasks as possible.
                     while source and len(futures) < width:
                         i = source.popleft()
-                        futures[pool.submit(fn, tasks[i])] = i
+                        if starts is not None:
+                            starts[i] = 0.0
+                        fut = pool.submit(_run_task, fn, i, tasks[i])
+                        futures[fut] = i
+                        deadlines[fut] = (time.monotonic(), _limit(timeout, tasks[i]))
                     if not futures:
                         break
-                    done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                    now = time.monotonic()
+                    next_deadline = min(begun(f) + deadlines[f][1] for f in futures)
+                    done, _ = wait(futures, return_when=FIRST_COMPLETED,
+                                   timeout=min(DEADLINE_POLL_S, max(0.0, next_deadline - now)))
+                    if not done:
+                        now = time.monotonic()
+                        expired = [f for f in futures if now - begun(f) >= deadlines[f][1]]
+                        if not expired:
+                            continue
+                        for fut in expired:
+                            t0 = begun(fut)
+                            i = futures.pop(fut)
+                            _, lim = deadlines.pop(fut)
+                            yield _timed_out(tasks[i], lim, now - t0)
+                        # Kill the hung worker (and, unavoidably, its pool); rerun the others.
+                        self._kill_workers(pool)
+                        for fut in futures:
+                            source.appendleft(futures[fut])
+                        futures.clear()
+                        broken = True
+                        break
                     for fut in done:
                         i = futures.pop(fut)
                         try:
@@ -146,6 +232,18 @@ class LocalExecutor:
                         break
             finally:
                 pool.shutdown(wait=not broken, cancel_futures=True)
+
+    @staticmethod
+    def _kill_workers(pool: ProcessPoolExecutor) -> None:
+        """SIGKILL every worker process of ``pool`` and reap them."""
+        procs = list(getattr(pool, "_processes", {}).values())
+        for proc in procs:
+            try:
+                os.kill(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, TypeError):
+                pass
+        for proc in procs:
+            proc.join(timeout=10)
 
 
 class WorkerDied(RuntimeError):
@@ -198,21 +296,46 @@ class RayExecutor:
             self._started_here = True
         return ray
 
-    def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Outcome]:
-        """Submit every task; yield outcomes as they complete."""
+    def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any],
+                      timeout: float | Callable[[Any], float] | None = None) -> Iterator[Outcome]:
+        """Run every task; yield outcomes as they complete.
+
+        At most one task per cluster CPU is in flight, so that a task's limit
+        (``timeout``, as for :meth:`LocalExecutor.map_unordered`) counts from about when
+        it starts; ``ray.wait(timeout=...)`` polls the deadlines and a task past its
+        limit is cancelled with ``force=True`` (its worker process is killed) and
+        yielded with :class:`EpisodeTimeout`.
+        """
         ray = self._ensure_ray()
         refs: dict = {}
         try:
             remote = ray.remote(num_cpus=1, max_calls=self.tasks_per_worker, max_retries=1)(fn)
-            refs = {remote.remote(t): t for t in tasks}
-            while refs:
-                done, _ = ray.wait(list(refs), num_returns=1)
+            width = max(1, int(ray.cluster_resources().get("CPU", 1)))
+            queue = deque(tasks)
+            started: dict = {}
+            while refs or queue:
+                while queue and len(refs) < width:
+                    task = queue.popleft()
+                    ref = remote.remote(task)
+                    refs[ref] = task
+                    started[ref] = (time.monotonic(), _limit(timeout, task))
+                now = time.monotonic()
+                next_deadline = min(t0 + lim for t0, lim in (started[r] for r in refs))
+                done, _ = ray.wait(list(refs), num_returns=1,
+                                   timeout=min(DEADLINE_POLL_S, max(0.0, next_deadline - now)))
                 for ref in done:
                     task = refs.pop(ref)
+                    started.pop(ref)
                     try:
                         yield Outcome(task, result=ray.get(ref))
                     except Exception as exc:  # noqa: BLE001 - worker crash, lost node, ...
                         yield Outcome(task, exception=exc)
+                now = time.monotonic()
+                for ref in [r for r in refs if now - started[r][0] >= started[r][1]]:
+                    task = refs.pop(ref)
+                    t0, lim = started.pop(ref)
+                    ray.cancel(ref, force=True)
+                    yield _timed_out(task, lim, now - t0)
         finally:
             for ref in refs:  # only left when the caller stopped early
                 ray.cancel(ref, force=True)

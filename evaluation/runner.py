@@ -20,7 +20,8 @@ from typing import Any
 import pandas as pd
 
 from evaluation.agents import AgentSpec
-from evaluation.episode import FIDELITIES, EpisodeResult, EpisodeTask, failed_result, run_episode
+from evaluation.episode import (FIDELITIES, EpisodeResult, EpisodeTask, default_timeout, failed_result,
+                                run_episode)
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
@@ -141,6 +142,7 @@ def run_evaluation(
     quiet: bool = False,
     episode_fn: Callable[[EpisodeTask], EpisodeResult] = run_episode,
     argv: Sequence[str] | None = None,
+    episode_timeout: float | None = None,
 ) -> RunSummary:
     """Run (or resume) an evaluation into the results folder ``out``.
 
@@ -160,6 +162,11 @@ def run_evaluation(
         Runs one task in a worker (picklable); tests inject a fake here.
     argv : sequence of str, optional
         Command line, recorded in the manifest.
+    episode_timeout : float, optional
+        Wall-clock limit of every episode in seconds; default
+        :func:`evaluation.episode.default_timeout` (10x an upper estimate of its time).
+        An episode past it is recorded as failed with the error ``timeout: ...`` and its
+        worker is killed and replaced.
 
     Returns
     -------
@@ -170,7 +177,8 @@ def run_evaluation(
     store.root.mkdir(parents=True, exist_ok=True)
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                           reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv)
+                           reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv,
+                           episode_timeout)
 
 
 @contextlib.contextmanager
@@ -189,7 +197,8 @@ def _exclusive(path: Path):
 
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv) -> RunSummary:
+                reward_aggregation, traces, retry_failed, executor, quiet, episode_fn, argv,
+                episode_timeout=None) -> RunSummary:
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
@@ -214,7 +223,8 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, s
         bar = tqdm(total=len(todo), desc=f"evaluate {store.root.name}", unit="ep", disable=quiet,
                    file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
         try:
-            for outcome in executor.map_unordered(episode_fn, todo):
+            limit = episode_timeout if episode_timeout is not None else default_timeout
+            for outcome in executor.map_unordered(episode_fn, todo, timeout=limit):
                 result = outcome.result
                 if outcome.exception is not None or result is None:
                     result = failed_result(outcome.task, outcome.exception or RuntimeError("no result"))

@@ -3,7 +3,8 @@
 It stands in for ``evaluation.episode.run_episode`` at the edge of those tests (no
 EnergyPlus): deterministic synthetic step infos from (scenario, seed, agent), run
 through the real metrics code. Scenario names steer failures: ``broken`` raises
-like a failing simulation, ``crash`` kills the worker process, ``flaky`` fails while
+like a failing simulation, ``crash`` kills the worker process, ``hang`` never
+advances (sleeps for an hour, as a hung EnergyPlus would block), ``flaky`` fails while
 the file named by ``EVAL_FAKE_FLAKY`` exists.
 Environment: ``EVAL_FAKE_SLEEP`` (seconds per episode), ``EVAL_FAKE_PIDS`` (folder
 where each call leaves a file named after its process id).
@@ -53,6 +54,10 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
     if pids:
         Path(pids, str(os.getpid())).touch()
     time.sleep(float(os.environ.get("EVAL_FAKE_SLEEP", "0")))
+    if task.scenario.name == "hang":
+        if pids:
+            Path(pids, f"hang-{os.getpid()}").touch()
+        time.sleep(3600)
     if task.scenario.name == "crash":
         os._exit(3)
     flaky = os.environ.get("EVAL_FAKE_FLAKY")

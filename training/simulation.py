@@ -36,6 +36,9 @@ import numpy as np
 
 #: Seconds the agent side waits for EnergyPlus between two hand-offs before giving up.
 HANDOFF_TIMEOUT_S = 600.0
+#: Longest wait for EnergyPlus to stop when closed early; past it close() raises and the
+#: process cannot start another simulation (its worker is replaced by the executor).
+CLOSE_TIMEOUT_S = 60.0
 #: Lines of ``eplusout.err`` kept in an error message.
 ERR_EXCERPT_LINES = 40
 #: EnergyPlus ``kind_of_sim`` of a weather-file run period.
@@ -369,7 +372,9 @@ class Simulation:
         if self._closed:
             return
         if self._thread is not None:
-            self._thread.join()
+            self._thread.join(timeout=CLOSE_TIMEOUT_S)
+            if self._thread.is_alive():
+                self._raise_stuck()
         if self._state is not None:
             self._api.state_manager.delete_state(self._state)
             self._state = None
@@ -393,8 +398,17 @@ class Simulation:
                 self._act_ready.release()
             except RuntimeError:
                 pass  # already released
-            self._thread.join()
+            self._thread.join(timeout=CLOSE_TIMEOUT_S)
+            if self._thread.is_alive():
+                self._raise_stuck()
         self._release_state()
+
+    def _raise_stuck(self) -> None:
+        # The state cannot be deleted under a running engine: leave it, and this process
+        # marked as busy (another simulation here would share the engine's globals).
+        raise EnergyPlusError(f"EnergyPlus did not stop within {CLOSE_TIMEOUT_S:g} s of being asked to; "
+                              "it is left running in its thread and this process cannot start another "
+                              "simulation (run the next episode in a new process)", self.out_dir.parent)
 
     @property
     def failed(self) -> bool:
