@@ -87,6 +87,15 @@ def resolve_agent(spec: str) -> AgentSpec:
         seed = int(meta["seed"])
     except (TypeError, ValueError):
         raise ValueError(f"{run_json}: field 'seed' must be an integer, got {meta['seed']!r}") from None
+    if "policy_kwargs" in meta:  # bound a stranger's network before any worker builds it
+        from training.agent import check_hidden_sizes
+
+        shape = (meta.get("observation_space") or {}).get("shape") or [1]
+        n_act = len((meta.get("action_space") or {}).get("low") or [0])
+        try:
+            check_hidden_sizes((meta["policy_kwargs"] or {}).get("hidden_sizes"), int(shape[0]), n_act, run_json)
+        except (TypeError, AttributeError) as exc:
+            raise ValueError(f"{run_json}: malformed policy_kwargs/observation_space ({exc})") from None
     if meta.get("status", "complete") != "complete":
         warnings.warn(f"{run_json}: training status is {meta.get('status')!r}, not 'complete'; "
                       "evaluating the latest saved model", stacklevel=2)

@@ -80,8 +80,8 @@ def readable_name(fields: Mapping[str, object]) -> str:
 
 
 def atomic_write_table(table: pa.Table, path: Path) -> None:
-    """Write an Arrow table as parquet to ``path`` atomically."""
-    with atomic_path(path) as tmp:
+    """Write an Arrow table as parquet to ``path`` atomically, on disk before the rename."""
+    with atomic_path(path, fsync=True) as tmp:
         pq.write_table(table, tmp)
 
 

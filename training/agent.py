@@ -75,6 +75,34 @@ def _read_policy_weights(zip_path: Path) -> dict[str, torch.Tensor]:
     return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
 
 
+#: Most hidden layers accepted from a run.json.
+MAX_HIDDEN_LAYERS = 16
+
+
+def check_hidden_sizes(sizes: Any, n_obs: int, n_act: int, where: Path) -> tuple[int, ...]:
+    """``hidden_sizes`` of a stranger's run.json, bounded before any network is built.
+
+    A network is only accepted if its float32 weights could fit in the largest
+    ``policy.pth`` read (:data:`MAX_POLICY_BYTES`): sizes such as [20000, 20000] would
+    otherwise allocate gigabytes and stall the loader.
+    """
+    if (not isinstance(sizes, (list, tuple)) or not 1 <= len(sizes) <= MAX_HIDDEN_LAYERS
+            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in sizes)):
+        raise ValueError(f"{where}: policy_kwargs.hidden_sizes must be 1..{MAX_HIDDEN_LAYERS} whole numbers "
+                         f">= 1, got {sizes!r}")
+    if not 1 <= n_obs <= 4096 or not 1 <= n_act <= 64:
+        raise ValueError(f"{where}: observation/action sizes {n_obs}/{n_act} are out of range")
+    # Actor and critic trunks (at most two), the action mean and the value head.
+    widths = [n_obs, *sizes]
+    trunk = sum((a + 1) * b for a, b in zip(widths, widths[1:]))
+    params = 2 * trunk + (sizes[-1] + 1) * (n_act + 1) + n_act
+    if 4 * params > MAX_POLICY_BYTES:
+        raise ValueError(f"{where}: policy_kwargs.hidden_sizes {list(sizes)} make a network of about "
+                         f"{params:,} weights ({4 * params / 2**20:.0f} MiB), over the "
+                         f"{MAX_POLICY_BYTES // 2**20} MiB cap of a policy file; not a run this project wrote")
+    return tuple(sizes)
+
+
 def load_agent(run_dir: str | Path) -> TrainedAgent:
     """The agent of a training run folder.
 
@@ -103,7 +131,8 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
     act_space = gym.spaces.Box(np.asarray(info["action_space"]["low"], np.float32),
                                np.asarray(info["action_space"]["high"], np.float32), dtype=np.float32)
     kwargs: dict[str, Any] = dict(info["policy_kwargs"])
-    kwargs["hidden_sizes"] = tuple(kwargs["hidden_sizes"])
+    kwargs["hidden_sizes"] = check_hidden_sizes(kwargs.get("hidden_sizes"), n, act_space.shape[0],
+                                            run_dir / rf.RUN_JSON)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
     state = _read_policy_weights(zip_path)
     try:

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from training.run_files import read_json, write_json
+from weatherfit.atomic import fsync_tree
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest"
@@ -95,6 +96,7 @@ def save_checkpoint(run_dir: Path, model: Any, curriculum_state: dict[str, Any],
             **extra,
         }
         write_json(tmp / "state.json", state)
+        fsync_tree(tmp)  # on disk before it becomes "latest"
         latest, previous = base / LATEST, base / PREVIOUS
         if previous.exists():
             shutil.rmtree(previous)

@@ -17,6 +17,8 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from weatherfit.cli_args import OneLineParser, day_of_year, refuse, seed_int
+
 
 def scenario_setup(name: str, weather: str = "ou") -> tuple[np.ndarray, Path]:
     """(config, weather_path) of a named scenario (``weatherfit.scenarios``)."""
@@ -25,7 +27,7 @@ def scenario_setup(name: str, weather: str = "ou") -> tuple[np.ndarray, Path]:
     try:
         scenario = get_scenario(name, weather=weather)
     except KeyError as exc:
-        raise SystemExit(str(exc.args[0])) from None
+        raise SystemExit(refuse("python -m training simulate: --scenario", exc.args[0])) from None
     return scenario.config, Path(scenario.weather)
 
 
@@ -83,7 +85,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m training", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m training", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
     sim.add_argument("--controller", choices=("rbc", "random"), default="rbc")
@@ -91,10 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="scenario name: phi0 (default), an extreme one (drought, cold_snap, ...) or a us120 stem")
     sim.add_argument("--weather", choices=("ou", "real"), default="ou",
                      help="us120 only: OU noise on the base weather (ou) or the station's own EPW (real)")
-    sim.add_argument("--days", type=int, default=7, help="episode length in days (default 7)")
-    sim.add_argument("--start-day", type=int, default=1, help="day of year of the start (default 1)")
+    sim.add_argument("--days", type=day_of_year, default=7, help="episode length in days (default 7)")
+    sim.add_argument("--start-day", type=day_of_year, default=1, help="day of year of the start (default 1)")
     sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)
-    sim.add_argument("--seed", type=int, default=0, help="episode seed (weather noise) and controller seed")
+    sim.add_argument("--seed", type=seed_int, default=0, help="episode seed (weather noise) and controller seed")
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)

@@ -30,8 +30,9 @@ MODEL_ZIP = "model.zip"
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> None:
-    """Atomic, pretty JSON."""
-    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    """Atomic, pretty JSON, on disk before it replaces the old file (run.json, state.json)."""
+    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n",
+                      fsync=True)
 
 
 def read_json(path: Path) -> dict[str, Any]:

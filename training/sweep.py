@@ -9,6 +9,8 @@ rerunning the same sweep command continues where it stopped, across sessions.
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -19,8 +21,23 @@ from typing import Sequence
 
 import pandas as pd
 
+from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
+
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
+#: An upper estimate of a training run's wall time: start-up (base episode, first
+#: evaluation) plus seconds per environment step. The zoo measured 0.009-0.02 s per step
+#: (20,160 steps in 188-402 s, 2 cores); the estimate allows a few times that.
+RUN_STARTUP_S = 120.0
+RUN_S_PER_STEP = 0.05
+#: The default wall-clock limit of one run's process is this many times the estimate.
+RUN_TIMEOUT_FACTOR = 10.0
+
+
+def default_run_timeout(timesteps: int) -> float:
+    """Default wall-clock limit of one ``python -m training train`` process, in seconds
+    (e.g. 11,280 s = 3.1 h for the zoo's 20,160 steps, which took 3-7 minutes)."""
+    return RUN_TIMEOUT_FACTOR * (RUN_STARTUP_S + RUN_S_PER_STEP * timesteps)
 
 
 @dataclass
@@ -71,14 +88,34 @@ def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path) -> list[Sw
     return [SweepRun(a, int(s), Path(out) / f"{a}-s{s}") for a in algos for s in seeds]
 
 
-def _run_local(cmd: list[str], log: str) -> tuple[int, float]:
+def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[int, float, str]:
+    """Run one training process; returns (return code, wall seconds, note).
+
+    Past ``timeout`` seconds the process and everything it started (its own session:
+    subprocess environments, EnergyPlus) are killed; the note then says so, and the
+    run folder keeps its last checkpoint for a later ``--resume``.
+    """
     Path(log).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    note = ""
     with open(log, "a") as fh:
         fh.write(f"\n$ {' '.join(cmd)}\n")
         fh.flush()
-        rc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
-    return rc, time.perf_counter() - t0
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+        try:
+            rc = proc.wait(timeout=timeout)
+        except BaseException as exc:  # the limit, or Ctrl-C / an error in the sweep itself
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            rc = proc.wait()
+            if not isinstance(exc, subprocess.TimeoutExpired):
+                raise
+            note = f"timeout: killed after {timeout:.0f} s (resume later with the same sweep command)"
+            fh.write(f"\n[sweep] {note}\n")
+    return rc, time.perf_counter() - t0, note
 
 
 def _episodes(run: SweepRun) -> int | None:
@@ -90,8 +127,10 @@ def _episodes(run: SweepRun) -> int | None:
 
 def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str | Path, *,
           train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
-          address: str | None = None, quiet: bool = False) -> pd.DataFrame:
-    """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, rc, wall_s).
+          address: str | None = None, quiet: bool = False,
+          run_timeout: float | None = None) -> pd.DataFrame:
+    """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, episodes,
+    rc, wall_s, note).
 
     Parameters
     ----------
@@ -102,25 +141,40 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
         ``--stop-after-episodes N`` ...); they must be the same on every continuation.
     executor : ``local`` (a pool of ``workers`` processes, default one per core) or ``ray``.
     address : Ray cluster address (default: start or join a local instance).
+    run_timeout : wall-clock limit of each run's process in seconds (default
+        :func:`default_run_timeout`); past it the process group is killed, ``note`` says
+        ``timeout`` and the run stays resumable.
+
+    A run whose folder is locked by another process (a training run in progress) is
+    skipped with a message; its ``note`` says so.
     """
     import os
 
     from tqdm import tqdm
 
+    from training.run_lock import lock_path, run_is_locked
+
     runs = plan(algos, seeds, out)
-    todo = [r for r in runs if r.needs_work(timesteps)]
+    limit = run_timeout if run_timeout is not None else default_run_timeout(timesteps)
+    busy = {r.name for r in runs if run_is_locked(r.out)}
+    for r in runs:
+        if r.name in busy:
+            print(f"training sweep: skipping {r.name}: another process is training it (it holds "
+                  f"{lock_path(r.out)}); rerun the sweep once it has finished", file=sys.stderr)
+    todo = [r for r in runs if r.name not in busy and r.needs_work(timesteps)]
     rows: dict[str, dict] = {r.name: {"algo": r.algo, "seed": r.seed, "run": str(r.out), "rc": 0,
-                                     "wall_s": 0.0} for r in runs}
+                                     "wall_s": 0.0, "note": "skipped: locked by another process"
+                                     if r.name in busy else ""} for r in runs}
     cmds = {r.name: r.command(timesteps, train_args) for r in todo}
     logs = {r.name: str(r.out / LOG_NAME) for r in todo}
     bar = tqdm(total=len(todo), desc="training runs", unit="run", disable=quiet)
     if executor == "local":
         n = workers or os.cpu_count() or 1
         with ThreadPoolExecutor(max_workers=n) as pool:
-            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name]): r for r in todo}
+            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name], limit): r for r in todo}
             for fut in as_completed(futures):
                 r = futures[fut]
-                rows[r.name]["rc"], rows[r.name]["wall_s"] = fut.result()
+                rows[r.name]["rc"], rows[r.name]["wall_s"], rows[r.name]["note"] = fut.result()
                 bar.update()
     elif executor == "ray":
         import ray
@@ -128,12 +182,13 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
         if not ray.is_initialized():
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_local)
-        refs = {remote.remote(cmds[r.name], logs[r.name]): r for r in todo}
+        # The limit is enforced inside the task (it kills its own process group).
+        refs = {remote.remote(cmds[r.name], logs[r.name], limit): r for r in todo}
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             r = refs[done[0]]
-            rows[r.name]["rc"], rows[r.name]["wall_s"] = ray.get(done[0])
+            rows[r.name]["rc"], rows[r.name]["wall_s"], rows[r.name]["note"] = ray.get(done[0])
             bar.update()
     else:
         raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
@@ -142,7 +197,7 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
         rows[r.name]["status"] = r.status()
         rows[r.name]["episodes"] = _episodes(r)
     return pd.DataFrame(list(rows.values()),
-                        columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s"])
+                        columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s", "note"])
 
 
 def add_sweep_parser(sub) -> None:
@@ -152,14 +207,18 @@ def add_sweep_parser(sub) -> None:
                                    "the same command to resume. Arguments after `--` go to every "
                                    "`python -m training train` (e.g. -- --eval-every 5).")
     p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    p.add_argument("--timesteps", type=int, required=True, help="environment steps per run")
-    p.add_argument("--episode-days", type=int, default=None, help="episode windows of D days (default: full years)")
-    p.add_argument("--stop-after-episodes", type=int, default=None,
+    p.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2])
+    p.add_argument("--timesteps", type=positive_int, required=True, help="environment steps per run")
+    p.add_argument("--episode-days", type=day_of_year, default=None,
+                   help="episode windows of D days (default: full years)")
+    p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop each run after this many episodes (continue later)")
     p.add_argument("--executor", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address")
-    p.add_argument("--workers", type=int, default=None, help="local workers (default: one per core)")
+    p.add_argument("--workers", type=int_range(1, 256), default=None, help="local workers (default: one per core)")
+    p.add_argument("--run-timeout", type=positive_float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of each run's process; past it the run is killed and left "
+                        "resumable (default: 10x an upper estimate, about 3 h for 20,160 steps)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("train_args", nargs="*", help="extra arguments for `python -m training train` (after --)")
@@ -174,8 +233,9 @@ def _cmd_sweep(args) -> int:
         extra += ["--stop-after-episodes", str(args.stop_after_episodes)]
     t0 = time.perf_counter()
     table = sweep(args.algos, args.seeds, args.timesteps, args.out, train_args=extra, executor=args.executor,
-                  workers=args.workers, address=args.address, quiet=args.quiet)
+                  workers=args.workers, address=args.address, quiet=args.quiet,
+                  run_timeout=args.run_timeout)
     print(table.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     print(f"sweep wall time {time.perf_counter() - t0:.0f} s; logs in {args.out}/<run>/{LOG_NAME}")
-    failed = table[(table["rc"] != 0) | (table["status"] == "failed")]
+    failed = table[(table["rc"] != 0) | (table["status"] == "failed") | table["note"].str.startswith("timeout")]
     return 1 if len(failed) else 0

@@ -47,7 +47,9 @@ from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.run_lock import locked_run
 from training.train_eval import EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from weatherfit.atomic import fsync_file
 from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
@@ -329,6 +331,7 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
     return rows
 
 
+@locked_run  # one process per run folder
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
@@ -506,6 +509,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             model.save(tmp_zip)
             # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
             saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+            fsync_file(saved)  # on disk before it replaces the model
             saved.replace(out / rf.MODEL_ZIP)
     except BaseException as exc:
         info = rf.read_json(run_json)

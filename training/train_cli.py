@@ -11,8 +11,20 @@ import argparse
 from pathlib import Path
 
 from training.curricula import ALGORITHMS, CurriculumConfig
+from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
+                                 positive_float, positive_int, seed_int)
 from training.plr import SCORE_FUNCTIONS
 from training.train import PolicyConfig, PPOConfig, TrainConfig
+
+
+#: Widest hidden layer accepted on the command line (the paper's network is 256 wide).
+MAX_HIDDEN_UNITS = 4096
+#: Allowed values of the PPO flags (checked before any work).
+PPO_VALUE_TYPES = {
+    "learning_rate": positive_float, "clip_range": positive_float,
+    "gamma": float_range(0.0, 1.0), "gae_lambda": float_range(0.0, 1.0),
+    "ent_coef": nonnegative_float, "vf_coef": nonnegative_float, "max_grad_norm": positive_float,
+}
 
 
 def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -20,46 +32,46 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p = sub.add_parser("train", help="train a PPO agent with a curriculum into a run folder",
                        description=__doc__.splitlines()[0])
     p.add_argument("--algo", choices=ALGORITHMS, help="curriculum")
-    p.add_argument("--timesteps", type=int, help="environment steps (rounded up to whole episodes)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timesteps", type=positive_int, help="environment steps (rounded up to whole episodes)")
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/activeplr-s0")
-    p.add_argument("--episode-days", type=int, default=None,
+    p.add_argument("--episode-days", type=day_of_year, default=None,
                    help="episode length in days with a random start day (default: full years)")
-    p.add_argument("--n-envs", type=int, default=1, help="environments (> 1: subprocesses)")
+    p.add_argument("--n-envs", type=int_range(1, 64), default=1, help="environments (> 1: subprocesses)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
-    p.add_argument("--stop-after-episodes", type=int, default=None,
+    p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
-    p.add_argument("--eval-every", type=int, default=10, help="training-curve evaluation every K episodes (0: off)")
-    p.add_argument("--eval-seed", type=int, default=0)
-    p.add_argument("--eval-start-day", type=int, default=None, help="start day of evaluation windows (default 1)")
-    p.add_argument("--checkpoint-every", type=int, default=10, help="checkpoint every K episodes")
-    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--eval-every", type=nonnegative_int, default=10, help="training-curve evaluation every K episodes (0: off)")
+    p.add_argument("--eval-seed", type=seed_int, default=0)
+    p.add_argument("--eval-start-day", type=day_of_year, default=None, help="start day of evaluation windows (default 1)")
+    p.add_argument("--checkpoint-every", type=nonnegative_int, default=10, help="checkpoint every K episodes")
+    p.add_argument("--torch-threads", type=int_range(1, 256), default=1)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("PPO (defaults: the paper's; SB3's for the rest)")
     d = PPOConfig()
     for name in ("learning_rate", "clip_range", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm"):
-        g.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name))
-    g.add_argument("--n-epochs", type=int, default=d.n_epochs)
-    g.add_argument("--batch-size", type=int, default=d.batch_size)
-    g.add_argument("--clip-range-vf", type=float, default=d.clip_range_vf)
-    g.add_argument("--target-kl", type=float, default=d.target_kl)
+        g.add_argument(f"--{name.replace('_', '-')}", type=PPO_VALUE_TYPES[name], default=getattr(d, name))
+    g.add_argument("--n-epochs", type=positive_int, default=d.n_epochs)
+    g.add_argument("--batch-size", type=int_range(2), default=d.batch_size)
+    g.add_argument("--clip-range-vf", type=positive_float, default=d.clip_range_vf)
+    g.add_argument("--target-kl", type=positive_float, default=d.target_kl)
     g.add_argument("--no-normalize-advantage", action="store_true")
     g = p.add_argument_group("policy")
     pd_ = PolicyConfig()
     g.add_argument("--activation", choices=("relu", "tanh"), default=pd_.activation)
-    g.add_argument("--dropout", type=float, default=pd_.dropout)
+    g.add_argument("--dropout", type=float_range(0.0, 1.0, hi_open=True), default=pd_.dropout)
     g.add_argument("--shared-trunk", action="store_true", help="one trunk for actor and critic (original code)")
-    g.add_argument("--hidden-sizes", type=int, nargs="+", default=list(pd_.hidden_sizes))
+    g.add_argument("--hidden-sizes", type=int_range(1, MAX_HIDDEN_UNITS), nargs="+", default=list(pd_.hidden_sizes))
     g = p.add_argument_group("curricula (PLR defaults depend on --algo)")
     cd = CurriculumConfig()
-    g.add_argument("--rho", type=float, default=None)
-    g.add_argument("--beta", type=float, default=None)
-    g.add_argument("--n-plr", type=int, default=None)
+    g.add_argument("--rho", type=float_range(0.0, 1.0), default=None)
+    g.add_argument("--beta", type=positive_float, default=None)
+    g.add_argument("--n-plr", type=positive_int, default=None)
     g.add_argument("--score-function", choices=SCORE_FUNCTIONS, default=cd.score_function)
-    g.add_argument("--ascent-gamma", type=float, default=cd.ascent_gamma, help="soft-constraint weight γ of the ascent")
-    g.add_argument("--eta", type=float, default=cd.eta, help="ascent learning rate η")
-    g.add_argument("--ascent-steps", type=int, default=cd.ascent_steps, help="ascent steps N")
-    g.add_argument("--n-passes", type=int, default=cd.n_passes, help="dropout passes C")
+    g.add_argument("--ascent-gamma", type=nonnegative_float, default=cd.ascent_gamma, help="soft-constraint weight γ of the ascent")
+    g.add_argument("--eta", type=positive_float, default=cd.eta, help="ascent learning rate η")
+    g.add_argument("--ascent-steps", type=nonnegative_int, default=cd.ascent_steps, help="ascent steps N")
+    g.add_argument("--n-passes", type=positive_int, default=cd.n_passes, help="dropout passes C")
     g.add_argument("--ascent-method", choices=("cooper", "adam"), default=cd.ascent_method)
     g.add_argument("--no-project", action="store_true", help="cooper: bounds by multipliers only")
     p.set_defaults(func=cmd_train)
@@ -69,7 +81,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The TrainConfig the flags describe."""
     if args.algo is None or args.timesteps is None:
-        raise SystemExit("--algo and --timesteps are required (unless --resume of an existing run)")
+        raise SystemExit(refuse("python -m training train",
+                                "--algo and --timesteps are required (unless --resume of an existing run)"))
     return TrainConfig(
         algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
         n_envs=args.n_envs, eval_every=args.eval_every, eval_seed=args.eval_seed,
@@ -92,6 +105,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
     from training import run_files as rf
     from training.train import train
+    from weatherfit.locks import FolderBusy
 
     run_json = args.out / rf.RUN_JSON
     if args.resume and run_json.exists():
@@ -99,11 +113,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.timesteps is not None:
             cfg.timesteps = args.timesteps
         if args.algo is not None and args.algo != cfg.algo:
-            raise SystemExit(f"{run_json} is an {cfg.algo} run, not {args.algo}")
+            raise SystemExit(refuse("python -m training train", f"{run_json} is an {cfg.algo} run, not {args.algo}"))
     else:
         cfg = config_from_args(args)
-    out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
-                quiet=args.quiet)
+    try:
+        out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
+                    quiet=args.quiet)
+    except (FolderBusy, FileExistsError) as exc:  # refused before any work
+        return refuse("python -m training train", exc)
     info = rf.read_json(out / rf.RUN_JSON)
     print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
           f"{info['wall_time_s']:.0f} s")

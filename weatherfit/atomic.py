@@ -56,9 +56,36 @@ def write_bytes(path: str | os.PathLike, data: bytes, *, fsync: bool = False) ->
     return Path(path)
 
 
-def write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8") -> Path:
-    """Write ``text`` to ``path`` atomically (no newline translation); returns the path."""
-    with atomic_path(path) as tmp:
+def write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8", fsync: bool = False) -> Path:
+    """Write ``text`` to ``path`` atomically (no newline translation); returns the path.
+
+    ``fsync`` flushes it to disk before the rename (state a resumed run relies on).
+    """
+    with atomic_path(path, fsync=fsync) as tmp:
         with open(tmp, "w", encoding=encoding, newline="") as fh:
             fh.write(text)
     return Path(path)
+
+
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush one file's data to disk (before renaming it into place)."""
+    with open(path, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def fsync_tree(folder: str | os.PathLike) -> None:
+    """Flush every file under ``folder``, then the folder entries themselves, to disk.
+
+    For a folder that is renamed into place as a whole (a checkpoint): after a crash
+    the new name never points at files whose data had not reached the disk.
+    """
+    folder = Path(folder)
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            fsync_file(p)
+    for d in [*sorted(p for p in folder.rglob("*") if p.is_dir()), folder]:
+        fd = os.open(d, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)

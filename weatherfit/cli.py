@@ -20,7 +20,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
                             fit_fraction=args.fit_fraction, force=args.force, progress=not args.quiet,
                             log=log)
     except (DatasetRefused, FileNotFoundError, NotADirectoryError, EPWError) as exc:
-        return refuse("weatherfit dataset", exc)  # refused before any station was fitted
+        return refuse("python -m weatherfit dataset", exc)  # refused before any station was fitted
     except DatasetError as exc:
         print(f"weatherfit dataset: {exc}", file=sys.stderr)
         return 1
@@ -41,7 +41,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     try:
         base = BaseWeather.read(args.base if args.base else base_weather_path())
     except (DatasetError, EPWError, OSError) as exc:
-        return refuse("weatherfit fit: --base", exc)
+        return refuse("python -m weatherfit fit: --base", exc)
     frames, status = [], 0
     for path in args.stations:
         # One bad file is reported on its own line; the others are still fitted.
@@ -65,7 +65,7 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     try:
         df = load_dataset(args.dir)
     except (FileNotFoundError, ValueError) as exc:
-        return refuse("weatherfit summary", exc)
+        return refuse("python -m weatherfit summary", exc)
     q = df.groupby("variable", sort=False)[["sigma", "mu", "tau_hours"]].quantile([0.0, 0.25, 0.5, 0.75, 1.0])
     q.index.names = ["variable", "quantile"]
     n = df["station"].nunique()

@@ -69,7 +69,7 @@ def cmd_catalog(args: argparse.Namespace) -> int:
     """``python -m weatherfit catalog``: print or write the catalogue."""
     bad = _bad_urls(args)
     if bad:
-        return refuse("weatherfit catalog", bad)
+        return refuse("python -m weatherfit catalog", bad)
     try:
         df = _catalog(args)
     except (RuntimeError, ValueError, OSError) as exc:
@@ -129,7 +129,7 @@ def cmd_scrape(args: argparse.Namespace) -> int:
 
     bad = _bad_urls(args)
     if bad:
-        return refuse("weatherfit scrape", bad)
+        return refuse("python -m weatherfit scrape", bad)
     try:
         cat = _catalog(args)
     except KeyboardInterrupt:
@@ -152,7 +152,7 @@ def cmd_scrape(args: argparse.Namespace) -> int:
         print("weatherfit scrape: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
     except DestinationBusy as exc:  # another run holds the destination folder: nothing done
-        return refuse("weatherfit scrape", exc)
+        return refuse("python -m weatherfit scrape", exc)
     except RuntimeError as exc:
         print(f"weatherfit scrape: {exc}", file=sys.stderr)
         return 1
