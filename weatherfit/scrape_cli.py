@@ -161,6 +161,8 @@ def cmd_scrape(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summarize(out), file=sys.stderr)
         print(f"index: {out.attrs['index']}", file=sys.stderr)
+    elif (out["status"] == "failed").any():  # --quiet drops the chatter, never the failures
+        print("\n".join(summarize(out).splitlines()[1:]), file=sys.stderr)
     # 0 only when every file is usable: scripts and make can tell a partial failure.
     return 0 if out["status"].isin(["downloaded", "cached"]).all() else 1
 
