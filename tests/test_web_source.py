@@ -74,4 +74,5 @@ def test_dataset_build_downloads_only_what_it_uses(make_site, mirror, tmp_path):
         assert item["origin"].startswith(site.url) and item["origin"].endswith(f"{item['station']}.epw")
         assert item["sha256"] == site.by_title[item["station"]].sha256
         assert Path(item["origin"][len(site.url):]) in {Path(p) for p in fetched}
+        assert item["final_url"] == item["origin"]  # no redirect here; recorded all the same
     assert "mirror catalogue" in prov["source"]

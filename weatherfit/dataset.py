@@ -319,6 +319,9 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
             inputs.append({"station": stem, "path": _display_path(paths[stem]),
                            "origin": origin if "://" in str(origin) else _display_path(origin),
                            "sha256": sha256_file(paths[stem])})
+            final_url = getattr(src, "final_urls", {}).get(stem)
+            if final_url:  # where the bytes came from, after any redirect
+                inputs[-1]["final_url"] = final_url
             bar.update(1)
     bar.close()
     for r in rejected:

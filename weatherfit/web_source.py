@@ -69,6 +69,8 @@ class WebSource(EPWSource):
         self._catalog: pd.DataFrame | None = None
         self.failures: dict[str, str] = {}
         self.outcomes = pd.DataFrame()
+        #: stem -> the URL the file's bytes came from after redirects (for provenance).
+        self.final_urls: dict[str, str] = {}
 
     def close(self) -> None:
         """Close the HTTP session."""
@@ -121,6 +123,8 @@ class WebSource(EPWSource):
         for row in out.itertuples():
             if row.status in ("downloaded", "cached"):
                 paths[row.title] = Path(row.path)
+                if isinstance(row.final_url, str) and row.final_url:
+                    self.final_urls[row.title] = row.final_url
                 self.failures.pop(row.title, None)
             else:
                 self.failures[row.title] = f"{row.reason} ({row.url})"
