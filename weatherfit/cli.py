@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from weatherfit.cli_args import OneLineParser, fraction, positive_int, refuse, seed_int
+from weatherfit.cli_args import OneLineParser, float_range, positive_int, refuse, seed_int
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
@@ -87,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     from weatherfit import ou
     from weatherfit.dataset import DEFAULT_DATASET_DIR, N_STATIONS, SEED
 
+    fraction = float_range(ou.MIN_FIT_FRACTION, 1.0)  # at least a week of pairs to fit
+
     parser = OneLineParser(prog="python -m weatherfit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -99,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder (default %(default)s)")
     p.add_argument("--base", type=Path, default=None, help="base EPW (default: Tucson Davis-Monthan TMY3)")
     p.add_argument("--fit-fraction", type=fraction, default=ou.FIT_FRACTION,
-                   help="share of the year fitted, the rest held out, in (0, 1] (default %(default)s)")
+                   help="share of the year fitted, the rest held out, in 0.02..1 (default %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="allow replacing a larger dataset, or a non-empty folder this tool did not write")
     p.add_argument("--quiet", action="store_true")
@@ -110,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base", type=Path, default=None)
     p.add_argument("--format", choices=["csv", "json"], default="csv")
     p.add_argument("--fit-fraction", type=fraction, default=ou.FIT_FRACTION,
-                   help="share of the year fitted, in (0, 1] (default %(default)s)")
+                   help="share of the year fitted, in 0.02..1 (default %(default)s)")
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("summary", help="quantiles of sigma, mu, tau and the worst fits of a dataset")

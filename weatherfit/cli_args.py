@@ -98,5 +98,3 @@ nonnegative_float = float_range(0.0)
 seed_int = int_range(0, 2**32 - 1)
 #: A day count or day of year in a 365-day year.
 day_of_year = int_range(1, 365)
-#: A share of a whole, 0 < x <= 1 (e.g. the fit window).
-fraction = float_range(0.0, 1.0, lo_open=True)

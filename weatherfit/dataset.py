@@ -216,7 +216,7 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
     out : destination folder; replaced as a whole only once the new build is complete,
         and only if it is absent, empty or a dataset folder holding nothing else.
     base_path : base EPW; default :func:`weatherfit.basefile.base_weather_path`.
-    fit_fraction : fit window share in (0, 1] (the rest gives ``r2_heldout``).
+    fit_fraction : fit window share in 0.02..1 (the rest gives ``r2_heldout``).
     force : allow replacing a dataset with more stations than ``n``, or a non-empty
         folder this function did not write.
     progress : tqdm progress bar.
@@ -238,8 +238,8 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         raise DatasetRefused(f"--n {n!r}: the number of stations must be a whole number >= 1")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise DatasetRefused(f"--seed {seed!r}: the sampling seed must be a whole number >= 0")
-    if not (isinstance(fit_fraction, (int, float)) and 0.0 < fit_fraction <= 1.0):  # NaN fails too
-        raise DatasetRefused(f"--fit-fraction {fit_fraction!r}: must be a number in (0, 1]")
+    if not (isinstance(fit_fraction, (int, float)) and ou.MIN_FIT_FRACTION <= fit_fraction <= 1.0):
+        raise DatasetRefused(f"--fit-fraction {fit_fraction!r}: must be a number in {ou.MIN_FIT_FRACTION}..1")
     out = Path(out)
     _check_out(out, force)
     created = not out.exists()

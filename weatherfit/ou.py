@@ -22,6 +22,8 @@ from weatherfit.variables import HOUR_IN_YEARS, VARIABLE_NAMES
 
 #: Fraction of pairs used to fit; the rest is held out for ``r2_heldout``.
 FIT_FRACTION: float = 0.8
+#: Smallest fit fraction accepted: about one week (175 h) of hourly pairs to regress on.
+MIN_FIT_FRACTION: float = 0.02
 #: Hours in the series the station fit assumes (dt = 1/N_HOURS).
 N_HOURS: int = 8760
 #: Added to the base series' standard deviation before dividing (avoids 0/0).
@@ -147,6 +149,8 @@ def fit_station(y: np.ndarray, y0: np.ndarray, *, fit_fraction: float = FIT_FRAC
     y0 = np.asarray(y0, dtype=float)
     if y.shape != y0.shape or y.ndim != 1:
         raise ValueError(f"series must be 1-D and aligned, got shapes {y.shape} and {y0.shape}")
+    if not MIN_FIT_FRACTION <= fit_fraction <= 1.0:  # NaN fails too
+        raise ValueError(f"fit_fraction must be in {MIN_FIT_FRACTION}..1, got {fit_fraction!r}")
     if not (np.isfinite(y).all() and np.isfinite(y0).all()):
         return _degenerate(0, ["nan"])
     s = y0.std(ddof=1)
