@@ -22,6 +22,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -100,6 +101,11 @@ def _run_task(fn: Callable[[Any], Any], index: int, task: Any) -> Any:
     A lock-free shared array, not a queue: a worker killed mid-report must not leave a
     half-written message or a held lock behind. CLOCK_MONOTONIC is system-wide on Linux.
     """
+    sim = sys.modules.get("training.simulation")
+    if sim is not None and sim.engine_stuck():
+        # An earlier episode here left EnergyPlus running (it would not stop): this process
+        # can run no more simulations. Exit; the pool reruns the task in a fresh worker.
+        os._exit(3)
     if _STARTS is not None:
         _STARTS[index] = time.monotonic()
     return fn(task)
@@ -230,6 +236,8 @@ class LocalExecutor:
                         suspects.extend(futures.values())
                         futures.clear()
                         break
+                    if solo:  # each suspect in a fresh worker: one must not poison the next
+                        break
             finally:
                 pool.shutdown(wait=not broken, cancel_futures=True)
 
@@ -263,6 +271,9 @@ class RayExecutor:
         CPUs of a local instance started here (default: all cores).
     tasks_per_worker : int
         Ray ``max_calls``: tasks after which a worker process is replaced.
+    startup_grace_s : float
+        Added to each task's time limit: on Ray the limit counts from submission, and a
+        new worker first starts and imports the project.
 
     Notes
     -----
@@ -278,10 +289,12 @@ class RayExecutor:
         address: str | None = None,
         workers: int | None = None,
         tasks_per_worker: int = DEFAULT_TASKS_PER_WORKER,
+        startup_grace_s: float = STARTUP_GRACE_S,
     ) -> None:
         self.address = address
         self.workers = workers
         self.tasks_per_worker = tasks_per_worker
+        self.startup_grace_s = float(startup_grace_s)
         self._started_here = False
 
     def _ensure_ray(self):
@@ -301,10 +314,10 @@ class RayExecutor:
         """Run every task; yield outcomes as they complete.
 
         At most one task per cluster CPU is in flight, so that a task's limit
-        (``timeout``, as for :meth:`LocalExecutor.map_unordered`) counts from about when
-        it starts; ``ray.wait(timeout=...)`` polls the deadlines and a task past its
-        limit is cancelled with ``force=True`` (its worker process is killed) and
-        yielded with :class:`EpisodeTimeout`.
+        (``timeout``, as for :meth:`LocalExecutor.map_unordered`) counts from its
+        submission plus ``startup_grace_s``; ``ray.wait(timeout=...)`` polls the
+        deadlines and a task past its limit is cancelled with ``force=True`` (its worker
+        process is killed) and yielded with :class:`EpisodeTimeout`.
         """
         ray = self._ensure_ray()
         refs: dict = {}
@@ -320,7 +333,8 @@ class RayExecutor:
                     refs[ref] = task
                     started[ref] = (time.monotonic(), _limit(timeout, task))
                 now = time.monotonic()
-                next_deadline = min(t0 + lim for t0, lim in (started[r] for r in refs))
+                grace = self.startup_grace_s
+                next_deadline = min(t0 + grace + lim for t0, lim in (started[r] for r in refs))
                 done, _ = ray.wait(list(refs), num_returns=1,
                                    timeout=min(DEADLINE_POLL_S, max(0.0, next_deadline - now)))
                 for ref in done:
@@ -331,7 +345,7 @@ class RayExecutor:
                     except Exception as exc:  # noqa: BLE001 - worker crash, lost node, ...
                         yield Outcome(task, exception=exc)
                 now = time.monotonic()
-                for ref in [r for r in refs if now - started[r][0] >= started[r][1]]:
+                for ref in [r for r in refs if now - started[r][0] >= grace + started[r][1]]:
                     task = refs.pop(ref)
                     t0, lim = started.pop(ref)
                     ray.cancel(ref, force=True)

@@ -4,7 +4,9 @@ It stands in for ``evaluation.episode.run_episode`` at the edge of those tests (
 EnergyPlus): deterministic synthetic step infos from (scenario, seed, agent), run
 through the real metrics code. Scenario names steer failures: ``broken`` raises
 like a failing simulation, ``crash`` kills the worker process, ``hang`` never
-advances (sleeps for an hour, as a hung EnergyPlus would block), ``flaky`` fails while
+advances (sleeps for an hour, as a hung EnergyPlus would block), ``stuck`` fails and
+leaves the process's EnergyPlus slot held by an engine thread that would not stop (as
+``Simulation.close`` does after its limit), ``flaky`` fails while
 the file named by ``EVAL_FAKE_FLAKY`` exists.
 Environment: ``EVAL_FAKE_SLEEP`` (seconds per episode), ``EVAL_FAKE_PIDS`` (folder
 where each call leaves a file named after its process id).
@@ -12,6 +14,7 @@ where each call leaves a file named after its process id).
 from __future__ import annotations
 
 import os
+import sys
 import time
 import zlib
 from pathlib import Path
@@ -58,6 +61,20 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
         if pids:
             Path(pids, f"hang-{os.getpid()}").touch()
         time.sleep(3600)
+    if task.scenario.name == "stuck":
+        import threading
+
+        import training.simulation as sim
+
+        class _StuckSimulation:  # what Simulation.close leaves behind after CLOSE_TIMEOUT_S
+            _closed, _stopping = False, True
+            _thread = threading.Thread(target=time.sleep, args=(3600,), daemon=True)
+
+        _StuckSimulation._thread.start()
+        sim._ACTIVE = _StuckSimulation()
+        if pids:
+            Path(pids, f"stuck-{os.getpid()}").touch()
+        return failed_result(task, RuntimeError("EnergyPlus did not stop (fake)"), 0.1)
     if task.scenario.name == "crash":
         os._exit(3)
     flaky = os.environ.get("EVAL_FAKE_FLAKY")
@@ -66,6 +83,10 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
             raise FakeEnergyPlusError("EnergyPlus failed (fake)")
         except FakeEnergyPlusError as exc:
             return failed_result(task, exc, 0.1)
+    sim = sys.modules.get("training.simulation")
+    if sim is not None and sim._ACTIVE is not None and not sim._ACTIVE._closed:
+        # What Simulation.start does when this process's EnergyPlus slot is still held.
+        return failed_result(task, RuntimeError("another EnergyPlus simulation is active in this process"), 0.1)
     rewards, infos = fake_infos(task)
     row = {**task.describe(), **episode_metrics(rewards, infos), "status": "ok", "wall_time_s": 0.1,
            "finished_at": "2024-01-01T00:00:00+00:00"}

@@ -24,6 +24,7 @@ RBC, RANDOM = AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)
 def scen():
     s = {x.name: x for x in load_scenarios(("phi0",))}
     s["hang"] = dataclasses.replace(s["phi0"], name="hang")
+    s["stuck"] = dataclasses.replace(s["phi0"], name="stuck")
     return s
 
 
@@ -62,6 +63,23 @@ def test_a_hung_episode_times_out_and_its_worker_is_replaced(tmp_path, scen, mon
     assert wall < 120, f"the limit did not bound the run ({wall:.0f} s)"
 
 
+def test_a_worker_whose_engine_would_not_stop_is_replaced(tmp_path, scen, monkeypatch):
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    monkeypatch.setenv("EVAL_FAKE_PIDS", str(pids))
+    s = run_evaluation(tmp_path / "res", [RBC], [scen["stuck"], scen["phi0"]], ["1h"], [0, 1, 2],
+                       episode_days=1, executor=LocalExecutor(workers=1), quiet=True,
+                       episode_fn=fake_episode)
+    df = s.results.set_index("scenario")
+    assert (df.loc["stuck", "status"] == "failed").all()
+    ok = df.loc["phi0"]
+    assert len(ok) == 3 and (ok["status"] == "ok").all(), ok["error"].tolist()
+    stuck = {int(p.name.split("-")[1]) for p in pids.glob("stuck-*")}
+    ran = {int(p.name) for p in pids.iterdir() if p.name.isdigit()}
+    # Each stuck worker ran nothing after its stuck episode: the later ones ran elsewhere.
+    assert len(stuck) == 3 and len(ran) >= 4
+
+
 def test_default_limit_is_generous_and_scales_with_the_episode():
     from evaluation.episode import EpisodeTask, default_timeout
 
@@ -85,8 +103,8 @@ def test_ray_cancels_a_hung_episode(tmp_path, scen, monkeypatch):
                                        "PYTHONPATH": os.pathsep.join([str(TESTS.parent), str(TESTS)])}})
     try:
         s = run_evaluation(tmp_path / "res", [RBC], [scen["hang"], scen["phi0"]], ["1h"], [0],
-                           episode_days=1, executor=RayExecutor(), quiet=True, episode_fn=fake_episode,
-                           episode_timeout=3.0)
+                           episode_days=1, executor=RayExecutor(startup_grace_s=15.0), quiet=True,
+                           episode_fn=fake_episode, episode_timeout=3.0)
     finally:
         ray.shutdown()
     df = s.results.set_index("scenario")

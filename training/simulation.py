@@ -37,7 +37,7 @@ import numpy as np
 #: Seconds the agent side waits for EnergyPlus between two hand-offs before giving up.
 HANDOFF_TIMEOUT_S = 600.0
 #: Longest wait for EnergyPlus to stop when closed early; past it close() raises and the
-#: process cannot start another simulation (its worker is replaced by the executor).
+#: process cannot start another simulation (see :func:`engine_stuck`).
 CLOSE_TIMEOUT_S = 60.0
 #: Lines of ``eplusout.err`` kept in an error message.
 ERR_EXCERPT_LINES = 40
@@ -57,6 +57,14 @@ def energyplus_api() -> Any:
 
         _API = EnergyPlusAPI()
     return _API
+
+
+def engine_stuck() -> bool:
+    """Whether a simulation of this process failed to stop when closed (its engine thread
+    still runs): no other simulation can start here, the process must be replaced."""
+    active = _ACTIVE
+    return active is not None and not active._closed and active._thread is not None \
+        and active._thread.is_alive() and active._stopping
 
 
 class EnergyPlusError(RuntimeError):
