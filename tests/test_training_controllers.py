@@ -50,8 +50,9 @@ def test_simulate_cli_prints_a_daily_summary(capsys):
     assert lines[0].split()[:5] == ["month", "day", "energy_kwh", "violation_hours", "ppd_mean_occupied"]
     assert lines[1].split()[:2] == ["1", "2"] and lines[2].split()[:2] == ["1", "3"]
     assert "rbc on phi0: 48 h" in out
-    with pytest.raises(SystemExit, match="no scenario"):
+    with pytest.raises(SystemExit) as exit_:
         main(["simulate", "--scenario", "no_such_scenario", "--days", "1", "--quiet"])
+    assert exit_.value.code == 2 and "no scenario" in capsys.readouterr().err  # one line, exit 2
 
 
 def test_daily_summary_sums_energy_per_day():
