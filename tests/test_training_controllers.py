@@ -54,8 +54,9 @@ def test_simulate_cli_prints_a_daily_summary(capsys):
     out = capsys.readouterr().out
     assert out.startswith("building: ASHRAE901_OfficeSmall_STD2019_Denver (small_office;")
     assert "random on phi0: 24 h" in out
-    with pytest.raises(SystemExit, match="no scenario"):
+    with pytest.raises(SystemExit) as exit_:
         main(["simulate", "--scenario", "no_such_scenario", "--days", "1", "--quiet"])
+    assert exit_.value.code == 2 and "no scenario" in capsys.readouterr().err  # one line, exit 2
 
 
 def test_daily_summary_sums_energy_per_day():

@@ -53,7 +53,9 @@ from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.run_lock import locked_run
 from training.train_eval import CURVE_SETS, EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from weatherfit.atomic import fsync_file
 from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
@@ -393,6 +395,7 @@ def _save_model(model: CurriculumPPO, path: Path) -> None:
     model.save(tmp_zip)
     # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
     saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+    fsync_file(saved)  # on disk before it replaces the model
     saved.replace(path)
 
 
@@ -455,6 +458,7 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
     return rows
 
 
+@locked_run  # one process per run folder
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,

@@ -25,7 +25,8 @@ from typing import Any
 import requests
 
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
-from weatherfit.session import retries_used
+from weatherfit.ownership import normal_mode
+from weatherfit.session import URLRefused, retries_used
 
 
 #: Largest HTTP body accepted (a TMY3 zip is ~0.5 MB, an EPW ~1.7 MB).
@@ -97,9 +98,11 @@ def temp_path(dest: Path, title: str) -> Path:
 
 
 def publish(tmp: Path, final: Path) -> None:
-    """fsync then atomically rename ``tmp`` to ``final``."""
+    """fsync then atomically rename ``tmp`` to ``final`` (with the usual permissions:
+    ``mkstemp`` made it 0600)."""
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
+    normal_mode(tmp, directory=False)
     os.replace(tmp, final)
 
 
@@ -134,6 +137,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
+    except URLRefused as exc:  # another host, user info, or an https -> http redirect
+        raise _Permanent(str(exc)) from exc
     except requests.RequestException as exc:
         # urllib3 already retried connection errors and timeouts before this point.
         raise _Permanent(f"request failed after retries: {_describe(exc)}") from exc
@@ -186,7 +191,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
             if why:
                 raise _Permanent(why, 200)
         return {"http_status": 200, "download_bytes": n, "download_sha256": h.hexdigest(),
-                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified")}
+                "etag": resp.headers.get("ETag"), "last_modified": resp.headers.get("Last-Modified"),
+                "final_url": resp.url}
 
 
 def _describe(exc: BaseException) -> str:

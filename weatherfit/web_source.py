@@ -65,10 +65,12 @@ class WebSource(EPWSource):
                                                  backoff_factor=backoff_factor, timeout=timeout)
         # One session for the catalogue and every batch: one rate limiter, one pool.
         self._session = make_session(rate=rate, retries=retries, backoff_factor=backoff_factor,
-                                     pool_size=workers)
+                                     pool_size=workers, allowed_hosts=self.site.allowed_hosts())
         self._catalog: pd.DataFrame | None = None
         self.failures: dict[str, str] = {}
         self.outcomes = pd.DataFrame()
+        #: stem -> the URL the file's bytes came from after redirects (for provenance).
+        self.final_urls: dict[str, str] = {}
 
     def close(self) -> None:
         """Close the HTTP session."""
@@ -121,6 +123,8 @@ class WebSource(EPWSource):
         for row in out.itertuples():
             if row.status in ("downloaded", "cached"):
                 paths[row.title] = Path(row.path)
+                if isinstance(row.final_url, str) and row.final_url:
+                    self.final_urls[row.title] = row.final_url
                 self.failures.pop(row.title, None)
             else:
                 self.failures[row.title] = f"{row.reason} ({row.url})"
