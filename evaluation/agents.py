@@ -34,6 +34,9 @@ class AgentSpec:
         Absolute run folder for trained agents.
     run_json_sha256 : str or None
         Hash of ``run.json`` (recorded in the manifest; a changed agent is detected).
+    building : str or None
+        Building the run was trained on (``run.json`` config ``building``; runs made before
+        the option ran ``small_office``); None for the baselines (they run on any building).
     """
 
     name: str
@@ -41,6 +44,7 @@ class AgentSpec:
     train_seed: int | None
     path: str | None = None
     run_json_sha256: str | None = None
+    building: str | None = None
 
     @property
     def is_baseline(self) -> bool:
@@ -87,6 +91,15 @@ def resolve_agent(spec: str) -> AgentSpec:
         seed = int(meta["seed"])
     except (TypeError, ValueError):
         raise ValueError(f"{run_json}: field 'seed' must be an integer, got {meta['seed']!r}") from None
+    if "policy_kwargs" in meta:  # bound a stranger's network before any worker builds it
+        from training.agent import check_hidden_sizes
+
+        shape = (meta.get("observation_space") or {}).get("shape") or [1]
+        n_act = len((meta.get("action_space") or {}).get("low") or [0])
+        try:
+            check_hidden_sizes((meta["policy_kwargs"] or {}).get("hidden_sizes"), int(shape[0]), n_act, run_json)
+        except (TypeError, AttributeError) as exc:
+            raise ValueError(f"{run_json}: malformed policy_kwargs/observation_space ({exc})") from None
     if meta.get("status", "complete") != "complete":
         warnings.warn(f"{run_json}: training status is {meta.get('status')!r}, not 'complete'; "
                       "evaluating the latest saved model", stacklevel=2)
@@ -96,6 +109,7 @@ def resolve_agent(spec: str) -> AgentSpec:
         train_seed=seed,
         path=str(path.resolve()),
         run_json_sha256=hashlib.sha256(raw).hexdigest(),
+        building=str((meta.get("config") or {}).get("building", "small_office")),
     )
 
 

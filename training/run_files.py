@@ -30,8 +30,9 @@ MODEL_ZIP = "model.zip"
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> None:
-    """Atomic, pretty JSON."""
-    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    """Atomic, pretty JSON, on disk before it replaces the old file (run.json, state.json)."""
+    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n",
+                      fsync=True)
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -101,7 +102,9 @@ class CSVAppender:
     def append(self, rows: Iterable[Mapping[str, Any]]) -> None:
         """Append rows (missing keys are left empty) and flush."""
         with open(self.path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="raise")
+            # "\n" like the header and truncate_rows: a resumed file must equal an uninterrupted one
+            writer = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="raise",
+                                    lineterminator="\n")
             for row in rows:
                 writer.writerow(row)
 

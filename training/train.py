@@ -53,7 +53,9 @@ from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.run_lock import locked_run
 from training.train_eval import CURVE_SETS, EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from weatherfit.atomic import fsync_file
 from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
@@ -176,6 +178,7 @@ class TrainConfig:
     n_envs : environments; > 1 runs them in subprocesses (default 3: with full years,
         3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
+    building : ``training.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
     eval_every : training-curve evaluation every this many episodes (0 = never).
     eval_sets : scenario sets of the training curve ("phi0", "extreme"; default both, the
         paper's Fig. 3); ("phi0",) makes each evaluation one episode instead of six.
@@ -195,6 +198,7 @@ class TrainConfig:
     episode_days: int | None = None
     n_envs: int = 3
     timesteps_per_hour: int = 1
+    building: str = "5zone"
     eval_every: int = 10
     eval_sets: tuple[str, ...] = CURVE_SETS
     eval_seed: int = 0
@@ -214,6 +218,10 @@ class TrainConfig:
             raise ValueError(f"--episode-days must be 1..365, got {self.episode_days}")
         if self.n_envs < 1:
             raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
+        from training.building import BUILDINGS
+
+        if self.building not in BUILDINGS:
+            raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
         self.curriculum = self.curriculum.resolved(self.algo)
@@ -239,6 +247,8 @@ class TrainConfig:
     def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
+        # Runs recorded before the building option ran the small office.
+        d.setdefault("building", "small_office")
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
@@ -392,6 +402,7 @@ def _save_model(model: CurriculumPPO, path: Path) -> None:
     model.save(tmp_zip)
     # SB3 appends ".zip" only when the name lacks it; the name has no .zip suffix.
     saved = tmp_zip if tmp_zip.exists() else tmp_zip.with_name(tmp_zip.name + ".zip")
+    fsync_file(saved)  # on disk before it replaces the model
     saved.replace(path)
 
 
@@ -454,6 +465,7 @@ def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
     return rows
 
 
+@locked_run  # one process per run folder
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
@@ -497,7 +509,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
-              "run_root": str(out / "tmp"), **(env_kwargs or {})}
+              "building": cfg.building, "run_root": str(out / "tmp"), **(env_kwargs or {})}
 
     # The evaluation env (main process) also plays the base episode that gives s0.
     eval_env = NormalizeObservation(factory(**kwargs))
@@ -556,6 +568,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
             "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
                                 "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
                                 "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
+                                "building": cfg.building,
                                 "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
                                 "eval_seed": cfg.eval_seed,
                                 "eval_start_day": cfg.eval_start_day,
