@@ -1,4 +1,8 @@
-"""``python -m reports build results/NAME [--reference-agent activeplr] --out reports/out/NAME``."""
+"""``python -m reports build results/NAME [--reference-agent activeplr] --out reports/out/NAME``.
+
+``python -m reports learning results/learning --runs runs/learning/vanilla-s0 ... --out
+runs/learning``: the learning proof (:mod:`reports.learning`).
+"""
 from __future__ import annotations
 
 import sys
@@ -22,7 +26,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="algorithm or agent the US-120 figures compare against the others "
                         "(default: activeplr)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
+    lp = sub.add_parser("learning", help="trained runs vs their initial policies, RBC and random")
+    lp.add_argument("results", help="results folder holding the runs, RUN/initial, rbc and random")
+    lp.add_argument("--runs", nargs="+", required=True, help="the trained run folders")
+    lp.add_argument("--out", required=True, help="folder for learning_proof.{csv,md} and learning_curve.{csv,png}")
+    lp.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
+    if args.command == "learning":
+        return _learning(args)
     from reports.build import build_report  # heavy imports only when building
 
     try:
@@ -35,6 +46,21 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     if not args.quiet:
         print(f"report written to {res.out_dir}/index.html and {res.out_dir}/report.md")
+    return 0
+
+
+def _learning(args) -> int:
+    from reports.learning import LearningInputError, write_learning_proof
+
+    try:
+        table = write_learning_proof(args.results, args.runs, args.out)
+    except (LearningInputError, FileNotFoundError, NotADirectoryError, ValueError) as exc:
+        return refuse("python -m reports learning", exc)
+    if not args.quiet:
+        means = table[table["run"] == "mean"]
+        for _, r in means.iterrows():
+            print(f"{r['comparison']:>10}: {r['difference']:+.4f} reward/h, 95 % [{r['ci_low']:+.4f}, "
+                  f"{r['ci_high']:+.4f}] over {r['n_seeds']} seeds")
     return 0
 
 
