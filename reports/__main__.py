@@ -60,7 +60,7 @@ def _learning(args) -> int:
         means = table[table["run"] == "mean"]
         for _, r in means.iterrows():
             print(f"{r['comparison']:>10}: {r['difference']:+.4f} reward/h, 95 % [{r['ci_low']:+.4f}, "
-                  f"{r['ci_high']:+.4f}] over {r['n_seeds']} seeds")
+                  f"{r['ci_high']:+.4f}] over {int(r['n_seeds'])} seeds")
     return 0
 
 

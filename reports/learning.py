@@ -146,7 +146,7 @@ def curve_figure(curves: pd.DataFrame, baselines: dict[str, float], metric_label
     ax.set_xlabel("environment steps")
     ax.set_ylabel(metric_label)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="center right")
     fig.tight_layout()
     return fig
 
