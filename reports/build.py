@@ -1,7 +1,6 @@
 """Build a report folder from a results folder: compute, draw, render, write atomically."""
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -18,7 +17,7 @@ from reports.inputs import ReportInputError, Results, load_results
 from reports.markdown import render_markdown
 from reports.style import UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, write_marker
+from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.
 DEFAULT_REFERENCE = "activeplr"
@@ -117,13 +116,7 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
     """Move the finished staging folder into place, replacing an earlier report."""
     if out.exists():
         _check_out(out, force)
-        # A fresh name: never remove a leftover folder that might not be ours.
-        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
-        os.replace(out, old / out.name)
-        os.replace(staging, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(staging, out)
+    swap_in(staging, out)
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from process_helpers import alive as _alive
+
 from _evaluation_fakes import fake_episode
 from evaluation.agents import AgentSpec
 from evaluation.executors import LocalExecutor
@@ -26,18 +28,6 @@ def scen():
     s["hang"] = dataclasses.replace(s["phi0"], name="hang")
     s["stuck"] = dataclasses.replace(s["phi0"], name="stuck")
     return s
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie is dead for our purpose (killed, not yet reaped by its parent).
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return False
 
 
 def test_a_hung_episode_times_out_and_its_worker_is_replaced(tmp_path, scen, monkeypatch):
@@ -128,10 +118,10 @@ sim_mod.CLOSE_TIMEOUT_S = 2.0
 never = threading.Event()
 read = sim_mod.Simulation._read
 
-def stuck_read(self, state, k):
+def stuck_read(self, state, k, **kwargs):
     if self.steps_done >= 3:
         never.wait()  # the EnergyPlus callback never advances
-    return read(self, state, k)
+    return read(self, state, k, **kwargs)
 
 sim_mod.Simulation._read = stuck_read
 env = BuildingEnv(episode_days=2, start_day=10)

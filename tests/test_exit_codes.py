@@ -3,34 +3,18 @@ summary says what; rerun to retry), 2 refused before any work (bad value, folder
 ours or in use), 130 interrupted (finished work is kept)."""
 from __future__ import annotations
 
-import contextlib
-import fcntl
-import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from process_helpers import REPO, hold_lock as _hold, repo_env as _env
+
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO)}
-
-
-@contextlib.contextmanager
-def _hold(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as fh:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        yield
 
 
 def _free_port() -> int:

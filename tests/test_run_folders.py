@@ -3,8 +3,6 @@ bounds each run's process, state files reach the disk before they replace the ol
 and a stranger's run.json cannot make the loader build a huge network."""
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import os
 import shutil
@@ -15,36 +13,13 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from process_helpers import REPO, alive as _alive, hold_lock as _hold, repo_env as _env
+
 ZOO_RUN = REPO / "runs" / "zoo" / "vanilla-s0"
 
 
 #: The lock file inside a run folder (weatherfit.locks.LOCK_NAME).
 LOCK_NAME = ".weatherfit.lock"
-
-
-@contextlib.contextmanager
-def _hold(path: Path):
-    """Hold the flock another process would (independent of the code under test)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as fh:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        yield
-
-
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO)}
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return False
 
 
 def test_a_second_training_process_on_a_run_folder_is_refused(tmp_path):

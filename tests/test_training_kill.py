@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.energyplus, pytest.mark.timeout(900)]
 REPO = Path(__file__).resolve().parents[1]
 # Six 1-day episodes, training-curve evaluations at episodes 0, 4, 6, checkpoints at 3 and 6:
 # the kill lands after episode 5, when the evaluation at 4 is written but not checkpointed.
-ARGS = ["--algo", "activeplr", "--n-plr", "2", "--timesteps", str(6 * 24), "--seed", "3",
+ARGS = ["--algo", "activeplr", "--n-plr", "2", "--timesteps", str(6 * 24), "--seed", "3", "--n-envs", "1",
         "--episode-days", "1", "--eval-every", "4", "--checkpoint-every", "3", "--quiet"]
 KILL_AT_ROWS = 5
 COMPARED = ["levels.csv", "eval_curve.csv", "checkpoints/latest/policy.pt",

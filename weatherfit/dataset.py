@@ -37,7 +37,7 @@ from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL
                                   VARIABLES)
 from weatherfit.checksums import sha256_file
 from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, write_marker
+from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -363,14 +363,7 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
             normal_mode(f, directory=False)
         normal_mode(tmp, directory=True)  # mkdtemp made it private (0700)
         _check_out(out, force)  # again, just before: a user may have added files meanwhile
-        if out.exists():
-            # A fresh name each time: never remove a leftover folder that might not be ours.
-            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

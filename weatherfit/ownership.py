@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import tempfile
 from collections.abc import Collection
 from pathlib import Path
 from typing import Any
@@ -95,3 +97,26 @@ def check_replaceable(out: Path, kind: str, names: Collection[str], signature: C
         raise FolderRefused(f"{flag} {out}: the folder holds {named}{more}, which this command did "
                             f"not write, and would be replaced; choose another {flag}, empty it, or pass "
                             "--force")
+
+
+def swap_in(staging: Path, out: Path) -> None:
+    """Put the finished folder ``staging`` at ``out``, replacing what is there.
+
+    The caller has already checked that ``out`` may be replaced (:func:`check_replaceable`).
+    The old folder is first moved under a fresh hidden name beside ``out`` and only then
+    removed, so a leftover folder of someone else's is never taken for ours.
+
+    Parameters
+    ----------
+    staging : Path
+        The complete new folder, on the same file system as ``out``.
+    out : Path
+        Destination folder.
+    """
+    if out.exists():
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        os.replace(out, old / out.name)
+        os.replace(staging, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(staging, out)
