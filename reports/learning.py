@@ -19,20 +19,18 @@ Only these four files are written (atomically); nothing else in ``--out`` is tou
 """
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import scipy.stats as sps
 
 from evaluation.analysis import load_results
 from evaluation.schema import PAIR_COLUMNS
+from reports.figures import save
+from reports.stats import _t_interval
 from weatherfit import atomic
 
-#: Confidence of the interval over training seeds.
-CONFIDENCE = 0.95
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")
 PROOF_CSV = "learning_proof.csv"
@@ -86,7 +84,7 @@ def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") 
     rows = []
     seeds = df.drop_duplicates("agent").set_index("agent")["train_seed"]
     for comparison in ("initial", *BASELINES):
-        diffs = []
+        per_run = []
         for run in runs:
             mine = _episode_means(df, run, metric)
             other_name = f"{run}-initial" if comparison == "initial" else comparison
@@ -97,21 +95,18 @@ def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") 
                     f"{run} and {other_name} share no episode (same scenario, fidelity, eval seed, "
                     "episode settings): evaluate both with the same flags")
             value, base = float(mine.loc[common].mean()), float(other.loc[common].mean())
-            diffs.append(value - base)
-            rows.append({"comparison": f"vs {comparison}", "run": run, "train_seed": seeds.get(run),
-                         "n_episodes": len(common), "value": value, "other": base,
-                         "difference": value - base})
-        d = np.asarray(diffs)
-        n = len(d)
-        mean = float(d.mean())
-        sem = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
-        half = float(sps.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sem if n > 1 else float("nan")
-        lo, hi = mean - half, mean + half
-        rows.append({"comparison": f"vs {comparison}", "run": "mean", "train_seed": None,
-                     "n_episodes": None, "value": float(np.mean([r["value"] for r in rows[-n:]])),
-                     "other": float(np.mean([r["other"] for r in rows[-n:]])), "difference": mean,
-                     "sem": sem, "ci_low": lo, "ci_high": hi, "n_seeds": n,
-                     "excludes_zero": bool(np.isfinite(lo) and (lo > 0 or hi < 0))})
+            per_run.append({"comparison": f"vs {comparison}", "run": run, "train_seed": seeds.get(run),
+                            "n_episodes": len(common), "value": value, "other": base,
+                            "difference": value - base})
+        table = pd.DataFrame(per_run)
+        n, mean = len(table), float(table["difference"].mean())
+        sem = float(table["difference"].std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+        lo, hi = _t_interval(mean, sem, n)
+        rows += per_run + [{"comparison": f"vs {comparison}", "run": "mean", "train_seed": None,
+                            "n_episodes": None, "value": float(table["value"].mean()),
+                            "other": float(table["other"].mean()), "difference": mean,
+                            "sem": sem, "ci_low": lo, "ci_high": hi, "n_seeds": n,
+                            "excludes_zero": bool(np.isfinite(lo) and (lo > 0 or hi < 0))}]
     return pd.DataFrame(rows)
 
 
@@ -130,9 +125,6 @@ def curve_table(run_dirs: list[Path]) -> pd.DataFrame:
 
 def curve_figure(curves: pd.DataFrame, baselines: dict[str, float], metric_label: str):
     """Training curves (mean over the curve's scenarios per evaluation) with baseline lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
@@ -208,9 +200,6 @@ def write_learning_proof(results: str | os.PathLike, run_dirs: list[str | os.Pat
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_bytes(out / PROOF_CSV, table.to_csv(index=False).encode())
     atomic.write_bytes(out / CURVE_CSV, curves.to_csv(index=False).encode())
-    fig = curve_figure(curves, baselines, "reward per hour (φ0, full year)")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    atomic.write_bytes(out / CURVE_PNG, buf.getvalue())
+    save(curve_figure(curves, baselines, "reward per hour (φ0, full year)"), out / CURVE_PNG)
     atomic.write_bytes(out / PROOF_MD, _markdown(table, curves).encode())
     return table
