@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from evaluation.episode import FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+from training.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
 
 SCENARIO_SETS = ("phi0", "extreme", "us120")
@@ -83,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ou: base weather + the scenario's OU noise; real: us120 stations' own EPWs")
     r.add_argument("--reward-aggregation", choices=list(REWARD_AGGREGATIONS), default="mean",
                    help="15 min hourly reward: mean of the 4 sub-steps (default) or the last one (original code)")
-    r.add_argument("--building", choices=["5zone", "small_office"], default="5zone",
+    r.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
                    help="building model (default 5zone, the paper's); one building per --out folder")
     r.add_argument("--episode-timeout", type=positive_float, default=None, metavar="SECONDS",
                    help="wall-clock limit of every episode; past it the episode is recorded as failed "

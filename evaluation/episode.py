@@ -17,6 +17,7 @@ from typing import Any
 
 from evaluation.agents import AgentSpec, build_policy
 from evaluation.store import episode_key
+from training.building import DEFAULT_BUILDING
 
 #: Simulation timesteps per hour of each fidelity (the paper: 1 h training, 15 min "Sim2Real").
 FIDELITIES = {"1h": 1, "15min": 4}
@@ -69,7 +70,7 @@ class EpisodeTask:
     weather: str = "ou"
     reward_aggregation: str = "mean"
     traces: bool = False
-    building: str = "5zone"
+    building: str = DEFAULT_BUILDING
 
     def __post_init__(self) -> None:
         if self.fidelity not in FIDELITIES:

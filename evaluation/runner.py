@@ -25,6 +25,7 @@ from evaluation.episode import (FIDELITIES, EpisodeResult, EpisodeTask, default_
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
+from training.building import DEFAULT_BUILDING
 
 LOCK_NAME = ".lock"
 #: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
@@ -41,7 +42,7 @@ def plan_tasks(
     weather: str = "ou",
     reward_aggregation: str = "mean",
     traces: bool = False,
-    building: str = "5zone",
+    building: str = DEFAULT_BUILDING,
 ) -> list[EpisodeTask]:
     """Every (agent, scenario, fidelity, seed) episode, in execution order.
 
@@ -147,7 +148,7 @@ def run_evaluation(
     weather: str = "ou",
     reward_aggregation: str = "mean",
     traces: bool = False,
-    building: str = "5zone",
+    building: str = DEFAULT_BUILDING,
     retry_failed: bool = False,
     executor: LocalExecutor | RayExecutor | None = None,
     quiet: bool = False,

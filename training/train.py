@@ -49,6 +49,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from training import run_files as rf
 from training.ascent import DIAGNOSTIC_COLUMNS
 from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from training.building import DEFAULT_BUILDING
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
@@ -198,7 +199,7 @@ class TrainConfig:
     episode_days: int | None = None
     n_envs: int = 3
     timesteps_per_hour: int = 1
-    building: str = "5zone"
+    building: str = DEFAULT_BUILDING
     eval_every: int = 10
     eval_sets: tuple[str, ...] = CURVE_SETS
     eval_seed: int = 0

@@ -8,9 +8,9 @@ run.json and only ``--timesteps`` may change.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
+from training.building import BUILDINGS, DEFAULT_BUILDING
 from training.curricula import ALGORITHMS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
@@ -50,8 +50,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--n-envs", type=int_range(1, 64), default=TrainConfig.n_envs,
                    help="environments, one episode each per PPO update (> 1: subprocesses; "
                         "default 3: 3 full years = 26,280 transitions per update)")
-    p.add_argument("--building", choices=("5zone", "small_office"), default="5zone",
-                   help="building model (default 5zone, the paper's)")
+    p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
+                   help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
