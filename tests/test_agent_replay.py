@@ -8,7 +8,6 @@ first-hour weather changes with the day, so a replay anchored elsewhere would sh
 another μ.
 """
 import csv
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from training.curricula import CurriculumConfig
 from training.rounds import episode_start_day
 from training.train import PPOConfig, TrainConfig, train
 
+from weatherfit.checksums import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 MU_COLUMNS = tuple(f"mu_{v}" for v in VARIABLE_NAMES)
@@ -85,7 +85,7 @@ def _episode_epw(options, seed, tmp, episode_days):
         _, info = env.reset(seed=seed, options=options)
         epws = sorted(Path(info["run_dir"]).rglob("*.epw"))
         assert len(epws) == 1, epws
-        return hashlib.sha256(epws[0].read_bytes()).hexdigest(), np.asarray(info["config"])[:, 1]
+        return sha256_file(epws[0]), np.asarray(info["config"])[:, 1]
     finally:
         env.close()
 

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from process_helpers import repo_env as _env
 from training.checkpoint import latest_checkpoint
 from training.run_files import read_json
 
 pytestmark = [pytest.mark.energyplus, pytest.mark.timeout(900)]
 
-REPO = Path(__file__).resolve().parents[1]
 # Six 1-day episodes, training-curve evaluations at episodes 0, 4, 6, checkpoints at 3 and 6:
 # the kill lands after episode 5, when the evaluation at 4 is written but not checkpointed.
 ARGS = ["--algo", "activeplr", "--n-plr", "2", "--timesteps", str(6 * 24), "--seed", "3", "--n-envs", "1",
@@ -26,10 +26,6 @@ ARGS = ["--algo", "activeplr", "--n-plr", "2", "--timesteps", str(6 * 24), "--se
 KILL_AT_ROWS = 5
 COMPARED = ["levels.csv", "eval_curve.csv", "checkpoints/latest/policy.pt",
             "checkpoints/latest/optimizer.pt", "checkpoints/latest/torch_rng.pt"]
-
-
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
 
 
 def _train(out: Path, *extra: str) -> subprocess.Popen:
