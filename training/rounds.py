@@ -44,6 +44,7 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
+from training.callbacks import fire_round_end, fire_update_end
 from training.curricula import LevelChoice, LevelContext, LevelSampler
 from training.normalization import ObservationNormalizer
 from training.plr import trajectory_score
@@ -56,8 +57,6 @@ DAYS_PER_YEAR = 365
 LEVEL_ATOL = 1e-9
 #: Consecutive failed rounds after which training gives up.
 MAX_CONSECUTIVE_FAILURES = 10
-#: Characters of an EnergyPlus error kept in levels.csv.
-ERROR_CHARS = 300
 
 
 def _is_energyplus_error(exc: BaseException) -> bool:
@@ -170,24 +169,23 @@ class RoundDriver:
     calendar_fn : start day -> (month, day, hour, day_of_week) of the window's first
         observation, written into s0's calendar entries (None: keep base_obs').
     score_function : PLR score kind.
-    on_round_end : called with each finished RoundRecord (writes levels.csv).
+
+    :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
+    the ``on_round_end`` of its round callbacks (:mod:`training.callbacks`).
     """
 
     def __init__(self, curriculum: LevelSampler, normalizer: ObservationNormalizer, seed: int,
                  base_obs: np.ndarray, base_config: np.ndarray, episode_days: int | None,
                  base_level_fn: Callable[[int], np.ndarray],
                  calendar_fn: Callable[[int], tuple[float, ...]] | None = None,
-                 score_function: str = "value_loss",
-                 on_round_end: Callable[[RoundRecord], None] | None = None) -> None:
+                 score_function: str = "value_loss") -> None:
         self.curriculum, self.normalizer, self.seed = curriculum, normalizer, int(seed)
         self.base_obs = np.asarray(base_obs, np.float32)
         self.base_config = np.asarray(base_config, float)
         self.episode_days = episode_days
         self.base_level_fn, self.calendar_fn = base_level_fn, calendar_fn
         self.score_function = score_function
-        self.on_round_end = on_round_end
         self.current: RoundRecord | None = None
-        self.after_update: Callable[["CurriculumPPO"], bool] | None = None
         self.consecutive_failures = 0
 
     def start_day(self, episode: int) -> int:
@@ -272,8 +270,6 @@ class RoundDriver:
             nan = float("nan")
             rec.scores, rec.returns, rec.lengths = [nan] * n, [nan] * n, [0] * n
             rec.updated = False
-            if self.on_round_end is not None:
-                self.on_round_end(rec)
             return rec
         self.consecutive_failures = 0
         starts = np.asarray(buf.episode_starts)
@@ -288,8 +284,6 @@ class RoundDriver:
         rec.lengths = [int(e["l"]) for e in episodes]
         self.curriculum.record(rec.choices, rec.scores)
         rec.updated = self.curriculum.round_updates(rec.choices)
-        if self.on_round_end is not None:
-            self.on_round_end(rec)
         return rec
 
 
@@ -364,9 +358,11 @@ def adapt_kl_coef(kl_coef: float, kl: float, kl_target: float) -> float:
 class CurriculumPPO(PPO):
     """PPO whose rollouts are curriculum rounds (see the module docstring).
 
-    Set :attr:`driver` before ``learn``. ``driver.after_update(model) -> bool`` runs after
-    each round's update (evaluation, checkpoints); returning False stops training
-    before the next round.
+    ``driver`` (a :class:`RoundDriver`) chooses, hands over and scores each round's
+    levels. The run's extras are callbacks passed to ``learn``: every
+    :class:`training.callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
+    the round is scored and ``on_update_end()`` after its update; one returning False
+    stops training before the next round.
 
     ``update="rllib"`` (default) replaces SB3's ``PPO.train`` by the loss of RLlib 2.2's
     ``ppo_torch_policy`` (what the original code ran):
@@ -388,9 +384,13 @@ class CurriculumPPO(PPO):
 
     driver: RoundDriver | None = None
     _stop = False
+    #: The callback of the running ``learn`` (its round callbacks get the round events).
+    _round_callback: Any = None
 
-    def __init__(self, *args: Any, update: str = "rllib", vf_loss_clip: float | None = 10.0,
-                 kl_coef: float = 0.2, kl_target: float = 0.01, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, driver: RoundDriver | None = None, update: str = "rllib",
+                 vf_loss_clip: float | None = 10.0, kl_coef: float = 0.2, kl_target: float = 0.01,
+                 **kwargs: Any) -> None:
+        self.driver = driver
         self.update = update
         self.vf_loss_clip = None if vf_loss_clip is None else float(vf_loss_clip)
         self.kl_coef_init = float(kl_coef)
@@ -401,7 +401,7 @@ class CurriculumPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         # The driver holds the curriculum, closures and the evaluation env: run state
         # that belongs in checkpoints (JSON), never in the model zip's pickled data.
-        return [*super()._excluded_save_params(), "driver", "_stop", "update_threads"]
+        return [*super()._excluded_save_params(), "driver", "_stop", "update_threads", "_round_callback"]
 
     def algorithm_state(self) -> dict[str, float]:
         """What a checkpoint must hold beyond the policy and optimiser (the KL coefficient)."""
@@ -427,10 +427,11 @@ class CurriculumPPO(PPO):
         if self._stop:
             return False
         self._threads(1 if self.update_threads is not None else None)
+        self._round_callback = callback
         self.driver.begin_round(self, env)
         ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:
-            self.driver.end_round(self, env)
+            fire_round_end(callback, self.driver.end_round(self, env))
         return ok
 
     def train(self) -> None:  # noqa: D102
@@ -445,7 +446,7 @@ class CurriculumPPO(PPO):
                 super().train() if self.update == "sb3" else self._rllib_update()
             finally:
                 self._threads(1 if self.update_threads is not None else None)
-        if self.driver is not None and self.driver.after_update is not None and not self.driver.after_update(self):
+        if not fire_update_end(self._round_callback):
             self._stop = True
 
     # -- the RLlib loss ------------------------------------------------------------

@@ -42,23 +42,25 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from training import run_files as rf
-from training.ascent import DIAGNOSTIC_COLUMNS
-from training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from training.building import DEFAULT_BUILDING
+from training.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
+                                EpisodeProgressCallback, LevelsLogCallback, RoundHookCallback,
+                                RunCheckpointCallback, StopAfterEpisodes)
+from training.checkpoint import latest_checkpoint, load_checkpoint
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
-from training.rounds import ERROR_CHARS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
 from training.run_lock import locked_run
-from training.train_eval import CURVE_SETS, EVAL_COLUMNS, curve_scenarios, evaluate_policy
+from training.train_eval import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
 from weatherfit.checksums import sha256_file
-from weatherfit.variables import VARIABLE_NAMES
 
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
@@ -69,13 +71,7 @@ INITIAL_DIR = "initial"
 BASE_RESET_SEED = 0
 BASE_RESET_TRIES = 5
 
-#: levels.csv before the ascent diagnostics (a run resumed from then keeps this header).
-LEGACY_LEVEL_COLUMNS: tuple[str, ...] = (
-    "episode", "round", "env_index", "timesteps", "source", "replayed", "buffer_index", "updated",
-    *(f"phi_{v}" for v in VARIABLE_NAMES), *(f"mu_{v}" for v in VARIABLE_NAMES),
-    "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
-    *(f"first_obs_{v}" for v in VARIABLE_NAMES))
-LEVEL_COLUMNS: tuple[str, ...] = (*LEGACY_LEVEL_COLUMNS, *DIAGNOSTIC_COLUMNS)
+__all__ = ["LEGACY_LEVEL_COLUMNS", "LEVEL_COLUMNS", "PPOConfig", "PolicyConfig", "TrainConfig", "train"]
 
 
 @dataclass
@@ -373,22 +369,23 @@ def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
             "shared_trunk": p.shared_trunk, "ortho_init": p.ortho_init, "log_std_init": p.log_std_init}
 
 
-def _build_model(cfg: TrainConfig, env: VecEnv) -> CurriculumPPO:
+def _build_model(cfg: TrainConfig, env: VecEnv, driver: RoundDriver | None = None) -> CurriculumPPO:
     p = cfg.ppo
     n_steps = cfg.episode_steps
     with warnings.catch_warnings():
         # 26,280 % 128 != 0: SB3 warns that the last minibatch of each epoch is smaller;
         # expected with whole-year rollouts (the RLlib loss leaves that remainder out).
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
-        return _new_model(cfg, env, p, n_steps)
+        return _new_model(cfg, env, p, n_steps, driver)
 
 
-def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int) -> CurriculumPPO:
+def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int,
+               driver: RoundDriver | None = None) -> CurriculumPPO:
     policy_kwargs = _policy_kwargs(cfg)
     # Fused Adam: the same update rule in one kernel (measured 4.7 vs 5.3 ms per minibatch).
     policy_kwargs["optimizer_kwargs"] = {"eps": p.adam_eps, **({"fused": True} if p.update == "rllib" else {})}
     return CurriculumPPO(
-        MCDropoutPolicy, env, learning_rate=p.learning_rate, n_steps=n_steps,
+        MCDropoutPolicy, env, driver=driver, learning_rate=p.learning_rate, n_steps=n_steps,
         batch_size=min(p.batch_size, n_steps * cfg.n_envs), n_epochs=p.n_epochs, gamma=p.gamma,
         gae_lambda=p.gae_lambda, clip_range=p.clip_range, clip_range_vf=p.clip_range_vf,
         normalize_advantage=p.normalize_advantage, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
@@ -431,39 +428,104 @@ def _csv_header(path: Path) -> list[str]:
         return next(csv.reader(fh), [])
 
 
-def _error_summary(text: str) -> str:
-    """One line for levels.csv: the Severe/Fatal lines of an EnergyPlus error first."""
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    key = [ln for ln in lines if "Severe" in ln or "Fatal" in ln]
-    return " | ".join(key[:2] + [ln for ln in lines if ln not in key][:1])[:ERROR_CHARS]
+#: Run counters of a run that has not started (checkpoint key ``run_state``).
+FRESH_RUN_STATE: dict[str, int] = {"rounds": 0, "last_eval_episode": -1, "last_ckpt_episode": 0}
 
 
-def _level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
-    rows = []
-    for j, (c, info) in enumerate(zip(rec.choices, rec.reset_infos)):
-        mu = np.asarray(info["config"], float)[:, 1]
-        row: dict[str, Any] = {
-            "episode": c.episode, "round": round_index, "env_index": j,
-            "timesteps": rec.timesteps_start, "source": c.source, "replayed": c.replayed,
-            "buffer_index": "" if c.buffer_index is None else c.buffer_index,
-            "updated": rec.updated, "score": repr(float(rec.scores[j])),
-            "episode_return": repr(float(rec.returns[j])), "episode_length": rec.lengths[j],
-            "seed": info.get("seed", ""), "start_day": info.get("start_day", ""),
-            "status": "ok", "error": ""}
-        if rec.failed:
-            failure = rec.failures[j]
-            row["status"] = "failed" if failure else "discarded"
-            row["error"] = _error_summary(failure or "")
-            row["buffer_index"] = "" if not c.replayed else c.buffer_index
-        for k, name in enumerate(VARIABLE_NAMES):
-            row[f"phi_{name}"] = repr(float(c.phi[k]))
-            row[f"mu_{name}"] = repr(float(mu[k]))
-            row[f"first_obs_{name}"] = ("" if rec.first_weather is None or "energyplus_error" in info
-                                        else repr(float(rec.first_weather[j][k])))
-        for name in DIAGNOSTIC_COLUMNS:  # new ascent levels only (replays: see their origin row)
-            row[name] = "" if c.diagnostics is None else repr(float(c.diagnostics[name]))
-        rows.append(row)
-    return rows
+def _check_resume(cfg: TrainConfig, out: Path, resume: bool) -> None:
+    """Refuse to overwrite a run, or to resume one with a different configuration."""
+    run_json = out / rf.RUN_JSON
+    if run_json.exists() and not resume:
+        raise FileExistsError(f"{out} already holds a run ({run_json}); pass --resume to continue it "
+                              "or choose another --out")
+    if resume and run_json.exists():
+        previous = rf.read_json(run_json)
+        old = TrainConfig.from_dict(previous["config"]).to_dict()
+        new = cfg.to_dict()
+        old.pop("timesteps"), new.pop("timesteps")
+        if old != new:
+            diff = sorted(k for k in new if new[k] != old.get(k))
+            raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
+
+
+@dataclass
+class BaseEpisode:
+    """The base environment's first observation and what it was made from (s0 of every round)."""
+
+    obs: np.ndarray
+    config: np.ndarray
+    level: np.ndarray
+    weather_path: Path
+    day_of_week: float
+
+
+def _base_episode(eval_env: NormalizeObservation, run_json: Path | None) -> BaseEpisode:
+    """Play the base episode's warm-up in ``eval_env``, or read it back from ``run_json`` (resume)."""
+    normalizer: ObservationNormalizer = eval_env.normalizer
+    if run_json is not None:
+        info_run = rf.read_json(run_json)
+        base_obs = np.asarray(info_run["base_observation"], np.float32)
+        base_config = np.asarray(info_run["base_config"], float)
+        base_level = np.asarray(info_run["base_level"], float)
+        weather_path = Path(info_run["weather"]["path"])
+    else:
+        base_obs, base_info = _base_reset(eval_env)
+        eval_env.close()  # one EnergyPlus run per process: end this one before training's
+        base_config = np.asarray(base_info["config"], float)
+        base_level = np.asarray(base_info["level"], float)
+        weather_path = Path(base_info.get("weather_path", ""))
+    base_raw = normalizer.low + base_obs.astype(float) * (normalizer.high - normalizer.low)
+    names = list(normalizer.names)
+    dow = base_raw[names.index("day_of_week")] if "day_of_week" in names else 1.0
+    return BaseEpisode(base_obs, base_config, base_level, weather_path, dow)
+
+
+def _restore(model: CurriculumPPO, curriculum: Any, ckpt: Path | None) -> tuple[dict[str, int], dict[str, int]]:
+    """Load the latest checkpoint into ``model`` and ``curriculum``; returns run state and CSV rows.
+
+    Without a checkpoint (a run stopped before its first one) every CSV goes back to its header.
+    """
+    if ckpt is None:
+        return dict(FRESH_RUN_STATE), {rf.LEVELS_CSV: 0, rf.EVAL_CSV: 0, rf.PROGRESS_CSV: 0}
+    saved = load_checkpoint(ckpt, model)
+    curriculum.load_state_dict(saved["curriculum"])
+    return {**FRESH_RUN_STATE, **saved["run_state"]}, saved["csv_rows"]
+
+
+def _level_columns(levels_path: Path, resume: bool) -> tuple[str, ...]:
+    """levels.csv's header: the current one, or the legacy one a resumed older run has."""
+    if resume and rf.count_rows(levels_path) and _csv_header(levels_path) == list(LEGACY_LEVEL_COLUMNS):
+        return LEGACY_LEVEL_COLUMNS  # a run from before the ascent diagnostics
+    return LEVEL_COLUMNS
+
+
+def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
+                normalizer: ObservationNormalizer, base: BaseEpisode, scenarios: list[Any]) -> dict[str, Any]:
+    """run.json of a new run (status "running"; the end of training adds its counters)."""
+    return {
+        "name": out.name, "algo": cfg.algo, "seed": cfg.seed, "timesteps": cfg.timesteps,
+        "status": "running", "config": cfg.to_dict(),
+        "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
+                            "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
+                            "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
+                            "building": cfg.building,
+                            "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
+                            "eval_seed": cfg.eval_seed,
+                            "eval_start_day": cfg.eval_start_day,
+                            "checkpoint_every": cfg.checkpoint_every,
+                            "torch_threads": cfg.torch_threads}),
+        "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
+                          for k, v in _policy_kwargs(cfg).items()},
+        "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
+        "action_space": {"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
+        "normalizer": normalizer.to_dict(), "base_observation": base.obs.tolist(),
+        "base_config": base.config.tolist(), "base_level": base.level.tolist(),
+        "weather": {"path": str(base.weather_path),
+                    "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
+        "scenarios": [sc.name for sc in scenarios],
+        "packages": rf.package_versions(), "git_commit": rf.git_commit(),
+        "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
+    }
 
 
 @locked_run  # one process per run folder
@@ -494,161 +556,61 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     out = Path(out)
     started = time.time()
     run_json = out / rf.RUN_JSON
-    if run_json.exists() and not resume:
-        raise FileExistsError(f"{out} already holds a run ({run_json}); pass --resume to continue it "
-                              "or choose another --out")
-    if resume and run_json.exists():
-        previous = rf.read_json(run_json)
-        old = TrainConfig.from_dict(previous["config"]).to_dict()
-        new = cfg.to_dict()
-        old.pop("timesteps"), new.pop("timesteps")
-        if old != new:
-            diff = sorted(k for k in new if new[k] != old.get(k))
-            raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
+    _check_resume(cfg, out, resume)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # acting and evaluation; the update takes cfg.torch_threads
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
               "building": cfg.building, "run_root": str(out / "tmp"), **(env_kwargs or {})}
-
     # The evaluation env (main process) also plays the base episode that gives s0.
     eval_env = NormalizeObservation(factory(**kwargs))
-    normalizer: ObservationNormalizer = eval_env.normalizer
     ckpt = latest_checkpoint(out) if resume else None
-    if ckpt is not None:
-        info_run = rf.read_json(run_json)
-        base_obs = np.asarray(info_run["base_observation"], np.float32)
-        base_config = np.asarray(info_run["base_config"], float)
-        base_level = np.asarray(info_run["base_level"], float)
-        weather_path = Path(info_run["weather"]["path"])
-    else:
-        base_obs, base_info = _base_reset(eval_env)
-        eval_env.close()  # one EnergyPlus run per process: end this one before training's
-        base_config = np.asarray(base_info["config"], float)
-        base_level = np.asarray(base_info["level"], float)
-        weather_path = Path(base_info.get("weather_path", ""))
-    base_raw = normalizer.low + base_obs.astype(float) * (normalizer.high - normalizer.low)
-    names = list(normalizer.names)
-    dow = base_raw[names.index("day_of_week")] if "day_of_week" in names else 1.0
-    if base_level_fn is None:
-        base_level_fn = (_window_level_fn(base_config, weather_path) if cfg.episode_days
-                         else (lambda day: base_level))
-    scenarios = curve_scenarios(cfg.eval_sets) if scenarios is None and cfg.eval_every else (scenarios or [])
+    base = _base_episode(eval_env, run_json if ckpt is not None else None)
+    if scenarios is None:
+        scenarios = curve_scenarios(cfg.eval_sets) if cfg.eval_every else []
 
     env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
-    model = _build_model(cfg, env)
-    model.update_threads = cfg.torch_threads  # the update only; acting uses one thread
-    model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
     curriculum = make_sampler(cfg.algo, cfg.seed, cfg.curriculum)
-
-    levels_path, eval_path = out / rf.LEVELS_CSV, out / rf.EVAL_CSV
-    state: dict[str, Any] = {"rounds": 0, "last_eval_episode": -1, "last_ckpt_episode": 0}
-    if resume:
-        if ckpt is not None:
-            saved = load_checkpoint(ckpt, model)
-            curriculum.load_state_dict(saved["curriculum"])
-            state.update(saved["run_state"])
-            rows = saved["csv_rows"]
-        else:
-            rows = {rf.LEVELS_CSV: 0, rf.EVAL_CSV: 0, rf.PROGRESS_CSV: 0}
-        for name, n in rows.items():
+    if base_level_fn is None:
+        base_level_fn = (_window_level_fn(base.config, base.weather_path) if cfg.episode_days
+                         else (lambda day: base.level))
+    driver = RoundDriver(curriculum, eval_env.normalizer, cfg.seed, base.obs, base.config, cfg.episode_days,
+                         base_level_fn, _calendar_fn(base.day_of_week), cfg.curriculum.score_function)
+    model = _build_model(cfg, env, driver)
+    model.update_threads = cfg.torch_threads  # the update only; acting uses one thread
+    run_state, csv_rows = _restore(model, curriculum, ckpt) if resume else (dict(FRESH_RUN_STATE), None)
+    if csv_rows is not None:
+        for name, n in csv_rows.items():
             rf.truncate_rows(out / name, n)
-        # Re-open the progress log after cutting it back.
-        model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
-    level_columns = LEVEL_COLUMNS
-    if resume and rf.count_rows(levels_path) and _csv_header(levels_path) == list(LEGACY_LEVEL_COLUMNS):
-        level_columns = LEGACY_LEVEL_COLUMNS  # a run from before the ascent diagnostics
-    levels_csv = rf.CSVAppender(levels_path, level_columns)
-    eval_csv = rf.CSVAppender(eval_path, EVAL_COLUMNS)
+    # SB3's progress log, continued (after being cut back) on resume.
+    model.set_logger(Logger(str(out), [rf.ResumableCSVOutputFormat(str(out / rf.PROGRESS_CSV))]))
+
+    total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
+    total_steps = total_rounds * cfg.episode_steps * cfg.n_envs
+    levels = LevelsLogCallback(out / rf.LEVELS_CSV, _level_columns(out / rf.LEVELS_CSV, resume),
+                               rounds=run_state["rounds"])
+    curve = CurveEvalCallback(
+        out / rf.EVAL_CSV, eval_env, scenarios, curriculum, every=cfg.eval_every, seed=cfg.eval_seed,
+        start_day=cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None),
+        total_timesteps=total_steps, last_episode=run_state["last_eval_episode"])
+    stop = StopAfterEpisodes(curriculum, stop_after_episodes)
+    checkpoints = RunCheckpointCallback(out, curriculum, levels, curve, _save_model, every=cfg.checkpoint_every,
+                                        total_timesteps=total_steps, stop=stop,
+                                        last_episode=run_state["last_ckpt_episode"])
+    progress = EpisodeProgressCallback(curriculum, total_rounds * cfg.n_envs, f"{cfg.algo} seed {cfg.seed}",
+                                       quiet=quiet)
+    # The order is the after-update order: instrumentation, bar, curve, stop, checkpoint.
+    callbacks = CallbackList([*([RoundHookCallback(round_hook)] if round_hook else []),
+                              levels, progress, curve, stop, checkpoints])
 
     if not (resume and run_json.exists()):
-        rf.write_json(run_json, {
-            "name": out.name, "algo": cfg.algo, "seed": cfg.seed, "timesteps": cfg.timesteps,
-            "status": "running", "config": cfg.to_dict(),
-            "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
-                                "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
-                                "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
-                                "building": cfg.building,
-                                "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
-                                "eval_seed": cfg.eval_seed,
-                                "eval_start_day": cfg.eval_start_day,
-                                "checkpoint_every": cfg.checkpoint_every,
-                                "torch_threads": cfg.torch_threads}),
-            "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
-                              for k, v in _policy_kwargs(cfg).items()},
-            "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
-            "action_space": {"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
-            "normalizer": normalizer.to_dict(), "base_observation": base_obs.tolist(),
-            "base_config": base_config.tolist(), "base_level": base_level.tolist(),
-            "weather": {"path": str(weather_path),
-                        "sha256": sha256_file(weather_path) if weather_path.is_file() else None},
-            "scenarios": [sc.name for sc in scenarios],
-            "packages": rf.package_versions(), "git_commit": rf.git_commit(),
-            "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
-        })
+        rf.write_json(run_json, _run_record(cfg, out, model, env, eval_env.normalizer, base, scenarios))
     if not (out / INITIAL_DIR / rf.RUN_JSON).exists() and model.num_timesteps == 0:
         _save_initial(out, model)
 
-    eval_start = cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None)
-
-    def run_eval(episode: int) -> None:
-        if not scenarios:
-            return
-        eval_csv.append(evaluate_policy(model, eval_env, scenarios, seed=cfg.eval_seed,
-                                        start_day=eval_start, timesteps=model.num_timesteps,
-                                        episode=episode))
-        state["last_eval_episode"] = episode
-
-    def checkpoint() -> None:
-        save_checkpoint(out, model, curriculum.state_dict(), {
-            "episodes": curriculum.episode, "run_state": dict(state, last_ckpt_episode=curriculum.episode),
-            "csv_rows": {rf.LEVELS_CSV: levels_csv.n_rows(), rf.EVAL_CSV: eval_csv.n_rows(),
-                         rf.PROGRESS_CSV: rf.count_rows(out / rf.PROGRESS_CSV)}})
-        state["last_ckpt_episode"] = curriculum.episode
-
-    def on_round_end(rec: RoundRecord) -> None:
-        levels_csv.append([{k: row[k] for k in level_columns} for row in _level_rows(rec, state["rounds"])])
-        state["rounds"] += 1
-
-    total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
-    from tqdm import tqdm
-
-    bar = tqdm(total=total_rounds * cfg.n_envs, initial=curriculum.episode, unit="episode",
-               desc=f"{cfg.algo} seed {cfg.seed}", disable=quiet)
-
-    def after_update(m: CurriculumPPO) -> bool:
-        if round_hook is not None:
-            round_hook(m, driver.current)
-        done = curriculum.episode
-        bar.update(done - bar.n)
-        if cfg.eval_every and done // cfg.eval_every > state["last_eval_episode"] // cfg.eval_every:
-            run_eval(done)
-        stop = stop_after_episodes is not None and done >= stop_after_episodes
-        if stop or (cfg.checkpoint_every and
-                    done // cfg.checkpoint_every > state["last_ckpt_episode"] // cfg.checkpoint_every):
-            checkpoint()
-        return not stop
-
-    driver = RoundDriver(curriculum, normalizer, cfg.seed, base_obs, base_config, cfg.episode_days,
-                         base_level_fn, _calendar_fn(dow), cfg.curriculum.score_function, on_round_end)
-    driver.after_update = after_update
-    model.driver = driver
-
-    if cfg.eval_every and state["last_eval_episode"] < 0:
-        run_eval(0)
-    remaining = total_rounds * cfg.episode_steps * cfg.n_envs - model.num_timesteps
     try:
-        if remaining > 0 and not (stop_after_episodes is not None and curriculum.episode >= stop_after_episodes):
-            model.learn(total_timesteps=remaining, reset_num_timesteps=model.num_timesteps == 0,
-                        progress_bar=False)
-        finished = model.num_timesteps >= total_rounds * cfg.episode_steps * cfg.n_envs
-        if finished:
-            if cfg.eval_every and state["last_eval_episode"] != curriculum.episode:
-                run_eval(curriculum.episode)
-            if state["last_ckpt_episode"] != curriculum.episode or not (out / rf.MODEL_ZIP).exists():
-                checkpoint()
-            _save_model(model, out / rf.MODEL_ZIP)
+        _learn(model, total_steps - model.num_timesteps, callbacks, stopped=stop.reached())
     except BaseException as exc:
         info = rf.read_json(run_json)
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
@@ -656,16 +618,33 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         rf.write_json(run_json, info)
         raise
     finally:
-        bar.close()
+        progress.close()
         env.close()
         eval_env.close()
     info = rf.read_json(run_json)
     info.update({
-        "status": "complete" if finished else "stopped", "episodes": curriculum.episode,
+        "status": "complete" if model.num_timesteps >= total_steps else "stopped",
+        "episodes": curriculum.episode,
         "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
-        "rounds": state["rounds"], "updated": datetime.now(timezone.utc).isoformat(),
+        "rounds": levels.rounds, "updated": datetime.now(timezone.utc).isoformat(),
         "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })
     rf.write_json(run_json, info)
     return out
+
+
+def _learn(model: CurriculumPPO, remaining: int, callbacks: CallbackList, *, stopped: bool) -> None:
+    """``model.learn`` for the remaining steps, or only the start and end events when none are left.
+
+    With nothing left to play (a finished or stopped run resumed) the callbacks still
+    see training start and end: the first curve point and the final checkpoint and
+    model are written if they are missing.
+    """
+    if remaining > 0 and not stopped:
+        model.learn(total_timesteps=remaining, callback=callbacks,
+                    reset_num_timesteps=model.num_timesteps == 0, progress_bar=False)
+        return
+    callbacks.init_callback(model)
+    callbacks.on_training_start({}, {})
+    callbacks.on_training_end()
