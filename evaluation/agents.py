@@ -7,11 +7,11 @@ agent's name.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+
+from weatherfit.provenance import RunFileError, read_run, run_json_path
 
 #: Baseline controllers built by ``training.controllers.make_controller``.
 BASELINES = ("rbc", "random")
@@ -76,14 +76,15 @@ def resolve_agent(spec: str) -> AgentSpec:
             f"agent {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor a run folder; "
             "give a folder made by `python -m training train` (with run.json)"
         )
-    run_json = path / "run.json"
+    run_json = run_json_path(path)
     if not run_json.is_file():
         raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
-    raw = run_json.read_bytes()
     try:
-        meta = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{run_json} is not valid JSON ({exc}); re-run training or fix the file") from None
+        record = read_run(run_json)
+    except RunFileError as exc:
+        reason = exc.__cause__ or "top level is not an object"
+        raise ValueError(f"{run_json} is not valid JSON ({reason}); re-run training or fix the file") from None
+    meta = record.data
     for field in ("algo", "seed"):
         if field not in meta:
             raise ValueError(f"{run_json} lacks the field {field!r} (needs algo and seed)")
@@ -108,8 +109,8 @@ def resolve_agent(spec: str) -> AgentSpec:
         algo=str(meta["algo"]),
         train_seed=seed,
         path=str(path.resolve()),
-        run_json_sha256=hashlib.sha256(raw).hexdigest(),
-        building=str((meta.get("config") or {}).get("building", "small_office")),
+        run_json_sha256=record.sha256,
+        building=record.building,
     )
 
 

@@ -8,20 +8,17 @@ refuses to mix results of a changed agent or scenario under the same name.
 from __future__ import annotations
 
 import datetime as dt
-import hashlib
 import json
-import subprocess
 import sys
 from collections.abc import Iterable
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from evaluation.agents import AgentSpec
 from evaluation.store import ResultStore
 from weatherfit import atomic
+from weatherfit.provenance import code_version, sha256_bytes, sha256_file_cached
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 MANIFEST_VERSION = 1
 
 
@@ -34,41 +31,6 @@ def now_iso() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def code_version() -> dict[str, str | None]:
-    """Package version and, in a git checkout, ``git describe`` and the commit.
-
-    Returns
-    -------
-    dict
-        version, describe (e.g. ``9d91e49-dirty``), commit (40 hex) — None when unknown.
-    """
-    from importlib import metadata
-
-    try:
-        version = metadata.version("weatherfit")
-    except metadata.PackageNotFoundError:
-        version = None
-    out = {"version": version, "describe": None, "commit": None}
-    for field, args in (("describe", ["describe", "--always", "--dirty", "--tags"]), ("commit", ["rev-parse", "HEAD"])):
-        try:
-            res = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True, timeout=10)
-        except (OSError, subprocess.TimeoutExpired):
-            continue
-        if res.returncode == 0:
-            out[field] = res.stdout.strip()
-    return out
-
-
-@lru_cache(maxsize=512)
-def file_sha256(path: str) -> str:
-    """Hex sha256 of a file (cached: the base EPW is shared by 126 scenarios)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def scenario_record(scenario: Any) -> dict[str, Any]:
     """Identity of one scenario: set, weather file name and hash, and the digest of those
     plus its (5, 3) config (the config itself is in the hashed scenario files)."""
@@ -76,10 +38,10 @@ def scenario_record(scenario: Any) -> dict[str, Any]:
     rec = {
         "scenario_set": scenario.scenario_set,
         "weather_file": weather.name,
-        "weather_sha256": file_sha256(str(weather)) if weather.is_file() else None,
+        "weather_sha256": sha256_file_cached(str(weather)) if weather.is_file() else None,
     }
     config = [[float(x) for x in row] for row in scenario.config]
-    rec["sha256"] = hashlib.sha256(json.dumps({**rec, "config": config}, sort_keys=True).encode()).hexdigest()
+    rec["sha256"] = sha256_bytes(json.dumps({**rec, "config": config}, sort_keys=True).encode())
     return rec
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import pandas as pd
 
+from weatherfit.provenance import RunFileError, RunRecord, read_run, run_json_path
+
 #: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
 #: column a file lacks as nulls, so an absent column shows up here as empty values).
 REQUIRED_FILLED: tuple[str, ...] = (
@@ -40,6 +42,7 @@ class RunInfo:
     agent: str
     run_dir: Path | None
     run_json: dict[str, Any] = field(default_factory=dict)
+    record: RunRecord | None = None  # run.json read (its typed view; run_json is its data)
     eval_curve: pd.DataFrame | None = None
     problem: str | None = None  # why run.json / eval_curve.csv could not be read
 
@@ -211,15 +214,13 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
         return RunInfo(agent, None, problem=f"run folder {raw_dir} not found")
     info = RunInfo(agent, run_dir)
     problems = []
-    rj = run_dir / "run.json"
+    rj = run_json_path(run_dir)
     if rj.is_file():
         try:
-            data = json.loads(rj.read_text())
-            if not isinstance(data, dict):
-                raise ValueError("top level is not an object")
-            info.run_json = data
-        except ValueError as exc:
-            problems.append(f"{rj}: not valid JSON ({exc})")
+            info.record = read_run(rj)
+            info.run_json = info.record.data
+        except RunFileError as exc:
+            problems.append(str(exc))
     else:
         problems.append(f"{rj} missing")
     curve = run_dir / "eval_curve.csv"

@@ -30,6 +30,7 @@ from evaluation.schema import PAIR_COLUMNS
 from reports.figures import save
 from reports.stats import _t_interval
 from weatherfit import atomic
+from weatherfit.provenance import read_run, run_json_path
 
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")
@@ -44,12 +45,9 @@ class LearningInputError(ValueError):
 
 
 def _run_name(run: Path) -> str:
-    import json
-
-    path = run / "run.json"
-    if not path.is_file():
+    if not run_json_path(run).is_file():
         raise LearningInputError(f"{run}: no run.json (pass the run folders given to `training train --out`)")
-    return str(json.loads(path.read_text())["name"])
+    return str(read_run(run).data["name"])
 
 
 def _episode_means(df: pd.DataFrame, agent: str, metric: str) -> pd.Series:

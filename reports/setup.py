@@ -16,13 +16,6 @@ from reports.style import algo_label, algo_order, scenario_order
 ERROR_EXCERPT_CHARS = 240
 
 
-def _first(d: dict, *keys, default=None):
-    for k in keys:
-        if k in d and d[k] not in (None, ""):
-            return d[k]
-    return default
-
-
 def _short(x, n: int = 12) -> str:
     return "" if x in (None, "") else str(x)[:n]
 
@@ -63,18 +56,17 @@ def agents_table(res: Results) -> pd.DataFrame:
     rows = []
     for agent in order:
         run = res.runs.get(agent)
-        rj = run.run_json if run else {}
+        rec = run.record if run else None
         m = listed.get(agent, {})
         ts = info.loc[agent, "train_seed"]
         rows.append({
             "agent": agent, "algorithm": algo_label(str(info.loc[agent, "algo"])),
             "train seed": "" if pd.isna(ts) else int(ts),
-            "timesteps": _first(rj, "timesteps", "total_timesteps", default=""),
-            "hyperparameters": _compact(_first(rj, "hyperparameters", "hparams", default={})),
-            "run.json sha256": _short(_first(m, "run_json_sha256", "run_json_hash")),
-            "git commit": _short(_first(rj, "git_commit", "commit")),
-            "versions": _compact(_first(rj, "packages", "versions", "package_versions",
-                                        default={})),
+            "timesteps": "" if rec is None or rec.timesteps in (None, "") else rec.timesteps,
+            "hyperparameters": _compact(rec.hyperparameters if rec else {}),
+            "run.json sha256": _short(m.get("run_json_sha256")),
+            "git commit": _short(rec.git_commit if rec else None),
+            "versions": _compact(rec.packages if rec else {}),
             "episodes ok": int(counts.loc[agent].get("ok", 0)),
             "episodes failed": int(counts.loc[agent].get("failed", 0)),
             "run folder": "" if not run or not run.run_dir else str(run.run_dir),

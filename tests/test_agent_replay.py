@@ -18,7 +18,7 @@ from training.curricula import CurriculumConfig
 from training.rounds import episode_start_day
 from training.train import PPOConfig, TrainConfig, train
 
-from weatherfit.checksums import sha256_file
+from weatherfit.provenance import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 MU_COLUMNS = tuple(f"mu_{v}" for v in VARIABLE_NAMES)

@@ -23,6 +23,7 @@ import torch
 from training import run_files as rf
 from training.normalization import ObservationNormalizer
 from training.policy import MCDropoutPolicy
+from weatherfit.provenance import read_run
 
 #: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
 MAX_POLICY_BYTES = 64 * 1024 * 1024
@@ -115,7 +116,7 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
     TrainedAgent with ``act(obs) -> action`` (deterministic).
     """
     run_dir = Path(run_dir)
-    info = rf.read_json(run_dir / rf.RUN_JSON)
+    info = read_run(run_dir).data
     for key in ("policy_kwargs", "normalizer", "observation_space", "action_space", "algo", "seed"):
         if key not in info:
             raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")

@@ -8,7 +8,6 @@ rerunning the same sweep command continues where it stopped, across sessions.
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -22,6 +21,7 @@ from typing import Sequence
 import pandas as pd
 
 from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
+from weatherfit.provenance import read_run, run_json_path
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
@@ -54,11 +54,10 @@ class SweepRun:
 
     def status(self) -> str:
         """``new``, or the ``status`` of its run.json (running / stopped / complete / failed)."""
-        run_json = self.out / "run.json"
-        if not run_json.is_file():
+        if not run_json_path(self.out).is_file():
             return "new"
         try:
-            return str(json.loads(run_json.read_text()).get("status", "unknown"))
+            return str(read_run(self.out).data.get("status", "unknown"))
         except ValueError:
             return "unreadable"
 
@@ -67,7 +66,7 @@ class SweepRun:
         if self.status() != "complete":
             return True
         try:
-            done = int(json.loads((self.out / "run.json").read_text()).get("timesteps", 0))
+            done = int(read_run(self.out).data.get("timesteps", 0))
         except (OSError, ValueError, TypeError):
             return True
         return done < timesteps
@@ -120,7 +119,7 @@ def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[
 
 def _episodes(run: SweepRun) -> int | None:
     try:
-        return int(json.loads((run.out / "run.json").read_text()).get("episodes"))
+        return int(read_run(run.out).episodes)
     except (OSError, ValueError, TypeError):
         return None
 

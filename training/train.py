@@ -60,7 +60,7 @@ from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, Roun
 from training.run_lock import locked_run
 from training.train_eval import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
-from weatherfit.checksums import sha256_file
+from weatherfit.provenance import git_commit, package_versions, read_run, sha256_file, write_run
 
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
@@ -411,11 +411,11 @@ def _save_initial(out: Path, model: CurriculumPPO) -> None:
     --agents RUN RUN/initial ...``): its run.json is the run's, named ``<name>-initial``
     with algo ``<algo>-initial`` (kept apart from trained agents in the results).
     """
-    info = rf.read_json(out / rf.RUN_JSON)
+    info = read_run(out).data
     folder = out / INITIAL_DIR
     folder.mkdir(exist_ok=True)
     _save_model(model, folder / rf.MODEL_ZIP)
-    rf.write_json(folder / rf.RUN_JSON, {
+    write_run(folder, {
         **info, "name": f"{info['name']}-initial", "algo": f"{info['algo']}-initial",
         "status": "complete", "num_timesteps": 0, "episodes": 0,
         "initial_of": info["name"], "model_file": rf.MODEL_ZIP})
@@ -439,7 +439,7 @@ def _check_resume(cfg: TrainConfig, out: Path, resume: bool) -> None:
         raise FileExistsError(f"{out} already holds a run ({run_json}); pass --resume to continue it "
                               "or choose another --out")
     if resume and run_json.exists():
-        previous = rf.read_json(run_json)
+        previous = read_run(run_json).data
         old = TrainConfig.from_dict(previous["config"]).to_dict()
         new = cfg.to_dict()
         old.pop("timesteps"), new.pop("timesteps")
@@ -463,7 +463,7 @@ def _base_episode(eval_env: NormalizeObservation, run_json: Path | None) -> Base
     """Play the base episode's warm-up in ``eval_env``, or read it back from ``run_json`` (resume)."""
     normalizer: ObservationNormalizer = eval_env.normalizer
     if run_json is not None:
-        info_run = rf.read_json(run_json)
+        info_run = read_run(run_json).data
         base_obs = np.asarray(info_run["base_observation"], np.float32)
         base_config = np.asarray(info_run["base_config"], float)
         base_level = np.asarray(info_run["base_level"], float)
@@ -523,7 +523,7 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
         "weather": {"path": str(base.weather_path),
                     "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
         "scenarios": [sc.name for sc in scenarios],
-        "packages": rf.package_versions(), "git_commit": rf.git_commit(),
+        "packages": package_versions(), "git_commit": git_commit(),
         "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
     }
 
@@ -605,23 +605,23 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
                               levels, progress, curve, stop, checkpoints])
 
     if not (resume and run_json.exists()):
-        rf.write_json(run_json, _run_record(cfg, out, model, env, eval_env.normalizer, base, scenarios))
+        write_run(run_json, _run_record(cfg, out, model, env, eval_env.normalizer, base, scenarios))
     if not (out / INITIAL_DIR / rf.RUN_JSON).exists() and model.num_timesteps == 0:
         _save_initial(out, model)
 
     try:
         _learn(model, total_steps - model.num_timesteps, callbacks, stopped=stop.reached())
     except BaseException as exc:
-        info = rf.read_json(run_json)
+        info = read_run(run_json).data
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
                      "updated": datetime.now(timezone.utc).isoformat()})
-        rf.write_json(run_json, info)
+        write_run(run_json, info)
         raise
     finally:
         progress.close()
         env.close()
         eval_env.close()
-    info = rf.read_json(run_json)
+    info = read_run(run_json).data
     info.update({
         "status": "complete" if model.num_timesteps >= total_steps else "stopped",
         "episodes": curriculum.episode,
@@ -630,7 +630,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })
-    rf.write_json(run_json, info)
+    write_run(run_json, info)
     return out
 
 

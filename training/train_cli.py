@@ -136,10 +136,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     from training import run_files as rf
     from training.train import train
     from weatherfit.locks import FolderBusy
+    from weatherfit.provenance import read_run
 
     run_json = args.out / rf.RUN_JSON
     if args.resume and run_json.exists():
-        cfg = TrainConfig.from_dict(rf.read_json(run_json)["config"])
+        cfg = TrainConfig.from_dict(read_run(run_json).config)
         if args.timesteps is not None:
             cfg.timesteps = args.timesteps
         if args.algo is not None and args.algo != cfg.algo:
@@ -154,7 +155,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                     quiet=args.quiet)
     except (FolderBusy, FileExistsError) as exc:  # refused before any work
         return refuse("python -m training train", exc)
-    info = rf.read_json(out / rf.RUN_JSON)
+    info = read_run(out).data
     print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
           f"{info['wall_time_s']:.0f} s")
     return 0

@@ -22,7 +22,6 @@ import os
 import shutil
 import tempfile
 from dataclasses import dataclass
-from importlib import metadata as _metadata
 from pathlib import Path
 from typing import Any, Callable
 
@@ -35,7 +34,7 @@ from weatherfit.paths import DATA_DIR, REPO_ROOT
 from weatherfit.sources import EPWSource, file_stem, resolve_source
 from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL_RANGES, VARIABLE_NAMES,
                                   VARIABLES)
-from weatherfit.checksums import sha256_file
+from weatherfit.provenance import DATASET_PACKAGES, package_versions, sha256_file
 from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
 from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
 
@@ -173,16 +172,6 @@ def _display_path(path: str | os.PathLike) -> str:
     except ValueError:
         return str(path)
     return os.path.relpath(path, REPO_ROOT)
-
-
-def _versions() -> dict[str, str]:
-    out = {}
-    for pkg in ("weatherfit", "numpy", "pandas", "scipy", "statsmodels", "pyarrow"):
-        try:
-            out[pkg] = _metadata.version(pkg)
-        except _metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 def _existing_size(out: Path) -> int:
@@ -348,7 +337,7 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
         "fit_constants": {"fit_fraction": fit_fraction, "n_hours": ou.N_HOURS,
                           "scale_epsilon": ou.SCALE_EPSILON, "moving_average_hours": ou.MOVING_AVERAGE_HOURS,
                           "sampling": "numpy.random.default_rng(seed).permutation over the catalogue sorted by stem"},
-        "versions": _versions(),
+        "versions": package_versions(DATASET_PACKAGES, python=False, missing="not installed"),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))

@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 from weatherfit.download_index import INDEX_NAME, DownloadIndex
 from weatherfit.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
                               fetch_file, publish, temp_path, utc_now)
-from weatherfit.checksums import sha256_file
+from weatherfit.provenance import sha256_file
 from weatherfit.paths import resolve_cache
 from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
                                 DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,

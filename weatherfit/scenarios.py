@@ -10,7 +10,6 @@ Three sets, defined by the JSON files in ``data/scenarios/``:
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from weatherfit.paths import DATA_DIR
+from weatherfit.provenance import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 SCENARIO_DIR: Path = DATA_DIR / "scenarios"
@@ -67,10 +67,10 @@ def scenario_files() -> dict[str, str]:
     out = {}
     for name in SCENARIO_SETS:
         path = SCENARIO_DIR / f"{name}.json"
-        out[str(path.relative_to(DATA_DIR.parent))] = hashlib.sha256(path.read_bytes()).hexdigest()
+        out[str(path.relative_to(DATA_DIR.parent))] = sha256_file(path)
     ds = DATA_DIR / _read("us120")["dataset"] / "configurations.npy"
     if ds.is_file():
-        out[str(ds.relative_to(DATA_DIR.parent))] = hashlib.sha256(ds.read_bytes()).hexdigest()
+        out[str(ds.relative_to(DATA_DIR.parent))] = sha256_file(ds)
     return out
 
 
