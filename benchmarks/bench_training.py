@@ -45,7 +45,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from training.policy import MCDropoutPolicy  # noqa: E402
 from training.rounds import CurriculumPPO, RoundDriver  # noqa: E402
-from training.train import HOURS_PER_DAY, DAYS_PER_YEAR, TrainConfig, train  # noqa: E402
+from training.train import TrainConfig, train  # noqa: E402
+from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY  # noqa: E402
 
 YEAR = HOURS_PER_DAY * DAYS_PER_YEAR
 

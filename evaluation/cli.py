@@ -16,11 +16,11 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from evaluation.episode import FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+from evaluation.episode import REWARD_AGGREGATIONS
+from evaluation.schema import FIDELITIES
 from training.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
-
-SCENARIO_SETS = ("phi0", "extreme", "us120")
+from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 
 
 def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:

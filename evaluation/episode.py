@@ -16,13 +16,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from evaluation.agents import AgentSpec, build_policy
+from evaluation.schema import FIDELITIES
 from evaluation.store import episode_key
 from training.building import DEFAULT_BUILDING
+from training.rollout import rollout
+from weatherfit.scenarios import WEATHER_MODES
 
-#: Simulation timesteps per hour of each fidelity (the paper: 1 h training, 15 min "Sim2Real").
-FIDELITIES = {"1h": 1, "15min": 4}
 REWARD_AGGREGATIONS = ("mean", "last")
-WEATHER_MODES = ("ou", "real")
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
 #: An upper estimate of one episode's wall time: start-up plus seconds per simulated day.
 #: Measured on the zoo's 4,692 episodes (2 cores): median 0.054 s/day at 1 h and 0.070 s/day
@@ -234,24 +234,12 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         _limit_threads()  # loading a trained agent imports torch
         env = _env_for(task)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}
-        obs, _ = env.reset(seed=int(task.eval_seed), options=options)
-        policy.reset()
-        rewards: list[float] = []
-        infos: list[dict] = []
-        actions: list = []
-        done = False
-        while not done:
-            action = policy.act(obs)
-            obs, reward, terminated, truncated, info = env.step(action)
-            rewards.append(float(reward))
-            infos.append(info)
-            if task.traces:
-                actions.append(action)
-            done = terminated or truncated
-        metrics = episode_metrics(rewards, infos)
+        played = rollout(policy.act, env, seed=int(task.eval_seed), options=options, after_reset=policy.reset,
+                         keep_actions=task.traces)
+        metrics = episode_metrics(played.rewards, played.infos)
         row = {**task.describe(), **metrics, "status": "ok", "wall_time_s": time.perf_counter() - t0,
                "finished_at": _now()}
-        traces = episode_traces(row, rewards, infos, actions) if task.traces else None
+        traces = episode_traces(row, played.rewards, played.infos, played.actions) if task.traces else None
         return EpisodeResult(row=row, traces=traces)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a recorded row
         _drop_env()

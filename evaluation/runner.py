@@ -20,7 +20,8 @@ from typing import Any
 import pandas as pd
 
 from evaluation.agents import AgentSpec
-from evaluation.episode import (FIDELITIES, EpisodeResult, EpisodeTask, default_timeout, failed_result,
+from evaluation.schema import FIDELITIES
+from evaluation.episode import (EpisodeResult, EpisodeTask, default_timeout, failed_result,
                                 run_episode)
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest

@@ -151,3 +151,124 @@ def rows_to_table(rows: list[dict], schema: pa.Schema = SCHEMA) -> pa.Table:
         if extra:
             raise ValueError(f"result row has columns outside the schema: {sorted(extra)}")
     return pa.Table.from_pylist([{n: r.get(n) for n in schema.names} for r in rows], schema=schema)
+
+
+# -- the vocabulary of the table and the checks a reader makes -----------------------------
+
+#: ``fidelity`` values: name -> EnergyPlus timesteps per hour (the paper: 1 h training,
+#: 15 min "Sim2Real").
+FIDELITIES: dict[str, int] = {"1h": 1, "15min": 4}
+#: ``status`` values.
+STATUSES: tuple[str, ...] = ("ok", "failed")
+#: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
+#: column a file lacks as nulls, so an absent column shows up here as empty values).
+REQUIRED_FILLED: tuple[str, ...] = (
+    "agent", "algo", "scenario_set", "scenario", "fidelity", "eval_seed", "steps",
+    "reward_mean", "energy_kwh", "comfort_violation_days", "status",
+)
+#: Columns read as floats.
+NUMERIC_COLUMNS: tuple[str, ...] = (
+    "steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
+    "comfort_penalty_mean", "comfort_violation_pct", "comfort_violation_days",
+    "ppd_mean_occupied", "wall_time_s", "latitude", "longitude",
+)
+#: Columns read as nullable integers.
+INTEGER_COLUMNS: tuple[str, ...] = ("train_seed", "eval_seed", "episode_days", "start_day")
+#: Columns read as strings (None where null).
+STRING_COLUMNS: tuple[str, ...] = ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather")
+
+
+class SchemaError(ValueError):
+    """An episodes table that breaks the contract (the message names the file, column and value)."""
+
+
+def _describe(row: pd.Series) -> str:
+    return f"{row['agent']}/{row['scenario']}/{row['fidelity']}/eval seed {row['eval_seed']}"
+
+
+def _typed(df: pd.DataFrame, path: object) -> pd.DataFrame:
+    """Strings, floats and nullable integers as the table's columns promise them."""
+    df = df.copy()
+    for col in STRING_COLUMNS:
+        df[col] = df[col].astype("str").where(df[col].notna(), None)
+    df["weather"] = df["weather"].fillna("ou")
+    for col in NUMERIC_COLUMNS:
+        try:
+            df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
+        except (TypeError, ValueError) as exc:
+            raise SchemaError(f"{path}: column {col!r} is not numeric ({exc}).") from exc
+    for col in INTEGER_COLUMNS:
+        values = pd.to_numeric(df[col], errors="coerce")
+        bad = df[col].notna() & (values.isna() | (values.fillna(0) % 1 != 0))
+        if bad.any():
+            raise SchemaError(
+                f"{path}: column {col!r} must hold integers (or be empty); got "
+                f"{df.loc[bad, col].iloc[0]!r} for {_describe(df[bad].iloc[0])}.")
+        df[col] = values.astype("Int64")
+    return df
+
+
+def _check_values(df: pd.DataFrame, path: object) -> None:
+    """Every categorical column holds known values; finished episodes have their columns filled."""
+    from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
+
+    for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", tuple(FIDELITIES)),
+                         ("status", STATUSES), ("weather", WEATHER_MODES)):
+        bad = sorted({str(v) for v in df[col]} - set(allowed))
+        if bad:
+            raise SchemaError(f"{path}: column {col!r} has value(s) {bad}; allowed: {list(allowed)}.")
+    ok = df["status"] == "ok"
+    for col in REQUIRED_FILLED:
+        empty = ok & df[col].isna()
+        if empty.any():
+            raise SchemaError(
+                f"{path}: column {col!r} is empty for {int(empty.sum())} finished episode(s) "
+                f"(first: {_describe(df[empty].iloc[0])}); re-run those episodes with the "
+                "current harness.")
+
+
+def _check_keys(df: pd.DataFrame, path: object) -> None:
+    """One algorithm per agent, one row per episode key."""
+    per_agent = df.groupby("agent")["algo"].nunique()
+    if (per_agent > 1).any():
+        raise SchemaError(
+            f"{path}: agent {per_agent[per_agent > 1].index[0]!r} appears with several algos; "
+            "each agent name must belong to one algorithm.")
+    key = [c for c in KEY_COLUMNS if c in df.columns]
+    counts = df.groupby(key, dropna=False).size()
+    if (counts > 1).any():
+        k = counts[counts > 1].index[0]
+        first = dict(zip(key, k if isinstance(k, tuple) else (k,), strict=True))
+        raise SchemaError(
+            f"{path}: episode {first['agent']}/{first['scenario']}/{first['fidelity']}/eval seed "
+            f"{first['eval_seed']} appears {int(counts.max())} times; each episode key must "
+            "appear once (compact the results folder again).")
+
+
+def validate_episodes(df: pd.DataFrame, path: object = "episodes") -> pd.DataFrame:
+    """Type and check an episodes table read from disk.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Rows as :func:`evaluation.load_results` returns them (every :data:`SCHEMA` column).
+    path : object
+        Where they came from (named in the error).
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy with metrics as float, integers as ``Int64``, ``weather`` defaulting to ``"ou"``,
+        the index reset.
+
+    Raises
+    ------
+    SchemaError
+        On a non-numeric metric, a non-integer seed, an unknown scenario set, fidelity,
+        status or weather, an empty required column in a finished episode, an agent with
+        several algorithms or a repeated episode key.
+    """
+    df = _typed(df, path)
+    _check_values(df, path)
+    _check_keys(df, path)
+    return df.reset_index(drop=True)

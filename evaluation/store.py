@@ -28,11 +28,10 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from evaluation.schema import KEY_COLUMNS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
+from evaluation.schema import KEY_COLUMNS, SCHEMA, STATUSES, TRACE_SCHEMA, rows_to_table, table_to_frame
 from weatherfit import atomic
 from weatherfit.atomic import atomic_path
 
-STATUSES = ("ok", "failed")
 COMPACTED_NAME = "episodes.parquet"
 KEY_HEX_CHARS = 16  # 64 bits: collisions are negligible for millions of episodes
 

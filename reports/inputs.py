@@ -12,24 +12,11 @@ from typing import Any
 
 import pandas as pd
 
+from evaluation.schema import FIDELITIES, SchemaError, validate_episodes
 from weatherfit.provenance import RunFileError, RunRecord, read_run, run_json_path
 
-#: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
-#: column a file lacks as nulls, so an absent column shows up here as empty values).
-REQUIRED_FILLED: tuple[str, ...] = (
-    "agent", "algo", "scenario_set", "scenario", "fidelity", "eval_seed", "steps",
-    "reward_mean", "energy_kwh", "comfort_violation_days", "status",
-)
-NUMERIC_COLUMNS: tuple[str, ...] = (
-    "steps", "reward_mean", "reward_sum", "energy_kwh", "mean_power_w", "power_penalty_mean",
-    "comfort_penalty_mean", "comfort_violation_pct", "comfort_violation_days",
-    "ppd_mean_occupied", "wall_time_s", "latitude", "longitude",
-)
-SCENARIO_SETS: tuple[str, ...] = ("phi0", "extreme", "us120")
-FIDELITIES: tuple[str, ...] = ("1h", "15min")
-STATUSES: tuple[str, ...] = ("ok", "failed")
-WEATHERS: tuple[str, ...] = ("ou", "real")
-
+__all__ = ["FIDELITIES", "ReportInputError", "Results", "RunInfo", "load_episodes", "load_results",
+           "load_run", "manifest_agents"]
 
 class ReportInputError(ValueError):
     """A results folder or file that cannot be turned into a report (the message says why)."""
@@ -68,10 +55,6 @@ class Results:
         return self.episodes[self.episodes["status"] != "ok"]
 
 
-def _describe(row: pd.Series) -> str:
-    return f"{row['agent']}/{row['scenario']}/{row['fidelity']}/eval seed {row['eval_seed']}"
-
-
 def load_episodes(results_dir: Path) -> pd.DataFrame:
     """Read a results folder's episodes with ``evaluation.load_results`` and validate them.
 
@@ -86,7 +69,6 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
         The evaluation schema; metrics as float, ``weather`` defaulting to ``"ou"``.
     """
     from evaluation.analysis import load_results as evaluation_load_results
-    from evaluation.schema import KEY_COLUMNS
 
     path = Path(results_dir) / "episodes.parquet"
     try:
@@ -97,52 +79,10 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
         raise ReportInputError(f"{path}: cannot be read as evaluation results ({exc}).") from exc
     if df.empty:
         raise ReportInputError(f"{path}: the episodes table has no rows.")
-    df = df.copy()
-    for col in ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather"):
-        df[col] = df[col].astype("str").where(df[col].notna(), None)
-    df["weather"] = df["weather"].fillna("ou")
-    for col in NUMERIC_COLUMNS:
-        try:
-            df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
-        except (TypeError, ValueError) as exc:
-            raise ReportInputError(f"{path}: column {col!r} is not numeric ({exc}).") from exc
-    for col in ("train_seed", "eval_seed", "episode_days", "start_day"):
-        values = pd.to_numeric(df[col], errors="coerce")
-        bad = df[col].notna() & (values.isna() | (values.fillna(0) % 1 != 0))
-        if bad.any():
-            raise ReportInputError(
-                f"{path}: column {col!r} must hold integers (or be empty); got "
-                f"{df.loc[bad, col].iloc[0]!r} for {_describe(df[bad].iloc[0])}.")
-        df[col] = values.astype("Int64")
-    for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", FIDELITIES),
-                         ("status", STATUSES), ("weather", WEATHERS)):
-        bad = sorted({str(v) for v in df[col]} - set(allowed))
-        if bad:
-            raise ReportInputError(
-                f"{path}: column {col!r} has value(s) {bad}; allowed: {list(allowed)}.")
-    ok = df["status"] == "ok"
-    for col in REQUIRED_FILLED:
-        empty = ok & df[col].isna()
-        if empty.any():
-            raise ReportInputError(
-                f"{path}: column {col!r} is empty for {int(empty.sum())} finished episode(s) "
-                f"(first: {_describe(df[empty].iloc[0])}); re-run those episodes with the "
-                "current harness.")
-    per_agent = df.groupby("agent")["algo"].nunique()
-    if (per_agent > 1).any():
-        raise ReportInputError(
-            f"{path}: agent {per_agent[per_agent > 1].index[0]!r} appears with several algos; "
-            "each agent name must belong to one algorithm.")
-    key = [c for c in KEY_COLUMNS if c in df.columns]
-    counts = df.groupby(key, dropna=False).size()
-    if (counts > 1).any():
-        k = counts[counts > 1].index[0]
-        first = dict(zip(key, k if isinstance(k, tuple) else (k,)))
-        raise ReportInputError(
-            f"{path}: episode {first['agent']}/{first['scenario']}/{first['fidelity']}/eval seed "
-            f"{first['eval_seed']} appears {int(counts.max())} times; each episode key must "
-            "appear once (compact the results folder again).")
-    return df.reset_index(drop=True)
+    try:
+        return validate_episodes(df, path)
+    except SchemaError as exc:
+        raise ReportInputError(str(exc)) from exc
 
 
 def _manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:

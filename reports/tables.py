@@ -6,7 +6,7 @@ import pandas as pd
 
 from reports import scopes, stats
 from reports.inputs import RunInfo
-from reports.style import SCENARIO_ORDER, UNTRAINED, algo_order, scenario_order
+from reports.style import SCENARIO_ORDER, algo_order, scenario_order
 
 #: Label of the "mean over the environments" group in per-scenario figures.
 MEAN_OF_SIX = "mean of 6"
@@ -245,8 +245,3 @@ def ou_vs_real(ok: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
                       "n_algos": len(g)})
     return _ordered(both[cols]), pd.DataFrame(
         agree, columns=["scenario", "spearman", "same_best", "n_algos"])
-
-
-def trained_algos(algos) -> list[str]:
-    """The algorithms that are trained (Sim2Real is about them)."""
-    return [a for a in algo_order(algos) if a not in UNTRAINED]

@@ -36,18 +36,12 @@ def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame
     """Run one episode and return one row per agent step (the step info)."""
     from tqdm import tqdm
 
-    obs, info = env.reset(seed=seed)
-    controller.reset()
-    rows = []
-    total = env.episode_steps
-    with tqdm(total=total, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
-        while True:
-            obs, reward, terminated, truncated, step_info = env.step(controller.act(obs))
-            rows.append({**step_info, "reward": reward})
-            bar.update()
-            if terminated or truncated:
-                break
-    return pd.DataFrame(rows)
+    from training.rollout import rollout
+
+    with tqdm(total=env.episode_steps, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
+        played = rollout(controller.act, env, seed=seed, after_reset=controller.reset, on_step=bar.update)
+    return pd.DataFrame([{**info, "reward": reward} for reward, info in zip(played.rewards, played.infos,
+                                                                            strict=True)])
 
 
 def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFrame:

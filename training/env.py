@@ -97,6 +97,7 @@ from training.weather import EpisodeWeatherWriter, base_at, config_to_level, lev
 from weatherfit.epw import read_epw
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
+from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
 
 __all__ = ["BuildingEnv", "EnergyPlusError", "Setpoints", "setpoints_to_action", "action_to_setpoints",
            "OBSERVATION_NAMES", "OBSERVATION_UNITS", "OBSERVATION_LOW", "OBSERVATION_HIGH"]
@@ -105,8 +106,6 @@ HEATING_RANGE = (15.0, 22.5)
 COOLING_RANGE = (22.5, 30.0)
 #: Setpoint limits in ``raw_setpoints`` mode, degC.
 RAW_SETPOINT_RANGE = (5.0, 40.0)
-HOURS_PER_DAY = 24
-DAYS_PER_YEAR = 365
 #: Parsed weather files kept per env (the base one plus a few scenario files).
 WEATHER_CACHE_SIZE = 4
 #: Stream id of the start-day draw (kept apart from the weather-noise stream).

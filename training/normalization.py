@@ -166,20 +166,6 @@ def build_normalizer(names: Sequence[str], space: gym.spaces.Box | None = None,
                                  tuple(found[v.name] for v in VARIABLES))
 
 
-def physical_to_level(weather: np.ndarray) -> np.ndarray:
-    """Five physical weather values (``VARIABLES`` order) -> φ in [0, 1]^5 (clipped)."""
-    lo = np.array([v.lower for v in VARIABLES])
-    hi = np.array([v.upper for v in VARIABLES])
-    return np.clip((np.asarray(weather, float) - lo) / (hi - lo), 0.0, 1.0)
-
-
-def level_to_physical(phi: np.ndarray) -> np.ndarray:
-    """φ -> the five physical weather values it stands for (``lo + φ (hi - lo)``)."""
-    lo = np.array([v.lower for v in VARIABLES])
-    hi = np.array([v.upper for v in VARIABLES])
-    return lo + np.asarray(phi, float) * (hi - lo)
-
-
 class NormalizeObservation(gym.ObservationWrapper):
     """Gymnasium wrapper: raw observation -> fixed-range [0, 1] observation.
 

@@ -48,11 +48,11 @@ from training.callbacks import fire_round_end, fire_update_end
 from training.curricula import LevelChoice, LevelContext, LevelSampler
 from training.normalization import ObservationNormalizer
 from training.plr import trajectory_score
+from weatherfit.variables import DAYS_PER_YEAR
 
 #: SeedSequence stream ids (kept apart from each other and from the env's own streams).
 EPISODE_SEED_STREAM = 0x5EED
 START_DAY_STREAM = 0xDA7
-DAYS_PER_YEAR = 365
 #: Tolerance of the check that the env applied exactly the chosen level.
 LEVEL_ATOL = 1e-9
 #: Consecutive failed rounds after which training gives up.

@@ -61,9 +61,8 @@ from training.run_lock import locked_run
 from training.train_eval import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
 from weatherfit.provenance import git_commit, package_versions, read_run, sha256_file, write_run
+from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
 
-HOURS_PER_DAY = 24
-DAYS_PER_YEAR = 365
 #: Sub-folder of a run holding its untrained policy as an agent folder.
 INITIAL_DIR = "initial"
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation

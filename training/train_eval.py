@@ -32,13 +32,9 @@ def curve_scenarios(sets: tuple[str, ...] = CURVE_SETS) -> list[Any]:
 def play_episode(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, *, seed: int,
                  options: dict[str, Any]) -> dict[str, float]:
     """One episode with ``act`` (normalised obs -> action); returns reward mean and sum."""
-    obs, _ = env.reset(seed=seed, options=options)
-    rewards: list[float] = []
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(act(obs))
-        rewards.append(float(reward))
-        if terminated or truncated:
-            break
+    from training.rollout import rollout
+
+    rewards = rollout(act, env, seed=seed, options=options).rewards
     return {"reward_mean": float(np.mean(rewards)), "reward_sum": float(np.sum(rewards)),
             "steps": len(rewards)}
 

@@ -35,9 +35,8 @@ import pandas as pd
 
 from weatherfit import atomic
 from weatherfit.ou import as_config, simulate
-from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, VARIABLES
+from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, HOURS_PER_YEAR, VARIABLES
 
-HOURS_PER_YEAR = 8760
 #: Bounds of the phi <-> mu mapping (the paper's bounds table), in VARIABLES order.
 LEVEL_LOWER = np.array([v.lower for v in VARIABLES])
 LEVEL_UPPER = np.array([v.upper for v in VARIABLES])
@@ -141,12 +140,6 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     dew = base["temp_dew"].to_numpy(float) + dew_point(t1, rh1) - dew_point(t0, rh0)
     out["temp_dew"] = np.round(np.clip(np.minimum(dew, t1), *EPW_TEMPERATURE_RANGE), 1)
     return out
-
-
-def describe(config: np.ndarray) -> dict[str, Any]:
-    """A configuration as ``{variable: [sigma, mu, tau]}`` (JSON friendly)."""
-    cfg = as_config(config)
-    return {v.name: [float(x) for x in cfg[k]] for k, v in enumerate(VARIABLES)}
 
 
 #: The fields :func:`perturb` changes, in file order, with how they are written (one decimal

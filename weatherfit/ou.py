@@ -18,14 +18,14 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.signal import lfilter
 
-from weatherfit.variables import HOUR_IN_YEARS, VARIABLE_NAMES
+from weatherfit.variables import HOUR_IN_YEARS, HOURS_PER_YEAR, VARIABLE_NAMES
 
 #: Fraction of pairs used to fit; the rest is held out for ``r2_heldout``.
 FIT_FRACTION: float = 0.8
 #: Smallest fit fraction accepted: about one week (175 h) of hourly pairs to regress on.
 MIN_FIT_FRACTION: float = 0.02
 #: Hours in the series the station fit assumes (dt = 1/N_HOURS).
-N_HOURS: int = 8760
+N_HOURS: int = HOURS_PER_YEAR
 #: Added to the base series' standard deviation before dividing (avoids 0/0).
 SCALE_EPSILON: float = 1e-7
 #: Trailing moving-average window of the base-environment fit, hours.

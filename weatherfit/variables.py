@@ -83,5 +83,9 @@ VARIABLE_NAMES: tuple[str, ...] = tuple(v.name for v in VARIABLES)
 EPW_COLUMNS: tuple[str, ...] = tuple(v.epw_field for v in VARIABLES)
 #: Order of the last axis of a configuration: Sinergym's ``weather_variability`` convention.
 PARAMETERS: tuple[str, ...] = ("sigma", "mu", "tau")
+#: The hourly year every weather file, fit and episode is laid on (TMY3: no leap day).
+HOURS_PER_DAY: int = 24
+DAYS_PER_YEAR: int = 365
+HOURS_PER_YEAR: int = HOURS_PER_DAY * DAYS_PER_YEAR
 #: One hour in the OU time unit (years).
-HOUR_IN_YEARS: float = 1.0 / 8760.0
+HOUR_IN_YEARS: float = 1.0 / HOURS_PER_YEAR
