@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo evaluate-zoo install browser test test-slow dataset evaluate benchmark report clean
+.PHONY: zoo evaluate-zoo install browser lint test test-slow dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -19,7 +19,12 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "note: install Chromium (Debian: apt-get install chromium) for the report browser test"; fi; }
 
-test:
+# ruff (pyproject [tool.ruff]: pycodestyle, pyflakes, bugbear, pyupgrade, complexity <= 15,
+# numpy docstrings) runs first, so CI fails on a lint error before the suite starts.
+lint:
+	$(PY) -m ruff check .
+
+test: lint
 	$(PY) -m pytest -q
 
 test-slow:

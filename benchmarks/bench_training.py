@@ -166,7 +166,8 @@ def level_generation(repeats: int = 3) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=2, help="PPO updates per run (26,280 steps each)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads of the one-run update (default: the training default)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads of the one-run update (default: the training default)")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-references", action="store_true")
     parser.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
@@ -211,7 +212,8 @@ def main() -> int:
         print(f"reference episode: reset {ref['env_reset_s']:.2f} s, annual episode {ref['env_episode_s']:.2f} s, "
               f"plain EnergyPlus {ref['plain_s']:.2f} s ({ref['env_episode_s'] / ref['plain_s']:.2f}x)")
     print(f"one run: {one['steps']:,} steps, update cycles {one['cycle_s']:.1f} s -> {one['steps_per_s']:.0f} steps/s; "
-          f"whole run {one['wall_s']:.1f} s incl. set-up {one['setup_s']:.1f} s -> {one['steps_per_s_wall']:.0f} steps/s")
+          f"whole run {one['wall_s']:.1f} s incl. set-up {one['setup_s']:.1f} s "
+          f"-> {one['steps_per_s_wall']:.0f} steps/s")
     if two is not None:
         print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
               f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate")

@@ -48,6 +48,7 @@ class AgentSpec:
 
     @property
     def is_baseline(self) -> bool:
+        """True for the rule-based and random controllers (no run folder)."""
         return self.path is None
 
 

@@ -1,4 +1,4 @@
-"""``python -m evaluation``: run evaluations and summarise results folders.
+r"""``python -m evaluation``: run evaluations and summarise results folders.
 
 Examples
 --------
@@ -60,6 +60,7 @@ def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m evaluation`` parser (subcommands run, summary, ...)."""
     p = OneLineParser(prog="python -m evaluation", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -74,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="results folder, e.g. results/NAME")
     r.add_argument("--executor", choices=["local", "ray"], default="local")
     r.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
-    r.add_argument("--workers", type=int_range(1, 1024), default=None, help="worker processes / CPUs (default: one per core)")
+    r.add_argument("--workers", type=int_range(1, 1024), default=None,
+                   help="worker processes / CPUs (default: one per core)")
     r.add_argument("--tasks-per-worker", type=positive_int, default=None,
                    help="episodes before a worker process is replaced (EnergyPlus leaks memory)")
     r.add_argument("--episode-days", type=day_of_year, default=None, help="days per episode (default: the full year)")
@@ -111,6 +113,7 @@ def _print_table(df: pd.DataFrame) -> None:
 
 
 def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Run ``python -m evaluation run`` from the parsed flags; returns the exit code."""
     from evaluation.agents import resolve_agents
     from evaluation.executors import DEFAULT_TASKS_PER_WORKER, make_executor
     from evaluation.runner import run_evaluation

@@ -76,7 +76,8 @@ class EpisodeTask:
         if self.fidelity not in FIDELITIES:
             raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {self.fidelity!r}")
         if self.reward_aggregation not in REWARD_AGGREGATIONS:
-            raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, got {self.reward_aggregation!r}")
+            raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, "
+                             f"got {self.reward_aggregation!r}")
         if self.weather not in WEATHER_MODES:
             raise ValueError(f"weather must be one of {WEATHER_MODES}, got {self.weather!r}")
         if self.episode_days is not None and not 1 <= self.episode_days <= 365:
@@ -99,6 +100,7 @@ class EpisodeTask:
 
     @property
     def key(self) -> str:
+        """The episode's key (hash of :meth:`key_fields`), its file name in the store."""
         return episode_key(self.key_fields())
 
     def describe(self) -> dict[str, object]:
@@ -130,7 +132,7 @@ def _float_or_none(x: object) -> float | None:
 
 
 def _now() -> str:
-    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
 def default_timeout(task: EpisodeTask) -> float:

@@ -26,7 +26,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -56,7 +56,7 @@ def _limit(timeout: float | Callable[[Any], float] | None, task: Any) -> float:
     return float(timeout(task) if callable(timeout) else timeout)
 
 
-def _timed_out(task: Any, limit: float, elapsed: float) -> "Outcome":
+def _timed_out(task: Any, limit: float, elapsed: float) -> Outcome:
     return Outcome(task, exception=EpisodeTimeout(
         f"the episode ran {elapsed:.0f} s, past its wall-clock limit of {limit:.0f} s; its worker "
         "was killed (raise the limit with --episode-timeout)"))
@@ -180,7 +180,7 @@ class LocalExecutor:
             deadlines: dict = {}
             broken = False
 
-            def begun(fut) -> float:
+            def begun(fut, futures=futures, deadlines=deadlines) -> float:
                 t = starts[futures[fut]] if starts is not None else 0.0
                 return t if t > 0 else deadlines[fut][0] + STARTUP_GRACE_S
 
@@ -201,37 +201,11 @@ class LocalExecutor:
                     done, _ = wait(futures, return_when=FIRST_COMPLETED,
                                    timeout=min(DEADLINE_POLL_S, max(0.0, next_deadline - now)))
                     if not done:
-                        now = time.monotonic()
-                        expired = [f for f in futures if now - begun(f) >= deadlines[f][1]]
-                        if not expired:
-                            continue
-                        for fut in expired:
-                            t0 = begun(fut)
-                            i = futures.pop(fut)
-                            _, lim = deadlines.pop(fut)
-                            yield _timed_out(tasks[i], lim, now - t0)
-                        # Kill the hung worker (and, unavoidably, its pool); rerun the others.
-                        self._kill_workers(pool)
-                        for fut in futures:
-                            source.appendleft(futures[fut])
-                        futures.clear()
-                        broken = True
-                        break
-                    for fut in done:
-                        i = futures.pop(fut)
-                        try:
-                            result = fut.result()
-                        except BrokenProcessPool as exc:
+                        if (yield from self._expire(pool, tasks, futures, deadlines, begun, source)):
                             broken = True
-                            if solo:
-                                yield Outcome(tasks[i], exception=WorkerDied(
-                                    f"the worker process died running this task alone, twice ({exc})"))
-                            else:
-                                suspects.append(i)
-                        except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable task or result
-                            yield Outcome(tasks[i], exception=exc)
-                        else:
-                            yield Outcome(tasks[i], result=result)
+                            break
+                        continue
+                    broken = yield from self._finished(done, tasks, futures, solo, suspects)
                     if broken:
                         suspects.extend(futures.values())
                         futures.clear()
@@ -240,6 +214,54 @@ class LocalExecutor:
                         break
             finally:
                 pool.shutdown(wait=not broken, cancel_futures=True)
+
+    def _expire(self, pool: ProcessPoolExecutor, tasks: Sequence[Any], futures: dict, deadlines: dict,
+                begun: Callable[[Any], float], source: deque) -> Generator[Outcome, None, bool]:
+        """Yield the tasks past their limit; True when there were any (their pool is then killed).
+
+        The other tasks in flight go back to the front of ``source`` to be run again.
+        """
+        now = time.monotonic()
+        expired = [f for f in futures if now - begun(f) >= deadlines[f][1]]
+        if not expired:
+            return False
+        for fut in expired:
+            t0 = begun(fut)
+            i = futures.pop(fut)
+            _, lim = deadlines.pop(fut)
+            yield _timed_out(tasks[i], lim, now - t0)
+        # Kill the hung worker (and, unavoidably, its pool); rerun the others.
+        self._kill_workers(pool)
+        for fut in futures:
+            source.appendleft(futures[fut])
+        futures.clear()
+        return True
+
+    @staticmethod
+    def _finished(done: set, tasks: Sequence[Any], futures: dict, solo: bool,
+                  suspects: deque) -> Generator[Outcome, None, bool]:
+        """Yield the outcomes of the ``done`` futures; True when the pool broke.
+
+        A task whose worker died is a suspect (appended to ``suspects``) unless it ran
+        alone, when its death is conclusive and yielded as :class:`WorkerDied`.
+        """
+        broken = False
+        for fut in done:
+            i = futures.pop(fut)
+            try:
+                result = fut.result()
+            except BrokenProcessPool as exc:
+                broken = True
+                if solo:
+                    yield Outcome(tasks[i], exception=WorkerDied(
+                        f"the worker process died running this task alone, twice ({exc})"))
+                else:
+                    suspects.append(i)
+            except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable task or result
+                yield Outcome(tasks[i], exception=exc)
+            else:
+                yield Outcome(tasks[i], result=result)
+        return broken
 
     @staticmethod
     def _kill_workers(pool: ProcessPoolExecutor) -> None:

@@ -28,12 +28,15 @@ class ManifestMismatch(ValueError):
 
 def now_iso() -> str:
     """Current UTC time, ISO 8601."""
-    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
 def scenario_record(scenario: Any) -> dict[str, Any]:
-    """Identity of one scenario: set, weather file name and hash, and the digest of those
-    plus its (5, 3) config (the config itself is in the hashed scenario files)."""
+    """Identity of one scenario: set, weather file name and hash, and a digest.
+
+    The digest covers those plus its (5, 3) config (the config itself is in the hashed
+    scenario files).
+    """
     weather = Path(scenario.weather)
     rec = {
         "scenario_set": scenario.scenario_set,

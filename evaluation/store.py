@@ -135,6 +135,7 @@ class ResultStore:
         return self.trace_path(fields).exists()
 
     def trace_path(self, fields: Mapping[str, object]) -> Path:
+        """Where the per-step traces of the episode with these key fields go."""
         return self.traces_dir / f"{readable_name(fields)}--{episode_key(fields)}.parquet"
 
     def read_episodes(self) -> pd.DataFrame:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
 
 import pandas as pd
@@ -156,7 +156,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     baselines = [a for a in algo_order(ok["algo"].unique()) if a not in ref_algos]
     ctx = sections.Context(
         reference=ref, baselines=baselines, runs=res.runs,
-        agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
+        agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"], strict=True)),
         energy_unit=_energy_unit(ok))
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -164,7 +164,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     normal_mode(staging, directory=True)  # mkdtemp makes it private (0700)
     try:
         w = Writer(staging)
-        now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
         doc = Document(f"weatherfit report: {res.path.name}",
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [

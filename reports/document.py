@@ -1,5 +1,8 @@
-"""A renderer-neutral report: a list of blocks that :mod:`reports.html` and
-:mod:`reports.markdown` both render, so the two outputs always carry the same content."""
+"""A renderer-neutral report: a list of blocks.
+
+:mod:`reports.html` and :mod:`reports.markdown` both render them, so the two outputs
+always carry the same content.
+"""
 from __future__ import annotations
 
 import re
@@ -23,6 +26,7 @@ class Heading:
 
     @property
     def anchor(self) -> str:
+        """The heading's HTML anchor (a slug of its text)."""
         return slug(self.text)
 
 

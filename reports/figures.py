@@ -57,7 +57,7 @@ def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str]) -> plt
     panels = [("phi0", "A. Base environment φ0"),
               ("handcrafted", f"B. Mean over {len(handcrafted)} handcrafted environments")]
     algos = algo_order(df["algo"].unique())
-    for ax, (panel, sub) in zip(axes, panels):
+    for ax, (panel, sub) in zip(axes, panels, strict=False):
         d = df[df["panel"] == panel]
         for algo in algos:
             g = d[d["algo"] == algo].sort_values("timesteps")
@@ -110,7 +110,7 @@ def _grouped_bars(ax, df: pd.DataFrame, groups: list[str], algos: list[str], fig
 def _dedupe_legend(ax, **kw) -> None:
     handles, labels = ax.get_legend_handles_labels()
     seen = {}
-    for h, lab in zip(handles, labels):
+    for h, lab in zip(handles, labels, strict=False):
         seen.setdefault(lab, h)
     ax.legend(seen.values(), seen.keys(), **kw)
 
@@ -121,7 +121,7 @@ def per_scenario_rewards(df: pd.DataFrame, title: str) -> plt.Figure:
     fig, axes = plt.subplots(len(fids), 1, figsize=(12, 4.2 * len(fids)), squeeze=False)
     algos = algo_order(df["algo"].unique())
     groups = scenario_order(df["scenario"].unique())
-    for ax, fid in zip(axes[:, 0], fids):
+    for ax, fid in zip(axes[:, 0], fids, strict=False):
         _grouped_bars(ax, df[df["fidelity"] == fid], groups, algos, "per_scenario_rewards",
                       {"fidelity": fid}, algos)
         ax.set_title(FIDELITY_LABELS[fid], fontsize=10, loc="left")

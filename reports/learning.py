@@ -1,4 +1,4 @@
-"""The learning proof: does a trained agent beat its own initial policy and the baselines?
+"""The learning proof: does a trained agent beat its own initial policy and the baselines.
 
 ``python -m reports learning results/learning --runs runs/learning/vanilla-s0 ... --out
 runs/learning`` reads the evaluation results of the trained runs, their untrained policies

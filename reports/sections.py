@@ -1,5 +1,8 @@
-"""The report's result sections (contents 2-9 of issue 7): each computes its table(s), draws its
-figure, writes both and returns the blocks that show them."""
+"""The report's result sections (contents 2-9 of issue 7).
+
+Each computes its table(s), draws its figure, writes both and returns the blocks that
+show them.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass

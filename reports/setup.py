@@ -116,8 +116,11 @@ def scenarios_table(res: Results) -> pd.DataFrame:
 
 
 def provenance(res: Results) -> list[str]:
-    """Where the scenarios came from: the manifest's file hashes checked against this checkout,
-    and the committed dataset's provenance record when the hashes match."""
+    """Where the scenarios came from.
+
+    The manifest's file hashes checked against this checkout, and the committed dataset's
+    provenance record when the hashes match.
+    """
     from weatherfit.paths import DATA_DIR
     from weatherfit.scenarios import scenario_files
 

@@ -98,8 +98,9 @@ def improvement_pairs(df: pd.DataFrame, agent: str, baseline: str,
 
 
 def drop_pairs(df: pd.DataFrame, who: str, metric: str = "reward_mean") -> pd.DataFrame:
-    """Per-pair Sim2Real drop (``evaluation.analysis.sim2real_drop(per="pair")``) of one
-    algorithm or agent, with units; empty when it lacks a fidelity.
+    """Per-pair Sim2Real drop of one algorithm or agent, with units.
+
+    ``evaluation.analysis.sim2real_drop(per="pair")``; empty when it lacks a fidelity.
 
     Returns
     -------

@@ -82,7 +82,7 @@ def training_curves(runs: dict[str, RunInfo], agent_algo: dict[str, str],
             n = mat.shape[0]
             sem = mat.std(axis=0, ddof=1) / np.sqrt(n) if n >= 2 else np.full(len(grid), np.nan)
             rows += [{"panel": panel, "algo": algo, "timesteps": t, "mean": m, "sem": e,
-                      "n_seeds": n} for t, m, e in zip(grid, mat.mean(axis=0), sem)]
+                      "n_seeds": n} for t, m, e in zip(grid, mat.mean(axis=0), sem, strict=False)]
     df = pd.DataFrame(rows, columns=["panel", "algo", "timesteps", "mean", "sem", "n_seeds"])
     return _ordered(df, None), common
 

@@ -1,5 +1,7 @@
-"""Figure titles: a conclusion only when the numbers support it (95 % Welch intervals), else a
-neutral description that says no clear conclusion was found."""
+"""Figure titles: a conclusion only when the numbers support it (95 % Welch intervals).
+
+Else a neutral description that says no clear conclusion was found.
+"""
 from __future__ import annotations
 
 import numpy as np

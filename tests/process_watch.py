@@ -55,7 +55,7 @@ class DescendantWatch:
             self.seen.update(descendants(self.root))
             self._stop.wait(self.interval)
 
-    def __enter__(self) -> "DescendantWatch":
+    def __enter__(self) -> DescendantWatch:
         self._thread.start()
         return self
 

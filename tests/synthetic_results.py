@@ -43,6 +43,34 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _scenarios(rng: np.random.Generator, n_stations: int) -> list[tuple]:
+    """(set, name, base reward, (lat, lon) or None) of phi0, the extremes and the stations."""
+    stations = []
+    for i in range(n_stations):
+        st = STATES[i % len(STATES)]
+        lat = float(rng.uniform(25.5, 48.5))
+        lon = float(rng.uniform(-123.5, -69.0))
+        stations.append((f"USA_{st}_Station{i:03d}.{720000 + i}_TMY3", lat, lon))
+    scenarios = [("phi0", "phi0", BASE_REWARD["phi0"], None)]
+    scenarios += [("extreme", s, BASE_REWARD[s], None) for s in EXTREMES]
+    for st, lat, lon in stations:
+        # colder (northern) climates cost more heating; a little station-specific spread
+        base = -0.42 * (1.0 + 0.025 * abs(lat - 32.0)) * float(rng.lognormal(0, 0.08))
+        scenarios.append(("us120", st, base, (lat, lon)))
+    return scenarios
+
+
+def _agents(algos: tuple[str, ...], train_seeds: tuple[int, ...]) -> list[tuple]:
+    """(agent, algo, train seed or None): one agent per seed of a trained algorithm."""
+    agents = []
+    for algo in algos:
+        if algo in ("rbc", "random"):
+            agents.append((algo, algo, None))
+        else:
+            agents += [(f"{algo}_s{s}", algo, s) for s in train_seeds]
+    return agents
+
+
 def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int = 120,
                            algos: tuple[str, ...] = TRAINED + ("rbc", "random"),
                            train_seeds: tuple[int, ...] = (0, 1, 2),
@@ -100,25 +128,9 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
     results.mkdir(parents=True, exist_ok=True)
     days_run = 365 if episode_days is None else int(episode_days)
     hours = 24 * days_run
-    stations = []
-    for i in range(n_stations):
-        st = STATES[i % len(STATES)]
-        lat = float(rng.uniform(25.5, 48.5))
-        lon = float(rng.uniform(-123.5, -69.0))
-        stations.append((f"USA_{st}_Station{i:03d}.{720000 + i}_TMY3", lat, lon))
-    scenarios = [("phi0", "phi0", BASE_REWARD["phi0"], None)]
-    scenarios += [("extreme", s, BASE_REWARD[s], None) for s in EXTREMES]
-    for st, lat, lon in stations:
-        # colder (northern) climates cost more heating; a little station-specific spread
-        base = -0.42 * (1.0 + 0.025 * abs(lat - 32.0)) * float(rng.lognormal(0, 0.08))
-        scenarios.append(("us120", st, base, (lat, lon)))
+    scenarios = _scenarios(rng, n_stations)
     # per (algo, scenario) cost jitter: agents are not uniformly better everywhere
-    agents = []
-    for algo in algos:
-        if algo in ("rbc", "random"):
-            agents.append((algo, algo, None))
-        else:
-            agents += [(f"{algo}_s{s}", algo, s) for s in train_seeds]
+    agents = _agents(algos, train_seeds)
     seed_effect = {a: float(rng.normal(0, seed_sd)) for a, _, s in agents if s is not None}
     rows = []
     weathers = ["ou"] + (["real"] if include_real else [])

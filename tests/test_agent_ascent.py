@@ -123,7 +123,8 @@ def test_diagnostics_at_phi0_and_at_the_end():
     assert r.distance == pytest.approx(dist, rel=1e-5)
     assert r.regulariser == pytest.approx(0.5 * dist, rel=1e-5)
     d = r.diagnostics()
-    assert d["ascent_uncertainty_end"] == r.uncertainty[-1] == pytest.approx(float(((torch.as_tensor(r.phi) - c) ** 2).sum()), rel=1e-5)
+    expected = float(((torch.as_tensor(r.phi) - c) ** 2).sum())
+    assert d["ascent_uncertainty_end"] == r.uncertainty[-1] == pytest.approx(expected, rel=1e-5)
 
 
 def test_diagnostics_leave_the_ascents_dropout_draws_unchanged():

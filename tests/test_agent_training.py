@@ -104,7 +104,7 @@ def test_robust_plr_new_level_rounds_leave_params_and_optimizer_untouched(tmp_pa
     run(tmp_path, "rplr", 10, seed=4, curriculum=CurriculumConfig(n_plr=6), round_hook=hook)
     kinds = [u for u, _, _ in snaps]
     assert kinds[0] is False and True in kinds
-    pairs = list(zip(snaps, snaps[1:]))
+    pairs = list(zip(snaps, snaps[1:], strict=False))
     # at least one new-level round *after* an update, when Adam has state to disturb
     assert any(prev[0] and not cur[0] for prev, cur in pairs)
     for prev, cur in pairs:
@@ -202,9 +202,9 @@ def test_a_round_energyplus_cannot_finish_is_discarded_and_training_goes_on(tmp_
     assert sum(r["status"] == "ok" for r in rows) == 8  # the budget counts completed episodes only
     info = json.loads((out / "run.json").read_text())
     assert info["num_timesteps"] == 24 * 8 and info["status"] == "complete"
-    for prev, cur in zip(snaps, snaps[1:]):
+    for prev, cur in zip(snaps, snaps[1:], strict=False):
         if cur[0]:  # a failed round changes nothing
-            assert cur[1] == prev[1] and all(torch.equal(a, b) for a, b in zip(prev[2], cur[2]))
+            assert cur[1] == prev[1] and all(torch.equal(a, b) for a, b in zip(prev[2], cur[2], strict=False))
 
 
 def test_levels_csv_records_the_ascent_diagnostics(tmp_path):

@@ -64,7 +64,7 @@ def test_energyplus_catalogue_from_replica(site, tmp_path):
     df = catalog(base_url=site.url, cache=tmp_path)
     assert list(df["title"]) == [s.title for s in site.stations]  # USA TMY3 only, sorted
     assert df.attrs["how"] == "fetched" and df.attrs["catalog_url"] == site.url + GEOJSON
-    for st, row in zip(site.stations, df.itertuples()):
+    for st, row in zip(site.stations, df.itertuples(), strict=False):
         assert (row.state, row.wmo, row.country, row.dataset) == (st.state, st.wmo, "USA", "TMY3")
         assert row.latitude == pytest.approx(st.latitude, abs=0.006)
         assert row.longitude == pytest.approx(st.longitude, abs=0.006)

@@ -118,7 +118,8 @@ def test_local_source_reads_gz_zip_and_dedupes(tmp_path, packaged_weather):
     (tmp_path / "a" / (files[0].name + ".gz")).write_bytes(gzip.compress(files[0].read_bytes()))
     shutil.copy(files[1], tmp_path / files[1].name)
     entries = LocalSource(tmp_path).us_tmy3()
-    assert len(entries) == 2 and set(entries["state"]) <= {"AZ", "CA", "CO", "FL", "GA", "IL", "MN", "NY", "TX", "VA", "WA", "WI", "MD", "NV", "OR"}
+    assert len(entries) == 2 and set(entries["state"]) <= {"AZ", "CA", "CO", "FL", "GA", "IL", "MN", "NY", "TX", "VA",
+                                                           "WA", "WI", "MD", "NV", "OR"}
     assert entries["wmo"].str.fullmatch(r"\d{6}").all()
 
 

@@ -58,7 +58,7 @@ def test_full_crawl_gets_each_station_once_with_the_right_sha256(make_site, mani
     paths = [r.path for r in site.file_requests()]
     assert len(paths) == 200 and set(paths) == {st.s3_path("epw") for st in site.stations}
     assert all(r.status == 200 for r in site.file_requests())
-    assert dict(zip(out["title"], out["sha256"])) == manifest
+    assert dict(zip(out["title"], out["sha256"], strict=True)) == manifest
     assert len(assert_clean(tmp_path / "d", manifest)) == 200
     with sqlite3.connect(tmp_path / INDEX_NAME) as db:
         rows = db.execute("SELECT url, path, sha256, bytes, http_status, status, fetched_at "
@@ -351,7 +351,7 @@ def test_rate_limit_holds_on_the_server_side(make_site, tmp_path, monkeypatch):
     slots.sort()
     assert len(starts) == 11 and len(slots) == len(starts)  # one slot per attempt
     eps = 1e-3
-    assert all(b - a >= 1 / rate - eps for a, b in zip(slots, slots[1:])), np.diff(slots)
+    assert all(b - a >= 1 / rate - eps for a, b in zip(slots, slots[1:], strict=False)), np.diff(slots)
     # the k-th request the server saw started no earlier than the k-th slot
     latency = np.array(starts) - np.array(slots)
     assert latency.min() >= -eps, latency

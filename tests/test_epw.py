@@ -133,9 +133,9 @@ def test_leap_year_accepted(tmp_path, epw_text):
     lines = _lines(epw_text)
     header, data = lines[:8], lines[8:]
     # Insert Feb 29 (24 rows) after Feb 28, into a file of one calendar year (2004).
-    feb28_end = next(i for i, l in enumerate(data) if l.split(",")[1:4] == ["2", "28", "24"])
-    feb29 = [",".join(["2004", "2", "29"] + l.split(",")[3:]) for l in data[feb28_end - 23:feb28_end + 1]]
-    data = [",".join(["2004"] + l.split(",")[1:]) for l in data]
+    feb28_end = next(i for i, line in enumerate(data) if line.split(",")[1:4] == ["2", "28", "24"])
+    feb29 = [",".join(["2004", "2", "29"] + line.split(",")[3:]) for line in data[feb28_end - 23:feb28_end + 1]]
+    data = [",".join(["2004"] + line.split(",")[1:]) for line in data]
     data = data[:feb28_end + 1] + feb29 + data[feb28_end + 1:]
     df, _ = read_epw(_write(tmp_path, header + data))
     assert len(df) == 8784 and df.index.is_unique and df.index[0].year == 2004

@@ -51,7 +51,8 @@ def local_run(tmp_path_factory):
     """
     out = tmp_path_factory.mktemp("real") / "local"
     res = cli("run", "--agents", "rbc", "random", "--scenarios", "phi0", "cold_snap", "--fidelity", "1h", "15min",
-              "--seeds", "3", "--episode-days", "2", "--start-day", "10", "--workers", "2", "--traces", "--out", str(out), timeout=600)
+              "--seeds", "3", "--episode-days", "2", "--start-day", "10", "--workers", "2", "--traces",
+              "--out", str(out), timeout=600)
     assert res.returncode == 0, res.stderr
     return out, res
 

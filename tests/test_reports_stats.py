@@ -212,7 +212,7 @@ def test_training_curves_average_seeds_and_leave_gaps_for_failed_evaluations():
 
     def curve(times, phi0, drought):
         rows = []
-        for t, p, d in zip(times, phi0, drought):
+        for t, p, d in zip(times, phi0, drought, strict=False):
             rows += [{"timesteps": t, "episode": 0, "scenario": "phi0", "reward_mean": p},
                      {"timesteps": t, "episode": 0, "scenario": "drought", "reward_mean": d}]
         return pd.DataFrame(rows)

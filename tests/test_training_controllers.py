@@ -64,7 +64,8 @@ def test_daily_summary_sums_energy_per_day():
 
     steps = pd.DataFrame({"month": [1] * 3 + [1] * 2, "day": [1, 1, 1, 2, 2], "power_w": [1000.0, 2000, 0, 500, 500],
                           "comfort_violation": [True, False, False, True, True], "ppd": [30, 10, 50, 25, 25],
-                          "occupants": [5, 5, 0, 1, 1], "outdoor_temp": [1, 2, 3, 4, 5], "reward": [-1, -1, -1, -2, -2]})
+                          "occupants": [5, 5, 0, 1, 1], "outdoor_temp": [1, 2, 3, 4, 5],
+                          "reward": [-1, -1, -1, -2, -2]})
     table = daily_summary(steps)
     assert table["energy_kwh"].tolist() == [3.0, 1.0]
     assert table["violation_hours"].tolist() == [1, 2]

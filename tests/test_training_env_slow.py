@@ -2,7 +2,6 @@
 import resource
 import time
 
-import numpy as np
 import pytest
 
 from training.controllers import make_controller

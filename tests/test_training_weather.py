@@ -120,6 +120,7 @@ def test_the_episode_writer_writes_what_write_epw_writes(base, tmp_path):
         slow = write_epw(frame, meta, tmp_path / "slow.epw")
         assert fast.read_bytes() == slow.read_bytes()
     hot = perturb(df, np.tile([5.0, 30.0, 0.01], (5, 1)), 1, 0)  # clipped values too
-    assert writer.write(hot, tmp_path / "fast.epw").read_bytes() == write_epw(hot, meta, tmp_path / "s.epw").read_bytes()
+    fast = writer.write(hot, tmp_path / "fast.epw").read_bytes()
+    assert fast == write_epw(hot, meta, tmp_path / "s.epw").read_bytes()
     with pytest.raises(ValueError, match="rows"):
         writer.write(df.iloc[:100], tmp_path / "short.epw")

@@ -95,7 +95,7 @@ def check_hidden_sizes(sizes: Any, n_obs: int, n_act: int, where: Path) -> tuple
         raise ValueError(f"{where}: observation/action sizes {n_obs}/{n_act} are out of range")
     # Actor and critic trunks (at most two), the action mean and the value head.
     widths = [n_obs, *sizes]
-    trunk = sum((a + 1) * b for a, b in zip(widths, widths[1:]))
+    trunk = sum((a + 1) * b for a, b in zip(widths, widths[1:], strict=False))
     params = 2 * trunk + (sizes[-1] + 1) * (n_act + 1) + n_act
     if 4 * params > MAX_POLICY_BYTES:
         raise ValueError(f"{where}: policy_kwargs.hidden_sizes {list(sizes)} make a network of about "

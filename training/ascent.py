@@ -27,7 +27,7 @@ The environment clips φ at reset as a second line of defence.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 import cooper
 import numpy as np
@@ -102,11 +102,13 @@ class ProjectedExtraAdam(cooper.optim.ExtraAdam):
             for p in group["params"]:
                 p.data = torch.maximum(torch.minimum(p.data, self._ub), self._lb)
 
-    def extrapolation(self) -> None:  # noqa: D102
+    def extrapolation(self) -> None:
+        """Cooper's extrapolation step, then the projection onto [0, 1]^5."""
         super().extrapolation()
         self._project()
 
-    def step(self, closure=None):  # noqa: D102
+    def step(self, closure=None):
+        """Cooper's update step, then the projection onto [0, 1]^5."""
         loss = super().step(closure)
         self._project()
         return loss
@@ -125,7 +127,8 @@ class LevelAscentProblem(cooper.ConstrainedMinimizationProblem):
                                         formulation_type=cooper.formulations.Lagrangian,
                                         multiplier=multiplier)
 
-    def compute_cmp_state(self, phi: torch.Tensor) -> cooper.CMPState:  # noqa: D102
+    def compute_cmp_state(self, phi: torch.Tensor) -> cooper.CMPState:
+        """The objective (negative uncertainty plus the regulariser) and the box constraints at ``phi``."""
         objective, uncertainty = self._objective(phi)
         violation = torch.cat([self.lb - phi, phi - self.ub])
         return cooper.CMPState(loss=-objective,

@@ -6,7 +6,8 @@ in flight, so it holds everything the future depends on:
 * ``policy.pt`` / ``optimizer.pt``: the policy's and Adam's state dicts;
 * ``torch_rng.pt``: torch's CPU generator (action sampling, dropout masks, ascent);
 * ``state.json``: timestep and update counters, the curriculum (buffer, counters, its
-  RNG), numpy's global RNG (SB3's minibatch permutations; the RLlib loss draws them from torch's), Python's ``random``, SB3's
+  RNG), numpy's global RNG (SB3's minibatch permutations; the RLlib loss draws them from
+  torch's), Python's ``random``, SB3's
   episode-info window (logging), the PPO subclass's adaptive state (the KL penalty's
   coefficient) and the number of rows of each CSV at that point.
 

@@ -12,7 +12,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -57,6 +57,7 @@ def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFr
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``python -m training simulate``: one baseline episode, a per-day table and a summary line."""
     from training.controllers import make_controller
     from training.env import BuildingEnv
 
@@ -93,6 +94,7 @@ def building_header(env) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m training`` parser (simulate, train, sweep)."""
     parser = OneLineParser(prog="python -m training", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
@@ -122,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m training``; ``--algo ...`` without a subcommand means ``train``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0].startswith("--") and argv[0] != "--help":
         argv = ["train", *argv]  # `python -m training --algo ...` is the train command

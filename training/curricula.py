@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import abc
 from dataclasses import asdict, dataclass
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -114,7 +115,7 @@ class CurriculumConfig:
     project: bool = True
     dual_lr: float | None = None
 
-    def resolved(self, algo: str) -> "CurriculumConfig":
+    def resolved(self, algo: str) -> CurriculumConfig:
         """A copy with the algorithm's PLR defaults filled in."""
         d = asdict(self)
         defaults = PLR_DEFAULTS.get(algo, {})
@@ -183,7 +184,8 @@ class VanillaSampler(LevelSampler):
 
     name = "vanilla"
 
-    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
+        """``n`` base-level episodes (vanilla PPO)."""
         return [LevelChoice(self._take_episode(), None, "base") for _ in range(n)]
 
 
@@ -192,7 +194,8 @@ class DomainRandomizationSampler(LevelSampler):
 
     name = "dr"
 
-    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
+        """``n`` levels drawn uniformly from [0, 1]^5 (domain randomisation)."""
         return [LevelChoice(self._take_episode(), self.rng.uniform(0.0, 1.0, N_LEVEL_DIMS), "uniform")
                 for _ in range(n)]
 
@@ -217,7 +220,8 @@ class ActiveRLSampler(LevelSampler):
         super().__init__(seed)
         self.config = config or CurriculumConfig()
 
-    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
+        """``n`` levels made by uncertainty ascent from each episode's s0 (ActiveRL)."""
         out = []
         for j in range(n):
             result = _ascent_level(self.config, context, j)
@@ -268,21 +272,24 @@ class PLRSampler(LevelSampler):
     def _decide(self) -> bool:
         return bool(self.rng.random() < self.buffer.replay_probability())
 
-    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:  # noqa: D102
+    def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
+        """``n`` levels: replays from the buffer or new ones (uniform or ascent), as PLR decides."""
         if self.robust:
             replay = self._decide()
             return [self._replay() if replay else self._new(context, j) for j in range(n)]
         return [self._replay() if self._decide() else self._new(context, j) for j in range(n)]
 
     def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
-        """Replays: replace the level's score. New levels: enter the buffer, scored, with
+        """Record the round's scores in the buffer.
+
+        Replays: replace the level's score. New levels: enter the buffer, scored, with
         the start day they were played from (their anchor).
 
         A level replayed in several environments of one round gets the mean score.
         """
         super().record(choices, scores)
         replay_scores: dict[int, list[float]] = {}
-        for choice, score in zip(choices, scores):
+        for choice, score in zip(choices, scores, strict=True):
             if not np.isfinite(score):
                 raise ValueError(f"episode {choice.episode}: non-finite score {score}")
             if choice.replayed:
@@ -293,12 +300,14 @@ class PLRSampler(LevelSampler):
         for index, values in replay_scores.items():
             self.buffer.set_score(index, float(np.mean(values)))
 
-    def state_dict(self) -> dict[str, Any]:  # noqa: D102
+    def state_dict(self) -> dict[str, Any]:
+        """The sampler's state with the level buffer's."""
         state = super().state_dict()
         state["buffer"] = self.buffer.state_dict()
         return state
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:  # noqa: D102
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output."""
         super().load_state_dict(state)
         self.buffer.load_state_dict(state["buffer"])
 

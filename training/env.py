@@ -84,7 +84,8 @@ import shutil
 import tempfile
 import uuid
 from pathlib import Path
-from typing import Any, Callable, Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple
+from collections.abc import Callable, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -329,8 +330,10 @@ class BuildingEnv(gym.Env):
 
     @property
     def observation_ranges(self) -> dict[str, tuple[float, float]]:
-        """Building-specific physical ranges by observation name, for the normaliser
-        (:func:`design_ranges`: the observed zones' design occupancy)."""
+        """Building-specific physical ranges by observation name, for the normaliser.
+
+        :func:`design_ranges`: the observed zones' design occupancy.
+        """
         return design_ranges(self._load_model(), self.building.observed_zones)
 
     def _ensure_model(self) -> None:
@@ -359,9 +362,11 @@ class BuildingEnv(gym.Env):
         return sensors, actuators
 
     def _substep_sensors(self) -> list[int]:
-        """Sensors the per-sub-step quantities need (reward inputs and :attr:`substeps`): the
-        outdoor dry-bulb, the zones' setpoints, air temperature, occupants and PPD, the power.
-        The observation's other entries come from the last sub-step alone."""
+        """Sensors the per-sub-step quantities need (reward inputs and :attr:`substeps`).
+
+        The outdoor dry-bulb, the zones' setpoints, air temperature, occupants and PPD, the
+        power. The observation's other entries come from the last sub-step alone.
+        """
         n = len(self.sensed_zones)
         z0, p0 = len(SITE_VARIABLES), len(SITE_VARIABLES) + len(ZONE_VARIABLES) * n
         idx = [0, len(self._sensors) - 1]
@@ -382,6 +387,12 @@ class BuildingEnv(gym.Env):
     # -- Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: a new EnergyPlus run on this episode's weather, warmed up.
+
+        Options ``level`` or ``config``, ``weather_path`` and ``start_day`` choose the episode;
+        ``seed`` fixes its OU noise. Returns the first observation and the info
+        (``level``, ``config``, ``seed``, ``start_day``, ...).
+        """
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - {"config", "level", "weather_path", "start_day"}
@@ -476,6 +487,7 @@ class BuildingEnv(gym.Env):
 
     def step(self, action: Sequence[float] | np.ndarray
              ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply the setpoints for one hour (held over its sub-steps) and return the transition."""
         if self._sim is None or self._sim.done:
             raise RuntimeError("call reset() before step() (the episode has ended or not started)")
         heating, cooling = self._setpoints(action)

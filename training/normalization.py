@@ -15,7 +15,7 @@ normalised weather part of the first observation, so the map must not drift in t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -113,7 +113,7 @@ class ObservationNormalizer:
                 "weather_index": list(self.weather_index)}
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "ObservationNormalizer":
+    def from_dict(cls, d: Mapping) -> ObservationNormalizer:
         """Inverse of :meth:`to_dict`."""
         return cls(tuple(d["names"]), np.asarray(d["low"], float), np.asarray(d["high"], float),
                    tuple(int(i) for i in d["weather_index"]))
@@ -177,7 +177,7 @@ class NormalizeObservation(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, normalizer: ObservationNormalizer | None = None) -> None:
         super().__init__(env)
-        names = tuple(getattr(env.unwrapped, "observation_names"))
+        names = tuple(env.unwrapped.observation_names)
         # The env's building-specific ranges (e.g. the observed zone's design occupancy).
         ranges = getattr(env.unwrapped, "observation_ranges", None)
         self.normalizer = normalizer or build_normalizer(names, env.observation_space, ranges)

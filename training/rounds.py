@@ -31,7 +31,8 @@ completed rounds) and writes the episodes to levels.csv with status ``failed`` /
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import math
 
@@ -99,7 +100,8 @@ class ExplicitLevelReset(gym.Wrapper):
     def _placeholder(self) -> np.ndarray:
         return np.zeros(self.observation_space.shape, self.observation_space.dtype)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: D102
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start the episode the options choose; without options defer (placeholder, no run)."""
         if not options:
             self.pending = True
             return self._placeholder(), {"deferred": True}
@@ -118,7 +120,8 @@ class ExplicitLevelReset(gym.Wrapper):
         self.pending = False
         return obs, info
 
-    def step(self, action):  # noqa: D102
+    def step(self, action):
+        """Step the env; after an EnergyPlus failure an inert transition, before a real reset an error."""
         if self.failure is not None:
             return self._placeholder(), 0.0, False, False, {}
         if self.pending:
@@ -199,13 +202,13 @@ class RoundDriver:
         s0[list(self.normalizer.weather_index)] = np.asarray(self.base_level_fn(day), np.float32)
         if self.calendar_fn is not None and self.episode_days is not None:
             names = self.normalizer.names
-            for name, value in zip(("month", "day", "hour", "day_of_week"), self.calendar_fn(day)):
+            for name, value in zip(("month", "day", "hour", "day_of_week"), self.calendar_fn(day), strict=False):
                 if name in names:
                     i = names.index(name)
                     s0[i] = self.normalizer.normalize_entry(i, value)
         return s0
 
-    def begin_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:
+    def begin_round(self, model: CurriculumPPO, env: VecEnv) -> RoundRecord:
         """Choose the round's levels and reset every env with its own."""
         n = env.num_envs
         first = self.curriculum.episode
@@ -235,7 +238,7 @@ class RoundDriver:
         env.set_options(options)
         obs = env.reset()
         infos = list(env.reset_infos)
-        for c, info, opt in zip(choices, infos, options):
+        for c, info, opt in zip(choices, infos, options, strict=True):
             if info.get("deferred"):
                 raise RuntimeError(f"episode {c.episode}: the env deferred an explicit reset")
             if "energyplus_error" in info:  # died in the warm-up: end_round discards the round
@@ -255,7 +258,7 @@ class RoundDriver:
                                    first_weather=self.normalizer.phi(np.asarray(obs)))
         return self.current
 
-    def end_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:
+    def end_round(self, model: CurriculumPPO, env: VecEnv) -> RoundRecord:
         """Check the rollout was one whole episode per env; score and record each."""
         rec, buf = self.current, model.rollout_buffer
         n = buf.n_envs
@@ -421,7 +424,8 @@ class CurriculumPPO(PPO):
         if n is not None and th.get_num_threads() != n:
             th.set_num_threads(n)
 
-    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):  # noqa: D102
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):
+        """One round: choose and hand over the levels, play one episode per env, score them."""
         if self.driver is None:
             raise RuntimeError("CurriculumPPO.driver is not set")
         if self._stop:
@@ -434,7 +438,8 @@ class CurriculumPPO(PPO):
             fire_round_end(callback, self.driver.end_round(self, env))
         return ok
 
-    def train(self) -> None:  # noqa: D102
+    def train(self) -> None:
+        """Update θ (unless the round says not to), then fire the round callbacks' update event."""
         rec = self.driver.current if self.driver is not None else None
         if rec is not None and not rec.updated:
             # Robust PLR: the new-level round is scored but θ and the optimiser state
@@ -488,7 +493,7 @@ class CurriculumPPO(PPO):
         sums = th.zeros(len(names))
         count = 0
         stop = False
-        for epoch in range(self.n_epochs):
+        for _epoch in range(self.n_epochs):
             perm = th.randperm(n)
             for b in range(n_batches):
                 idx = perm[b * bs:(b + 1) * bs]
@@ -514,7 +519,7 @@ class CurriculumPPO(PPO):
             self._n_updates += 1
             if stop:
                 break
-        means = dict(zip(names, (sums / max(count, 1)).tolist()))
+        means = dict(zip(names, (sums / max(count, 1)).tolist(), strict=True))
         used = self.kl_coef
         if self.kl_coef > 0.0:
             self.kl_coef = adapt_kl_coef(self.kl_coef, means["kl"], self.kl_target)

@@ -98,7 +98,8 @@ def truncate_rows(path: Path, n_rows: int) -> None:
 class ResumableCSVOutputFormat(CSVOutputFormat):
     """SB3's CSV logger, continuing an existing progress.csv instead of overwriting it."""
 
-    def __init__(self, filename: str) -> None:  # noqa: D107 - same as the parent's
+    def __init__(self, filename: str) -> None:
+        """Open ``filename``, continuing it (same header) when it already has rows."""
         path = Path(filename)
         if path.exists() and path.stat().st_size > 0:
             self.file = open(path, "r+")

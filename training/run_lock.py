@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
+from collections.abc import Callable
 
 from weatherfit.locks import LOCK_NAME, FolderLock, is_locked
 

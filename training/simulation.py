@@ -30,7 +30,8 @@ import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,7 +46,7 @@ ERR_EXCERPT_LINES = 40
 KIND_RUN_PERIOD_WEATHER = 3
 
 _API: Any = None
-_ACTIVE: "Simulation | None" = None
+_ACTIVE: Simulation | None = None
 _ACTIVE_LOCK = threading.Lock()
 
 
@@ -60,16 +61,22 @@ def energyplus_api() -> Any:
 
 
 def engine_stuck() -> bool:
-    """Whether a simulation of this process failed to stop when closed (its engine thread
-    still runs): no other simulation can start here, the process must be replaced."""
+    """Whether a simulation of this process failed to stop when closed.
+
+    Its engine thread still runs: no other simulation can start here, the process must
+    be replaced.
+    """
     active = _ACTIVE
     return active is not None and not active._closed and active._thread is not None \
         and active._thread.is_alive() and active._stopping
 
 
 class EnergyPlusError(RuntimeError):
-    """EnergyPlus failed. ``run_dir`` is the (kept) run folder, ``err_excerpt`` the relevant
-    part of its ``eplusout.err``."""
+    """EnergyPlus failed.
+
+    ``run_dir`` is the (kept) run folder, ``err_excerpt`` the relevant part of its
+    ``eplusout.err``.
+    """
 
     def __init__(self, message: str, run_dir: str | os.PathLike | None = None, err_excerpt: str = ""):
         self.run_dir = Path(run_dir) if run_dir is not None else None
@@ -220,7 +227,7 @@ class Simulation:
                                   + " in this model: check the names and keys", self.out_dir.parent)
         lib = ex.api
         self._readers = [(lib.getMeterValue if s.meter else lib.getVariableValue, h)
-                         for s, h in zip(self.sensors, hs)]
+                         for s, h in zip(self.sensors, hs, strict=False)]
         subset = self.substep_sensors if self.substep_sensors is not None else range(len(self.sensors))
         self._sub_readers = [self._readers[i] for i in subset]
         self._actuator_handles = ha
@@ -248,7 +255,7 @@ class Simulation:
         if values == self._applied:
             return
         set_value = self._lib.setActuatorValue
-        for h, v in zip(self._actuator_handles, values):
+        for h, v in zip(self._actuator_handles, values, strict=False):
             set_value(state, h, v)
         self._applied = values
 

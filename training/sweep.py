@@ -16,7 +16,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import pandas as pd
 
@@ -35,8 +35,10 @@ RUN_TIMEOUT_FACTOR = 10.0
 
 
 def default_run_timeout(timesteps: int) -> float:
-    """Default wall-clock limit of one ``python -m training train`` process, in seconds
-    (e.g. 11,280 s = 3.1 h for the zoo's 20,160 steps, which took 3-7 minutes)."""
+    """Default wall-clock limit of one ``python -m training train`` process, in seconds.
+
+    E.g. 11,280 s = 3.1 h for the zoo's 20,160 steps, which took 3-7 minutes.
+    """
     return RUN_TIMEOUT_FACTOR * (RUN_STARTUP_S + RUN_S_PER_STEP * timesteps)
 
 
@@ -50,6 +52,7 @@ class SweepRun:
 
     @property
     def name(self) -> str:
+        """The run folder's name (``<algo>-s<seed>``)."""
         return self.out.name
 
     def status(self) -> str:
@@ -72,6 +75,7 @@ class SweepRun:
         return done < timesteps
 
     def command(self, timesteps: int, train_args: Sequence[str]) -> list[str]:
+        """The ``python -m training train`` command line that runs or resumes this run."""
         cmd = [sys.executable, "-m", "training", "train", "--algo", self.algo, "--seed", str(self.seed),
                "--timesteps", str(timesteps), "--out", str(self.out), "--quiet", *train_args]
         if self.status() != "new":
@@ -128,8 +132,9 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
           train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
           address: str | None = None, quiet: bool = False,
           run_timeout: float | None = None) -> pd.DataFrame:
-    """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, episodes,
-    rc, wall_s, note).
+    """Run (or continue) a sweep.
+
+    Returns one row per run (algo, seed, run, status, episodes, rc, wall_s, note).
 
     Parameters
     ----------

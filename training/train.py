@@ -35,9 +35,10 @@ import math
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, fields
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -240,7 +241,7 @@ class TrainConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
         # Runs recorded before the building option ran the small office.
@@ -523,7 +524,7 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
                     "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
         "scenarios": [sc.name for sc in scenarios],
         "packages": package_versions(), "git_commit": git_commit(),
-        "model_file": rf.MODEL_ZIP, "started": datetime.now(timezone.utc).isoformat(),
+        "model_file": rf.MODEL_ZIP, "started": datetime.now(UTC).isoformat(),
     }
 
 
@@ -613,7 +614,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     except BaseException as exc:
         info = read_run(run_json).data
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
-                     "updated": datetime.now(timezone.utc).isoformat()})
+                     "updated": datetime.now(UTC).isoformat()})
         write_run(run_json, info)
         raise
     finally:
@@ -625,7 +626,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         "status": "complete" if model.num_timesteps >= total_steps else "stopped",
         "episodes": curriculum.episode,
         "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
-        "rounds": levels.rounds, "updated": datetime.now(timezone.utc).isoformat(),
+        "rounds": levels.rounds, "updated": datetime.now(UTC).isoformat(),
         "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })

@@ -55,11 +55,13 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
-    p.add_argument("--eval-every", type=nonnegative_int, default=10, help="training-curve evaluation every K episodes (0: off)")
+    p.add_argument("--eval-every", type=nonnegative_int, default=10,
+                   help="training-curve evaluation every K episodes (0: off)")
     p.add_argument("--eval-scenarios", nargs="+", choices=CURVE_SETS, default=list(CURVE_SETS),
                    help="scenario sets of the training curve (phi0 alone: one episode per evaluation)")
     p.add_argument("--eval-seed", type=seed_int, default=0)
-    p.add_argument("--eval-start-day", type=day_of_year, default=None, help="start day of evaluation windows (default 1)")
+    p.add_argument("--eval-start-day", type=day_of_year, default=None,
+                   help="start day of evaluation windows (default 1)")
     p.add_argument("--checkpoint-every", type=nonnegative_int, default=10, help="checkpoint every K episodes")
     p.add_argument("--torch-threads", type=int_range(1, 256), default=TrainConfig.torch_threads,
                    help="torch threads of the PPO update (default 1: a second one is far slower on a busy machine)")
@@ -95,7 +97,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     g.add_argument("--beta", type=positive_float, default=None)
     g.add_argument("--n-plr", type=positive_int, default=None)
     g.add_argument("--score-function", choices=SCORE_FUNCTIONS, default=cd.score_function)
-    g.add_argument("--ascent-gamma", type=nonnegative_float, default=cd.ascent_gamma, help="soft-constraint weight γ of the ascent")
+    g.add_argument("--ascent-gamma", type=nonnegative_float, default=cd.ascent_gamma,
+                   help="soft-constraint weight γ of the ascent")
     g.add_argument("--eta", type=positive_float, default=cd.eta, help="ascent learning rate η")
     g.add_argument("--ascent-steps", type=nonnegative_int, default=cd.ascent_steps, help="ascent steps N")
     g.add_argument("--n-passes", type=positive_int, default=cd.n_passes, help="dropout passes C")

@@ -12,7 +12,8 @@ it does not change the training that follows (resumes stay bit-for-bit).
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -201,6 +202,6 @@ class EpisodeWeatherWriter:
             values = data[field].to_numpy()
             cols.append(values.astype(np.int64).tolist() if fmt == "{:d}" else values.astype(float).tolist())
         fmt = self._template.format
-        lines = [fmt(*parts) for parts in zip(*self._pieces, *cols)]
+        lines = [fmt(*parts) for parts in zip(*self._pieces, *cols, strict=False)]
         content = self.eol.join(self.header + lines) + self.eol
         return atomic.write_bytes(Path(path), content.encode(self.encoding))

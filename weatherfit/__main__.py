@@ -1,3 +1,4 @@
+"""``python -m weatherfit``: see :mod:`weatherfit.cli`."""
 from weatherfit.cli import main
 
 raise SystemExit(main())

@@ -12,7 +12,7 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from collections.abc import Iterator
 
 #: Suffix of temporary files (also what cleanup code looks for).
 PART_SUFFIX = ".part"

@@ -279,8 +279,10 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
 
 
 class _CallableModule(types.ModuleType):
-    """Lets ``weatherfit.catalog(...)`` work even after ``import weatherfit.catalog``
-    has bound the package attribute to this module instead of the function."""
+    """Lets ``weatherfit.catalog(...)`` work even after ``import weatherfit.catalog``.
+
+    That import binds the package attribute to this module instead of the function.
+    """
 
     def __call__(self, *args, **kwargs):
         return catalog(*args, **kwargs)

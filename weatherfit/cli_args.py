@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Callable, NoReturn
+from typing import NoReturn
+from collections.abc import Callable
 
 #: Exit status of a command refused before it started (bad value, folder in use, ...).
 EXIT_USAGE = 2
@@ -24,7 +25,8 @@ class OneLineParser(argparse.ArgumentParser):
     holds for every subcommand.
     """
 
-    def error(self, message: str) -> NoReturn:  # noqa: D102 - argparse's contract
+    def error(self, message: str) -> NoReturn:
+        """Print one usage line naming the problem and exit 2 (argparse's contract)."""
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 

@@ -23,7 +23,8 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
@@ -94,7 +95,7 @@ def _missing_problems(df: pd.DataFrame) -> list[str]:
 
 def _rows(fits: list[ou.OUFit], meta: dict[str, Any], station: str) -> list[dict[str, Any]]:
     rows = []
-    for var, fit in zip(VARIABLES, fits):
+    for var, fit in zip(VARIABLES, fits, strict=False):
         rows.append({
             "station": station, "wmo": str(meta["wmo"]), "state": meta["state"], "city": meta["city"],
             "latitude": meta["latitude"], "longitude": meta["longitude"], "elevation": meta["elevation"],
@@ -115,7 +116,7 @@ class BaseWeather:
     meta: dict[str, Any]
 
     @classmethod
-    def read(cls, path: str | os.PathLike) -> "BaseWeather":
+    def read(cls, path: str | os.PathLike) -> BaseWeather:
         """Read and check the base EPW (no missing values allowed in the five variables)."""
         df, meta = read_epw(path)
         problems = _missing_problems(df)
@@ -128,7 +129,7 @@ class BaseWeather:
     def fit_base(self, **kwargs: Any) -> tuple[np.ndarray, pd.DataFrame]:
         """The base configuration (5, 3) = (sigma, 0, tau) per variable, and its fit rows."""
         fits = [ou.fit_base(self.data[v.epw_field].to_numpy(), **kwargs) for v in VARIABLES]
-        bad = [f"{v.name}: {', '.join(f.flags)}" for v, f in zip(VARIABLES, fits) if not f.ok]
+        bad = [f"{v.name}: {', '.join(f.flags)}" for v, f in zip(VARIABLES, fits, strict=False) if not f.ok]
         if bad:
             raise DatasetError(f"base weather file {self.path}: base fit failed ({'; '.join(bad)})")
         config = np.array([[f.sigma, 0.0, f.tau] for f in fits])
@@ -321,10 +322,11 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
     params = pd.concat(good, ignore_index=True)
     stations = [g["station"].iloc[0] for g in good]
     values = np.stack([g[list(PARAMETERS)].to_numpy(dtype=float) for g in good])
-    created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     axes = {"station": stations, "variable": list(VARIABLE_NAMES), "parameter": list(PARAMETERS)}
     configurations = {
-        "shape": list(values.shape), "axes": ["station", "variable", "parameter"], **{k + "s": v for k, v in axes.items()},
+        "shape": list(values.shape), "axes": ["station", "variable", "parameter"],
+        **{k + "s": v for k, v in axes.items()},
         "units": {v.name: {"sigma": v.unit, "mu": v.unit, "tau": "years (1 h = 1/8760)"} for v in VARIABLES},
         "base_station": base_stem,
         "base_configuration": base_config.tolist(),

@@ -164,7 +164,7 @@ class _DestLock:
         self.folder = folder
         self.fh = None
 
-    def __enter__(self) -> "_DestLock":
+    def __enter__(self) -> _DestLock:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.fh = open(self.folder / _LOCK_NAME, "a+")
         try:
@@ -186,6 +186,47 @@ class _DestLock:
     def __exit__(self, *exc) -> None:
         if self.fh is not None:
             self.fh.close()
+
+
+def _allowed_hosts(catalog_rows: Any, rows: list[dict[str, Any]],
+                   allowed_hosts: Iterable[str] | None) -> frozenset[str]:
+    """The hosts a download may contact: given, else recorded by the catalogue, else the rows' sites'."""
+    if allowed_hosts is None:
+        recorded = getattr(catalog_rows, "attrs", {}).get("allowed_hosts")
+        allowed_hosts = recorded if recorded is not None else default_allowed_hosts(
+            {_text(r.get("source")) or "" for r in rows})
+    return frozenset(allowed_hosts)
+
+
+def _fetch_all(pending: list[FileJob], ctx: FetchContext, workers: int, index: DownloadIndex,
+               finish: Callable[[dict[str, Any]], None]) -> None:
+    """Fetch ``pending`` on ``workers`` threads, handing each outcome to ``finish``.
+
+    On any exception (a failed ``finish`` or an interrupt) the fetches stop, the files
+    that finished meanwhile are indexed (they are on disk), and the exception goes on.
+    """
+    order = {id(j): j.order for j in pending}
+    with cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="weatherfit-dl") as pool:
+        futures = {pool.submit(fetch_file, j, ctx): j for j in pending}
+        done: set = set()
+        try:
+            for fut in cf.as_completed(futures):
+                done.add(fut)
+                res = fut.result()
+                if res is not None:
+                    res["order"] = order[id(futures[fut])]
+                    finish(res)
+        except BaseException:
+            ctx.stop.set()
+            pool.shutdown(wait=True, cancel_futures=True)
+            # Files that finished while we were stopping are on disk: index them.
+            for fut in futures:
+                if fut in done or fut.cancelled() or fut.exception() is not None:
+                    continue
+                res = fut.result()
+                if res is not None and res["status"] == "ok":
+                    index.record(res)
+            raise
 
 
 def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
@@ -243,11 +284,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     cache_dir = resolve_cache(cache)
     dest_path = Path(dest).expanduser() if dest is not None else None
     rows = _rows(catalog_rows)
-    if allowed_hosts is None:
-        recorded = getattr(catalog_rows, "attrs", {}).get("allowed_hosts")
-        allowed_hosts = recorded if recorded is not None else default_allowed_hosts(
-            {_text(r.get("source")) or "" for r in rows})
-    allowed = frozenset(allowed_hosts)
+    allowed = _allowed_hosts(catalog_rows, rows, allowed_hosts)
     jobs, outcomes = _plan(rows, dest_path, cache_dir, keep_design_days, prefer, allowed)
     own = session is None
     if own:
@@ -287,28 +324,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
             file_bar.update(1)
             if on_result is not None:
                 on_result(hit)
-        order = {id(j): j.order for j in pending}
-        with cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="weatherfit-dl") as pool:
-            futures = {pool.submit(fetch_file, j, ctx): j for j in pending}
-            done: set = set()
-            try:
-                for fut in cf.as_completed(futures):
-                    done.add(fut)
-                    res = fut.result()
-                    if res is not None:
-                        res["order"] = order[id(futures[fut])]
-                        finish(res)
-            except BaseException:
-                ctx.stop.set()
-                pool.shutdown(wait=True, cancel_futures=True)
-                # Files that finished while we were stopping are on disk: index them.
-                for fut, job in futures.items():
-                    if fut in done or fut.cancelled() or fut.exception() is not None:
-                        continue
-                    res = fut.result()
-                    if res is not None and res["status"] == "ok":
-                        index.record(res)
-                raise
+        _fetch_all(pending, ctx, workers, index, finish)
     finally:
         for lock in entered:
             lock.__exit__(None, None, None)
@@ -339,8 +355,10 @@ def summarize(outcomes: pd.DataFrame) -> str:
 
 
 class _CallableModule(types.ModuleType):
-    """Lets ``weatherfit.download(...)`` work even after ``import weatherfit.download``
-    has bound the package attribute to this module instead of the function."""
+    """Lets ``weatherfit.download(...)`` work even after ``import weatherfit.download``.
+
+    That import binds the package attribute to this module instead of the function.
+    """
 
     def __call__(self, *args, **kwargs):
         return download(*args, **kwargs)

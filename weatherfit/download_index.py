@@ -74,7 +74,7 @@ class DownloadIndex:
         with self._lock:
             self._conn.close()
 
-    def __enter__(self) -> "DownloadIndex":
+    def __enter__(self) -> DownloadIndex:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -95,7 +95,7 @@ class DownloadIndex:
     def _rows(self, where: str, args: tuple) -> list[dict[str, Any]]:
         with self._lock:
             cur = self._conn.execute(f"SELECT {', '.join(FIELDS)} FROM downloads WHERE {where}", args)
-            out = [dict(zip(FIELDS, r)) for r in cur.fetchall()]
+            out = [dict(zip(FIELDS, r, strict=False)) for r in cur.fetchall()]
         for r in out:
             r["extras"] = json.loads(r["extras"]) if r["extras"] else []
         return out

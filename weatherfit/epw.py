@@ -17,7 +17,8 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd

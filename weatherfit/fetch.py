@@ -56,9 +56,12 @@ class _Interrupted(Exception):
 
 @dataclass
 class FileJob:
-    """One file to fetch: ``url`` (of ``kind`` "epw" or "zip") to ``final`` (the EPW path);
-    ``want_extras`` keeps the zip's ``.ddy``/``.stat`` beside it; ``order`` is the
-    position in the caller's list."""
+    """One file to fetch.
+
+    ``url`` (of ``kind`` "epw" or "zip") to ``final`` (the EPW path); ``want_extras``
+    keeps the zip's ``.ddy``/``.stat`` beside it; ``order`` is the position in the
+    caller's list.
+    """
 
     order: int
     title: str
@@ -71,8 +74,11 @@ class FileJob:
 
 @dataclass
 class FetchContext:
-    """What every fetch of a run shares: the session, timeouts (s), body-level retries and
-    backoff (s), size caps (bytes), the stop flag, and the byte progress bar (or None)."""
+    """What every fetch of a run shares.
+
+    The session, timeouts (s), body-level retries and backoff (s), size caps (bytes), the
+    stop flag, and the byte progress bar (or None).
+    """
 
     session: requests.Session
     timeout: tuple[float, float]
@@ -87,7 +93,7 @@ class FetchContext:
 
 def utc_now() -> str:
     """Current UTC time, ISO 8601 to the second."""
-    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
 def temp_path(dest: Path, title: str) -> Path:
@@ -98,8 +104,10 @@ def temp_path(dest: Path, title: str) -> Path:
 
 
 def publish(tmp: Path, final: Path) -> None:
-    """fsync then atomically rename ``tmp`` to ``final`` (with the usual permissions:
-    ``mkstemp`` made it 0600)."""
+    """Fsync then atomically rename ``tmp`` to ``final``.
+
+    With the usual permissions: ``mkstemp`` made it 0600.
+    """
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
     normal_mode(tmp, directory=False)
@@ -131,9 +139,48 @@ def _unsafe_member(name: str) -> bool:
             or re.match(r"^[A-Za-z]:", name) is not None or ".." in parts)
 
 
+def _write_body(resp: requests.Response, job: FileJob, ctx: FetchContext, ctype: str, tmp: Path,
+                expected: int | None) -> tuple[Any, int, bytes, bool]:
+    """Stream the body into ``tmp``: (sha256 object, bytes, first bytes, whether they were sniffed).
+
+    The first 64+ bytes are checked against ``job.kind`` as they arrive; the size cap,
+    the stop flag and a broken connection end the transfer with the reason.
+    """
+    h, n, head, sniffed = hashlib.sha256(), 0, b"", False
+    try:
+        with open(tmp, "wb") as fh:
+            for chunk in resp.iter_content(_CHUNK):
+                if ctx.stop.is_set():
+                    raise _Interrupted()
+                if not sniffed:
+                    head += chunk[:512]
+                    if len(head) >= 64:
+                        sniffed = True
+                        why = _sniff(head, job.kind, ctype)
+                        if why:
+                            raise _Permanent(why, 200)
+                fh.write(chunk)
+                h.update(chunk)
+                n += len(chunk)
+                if ctx.byte_bar is not None:
+                    ctx.byte_bar.update(len(chunk))
+                if n > ctx.max_bytes:
+                    raise _Permanent(f"body exceeds the {ctx.max_bytes}-byte cap", 200)
+    except (requests.exceptions.ChunkedEncodingError, requests.exceptions.ConnectionError,
+            requests.exceptions.Timeout) as exc:
+        of = f"{n} of {expected}" if expected is not None else f"{n}"
+        if "IncompleteRead" in str(exc):
+            raise _Transient(f"truncated body: the server closed the connection after about "
+                             f"{of} bytes (Content-Length)") from exc
+        raise _Transient(f"connection broken after about {of} bytes: {_describe(exc)}") from exc
+    return h, n, head, sniffed
+
+
 def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dict[str, Any]:
     """GET ``job.url`` into ``tmp``; returns status, sizes, sha256 and validators.
-    urllib3's retries for this request are appended to ``tally``."""
+
+    urllib3's retries for this request are appended to ``tally``.
+    """
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
@@ -155,33 +202,7 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
         expected = int(length) if length and length.isdigit() and not encoded else None
         if expected is not None and expected > ctx.max_bytes:
             raise _Permanent(f"Content-Length {expected} exceeds the {ctx.max_bytes}-byte cap", 200)
-        h, n, head, sniffed = hashlib.sha256(), 0, b"", False
-        try:
-            with open(tmp, "wb") as fh:
-                for chunk in resp.iter_content(_CHUNK):
-                    if ctx.stop.is_set():
-                        raise _Interrupted()
-                    if not sniffed:
-                        head += chunk[:512]
-                        if len(head) >= 64:
-                            sniffed = True
-                            why = _sniff(head, job.kind, ctype)
-                            if why:
-                                raise _Permanent(why, 200)
-                    fh.write(chunk)
-                    h.update(chunk)
-                    n += len(chunk)
-                    if ctx.byte_bar is not None:
-                        ctx.byte_bar.update(len(chunk))
-                    if n > ctx.max_bytes:
-                        raise _Permanent(f"body exceeds the {ctx.max_bytes}-byte cap", 200)
-        except (requests.exceptions.ChunkedEncodingError, requests.exceptions.ConnectionError,
-                requests.exceptions.Timeout) as exc:
-            of = f"{n} of {expected}" if expected is not None else f"{n}"
-            if "IncompleteRead" in str(exc):
-                raise _Transient(f"truncated body: the server closed the connection after about "
-                                 f"{of} bytes (Content-Length)") from exc
-            raise _Transient(f"connection broken after about {of} bytes: {_describe(exc)}") from exc
+        h, n, head, sniffed = _write_body(resp, job, ctx, ctype, tmp, expected)
         if expected is not None and n != expected:
             raise _Transient(f"truncated body: {n} of {expected} bytes (Content-Length)")
         if n == 0:

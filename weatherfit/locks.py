@@ -51,7 +51,7 @@ class FolderLock:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
             self._fh.close()
 
-    def __enter__(self) -> "FolderLock":
+    def __enter__(self) -> FolderLock:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -75,7 +75,7 @@ def exclusive(path: str | os.PathLike, what: str = "another process") -> Iterato
 def is_locked(path: str | os.PathLike) -> bool:
     """Whether another process holds the lock on ``path`` (False if the file is absent)."""
     try:
-        fh = open(path, "r")
+        fh = open(path)
     except FileNotFoundError:
         return False
     with fh:

@@ -13,7 +13,7 @@ parameter whose default reproduces the published 120x5x3 dataset.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from scipy.signal import lfilter
@@ -64,7 +64,7 @@ class OUFit:
 
     @property
     def tau_hours(self) -> float:
-        """tau in hours."""
+        """Tau in hours."""
         return self.tau / HOUR_IN_YEARS
 
     @property

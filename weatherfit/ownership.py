@@ -31,8 +31,10 @@ class FolderRefused(ValueError):
 
 
 def normal_mode(path: Path, *, directory: bool) -> None:
-    """Give ``path`` the permissions a plain ``mkdir``/``open`` would (``mkdtemp`` and
-    ``mkstemp`` make 0700 / 0600 private ones)."""
+    """Give ``path`` the permissions a plain ``mkdir``/``open`` would.
+
+    ``mkdtemp`` and ``mkstemp`` make 0700 / 0600 private ones.
+    """
     mask = os.umask(0)
     os.umask(mask)
     os.chmod(path, (0o777 if directory else 0o666) & ~mask)

@@ -16,8 +16,10 @@ DATA_DIR: Path = REPO_ROOT / "data"
 
 
 def cache_dir() -> Path:
-    """The weatherfit cache folder: ``$WEATHERFIT_CACHE``, else ``$XDG_CACHE_HOME/weatherfit``,
-    else ``~/.cache/weatherfit``. Created on first use."""
+    """The weatherfit cache folder (created on first use).
+
+    ``$WEATHERFIT_CACHE``, else ``$XDG_CACHE_HOME/weatherfit``, else ``~/.cache/weatherfit``.
+    """
     if os.environ.get(CACHE_ENV):
         path = Path(os.environ[CACHE_ENV]).expanduser()
     else:

@@ -1,5 +1,6 @@
-"""Evaluation and training scenarios: one definition used by the dataset, the environment
-and the evaluation alike.
+"""Evaluation and training scenarios.
+
+One definition used by the dataset, the environment and the evaluation alike.
 
 Three sets, defined by the JSON files in ``data/scenarios/``:
 

@@ -1,5 +1,6 @@
-"""A polite HTTP client for public weather sites: one ``requests.Session`` with a
-descriptive User-Agent, retries with exponential backoff that honour ``Retry-After``,
+"""A polite HTTP client for public weather sites.
+
+One ``requests.Session`` with a descriptive User-Agent, retries with exponential backoff that honour ``Retry-After``,
 and a per-host rate limit that every attempt (retries included) goes through.
 
 The session is also confined: given the configured sites' hosts
@@ -62,8 +63,11 @@ def host_key(url: str) -> str:
 
 
 class URLRefused(requests.exceptions.InvalidURL):
-    """A URL outside the configured sites (or with user info, or an https -> http
-    redirect) was not requested. The message says which URL and why."""
+    """A URL outside the configured sites was not requested.
+
+    Also one with user info, or an https -> http redirect. The message says which URL
+    and why.
+    """
 
 
 def refusal(url: str, allowed: Iterable[str] | None) -> str | None:
@@ -101,13 +105,15 @@ class ConfinedSession(requests.Session):
 
     allowed_hosts: frozenset[str] | None = None
 
-    def send(self, request, **kwargs):  # noqa: D102 - requests' contract
+    def send(self, request, **kwargs):
+        """Send ``request`` unless its URL is outside the allowed sites (then refuse it)."""
         why = refusal(request.url, self.allowed_hosts)
         if why:
             raise URLRefused(f"refused: {why}", request=request)
         return super().send(request, **kwargs)
 
-    def get_redirect_target(self, resp):  # noqa: D102
+    def get_redirect_target(self, resp):
+        """The redirect target requests would follow, refused when it leaves the allowed sites or https."""
         target = super().get_redirect_target(resp)
         if target is not None:
             nxt = urljoin(resp.url, target)
@@ -148,8 +154,9 @@ class RateLimiter:
 
 
 class PoliteRetry(Retry):
-    """``urllib3.Retry`` that also waits for the rate limiter before every retry
-    and caps how long a ``Retry-After`` may make it sleep.
+    """``urllib3.Retry`` that also waits for the rate limiter before every retry.
+
+    It caps how long a ``Retry-After`` may make it sleep.
 
     urllib3 retries inside one ``adapter.send`` call, below where the adapter applies
     the rate limit, so the limiter has to be consulted here as well.
@@ -160,17 +167,20 @@ class PoliteRetry(Retry):
     _key: str | None = None
 
     def increment(self, method=None, url=None, response=None, error=None, _pool=None,
-                  _stacktrace=None):  # noqa: D102 - same contract as urllib3
+                  _stacktrace=None):
+        """urllib3's next retry state, with the retry counted in the tally."""
         new = super().increment(method, url, response=response, error=error, _pool=_pool,
                                 _stacktrace=_stacktrace)
         if _pool is not None:
             new._key = f"{str(_pool.host).lower()}:{_pool.port or 0}"
         return new
 
-    def parse_retry_after(self, retry_after: str) -> float:  # noqa: D102
+    def parse_retry_after(self, retry_after: str) -> float:
+        """urllib3's ``Retry-After`` seconds, capped at :attr:`retry_after_cap`."""
         return min(super().parse_retry_after(retry_after), self.retry_after_cap)
 
-    def sleep(self, response=None) -> None:  # noqa: D102
+    def sleep(self, response=None) -> None:
+        """urllib3's backoff sleep, then the rate limiter's wait for the host."""
         super().sleep(response)
         if self.limiter is not None and self._key is not None:
             self.limiter.wait(self._key)
@@ -183,7 +193,8 @@ class _RateLimitedAdapter(HTTPAdapter):
         self.limiter = limiter
         super().__init__(**kw)
 
-    def send(self, request, **kw):  # noqa: D102
+    def send(self, request, **kw):
+        """Wait for the host's rate limit, then send."""
         self.limiter.wait(host_key(request.url))
         return super().send(request, **kw)
 

@@ -1,5 +1,6 @@
-"""EPW files from the EnergyPlus weather site or climate.onebuilding.org, as an
-:class:`weatherfit.sources.EPWSource`: the catalogue gives the entries, and
+"""EPW files from the EnergyPlus weather site or climate.onebuilding.org.
+
+An :class:`weatherfit.sources.EPWSource`: the catalogue gives the entries, and
 :meth:`WebSource.fetch` downloads (politely, cached, resumable) only the stems asked for.
 """
 from __future__ import annotations
@@ -86,9 +87,12 @@ class WebSource(EPWSource):
         return self._catalog
 
     def entries(self) -> pd.DataFrame:
-        """One row per location: :data:`weatherfit.sources.ENTRY_COLUMNS` (origin = the URL
-        :meth:`fetch` downloads) plus latitude, longitude (NaN for onebuilding, whose
-        index page gives none), url_epw, url_zip, page."""
+        """One row per location.
+
+        :data:`weatherfit.sources.ENTRY_COLUMNS` (origin = the URL :meth:`fetch` downloads)
+        plus latitude, longitude (NaN for onebuilding, whose index page gives none), url_epw,
+        url_zip, page.
+        """
         cat = self.catalog()
         origin = [download_url(r, self.keep_design_days)[1] for r in cat.to_dict("records")]
         df = pd.DataFrame({"stem": cat["title"], "country": cat["country"], "state": cat["state"],
