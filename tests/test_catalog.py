@@ -11,9 +11,9 @@ import requests
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import GEOJSON, OB_PAGE, SPA_SHELL, Fault
-from weatherfit.catalog import CatalogError, anchors, catalog, parse_energyplus_geojson, parse_stem
-from weatherfit.session import make_session
-from weatherfit.sites import ENERGYPLUS_FILES, resolve_site
+from weatherfit.scrape.catalog import CatalogError, anchors, catalog, parse_energyplus_geojson, parse_stem
+from weatherfit.scrape.session import make_session
+from weatherfit.scrape.sites import ENERGYPLUS_FILES, resolve_site
 
 # Loopback HTTP against the replica: a hang fails in a minute, not at the global limit.
 pytestmark = pytest.mark.timeout(60)
@@ -195,8 +195,8 @@ def test_geojson_without_links_or_geometry_is_tolerated():
 
 def test_package_level_names_are_callable(site, tmp_path):
     import weatherfit
-    import weatherfit.catalog  # binds the package attribute to the module: must stay callable
-    import weatherfit.download
+    import weatherfit.scrape.catalog  # the modules live in weatherfit.scrape: no name clash with the functions
+    import weatherfit.scrape.download
 
     df = weatherfit.catalog(base_url=site.url, cache=tmp_path)
     out = weatherfit.download(df.head(1), cache=tmp_path, rate=None, progress=False)

@@ -10,10 +10,10 @@ import requests
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault
-from weatherfit.catalog import catalog
-from weatherfit.download import download
-from weatherfit.session import make_session
-from weatherfit.sites import resolve_site
+from weatherfit.scrape.catalog import catalog
+from weatherfit.scrape.download import download
+from weatherfit.scrape.session import make_session
+from weatherfit.scrape.sites import resolve_site
 
 FAST = dict(timeout=(5.0, 3.0), backoff_factor=0.02, retries=1, rate=None, progress=False)
 
@@ -78,7 +78,7 @@ def test_redirects_are_checked_hop_by_hop_and_the_final_url_recorded(make_site, 
 
 
 def test_https_to_http_redirect_is_refused():
-    from weatherfit.session import URLRefused
+    from weatherfit.scrape.session import URLRefused
 
     session = make_session(rate=None, allowed_hosts=resolve_site("energyplus").allowed_hosts())
     resp = requests.Response()
@@ -92,7 +92,7 @@ def test_https_to_http_redirect_is_refused():
 
 
 def test_the_session_refuses_hosts_outside_the_allowlist_before_connecting(site):
-    from weatherfit.session import URLRefused
+    from weatherfit.scrape.session import URLRefused
 
     session = make_session(rate=None, retries=0, allowed_hosts=resolve_site("energyplus", site.url).allowed_hosts())
     with pytest.raises(URLRefused, match="not one of the configured sites"):

@@ -15,11 +15,11 @@ import pytest
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault
-from weatherfit.catalog import catalog
-from weatherfit.download import _DestLock, download, summarize
-from weatherfit.download_index import INDEX_NAME
+from weatherfit.scrape.catalog import catalog
+from weatherfit.scrape.download import _DestLock, download, summarize
+from weatherfit.scrape.download_index import INDEX_NAME
 from weatherfit.epw import read_epw
-from weatherfit.session import user_agent
+from weatherfit.scrape.session import user_agent
 
 REPO = Path(__file__).resolve().parents[1]
 # Loopback HTTP against the replica: seconds each; a hang (a stuck lock, a request without a
@@ -326,7 +326,7 @@ def test_rate_limit_holds_on_the_server_side(make_site, tmp_path, monkeypatch):
     against the configured rate with the tolerance this run's own latency spread allows
     (client and server share the monotonic clock: the replica runs in this process). No
     wall-clock bound, so a loaded machine cannot fail it."""
-    from weatherfit.session import RateLimiter
+    from weatherfit.scrape.session import RateLimiter
 
     slots: list[float] = []
     real_wait = RateLimiter.wait

@@ -23,8 +23,9 @@ _EXPORTS = {
     "fit_base": "weatherfit.ou",
     "simulate_ou": "weatherfit.ou",
     "load_dataset": "weatherfit.dataset",
-    "catalog": "weatherfit.catalog",
-    "download": "weatherfit.download",
+    # The scraping entry points (functions of weatherfit.scrape.catalog / .download).
+    "catalog": "weatherfit.scrape.catalog",
+    "download": "weatherfit.scrape.download",
 }
 _ALIASES = {"simulate_ou": "simulate"}
 

@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_summary)
 
     try:  # the scraping commands (catalog, scrape)
-        from weatherfit.scrape_cli import add_parsers
+        from weatherfit.scrape.cli import add_parsers
     except ImportError:
         pass
     else:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import requests
 
-from weatherfit.session import DEFAULT_TIMEOUT
+from weatherfit.scrape.session import DEFAULT_TIMEOUT
 from weatherfit import atomic
 
 #: Default freshness of a cached catalogue, seconds (the geojson changes a few times a year).
@@ -86,7 +86,7 @@ def fetch_document(session: requests.Session, url: str, cache_dir: Path,
 
     Parameters
     ----------
-    session : the polite session (:func:`weatherfit.session.make_session`).
+    session : the polite session (:func:`weatherfit.scrape.session.make_session`).
     url : document URL.
     cache_dir : folder for the cached copies (created if missing).
     max_age : seconds a copy stays fresh; ``0`` always revalidates, ``inf`` never does.

@@ -18,7 +18,6 @@ import os
 import re
 import shutil
 import sys
-import types
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,12 +26,12 @@ import pandas as pd
 import requests
 from tqdm.auto import tqdm
 
-from weatherfit.download_index import INDEX_NAME, DownloadIndex
-from weatherfit.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
+from weatherfit.scrape.download_index import INDEX_NAME, DownloadIndex
+from weatherfit.scrape.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
                               fetch_file, publish, temp_path, utc_now)
 from weatherfit.provenance import sha256_file
 from weatherfit.paths import resolve_cache
-from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
+from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
                                 DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,
                                 make_session, refusal)
 
@@ -79,7 +78,7 @@ class DestinationBusy(RuntimeError):
 
 def default_allowed_hosts(sources: Iterable[str]) -> frozenset[str]:
     """The hosts of the configured sites of ``sources`` (environment overrides included)."""
-    from weatherfit.sites import SOURCES, resolve_site
+    from weatherfit.scrape.sites import SOURCES, resolve_site
 
     out: set[str] = set()
     for source in sources:
@@ -244,7 +243,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
 
     Parameters
     ----------
-    catalog_rows : rows of :func:`weatherfit.catalog.catalog` (a DataFrame, or mappings
+    catalog_rows : rows of :func:`weatherfit.scrape.catalog.catalog` (a DataFrame, or mappings
         with ``title``, ``source``, ``url_epw`` and/or ``url_zip``).
     dest : folder for ``<title>.epw`` files; default ``<cache>/epw/<source>/``.
     cache : cache folder holding the download index (default
@@ -253,7 +252,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     rate : requests per second per host, every attempt counted; None = unlimited.
     keep_design_days : fetch the zip and keep ``<title>.ddy`` and ``<title>.stat``.
     prefer : "epw" (direct file when offered) or "zip".
-    session : HTTP session (default :func:`weatherfit.session.make_session` built from
+    session : HTTP session (default :func:`weatherfit.scrape.session.make_session` built from
         ``rate``, ``retries``, ``backoff_factor``, ``backoff_max``, ``retry_after_max``).
     timeout : (connect, read) seconds per request.
     retries : urllib3 retries per request (connection errors, read timeouts, 429, 5xx),
@@ -267,7 +266,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         an exception raised there stops the run (in-flight files finish or are dropped,
         and nothing partial is left).
     allowed_hosts : ``host:port`` keys that may be contacted, every redirect hop included
-        (default: those :func:`weatherfit.catalog.catalog` recorded in the rows'
+        (default: those :func:`weatherfit.scrape.catalog.catalog` recorded in the rows'
         ``attrs``, else the configured sites of the rows' sources). A link elsewhere is
         refused with its reason, not fetched.
 
@@ -352,16 +351,3 @@ def summarize(outcomes: pd.DataFrame) -> str:
     for row in outcomes[outcomes["status"] == "failed"].itertuples():
         lines.append(f"  failed {row.title}: {row.reason}")
     return "\n".join(lines)
-
-
-class _CallableModule(types.ModuleType):
-    """Lets ``weatherfit.download(...)`` work even after ``import weatherfit.download``.
-
-    That import binds the package attribute to this module instead of the function.
-    """
-
-    def __call__(self, *args, **kwargs):
-        return download(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

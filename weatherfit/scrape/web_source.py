@@ -11,13 +11,13 @@ from typing import Any
 
 import pandas as pd
 
-from weatherfit.catalog import catalog
-from weatherfit.download import download, download_url
-from weatherfit.http_cache import DEFAULT_MAX_AGE
+from weatherfit.scrape.catalog import catalog
+from weatherfit.scrape.download import download, download_url
+from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE
 from weatherfit.paths import resolve_cache
-from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
+from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
                                 DEFAULT_TIMEOUT, make_session)
-from weatherfit.sites import resolve_site
+from weatherfit.scrape.sites import resolve_site
 from weatherfit.sources import ENTRY_COLUMNS, EPWSource
 
 _SITE_NAMES = {"energyplus": "EnergyPlus weather site (energyplus.net)",
@@ -31,14 +31,14 @@ class WebSource(EPWSource):
     ----------
     site : "energyplus" or "onebuilding".
     base_url : mirror replacing the site's hosts (also ``WEATHERFIT_ENERGYPLUS_URL`` /
-        ``WEATHERFIT_ONEBUILDING_URL``; see :mod:`weatherfit.sites`).
+        ``WEATHERFIT_ONEBUILDING_URL``; see :mod:`weatherfit.scrape.sites`).
     cache : cache folder (catalogue, download index, and by default the EPWs under
         ``<cache>/epw/<site>/``).
     dest : folder for the downloaded EPWs instead.
     country, dataset : catalogue filters (default USA, TMY3).
     files_url : energyplus only: separate mirror of the S3 file host.
     max_age : seconds the cached catalogue is reused before revalidation.
-    workers, rate, retries, backoff_factor, timeout : see :func:`weatherfit.download.download`.
+    workers, rate, retries, backoff_factor, timeout : see :func:`weatherfit.scrape.download.download`.
     keep_design_days : fetch zips and keep ``.ddy``/``.stat`` beside each EPW.
     progress : tqdm bars while downloading.
 

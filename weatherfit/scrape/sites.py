@@ -78,7 +78,7 @@ class Site:
         upstream = ((ENERGYPLUS_SITE, "https://www.energyplus.net", ENERGYPLUS_FILES)
                     if self.source == "energyplus"
                     else (ONEBUILDING_SITE, "https://www.climate.onebuilding.org"))
-        from weatherfit.session import host_key
+        from weatherfit.scrape.session import host_key
 
         return frozenset(host_key(self.hosts.get(_host(u), u)) for u in upstream)
 

@@ -4,7 +4,7 @@ One ``requests.Session`` with a descriptive User-Agent, retries with exponential
 and a per-host rate limit that every attempt (retries included) goes through.
 
 The session is also confined: given the configured sites' hosts
-(:meth:`weatherfit.sites.Site.allowed_hosts`) it sends no request elsewhere. The
+(:meth:`weatherfit.scrape.sites.Site.allowed_hosts`) it sends no request elsewhere. The
 check is made on every request the session sends, and ``requests`` sends each
 redirect hop through the same path, so a redirect to another host, a URL with user
 info (``https://real.host@127.0.0.1/``) and an https -> http downgrade are refused

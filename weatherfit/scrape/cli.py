@@ -15,10 +15,10 @@ import pandas as pd
 
 from weatherfit.cli_args import (int_range, nonnegative_float, nonnegative_int, positive_float,
                                  positive_int, refuse, seed_int)
-from weatherfit.http_cache import DEFAULT_MAX_AGE
-from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
+from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE
+from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
                                 DEFAULT_TIMEOUT)
-from weatherfit.sites import SOURCES
+from weatherfit.scrape.sites import SOURCES
 
 #: Default sample size and seed of ``scrape`` (the dataset's 120 stations, seed 0).
 N_SAMPLE = 120
@@ -57,7 +57,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def _catalog(args: argparse.Namespace) -> pd.DataFrame:
-    from weatherfit.catalog import catalog
+    from weatherfit.scrape.catalog import catalog
 
     return catalog(args.source, country=_all_or(args.country), state=_states(args.state),
                    dataset=_all_or(args.dataset), base_url=args.base_url, files_url=args.files_url,
@@ -108,7 +108,7 @@ def sample_rows(df: pd.DataFrame, n: int | None, seed: int) -> pd.DataFrame:
 
 def _bad_urls(args: argparse.Namespace) -> str | None:
     """Why ``--base-url`` / ``--files-url`` (or their variables) are unusable, else None."""
-    from weatherfit.sites import resolve_site
+    from weatherfit.scrape.sites import resolve_site
 
     try:
         resolve_site(args.source, args.base_url, args.files_url)
@@ -125,7 +125,7 @@ def cmd_scrape(args: argparse.Namespace) -> int:
     read or matched nothing, 2 when refused before any work (bad value, the destination
     folder in use by another run), 130 on Ctrl-C.
     """
-    from weatherfit.download import DestinationBusy, download, summarize
+    from weatherfit.scrape.download import DestinationBusy, download, summarize
 
     bad = _bad_urls(args)
     if bad:

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
-import types
 from collections.abc import Iterable
 from html.parser import HTMLParser
 from pathlib import PurePosixPath
@@ -26,9 +24,9 @@ import pandas as pd
 import requests
 
 from weatherfit.paths import resolve_cache
-from weatherfit.http_cache import DEFAULT_MAX_AGE, fetch_document
-from weatherfit.session import DEFAULT_TIMEOUT, make_session
-from weatherfit.sites import Site, resolve_site
+from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE, fetch_document
+from weatherfit.scrape.session import DEFAULT_TIMEOUT, make_session
+from weatherfit.scrape.sites import Site, resolve_site
 from weatherfit.stems import parse_stem
 
 #: Columns of a catalogue, in order.
@@ -242,13 +240,13 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     state : two-letter state code(s); None = all.
     dataset : "TMY3", "TMYx", "IWEC", ... (or several); None = all.
     base_url : mirror replacing the site (and energyplus's file host); see
-        :mod:`weatherfit.sites` for the environment variables.
+        :mod:`weatherfit.scrape.sites` for the environment variables.
     cache : cache folder (default :func:`weatherfit.paths.cache_dir`).
     max_age : seconds the cached catalogue is reused without asking the server;
         after that it is revalidated with a conditional GET.
     files_url : energyplus only: mirror of the S3 file host, if separate.
     page : onebuilding only: index page path relative to the site root, for
-        countries not in :data:`weatherfit.sites.ONEBUILDING_COUNTRY_PAGES`.
+        countries not in :data:`weatherfit.scrape.sites.ONEBUILDING_COUNTRY_PAGES`.
     session : HTTP session to use (default: a new polite session).
     timeout : (connect, read) seconds.
 
@@ -276,16 +274,3 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     out.attrs.update(catalog_url=url, fetched_at=doc.fetched_at, how=doc.how, sha256=doc.sha256,
                      source=source, allowed_hosts=sorted(site.allowed_hosts()))
     return out
-
-
-class _CallableModule(types.ModuleType):
-    """Lets ``weatherfit.catalog(...)`` work even after ``import weatherfit.catalog``.
-
-    That import binds the package attribute to this module instead of the function.
-    """
-
-    def __call__(self, *args, **kwargs):
-        return catalog(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

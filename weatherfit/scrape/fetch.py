@@ -26,7 +26,7 @@ import requests
 
 from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
 from weatherfit.ownership import normal_mode
-from weatherfit.session import URLRefused, retries_used
+from weatherfit.scrape.session import URLRefused, retries_used
 
 
 #: Largest HTTP body accepted (a TMY3 zip is ~0.5 MB, an EPW ~1.7 MB).
