@@ -1,0 +1,206 @@
+"""The seams the architecture promises: old import paths of committed artifacts, the one
+run.json reader, the results-table checks, the round callbacks and the Gymnasium ids."""
+from __future__ import annotations
+
+import base64
+import importlib
+import json
+import random
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+#: Committed runs with a final model, and zoo-v2 runs that have only checkpoints.
+MODEL_RUNS = sorted(p.parent for p in REPO.glob("runs/*/*/model.zip"))
+CHECKPOINT_RUNS = sorted(p.parent.parent for p in REPO.glob("runs/zoo-v2/*/checkpoints/latest"))
+
+
+def _manifest_runs(results: str) -> list[tuple[Path, str]]:
+    """(committed run folder, run.json sha256 the manifest recorded) of a results folder."""
+    manifest = json.loads((REPO / results / "manifest.json").read_text())
+    out = []
+    for agent in manifest["agents"].values():
+        if agent.get("path"):
+            parts = Path(agent["path"]).parts
+            out.append((REPO.joinpath(*parts[parts.index("runs"):]), agent["run_json_sha256"]))
+    return out
+
+
+def test_committed_runs_are_there():
+    # The checks below loop over these: an empty glob would make them pass vacuously.
+    assert len(MODEL_RUNS) >= 15 and len(CHECKPOINT_RUNS) >= 15
+
+
+@pytest.mark.parametrize("run", MODEL_RUNS[:3] + MODEL_RUNS[-2:], ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_a_committed_model_zip_unpickles_through_the_old_policy_path(run):
+    from training.policy import MCDropoutPolicy
+    from training.rounds import CurriculumPPO
+
+    raw = json.loads(zipfile.ZipFile(run / "model.zip").read("data"))
+    assert b"training.policy" in base64.b64decode(raw["policy_class"][":serialized:"])
+    model = CurriculumPPO.load(run / "model.zip", device="cpu")
+    assert type(model.policy) is MCDropoutPolicy
+    # run.json records the class by module path; that path still names the class.
+    recorded = json.loads((run / "run.json").read_text())["hyperparameters"]["policy_class"]
+    module, _, name = recorded.rpartition(".")
+    assert getattr(importlib.import_module(module), name) is MCDropoutPolicy
+    # The evaluation's loader (weights only, no unpickling) and SB3's agree on the action.
+    from training.agent import load_agent
+
+    agent = load_agent(run)
+    obs = np.random.default_rng(0).uniform(0, 1, model.observation_space.shape).astype(np.float32)
+    expected = model.predict(obs, deterministic=True)[0]
+    assert np.abs(expected).max() > 0  # a real action, not an untrained zero
+    np.testing.assert_array_equal(agent.policy.predict(obs, deterministic=True)[0], expected)
+
+
+@pytest.mark.parametrize("run", CHECKPOINT_RUNS[:2], ids=lambda p: p.name)
+def test_a_committed_checkpoint_loads_into_the_model_of_its_run(run):
+    from training.checkpoint import latest_checkpoint, load_checkpoint
+    from training.rounds import CurriculumPPO
+    from training.train import FRESH_RUN_STATE
+
+    model = CurriculumPPO.load(run / "initial" / "model.zip", device="cpu")
+    ckpt = latest_checkpoint(run)
+    rng_before = torch.get_rng_state(), np.random.get_state(), random.getstate()
+    try:
+        state = load_checkpoint(ckpt, model)
+        saved = torch.load(ckpt / "policy.pt", weights_only=True)
+        for key, value in model.policy.state_dict().items():
+            assert torch.equal(value, saved[key]), key
+        assert model.num_timesteps == state["num_timesteps"] > 0
+        # The run-state keys the callbacks read back on resume are all there.
+        assert set(FRESH_RUN_STATE) <= set(state["run_state"])
+        assert set(state["csv_rows"]) == {"levels.csv", "eval_curve.csv", "progress.csv"}
+    finally:  # loading a checkpoint sets the global generators: give them back
+        torch.set_rng_state(rng_before[0])
+        np.random.set_state(rng_before[1])
+        random.setstate(rng_before[2])
+
+
+@pytest.mark.parametrize("results", ["results/zoo", "results/learning"])
+def test_read_run_hashes_committed_run_json_as_the_manifest_recorded(results):
+    from weatherfit.provenance import read_run
+
+    runs = _manifest_runs(results)
+    assert runs
+    for folder, sha in runs:
+        rec = read_run(folder)
+        assert rec.sha256 == sha, folder
+        # A run's untrained policy (RUN/initial) is named after the run.
+        assert rec.name in (folder.name, f"{folder.parent.name}-initial") and rec.algo
+        assert isinstance(rec.seed, int)
+        assert rec.git_commit and rec.packages["torch"] and rec.hyperparameters["gamma"] == 0.8
+
+
+def test_read_run_names_the_file_and_the_fault(tmp_path):
+    from weatherfit.provenance import RunFileError, read_run, write_run
+
+    with pytest.raises(FileNotFoundError, match="run.json is missing"):
+        read_run(tmp_path)
+    (tmp_path / "run.json").write_text("[1, 2]")
+    with pytest.raises(RunFileError, match="top level is not an object"):
+        read_run(tmp_path)
+    write_run(tmp_path, {"name": "x", "seed": np.int64(3), "config": {"building": "5zone"}})
+    rec = read_run(tmp_path / "run.json")
+    assert (rec.seed, rec.building, rec.timesteps) == (3, "5zone", None)
+
+
+def test_committed_results_pass_the_schema_checks_and_a_bad_value_is_named():
+    from evaluation.analysis import load_results
+    from evaluation.schema import SchemaError, validate_episodes
+
+    df = load_results(REPO / "results" / "zoo")
+    checked = validate_episodes(df, "zoo")
+    assert len(checked) == len(df) and checked["eval_seed"].dtype == "Int64"
+    bad = df.copy()
+    bad.loc[bad.index[0], "fidelity"] = "5min"
+    with pytest.raises(SchemaError, match=r"zoo: column 'fidelity' has value\(s\) \['5min'\]"):
+        validate_episodes(bad, "zoo")
+
+
+def test_the_vocabulary_has_one_home():
+    import evaluation.cli
+    import evaluation.episode
+    import evaluation.schema
+    import reports.inputs
+    import weatherfit.scenarios
+    import weatherfit.variables
+
+    assert evaluation.cli.SCENARIO_SETS is weatherfit.scenarios.SCENARIO_SETS
+    assert evaluation.episode.WEATHER_MODES is weatherfit.scenarios.WEATHER_MODES
+    assert evaluation.episode.FIDELITIES is reports.inputs.FIDELITIES is evaluation.schema.FIDELITIES
+    assert weatherfit.variables.HOURS_PER_YEAR == 8760
+
+
+def test_round_callbacks_fire_in_order_and_any_can_stop():
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from training.callbacks import RoundCallback, fire_round_end, fire_update_end
+
+    calls = []
+
+    class Probe(RoundCallback):
+        def __init__(self, name, go_on):
+            super().__init__()
+            self.name, self.go_on = name, go_on
+
+        def _on_round_end(self, record):
+            calls.append((self.name, "round", record))
+
+        def _on_update_end(self):
+            calls.append((self.name, "update"))
+            return self.go_on
+
+    tree = CallbackList([Probe("a", True), CallbackList([Probe("b", False)]), Probe("c", True)])
+    fire_round_end(tree, "rec")
+    assert fire_update_end(tree) is False  # b says stop; c still ran
+    assert calls == [("a", "round", "rec"), ("b", "round", "rec"), ("c", "round", "rec"),
+                     ("a", "update"), ("b", "update"), ("c", "update")]
+    assert fire_update_end(None) is True
+
+
+def test_rollout_plays_one_episode_and_keeps_what_was_asked():
+    from training.rollout import rollout
+
+    env = gym.wrappers.TimeLimit(gym.make("Pendulum-v1").unwrapped, max_episode_steps=7)
+    steps = []
+    out = rollout(lambda obs: np.zeros(1, np.float32), env, seed=3, on_step=lambda: steps.append(1),
+                  keep_actions=True)
+    assert out.steps == 7 == len(steps) == len(out.actions) == len(out.infos)
+    assert all(isinstance(r, float) for r in out.rewards)
+
+
+def test_gymnasium_ids_cover_the_buildings():
+    import training
+    from training.building import BUILDINGS, DEFAULT_BUILDING
+    from training.env import BuildingEnv
+
+    assert sorted(training.REGISTERED_BUILDINGS) == sorted(BUILDINGS)
+    for building in (None, *BUILDINGS):
+        env = gym.make(training.env_id(building))
+        try:
+            assert isinstance(env.unwrapped, BuildingEnv)
+            assert env.unwrapped.building.key == (building or DEFAULT_BUILDING)
+        finally:
+            env.close()
+
+
+@pytest.mark.energyplus
+def test_gymnasium_make_gives_an_environment_that_runs(tmp_path):
+    import training  # noqa: F401 - registers the ids
+
+    env = gym.make("weatherfit/Building-v0", episode_days=1, start_day=3, run_root=str(tmp_path))
+    try:
+        obs, info = env.reset(seed=0)
+        assert obs.shape == env.observation_space.shape and info["start_day"] == 3
+        assert info["building"] == "5zone"
+        obs, reward, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
+        assert np.isfinite(reward) and reward <= 0 and not (terminated or truncated)
+    finally:
+        env.close()
