@@ -6,8 +6,12 @@
 2. Training throughput (environment steps per second, wall clock including EnergyPlus
    resets, PPO updates, level generation) of vanilla vs ActivePLR on the real
    EnergyPlus environment, in the same run.
+3. One deterministic action (``predict``, one observation, the default network) as
+   SB3's ``ActorCriticPolicy`` computes it (a distribution object, a walk over every
+   module to set eval mode) vs ``MCDropoutPolicy``'s path, interleaved in the same run:
+   the per-step cost of every evaluation episode.
 
-    python benchmarks/bench_agents.py [--levels 20] [--episodes 3] [--episode-days 2]
+    python benchmarks/bench_agents.py [--levels 20] [--episodes 3] [--episode-days 2] [--skip-training]
 """
 from __future__ import annotations
 
@@ -75,6 +79,40 @@ def bench_training(episodes: int, episode_days: int, seed: int = 0) -> dict[str,
     return out
 
 
+def bench_predict(n_steps: int = 2000, rounds: int = 7, seed: int = 0) -> dict[str, float]:
+    """Median microseconds per deterministic ``predict``: SB3's path vs the policy's own."""
+    import gymnasium as gym
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from training.policy import MCDropoutPolicy
+
+    torch.manual_seed(seed)
+    policy = MCDropoutPolicy(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),
+                             lambda _: 5e-5)
+    obs = np.random.default_rng(seed).uniform(0, 1, (n_steps, 20)).astype(np.float32)
+
+    class SB3Path(MCDropoutPolicy):
+        """The same network with SB3's own ``set_training_mode`` and ``_predict``."""
+
+        set_training_mode = ActorCriticPolicy.set_training_mode
+        _predict = ActorCriticPolicy._predict
+
+    reference = SB3Path(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),
+                        lambda _: 5e-5)
+    reference.load_state_dict(policy.state_dict())
+    times: dict[str, list[float]] = {"sb3": [], "fast": []}
+    for _ in range(rounds):
+        for name, pol in (("sb3", reference), ("fast", policy)):
+            t0 = time.perf_counter()
+            for x in obs:
+                pol.predict(x, deterministic=True)
+            times[name].append((time.perf_counter() - t0) / n_steps * 1e6)
+    same = all(np.array_equal(reference.predict(x, deterministic=True)[0], policy.predict(x, deterministic=True)[0])
+               for x in obs[:200])
+    return {"sb3_us": statistics.median(times["sb3"]), "fast_us": statistics.median(times["fast"]),
+            "identical": float(same)}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", type=int, default=20, help="levels timed per method")
@@ -90,6 +128,12 @@ def main() -> int:
     print(f"  cooper extragradient     : {lv['cooper']:.3f} s  (min {lv['cooper_min']:.3f})  "
           f"goal < 0.2 s: {'met' if lv['cooper'] < 0.2 else 'NOT met'}")
     print(f"  ratio cooper / adam      : {lv['cooper'] / lv['adam']:.2f}")
+    load = open("/proc/loadavg").read().split()[:3]
+    pr = bench_predict()
+    print(f"Deterministic predict, one observation, 2x256 shared trunk (median of 7 x 2,000, load {' '.join(load)}):")
+    print(f"  SB3 ActorCriticPolicy path: {pr['sb3_us']:.0f} us/step")
+    print(f"  MCDropoutPolicy path      : {pr['fast_us']:.0f} us/step  "
+          f"(ratio {pr['sb3_us'] / pr['fast_us']:.2f}x, actions identical: {bool(pr['identical'])})")
     if not args.skip_training:
         tr = bench_training(args.episodes, args.episode_days)
         print(f"Training throughput, {args.episodes} episodes of {args.episode_days} days, real EnergyPlus:")

@@ -5,6 +5,8 @@ import pytest
 import torch
 from torch import nn
 
+from stable_baselines3.common.policies import ActorCriticPolicy
+
 from training.policy import MCDropoutPolicy
 
 OBS = gym.spaces.Box(0.0, 1.0, (20,), np.float32)
@@ -140,3 +142,49 @@ def test_shared_trunk_uncertainty_is_the_critics_and_differentiable_in_phi():
     fd = torch.stack([(unc(phi.detach() + eps * e) - unc(phi.detach() - eps * e)) / (2 * eps)
                       for e in torch.eye(5)])
     torch.testing.assert_close(grad, fd, rtol=5e-2, atol=1e-3 * float(grad.abs().max()))
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_deterministic_predict_is_sb3s_distribution_mode_bit_for_bit(shared):
+    """The fast deterministic path returns exactly what SB3's distribution path returns."""
+    torch.manual_seed(3)
+    pol = make_policy(shared_trunk=shared)
+    with torch.no_grad():  # move the weights off their initial values
+        for p in pol.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        pol.log_std.fill_(-0.7)
+    obs = torch.rand(64, OBS.shape[0])
+    pol.set_training_mode(False)
+    with torch.no_grad():
+        fast = pol._predict(obs, deterministic=True)
+        sb3 = ActorCriticPolicy.get_distribution(pol, obs).get_actions(deterministic=True)
+    assert torch.equal(fast, sb3)
+    single = np.random.default_rng(0).random(OBS.shape[0]).astype(np.float32)
+    action, _ = pol.predict(single, deterministic=True)
+    with torch.no_grad():
+        ref = ActorCriticPolicy._predict(pol, torch.as_tensor(single)[None], deterministic=True)
+    assert np.array_equal(action, np.clip(ref.numpy()[0], -1.0, 1.0))
+
+
+def test_stochastic_predict_still_samples_through_sb3():
+    pol = make_policy()
+    obs = np.full(OBS.shape[0], 0.5, np.float32)
+    torch.manual_seed(0)
+    a1, _ = pol.predict(obs, deterministic=False)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        ref = ActorCriticPolicy._predict(pol, torch.as_tensor(obs)[None], deterministic=False)
+    assert np.array_equal(a1, np.clip(ref.numpy()[0], -1.0, 1.0))
+    assert not np.array_equal(a1, pol.predict(obs, deterministic=True)[0])
+
+
+def test_set_training_mode_reaches_every_module_after_a_partial_change():
+    """The no-op shortcut must not hide a submodule left in the other mode."""
+    pol = make_policy()
+    pol.set_training_mode(False)
+    assert not any(m.training for m in pol.modules())
+    pol.mlp_extractor.policy_net[2].train()  # one Dropout switched on behind the policy's back
+    pol.set_training_mode(False)
+    assert not any(m.training for m in pol.modules())
+    pol.set_training_mode(True)
+    assert all(m.training for m in pol.modules())

@@ -20,7 +20,8 @@ from typing import Any
 import torch
 from torch import nn
 from torch.nn import functional as F
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
 #: The paper's hidden layers (two of 256 units).
 HIDDEN_SIZES: tuple[int, ...] = (256, 256)
@@ -120,6 +121,32 @@ class MCDropoutPolicy(ActorCriticPolicy):
                     dropout=self.dropout, shared_trunk=self.shared_trunk)
         data.pop("activation_fn", None)
         return data
+
+    def set_training_mode(self, mode: bool) -> None:
+        """Put every module in train (``True``) or eval mode; a no-op when all already are.
+
+        SB3 calls this on every ``predict``; ``nn.Module.train`` walks all submodules
+        each time, which was a fifth of an evaluation step's Python time. Checking
+        every module (not only this one's flag) keeps a partial mode change made
+        elsewhere from being missed.
+        """
+        if all(m.training == mode for m in self.modules()):
+            return
+        super().set_training_mode(mode)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """Action for ``observation``; the deterministic Gaussian one without a distribution object.
+
+        The mode of SB3's diagonal Gaussian is its mean, the action head's output:
+        the same tensor ``get_distribution(obs).get_actions(deterministic=True)``
+        returns, bit for bit, without building a ``torch.distributions.Normal`` (which
+        cost about four times the network's own forward pass per evaluation step).
+        Stochastic actions and other distributions go through SB3's path.
+        """
+        if deterministic and isinstance(self.action_dist, DiagGaussianDistribution):
+            features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
+            return self.action_net(self.mlp_extractor.forward_actor(features))
+        return super()._predict(observation, deterministic)
 
     def value_uncertainty(self, obs: torch.Tensor, n_passes: int = N_PASSES) -> torch.Tensor:
         """Variance of the critic over ``n_passes`` stochastic dropout passes.
