@@ -105,7 +105,8 @@ def resolve_agent(spec: str) -> AgentSpec:
                       "evaluating the latest saved model", stacklevel=2)
     return AgentSpec(
         name=str(meta.get("name") or path.resolve().name),
-        algo=str(meta["algo"]),
+        # A labelled variant (training's --label, e.g. an ablation) is its own algorithm here.
+        algo=str(meta["algo"]) + (f"-{label}" if (label := (meta.get("config") or {}).get("label")) else ""),
         train_seed=seed,
         path=str(path.resolve()),
         run_json_sha256=hashlib.sha256(raw).hexdigest(),

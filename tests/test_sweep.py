@@ -19,6 +19,22 @@ def test_plan_names_and_rejects_unknown(tmp_path):
     assert [r.name for r in runs] == ["vanilla-s0", "vanilla-s2", "dr-s0", "dr-s2"]
     with pytest.raises(ValueError, match="unknown algorithms"):
         plan(["ppo"], [0], tmp_path)
+    # A labelled variant (an ablation) gets its own run names.
+    assert [r.name for r in plan(["activerl"], [1], tmp_path, "gamma0.005")] == ["activerl-gamma0.005-s1"]
+    with pytest.raises(ValueError, match="--label"):
+        plan(["activerl"], [1], tmp_path, "gamma-0.005")
+
+
+def test_labelled_run_records_its_label_and_evaluates_as_its_own_algorithm(tmp_path):
+    from evaluation.agents import resolve_agent
+
+    out = tmp_path / "zoo"
+    table = sweep(["vanilla"], [0], 24, out, train_args=ARGS, workers=1, quiet=True, label="probe")
+    assert table["run"].tolist() == [str(out / "vanilla-probe-s0")] and table["status"].tolist() == ["complete"]
+    info = _run_json(out / "vanilla-probe-s0")
+    assert (info["algo"], info["config"]["label"], info["name"]) == ("vanilla", "probe", "vanilla-probe-s0")
+    spec = resolve_agent(str(out / "vanilla-probe-s0"))
+    assert (spec.name, spec.algo) == ("vanilla-probe-s0", "vanilla-probe")
 
 
 def test_sweep_runs_skips_and_extends(tmp_path):

@@ -103,12 +103,14 @@ def check_hidden_sizes(sizes: Any, n_obs: int, n_act: int, where: Path) -> tuple
     return tuple(sizes)
 
 
-def load_agent(run_dir: str | Path) -> TrainedAgent:
+def load_agent(run_dir: str | Path, *, checkpoint: bool = False) -> TrainedAgent:
     """The agent of a training run folder.
 
     Parameters
     ----------
     run_dir : a folder written by ``python -m training --algo ...`` (run.json + model.zip).
+    checkpoint : take the weights of the run's latest checkpoint instead of model.zip
+        (a stopped run has no model.zip yet).
 
     Returns
     -------
@@ -120,10 +122,17 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
         if key not in info:
             raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")
     zip_path = run_dir / info.get("model_file", rf.MODEL_ZIP)
-    if not zip_path.exists():
+    if checkpoint:
+        from training.checkpoint import latest_checkpoint
+
+        ckpt = latest_checkpoint(run_dir)
+        if ckpt is None:
+            raise FileNotFoundError(f"{run_dir}: no checkpoint (checkpoints/latest/state.json) to load")
+        zip_path = ckpt / "policy.pt"
+    elif not zip_path.exists():
         raise FileNotFoundError(f"{zip_path} is missing: the run's status is {info.get('status')!r}; "
                                 "a stopped run gets its model.zip when resumed to the end (--resume)")
-    if zip_path.resolve().parent != run_dir.resolve():
+    if not checkpoint and zip_path.resolve().parent != run_dir.resolve():
         raise ValueError(f"{run_dir / rf.RUN_JSON}: model_file must be a file in the run folder")
     normalizer = ObservationNormalizer.from_dict(info["normalizer"])
     n = int(info["observation_space"]["shape"][0])
@@ -134,7 +143,8 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
     kwargs["hidden_sizes"] = check_hidden_sizes(kwargs.get("hidden_sizes"), n, act_space.shape[0],
                                             run_dir / rf.RUN_JSON)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
-    state = _read_policy_weights(zip_path)
+    state = (torch.load(zip_path, weights_only=True, map_location="cpu") if checkpoint
+             else _read_policy_weights(zip_path))
     try:
         policy.load_state_dict(state, strict=True)
     except RuntimeError as exc:

@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     from training.sweep import add_sweep_parser
 
     add_sweep_parser(sub)
+    from training.ascent_probe import add_probe_parser
+
+    add_probe_parser(sub)
     return parser
 
 

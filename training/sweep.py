@@ -80,12 +80,17 @@ class SweepRun:
         return cmd
 
 
-def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path) -> list[SweepRun]:
-    """The runs of a sweep, ``OUT/<algo>-s<seed>``."""
+def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path, label: str = "") -> list[SweepRun]:
+    """The runs of a sweep, ``OUT/<algo>-s<seed>`` (``OUT/<algo>-<label>-s<seed>`` for a variant)."""
+    from training.train import LABEL_PATTERN
+
     unknown = [a for a in algos if a not in ALGOS]
     if unknown:
         raise ValueError(f"unknown algorithms {unknown}; choose from {ALGOS}")
-    return [SweepRun(a, int(s), Path(out) / f"{a}-s{s}") for a in algos for s in seeds]
+    if label and not LABEL_PATTERN.fullmatch(label):
+        raise ValueError(f"--label must be letters, digits, '.' or '_', got {label!r}")
+    stem = (lambda a: f"{a}-{label}") if label else (lambda a: a)
+    return [SweepRun(a, int(s), Path(out) / f"{stem(a)}-s{s}") for a in algos for s in seeds]
 
 
 def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[int, float, str]:
@@ -128,7 +133,7 @@ def _episodes(run: SweepRun) -> int | None:
 def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str | Path, *,
           train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
           address: str | None = None, quiet: bool = False,
-          run_timeout: float | None = None) -> pd.DataFrame:
+          run_timeout: float | None = None, label: str = "") -> pd.DataFrame:
     """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, episodes,
     rc, wall_s, note).
 
@@ -144,6 +149,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     run_timeout : wall-clock limit of each run's process in seconds (default
         :func:`default_run_timeout`); past it the process group is killed, ``note`` says
         ``timeout`` and the run stays resumable.
+    label : a variant of the algorithms (``TrainConfig.label``): runs are named
+        ``<algo>-<label>-s<seed>`` and trained with ``--label``.
 
     A run whose folder is locked by another process (a training run in progress) is
     skipped with a message; its ``note`` says so.
@@ -154,7 +161,9 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
 
     from training.run_lock import lock_path, run_is_locked
 
-    runs = plan(algos, seeds, out)
+    runs = plan(algos, seeds, out, label)
+    if label:
+        train_args = [*train_args, "--label", label]
     limit = run_timeout if run_timeout is not None else default_run_timeout(timesteps)
     busy = {r.name for r in runs if run_is_locked(r.out)}
     for r in runs:
@@ -219,6 +228,9 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--run-timeout", type=positive_float, default=None, metavar="SECONDS",
                    help="wall-clock limit of each run's process; past it the run is killed and left "
                         "resumable (default: 10x an upper estimate, about 3 h for 20,160 steps)")
+    p.add_argument("--label", default="",
+                   help="a variant (e.g. gamma0.005 with -- --ascent-gamma 0.005): runs OUT/<algo>-<label>-s<seed>, "
+                        "reported as algorithm <algo>-<label>")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("train_args", nargs="*", help="extra arguments for `python -m training train` (after --)")
@@ -234,7 +246,7 @@ def _cmd_sweep(args) -> int:
     t0 = time.perf_counter()
     table = sweep(args.algos, args.seeds, args.timesteps, args.out, train_args=extra, executor=args.executor,
                   workers=args.workers, address=args.address, quiet=args.quiet,
-                  run_timeout=args.run_timeout)
+                  run_timeout=args.run_timeout, label=args.label)
     print(table.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     print(f"sweep wall time {time.perf_counter() - t0:.0f} s; logs in {args.out}/<run>/{LOG_NAME}")
     failed = table[(table["rc"] != 0) | (table["status"] == "failed") | table["note"].str.startswith("timeout")]

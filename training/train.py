@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, fields
@@ -62,6 +63,9 @@ from weatherfit.variables import VARIABLE_NAMES
 
 HOURS_PER_DAY = 24
 DAYS_PER_YEAR = 365
+#: A variant label (``TrainConfig.label``): one name part, no '-' (run names split on it).
+LABEL_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._]*")
+
 #: Sub-folder of a run holding its untrained policy as an agent folder.
 INITIAL_DIR = "initial"
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation
@@ -186,6 +190,9 @@ class TrainConfig:
     eval_seed : reset seed of the evaluation episodes.
     eval_start_day : start day of evaluation episodes (windows); None = 1.
     checkpoint_every : checkpoint every this many episodes (0 = only at the end).
+    label : names a variant of ``algo`` (e.g. ``"gamma0.005"`` for an ablation of the
+        ascent's γ): evaluation reports the run as algorithm ``<algo>-<label>``, apart
+        from ``algo``'s own runs; empty (default) for the algorithm as specified.
     torch_threads : torch intra-op threads of the PPO update (fixed so results are
         reproducible). Default 1: on this shared 2-core machine a second thread made one
         epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
@@ -206,6 +213,7 @@ class TrainConfig:
     eval_start_day: int | None = None
     checkpoint_every: int = 10
     torch_threads: int = 1
+    label: str = ""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -223,6 +231,9 @@ class TrainConfig:
 
         if self.building not in BUILDINGS:
             raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
+        if self.label and not LABEL_PATTERN.fullmatch(self.label):
+            raise ValueError(f"--label must be letters, digits, '.' or '_' (it becomes part of run "
+                             f"and algorithm names), got {self.label!r}")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
         self.curriculum = self.curriculum.resolved(self.algo)
