@@ -185,3 +185,18 @@ def test_subset_read_still_checks_field_counts(tmp_path, epw_text):
     lines[300] = ",".join(lines[300].split(",")[:30])
     with pytest.raises(EPWError, match=r"line 301: 30 fields, expected 35"):
         read_epw(_write(tmp_path, lines), columns=["temp_air"])
+
+
+def test_parse_epw_reads_bytes_and_buffers_as_read_epw_reads_the_file(base_epw, tmp_path):
+    import io
+
+    from weatherfit.epw import parse_epw
+
+    df, meta = read_epw(base_epw)
+    raw = Path(base_epw).read_bytes()
+    for data in (raw, io.BytesIO(raw)):
+        got, got_meta = parse_epw(data, source="download of the base file")
+        pd.testing.assert_frame_equal(got, df)
+        assert got_meta == {k: v for k, v in meta.items() if k != "path"} and "path" not in got_meta
+    with pytest.raises(EPWError, match=r"^download of the base file: line 1: not an EPW file"):
+        parse_epw(b"<html>not found</html>\n" * 9, source="download of the base file")

@@ -1,6 +1,6 @@
 """weatherfit: calibrated typical-year weather for robust building control.
 
-EPW I/O (:func:`read_epw`, :func:`write_epw`), the Ornstein-Uhlenbeck weather
+EPW I/O (:func:`read_epw`, :func:`parse_epw` for bytes, :func:`write_epw`), the Ornstein-Uhlenbeck weather
 model (:mod:`weatherfit.ou`), the 120x5x3 US configuration dataset
 (:func:`load_dataset`) and the scenario definitions shared by training and
 evaluation.
@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 # Public name -> module; imported on first use so that `import weatherfit` stays cheap.
 _EXPORTS = {
     "read_epw": "weatherfit.epw",
+    "parse_epw": "weatherfit.epw",
     "write_epw": "weatherfit.epw",
     "EPWError": "weatherfit.epw",
     "VARIABLES": "weatherfit.variables",

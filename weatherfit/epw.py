@@ -17,8 +17,8 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any
 from collections.abc import Sequence
+from typing import Any, BinaryIO
 
 import numpy as np
 import pandas as pd
@@ -191,7 +191,40 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
         the message names the file and line.
     """
     path = Path(path)
-    raw = _read_bytes(path)
+    df, meta = parse_epw(_read_bytes(path), coerce_year=coerce_year, columns=columns, source=path)
+    meta["path"] = str(path)
+    return df, meta
+
+
+def parse_epw(data: bytes | BinaryIO, coerce_year: int | None = None, columns: Sequence[str] | None = None,
+              *, source: str | os.PathLike = "<EPW data>") -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Parse EPW content already in memory (pvlib's ``parse_epw`` beside ``read_epw``).
+
+    Parameters
+    ----------
+    data : bytes or binary file object
+        The whole file's bytes (uncompressed), e.g. a download or a zip member.
+    coerce_year, columns
+        As for :func:`read_epw`.
+    source : str or PathLike
+        What the errors name (the file or URL the bytes came from).
+
+    Returns
+    -------
+    data : DataFrame
+        As :func:`read_epw`'s.
+    metadata : dict
+        As :func:`read_epw`'s, without ``path``.
+
+    Raises
+    ------
+    EPWError
+        As :func:`read_epw`.
+    """
+    raw = data if isinstance(data, bytes) else data.read(MAX_EPW_BYTES + 1)
+    if len(raw) > MAX_EPW_BYTES:
+        raise EPWError(f"{source}: over the {MAX_EPW_BYTES}-byte cap for an EPW")
+    path = source
     if not raw.startswith(b"LOCATION"):
         head = raw[:60].decode("latin-1", "replace").splitlines()[0] if raw else ""
         raise EPWError(f"{path}: line 1: not an EPW file (expected a LOCATION record, got {head!r})")
@@ -231,7 +264,6 @@ def read_epw(path: str | os.PathLike, coerce_year: int | None = None,
     meta["line_ending"] = line_ending
     meta["encoding"] = encoding
     meta["missing"] = missing_counts(df)
-    meta["path"] = str(path)
     return df, meta
 
 
