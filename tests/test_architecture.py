@@ -204,3 +204,31 @@ def test_gymnasium_make_gives_an_environment_that_runs(tmp_path):
         assert np.isfinite(reward) and reward <= 0 and not (terminated or truncated)
     finally:
         env.close()
+
+
+def test_round_callback_list_steps_only_the_callbacks_that_want_steps():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from training.callbacks import RoundCallback, RoundCallbackList
+
+    class Stepper(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.steps = 0
+
+        def _on_step(self):
+            self.steps += 1
+            return self.steps < 3
+
+    class Round(RoundCallback):
+        def _on_step(self):
+            raise AssertionError("a round callback got a step")
+
+    class Model:
+        num_timesteps, logger, env = 7, None, None
+
+    stepper = Stepper()
+    callbacks = RoundCallbackList([Round(), stepper, Round()])
+    callbacks.init_callback(Model())
+    assert callbacks.on_step() and callbacks.on_step() and not callbacks.on_step()
+    assert stepper.steps == 3 and callbacks.num_timesteps == 7

@@ -73,6 +73,30 @@ class RoundCallback(BaseCallback):
         return True
 
 
+class RoundCallbackList(CallbackList):
+    """SB3's ``CallbackList`` whose per-step event skips the round callbacks.
+
+    SB3 calls ``on_step`` after every environment step; round callbacks do nothing
+    there, so only the other callbacks in the list get it (measured: 15 us per step for
+    six round callbacks in a plain ``CallbackList`` on a loaded machine, the same order
+    as a quarter-hour sub-step's Python work). Their ``n_calls`` and ``num_timesteps``
+    are not kept; they read ``self.model.num_timesteps``.
+    """
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        self._stepped = [c for c in self.callbacks if not isinstance(c, RoundCallback)]
+
+    def on_step(self) -> bool:
+        """Count the step and pass it to the callbacks that are not round callbacks."""
+        self.n_calls += 1
+        self.num_timesteps = self.model.num_timesteps
+        keep_going = True
+        for cb in self._stepped:
+            keep_going = cb.on_step() and keep_going
+        return keep_going
+
+
 def round_callbacks(callback: BaseCallback | None) -> Iterator[RoundCallback]:
     """The :class:`RoundCallback` leaves of ``callback`` (through nested ``CallbackList``)."""
     if isinstance(callback, RoundCallback):

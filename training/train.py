@@ -44,7 +44,6 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
@@ -52,8 +51,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from training import run_files as rf
 from training.building import DEFAULT_BUILDING
 from training.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
-                                EpisodeProgressCallback, LevelsLogCallback, RoundHookCallback,
-                                RunCheckpointCallback, StopAfterEpisodes)
+                                EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
+                                RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
 from training.checkpoint import latest_checkpoint, load_checkpoint
 from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.normalization import NormalizeObservation, ObservationNormalizer
@@ -612,8 +611,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     progress = EpisodeProgressCallback(curriculum, total_rounds * cfg.n_envs, f"{cfg.algo} seed {cfg.seed}",
                                        quiet=quiet)
     # The order is the after-update order: instrumentation, bar, curve, stop, checkpoint.
-    callbacks = CallbackList([*([RoundHookCallback(round_hook)] if round_hook else []),
-                              levels, progress, curve, stop, checkpoints])
+    callbacks = RoundCallbackList([*([RoundHookCallback(round_hook)] if round_hook else []),
+                                   levels, progress, curve, stop, checkpoints])
 
     if not (resume and run_json.exists()):
         write_run(run_json, _run_record(cfg, out, model, env, eval_env.normalizer, base, scenarios))
@@ -645,7 +644,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     return out
 
 
-def _learn(model: CurriculumPPO, remaining: int, callbacks: CallbackList, *, stopped: bool) -> None:
+def _learn(model: CurriculumPPO, remaining: int, callbacks: RoundCallbackList, *, stopped: bool) -> None:
     """``model.learn`` for the remaining steps, or only the start and end events when none are left.
 
     With nothing left to play (a finished or stopped run resumed) the callbacks still
