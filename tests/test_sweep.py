@@ -35,6 +35,12 @@ def test_labelled_run_records_its_label_and_evaluates_as_its_own_algorithm(tmp_p
     assert (info["algo"], info["config"]["label"], info["name"]) == ("vanilla", "probe", "vanilla-probe-s0")
     spec = resolve_agent(str(out / "vanilla-probe-s0"))
     assert (spec.name, spec.algo) == ("vanilla-probe-s0", "vanilla-probe")
+    from training.sweep import sweep_status
+
+    st = sweep_status(out).set_index("run").loc["vanilla-probe-s0"]
+    assert (st["algo"], st["label"], st["status"], st["episodes"], st["timesteps"]) == \
+        ("vanilla", "probe", "complete", 1, 24)
+    assert st["wall_time_s"] > 0 and st["phi0_first"] != st["phi0_first"]  # no curve: NaN (eval off)
 
 
 def test_sweep_runs_skips_and_extends(tmp_path):

@@ -121,9 +121,10 @@ def build_parser() -> argparse.ArgumentParser:
     from training.train_cli import add_train_parser
 
     add_train_parser(sub)
-    from training.sweep import add_sweep_parser
+    from training.sweep import add_status_parser, add_sweep_parser
 
     add_sweep_parser(sub)
+    add_status_parser(sub)
     from training.ascent_probe import add_probe_parser
 
     add_probe_parser(sub)

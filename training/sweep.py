@@ -209,6 +209,73 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
                         columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s", "note"])
 
 
+STATUS_COLUMNS = ("run", "algo", "label", "seed", "status", "episodes", "timesteps", "target_timesteps",
+                  "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
+
+
+def sweep_status(out: str | Path) -> pd.DataFrame:
+    """Where every run of a sweep folder stands (from run.json and eval_curve.csv).
+
+    Parameters
+    ----------
+    out : a sweep folder (``OUT/<run>/run.json``).
+
+    Returns
+    -------
+    One row per run folder, :data:`STATUS_COLUMNS`: training status, episodes and
+    environment steps done, the target, the summed wall time of its processes (s), and
+    the training curve's φ0 reward per hour at its first and latest evaluation (with the
+    episode of the latest; NaN before any).
+    """
+    rows = []
+    for run_json in sorted(Path(out).glob("*/run.json")):
+        run = run_json.parent
+        info = json.loads(run_json.read_text())
+        cfg = info.get("config") or {}
+        first = last = last_ep = float("nan")
+        curve = run / "eval_curve.csv"
+        if curve.is_file():
+            c = pd.read_csv(curve)
+            c = c[c["scenario"] == "phi0"].sort_values("episode")
+            if len(c):
+                first, last, last_ep = (float(c["reward_mean"].iloc[0]), float(c["reward_mean"].iloc[-1]),
+                                        float(c["episode"].iloc[-1]))
+        rows.append({"run": run.name, "algo": info.get("algo"), "label": cfg.get("label", ""),
+                     "seed": info.get("seed"), "status": info.get("status"),
+                     "episodes": info.get("episodes", 0), "timesteps": info.get("num_timesteps", 0),
+                     "target_timesteps": info.get("timesteps"), "wall_time_s": info.get("wall_time_s", 0.0),
+                     "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})
+    return pd.DataFrame(rows, columns=list(STATUS_COLUMNS))
+
+
+def add_status_parser(sub) -> None:
+    """``python -m training status OUT``: the argparse subcommand."""
+    p = sub.add_parser("status", help="where every run of a sweep folder stands",
+                       description="One line per run of a sweep folder: status, episodes, steps, wall "
+                                   "time, the φ0 training-curve reward at its first and latest evaluation.")
+    p.add_argument("out", type=Path, help="sweep folder (holds <run>/run.json)")
+    p.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV")
+    p.set_defaults(func=_cmd_status)
+
+
+def _cmd_status(args) -> int:
+    from weatherfit.atomic import write_text
+    from weatherfit.cli_args import refuse
+
+    if not args.out.is_dir():
+        return refuse("python -m training status", f"{args.out}: no such sweep folder")
+    table = sweep_status(args.out)
+    if table.empty:
+        return refuse("python -m training status", f"{args.out}: holds no run folders (<run>/run.json)")
+    if args.csv is not None:
+        write_text(args.csv, table.to_csv(index=False))
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    total = table["timesteps"].sum()
+    print(f"{len(table)} runs, {total:,} environment steps, {table['wall_time_s'].sum() / 3600:.2f} h of run "
+          "processes")
+    return 0
+
+
 def add_sweep_parser(sub) -> None:
     """``python -m training sweep``: the argparse subcommand."""
     p = sub.add_parser("sweep", help="train one run per (algorithm, seed), in parallel, resumable",
