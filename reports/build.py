@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from reports import figures, sections, setup
+from reports import figures, sections, setup_section
 from reports.document import Document, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, Results, load_results
@@ -169,7 +169,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
             ("headline", lambda: sections.headline(ok, w)),
-            ("setup", lambda: setup.section(res, ref, note, w.table)),
+            ("setup", lambda: setup_section.section(res, ref, note, w.table)),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("per environment", lambda: sections.per_scenario(ok, ctx, w)),
             ("sim2real", lambda: sections.sim2real(ok, ctx, w)),
@@ -177,7 +177,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             ("energy/comfort", lambda: sections.energy_comfort(ok, ctx, w)),
             ("violation days", lambda: sections.violation_days(ok, ctx, w)),
             ("ou vs real", lambda: sections.ou_vs_real(ok, ctx, w)),
-            ("failures", lambda: setup.failures_section(res, w.table)),
+            ("failures", lambda: setup_section.failures_section(res, w.table)),
         ]
         bar = tqdm(steps, desc="report", unit="section", disable=quiet)
         for name, make in bar:

@@ -145,7 +145,7 @@ def test_cli_defaults_are_the_original_schedule_and_bad_values_exit_2(tmp_path):
     from pathlib import Path
 
     from training.cli import build_parser
-    from training.train_cli import config_from_args
+    from training.train_command import config_from_args
 
     args = build_parser().parse_args(["train", "--algo", "vanilla", "--timesteps", "26280", "--out", "x"])
     cfg = config_from_args(args)

@@ -28,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from training import run_files as rf
 from training.ascent import DIAGNOSTIC_COLUMNS
 from training.checkpoint import save_checkpoint
-from training.train_eval import EVAL_COLUMNS, evaluate_policy
+from training.curve import EVAL_COLUMNS, evaluate_policy
 from weatherfit.variables import VARIABLE_NAMES
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """Command line: ``python -m training simulate --controller rbc --scenario phi0 --days 7``.
 
 ``python -m training --algo activeplr --timesteps T --seed S --out runs/NAME`` (or the
-``train`` subcommand) trains an agent: see :mod:`training.train_cli`.
+``train`` subcommand) trains an agent: see :mod:`training.train_command`.
 
 ``simulate`` runs a baseline controller in :class:`training.env.BuildingEnv` and prints a
 per-day summary (energy, comfort violations, mean PPD while occupied).
@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
-    from training.train_cli import add_train_parser
+    from training.train_command import add_train_parser
 
     add_train_parser(sub)
     from training.sweep import add_status_parser, add_sweep_parser

@@ -59,7 +59,7 @@ from training.normalization import NormalizeObservation, ObservationNormalizer
 from training.policy import MCDropoutPolicy
 from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
 from training.run_lock import locked_run
-from training.train_eval import CURVE_SETS, curve_scenarios
+from training.curve import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
 from weatherfit.provenance import git_commit, package_versions, read_run, sha256_file, write_run
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY

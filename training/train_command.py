@@ -15,7 +15,7 @@ from training.curricula import ALGORITHMS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
 from training.plr import SCORE_FUNCTIONS
-from training.train_eval import CURVE_SETS
+from training.curve import CURVE_SETS
 from training.train import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
 
 
