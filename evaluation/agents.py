@@ -10,8 +10,11 @@ from __future__ import annotations
 import hashlib
 import json
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 #: Baseline controllers built by ``training.controllers.make_controller``.
 BASELINES = ("rbc", "random")
@@ -37,6 +40,9 @@ class AgentSpec:
     building : str or None
         Building the run was trained on (``run.json`` config ``building``; runs made before
         the option ran ``small_office``); None for the baselines (they run on any building).
+    model_source : str or None
+        Where the weights come from (``training.agent.model_source``): ``model.zip``, or a
+        stopped run's latest checkpoint with its timesteps; None for the baselines.
     """
 
     name: str
@@ -45,6 +51,7 @@ class AgentSpec:
     path: str | None = None
     run_json_sha256: str | None = None
     building: str | None = None
+    model_source: str | None = None
 
     @property
     def is_baseline(self) -> bool:
@@ -100,9 +107,15 @@ def resolve_agent(spec: str) -> AgentSpec:
             check_hidden_sizes((meta["policy_kwargs"] or {}).get("hidden_sizes"), int(shape[0]), n_act, run_json)
         except (TypeError, AttributeError) as exc:
             raise ValueError(f"{run_json}: malformed policy_kwargs/observation_space ({exc})") from None
+    from training.agent import model_source
+
+    try:
+        source = model_source(path)
+    except FileNotFoundError:  # loading fails in the worker, recorded as a failed episode
+        source = None
     if meta.get("status", "complete") != "complete":
         warnings.warn(f"{run_json}: training status is {meta.get('status')!r}, not 'complete'; "
-                      "evaluating the latest saved model", stacklevel=2)
+                      f"evaluating {source}", stacklevel=2)
     return AgentSpec(
         name=str(meta.get("name") or path.resolve().name),
         algo=str(meta["algo"]),
@@ -110,6 +123,7 @@ def resolve_agent(spec: str) -> AgentSpec:
         path=str(path.resolve()),
         run_json_sha256=hashlib.sha256(raw).hexdigest(),
         building=str((meta.get("config") or {}).get("building", "small_office")),
+        model_source=source,
     )
 
 
@@ -131,13 +145,62 @@ def resolve_agents(specs: list[str]) -> list[AgentSpec]:
 _LOADED: dict[tuple[str, str | None], object] = {}
 
 
-def build_policy(agent: AgentSpec, eval_seed: int) -> object:
+class SampledActions:
+    """A trained agent acting stochastically: a sample from its Gaussian policy per step.
+
+    The original code evaluated with RLlib's exploration on (actions sampled, not the
+    mean). The noise comes from a generator seeded from the evaluation seed and the
+    scenario, so every agent sees the same standard-normal stream on the same episode
+    (common random numbers) and a rerun reproduces it.
+
+    Parameters
+    ----------
+    agent : training.agent.TrainedAgent
+    seed : sequence of int
+        Seed of the noise generator (``numpy.random.default_rng``).
+    """
+
+    def __init__(self, agent: object, seed: list[int]) -> None:
+        self.agent, self.seed = agent, list(seed)
+        self.name = getattr(agent, "name", "agent")
+        self.rng = np.random.default_rng(self.seed)
+
+    def reset(self) -> None:
+        """Restart the noise stream (an episode is reproducible on its own)."""
+        self.rng = np.random.default_rng(self.seed)
+        self.agent.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """mean + std * N(0, 1), clipped to the action box [-1, 1] (as SB3 and RLlib clip)."""
+        mean, std = self.agent.action_distribution(obs)
+        sample = mean + std * self.rng.standard_normal(mean.shape)
+        return np.clip(sample, -1.0, 1.0).astype(np.float32)
+
+
+def noise_seed(eval_seed: int, scenario: str) -> list[int]:
+    """Seed of the stochastic-action noise of one episode: (eval seed, crc32 of the scenario)."""
+    return [int(eval_seed), zlib.crc32(scenario.encode())]
+
+
+def build_policy(agent: AgentSpec, eval_seed: int, actions: str = "deterministic",
+                 scenario: str = "") -> object:
     """Build the policy object (``act(obs)``, ``reset()``) for one episode.
 
     Baselines are built afresh with ``seed=eval_seed`` (the random controller's draws
-    are then reproducible per evaluation seed); trained agents are loaded once per
-    process with ``training.load_agent``.
+    are then reproducible per evaluation seed) and act the same whatever ``actions``;
+    trained agents are loaded once per process with ``training.load_agent`` and, with
+    ``actions="stochastic"``, wrapped in :class:`SampledActions`.
+
+    Parameters
+    ----------
+    agent : AgentSpec
+    eval_seed : int
+    actions : {"deterministic", "stochastic"}
+    scenario : str
+        Scenario name (part of the stochastic actions' noise seed).
     """
+    if actions not in ("deterministic", "stochastic"):
+        raise ValueError(f"actions must be 'deterministic' or 'stochastic', got {actions!r}")
     if agent.is_baseline:
         from training.controllers import make_controller
 
@@ -148,4 +211,6 @@ def build_policy(agent: AgentSpec, eval_seed: int) -> object:
 
         _LOADED.clear()  # keep at most one trained policy in memory per worker
         _LOADED[cache_key] = load_agent(agent.path)
+    if actions == "stochastic":
+        return SampledActions(_LOADED[cache_key], noise_seed(eval_seed, scenario))
     return _LOADED[cache_key]

@@ -21,7 +21,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from evaluation.schema import PAIR_COLUMNS, SCHEMA, table_to_frame
+from evaluation.schema import LATER_KEY_DEFAULTS, PAIR_COLUMNS, SCHEMA, table_to_frame
 from evaluation.store import ResultStore
 
 AGENT_COLUMNS = ("agent", "algo", "train_seed")
@@ -72,7 +72,10 @@ def _complete(table: pa.Table, path: Path) -> pd.DataFrame:
     for field in SCHEMA:
         if field.name not in table.column_names:
             table = table.append_column(field, pa.nulls(table.num_rows, type=field.type))
-    return table_to_frame(table.select(SCHEMA.names + [c for c in table.column_names if c not in SCHEMA.names]))
+    df = table_to_frame(table.select(SCHEMA.names + [c for c in table.column_names if c not in SCHEMA.names]))
+    for col, default in LATER_KEY_DEFAULTS.items():  # episodes made before the column: its default
+        df[col] = df[col].fillna(default)
+    return df
 
 
 def _ok(df: pd.DataFrame, metric: str) -> pd.DataFrame:

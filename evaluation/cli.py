@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from evaluation.episode import FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+from evaluation.episode import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
 from training.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
 
@@ -84,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ou: base weather + the scenario's OU noise; real: us120 stations' own EPWs")
     r.add_argument("--reward-aggregation", choices=list(REWARD_AGGREGATIONS), default="mean",
                    help="15 min hourly reward: mean of the 4 sub-steps (default) or the last one (original code)")
+    r.add_argument("--actions", choices=list(ACTION_MODES), default="deterministic",
+                   help="trained agents act with the policy mean (default) or a sample from it "
+                        "(stochastic: exploration on, as the original evaluated); baselines act the same")
     r.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
                    help="building model (default 5zone, the paper's); one building per --out folder")
     r.add_argument("--episode-timeout", type=positive_float, default=None, metavar="SECONDS",
@@ -124,7 +127,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     summary = run_evaluation(
         args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
         start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
-        traces=args.traces, building=args.building, retry_failed=args.retry_failed, executor=executor,
+        actions=args.actions, traces=args.traces, building=args.building, retry_failed=args.retry_failed, executor=executor,
         quiet=args.quiet, argv=argv, episode_timeout=args.episode_timeout,
     )
     n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0

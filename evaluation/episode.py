@@ -23,6 +23,9 @@ from training.building import DEFAULT_BUILDING
 FIDELITIES = {"1h": 1, "15min": 4}
 REWARD_AGGREGATIONS = ("mean", "last")
 WEATHER_MODES = ("ou", "real")
+#: How a trained agent acts: the Gaussian policy's mean (default), or a sample from it (the
+#: original code evaluated with RLlib's exploration on). Baselines act the same in both.
+ACTION_MODES = ("deterministic", "stochastic")
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
 #: An upper estimate of one episode's wall time: start-up plus seconds per simulated day.
 #: Measured on the zoo's 4,692 episodes (2 cores): median 0.054 s/day at 1 h and 0.070 s/day
@@ -54,6 +57,9 @@ class EpisodeTask:
         How the scenarios were loaded (recorded; the scenario already holds its weather).
     reward_aggregation : {"mean", "last"}
         How the 4 sub-step rewards of an hour combine at 15 min.
+    actions : {"deterministic", "stochastic"}
+        A trained agent's action: the policy mean, or a sample from its Gaussian with a
+        generator seeded from (eval seed, scenario) (the same noise stream for every agent).
     traces : bool
         Return per-step traces too.
     building : str
@@ -69,6 +75,7 @@ class EpisodeTask:
     start_day: int | None = None
     weather: str = "ou"
     reward_aggregation: str = "mean"
+    actions: str = "deterministic"
     traces: bool = False
     building: str = DEFAULT_BUILDING
 
@@ -77,6 +84,8 @@ class EpisodeTask:
             raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {self.fidelity!r}")
         if self.reward_aggregation not in REWARD_AGGREGATIONS:
             raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, got {self.reward_aggregation!r}")
+        if self.actions not in ACTION_MODES:
+            raise ValueError(f"actions must be one of {ACTION_MODES}, got {self.actions!r}")
         if self.weather not in WEATHER_MODES:
             raise ValueError(f"weather must be one of {WEATHER_MODES}, got {self.weather!r}")
         if self.episode_days is not None and not 1 <= self.episode_days <= 365:
@@ -95,6 +104,7 @@ class EpisodeTask:
             "start_day": self.start_day,
             "weather": self.weather,
             "reward_aggregation": self.reward_aggregation,
+            "actions": self.actions,
         }
 
     @property
@@ -230,7 +240,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     t0 = time.perf_counter()
     try:
         _limit_threads()
-        policy = build_policy(task.agent, task.eval_seed)
+        policy = build_policy(task.agent, task.eval_seed, task.actions, task.scenario.name)
         _limit_threads()  # loading a trained agent imports torch
         env = _env_for(task)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}

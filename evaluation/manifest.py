@@ -86,7 +86,8 @@ def scenario_record(scenario: Any) -> dict[str, Any]:
 def agent_record(agent: AgentSpec) -> dict[str, Any]:
     """Identity of one agent for the manifest."""
     return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
-            "run_json_sha256": agent.run_json_sha256, "building": agent.building}
+            "run_json_sha256": agent.run_json_sha256, "building": agent.building,
+            "model_source": agent.model_source}
 
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:

@@ -43,6 +43,7 @@ def plan_tasks(
     reward_aggregation: str = "mean",
     traces: bool = False,
     building: str = DEFAULT_BUILDING,
+    actions: str = "deterministic",
 ) -> list[EpisodeTask]:
     """Every (agent, scenario, fidelity, seed) episode, in execution order.
 
@@ -52,7 +53,7 @@ def plan_tasks(
     scenarios : weatherfit.scenarios.Scenario list (unique names)
     fidelities : subset of ``("1h", "15min")``
     seeds : evaluation seeds
-    episode_days, start_day, weather, reward_aggregation, traces, building
+    episode_days, start_day, weather, reward_aggregation, traces, building, actions
         See :class:`evaluation.episode.EpisodeTask`.
 
     Returns
@@ -79,7 +80,7 @@ def plan_tasks(
     tasks = [
         EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), episode_days=episode_days,
                     start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces,
-                    building=building)
+                    building=building, actions=actions)
         for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
         for s in scenarios
         for seed in dict.fromkeys(seeds)
@@ -147,6 +148,7 @@ def run_evaluation(
     start_day: int | None = None,
     weather: str = "ou",
     reward_aggregation: str = "mean",
+    actions: str = "deterministic",
     traces: bool = False,
     building: str = DEFAULT_BUILDING,
     retry_failed: bool = False,
@@ -162,7 +164,7 @@ def run_evaluation(
     ----------
     out : path
         ``results/NAME``.
-    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, traces, building
+    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, actions, traces, building
         The plan (see :func:`plan_tasks`).
     retry_failed : bool
         Also rerun the episodes recorded as failed.
@@ -190,7 +192,7 @@ def run_evaluation(
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
                            reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                           episode_timeout)
+                           episode_timeout, actions)
 
 
 @contextlib.contextmanager
@@ -210,19 +212,19 @@ def _exclusive(path: Path):
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
                 reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                episode_timeout=None) -> RunSummary:
+                episode_timeout=None, actions="deterministic") -> RunSummary:
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
     tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                       reward_aggregation, traces, building)
+                       reward_aggregation, traces, building, actions)
     existing = read_manifest(store)
     check_compatible(existing, agents, scenarios, building)
     todo = todo_tasks(store, tasks, retry_failed=retry_failed)
     executor = executor or LocalExecutor()
     settings = {"fidelities": list(fidelities), "seeds": [int(s) for s in seeds], "episode_days": episode_days,
                 "start_day": start_day, "weather": weather, "reward_aggregation": reward_aggregation,
-                "traces": traces, "retry_failed": retry_failed, "building": building}
+                "actions": actions, "traces": traces, "retry_failed": retry_failed, "building": building}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

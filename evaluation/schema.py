@@ -22,7 +22,13 @@ KEY_COLUMNS: tuple[str, ...] = (
     "start_day",
     "weather",
     "reward_aggregation",
+    "actions",
 )
+
+#: Key columns added after results folders existed, with the value every earlier episode had.
+#: An episode's key hashes such a column only when it differs from this default, so the
+#: keys (and file names) of earlier results stay valid and a rerun resumes them.
+LATER_KEY_DEFAULTS: dict[str, str] = {"actions": "deterministic"}
 
 #: Columns on which two agents' episodes are paired (common random numbers:
 #: same scenario, fidelity, seed and settings -> same OU noise realisation).
@@ -54,6 +60,7 @@ SCHEMA = pa.schema(
         ("start_day", pa.int64()),
         ("weather", pa.string()),
         ("reward_aggregation", pa.string()),
+        ("actions", pa.string()),
         ("steps", pa.int64()),
         ("reward_mean", pa.float64()),
         ("reward_sum", pa.float64()),

@@ -28,7 +28,7 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from evaluation.schema import KEY_COLUMNS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
+from evaluation.schema import KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
 from weatherfit import atomic
 from weatherfit.atomic import atomic_path
 
@@ -47,17 +47,21 @@ def episode_key(fields: Mapping[str, object]) -> str:
     ----------
     fields : mapping
         Must hold every column of :data:`evaluation.schema.KEY_COLUMNS` (ints, strings
-        or None); other entries are ignored.
+        or None) except those of :data:`~evaluation.schema.LATER_KEY_DEFAULTS`, which
+        default to their value there; other entries are ignored.
 
     Returns
     -------
     str
         16 lowercase hex characters; the same for the same key on any machine.
     """
-    missing = [c for c in KEY_COLUMNS if c not in fields]
+    missing = [c for c in KEY_COLUMNS if c not in fields and c not in LATER_KEY_DEFAULTS]
     if missing:
         raise ValueError(f"episode key needs {missing}")
-    ident = {c: _plain(fields[c]) for c in KEY_COLUMNS}
+    ident = {c: _plain(fields.get(c)) for c in KEY_COLUMNS}
+    for c, default in LATER_KEY_DEFAULTS.items():
+        if ident[c] in (None, default):  # hashed as before the column existed
+            del ident[c]
     blob = json.dumps(ident, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:KEY_HEX_CHARS]
 

@@ -27,12 +27,24 @@ def test_key_is_stable_and_only_depends_on_key_columns():
     assert episode_key({**BASE, "start_day": None}) == episode_key({**BASE, "start_day": float("nan")})
     # every key column changes the key
     changed = {"agent": "random", "scenario": "drought", "fidelity": "15min", "eval_seed": 1,
-               "episode_days": 3, "start_day": None, "weather": "real", "reward_aggregation": "last"}
+               "episode_days": 3, "start_day": None, "weather": "real", "reward_aggregation": "last",
+               "actions": "stochastic"}
     assert set(changed) == set(KEY_COLUMNS)
     keys = {episode_key({**BASE, c: v}) for c, v in changed.items()}
     assert len(keys) == len(KEY_COLUMNS) and k not in keys
     with pytest.raises(ValueError, match="episode key needs"):
         episode_key({"agent": "rbc"})
+
+
+def test_a_later_key_column_at_its_default_keeps_the_earlier_keys():
+    # Results made before the actions column existed keep their keys: the column is hashed
+    # only when it differs from its default ("deterministic").
+    # BASE's key as the code before the column computed it:
+    assert episode_key(BASE) == "2bfdf7b8eca4fec5"
+    base = {c: BASE[c] for c in KEY_COLUMNS if c != "actions"}
+    assert episode_key(base) == episode_key({**base, "actions": "deterministic"}) == "2bfdf7b8eca4fec5"
+    assert episode_key({**base, "actions": None}) == episode_key(base)
+    assert episode_key({**base, "actions": "stochastic"}) != episode_key(base)
 
 
 def test_write_read_and_retry_replaces_failure(tmp_path):

@@ -57,6 +57,57 @@ class TrainedAgent:
         action, _ = self.policy.predict(x, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
+    def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation (2,) each of the Gaussian policy for one raw observation.
+
+        Sampling from it (and clipping to [-1, 1]) is acting with exploration on, as the
+        original evaluated; the mean is :meth:`act`'s action before clipping.
+        """
+        x = self.normalizer.normalize(np.asarray(obs, dtype=np.float64))
+        if x.shape != (len(self.normalizer.names),):
+            raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
+        with torch.no_grad():
+            obs_t = torch.as_tensor(x, dtype=torch.float32).reshape(1, -1)
+            dist = self.policy.get_distribution(obs_t).distribution
+            return (dist.mean.numpy().reshape(-1).astype(np.float64),
+                    dist.stddev.numpy().reshape(-1).astype(np.float64))
+
+
+def _read_checkpoint_weights(path: Path) -> dict[str, torch.Tensor]:
+    """The policy weights of a training checkpoint (``checkpoints/latest/policy.pt``)."""
+    if path.stat().st_size > MAX_POLICY_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes, over the {MAX_POLICY_BYTES} cap")
+    return torch.load(path, weights_only=True, map_location="cpu")
+
+
+def model_source(run_dir: str | Path) -> str:
+    """Where :func:`load_agent` takes a run's weights from: ``model.zip``, else the latest checkpoint.
+
+    Returns
+    -------
+    str
+        The model file's name, or ``checkpoint <folder> at <n> timesteps`` for a run that
+        stopped before writing its model (its latest checkpoint's policy is evaluated).
+
+    Raises
+    ------
+    FileNotFoundError
+        Neither exists.
+    """
+    from training.checkpoint import latest_checkpoint
+
+    run_dir = Path(run_dir)
+    info = rf.read_json(run_dir / rf.RUN_JSON)
+    name = info.get("model_file", rf.MODEL_ZIP)
+    if (run_dir / name).exists():
+        return str(name)
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None or not (ckpt / "policy.pt").is_file():
+        raise FileNotFoundError(f"{run_dir / name} is missing and the run has no checkpoint: the run's "
+                                f"status is {info.get('status')!r}; resume it (--resume) to get a model")
+    steps = rf.read_json(ckpt / "state.json").get("num_timesteps")
+    return f"checkpoint {ckpt.relative_to(run_dir)} at {steps} timesteps"
+
 
 def _read_policy_weights(zip_path: Path) -> dict[str, torch.Tensor]:
     try:
@@ -112,7 +163,9 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
 
     Returns
     -------
-    TrainedAgent with ``act(obs) -> action`` (deterministic).
+    TrainedAgent with ``act(obs) -> action`` (deterministic) and ``source`` (where the weights
+    came from: ``model.zip``, or for a run stopped before writing it, its latest checkpoint;
+    see :func:`model_source`).
     """
     run_dir = Path(run_dir)
     info = rf.read_json(run_dir / rf.RUN_JSON)
@@ -120,11 +173,9 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
         if key not in info:
             raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")
     zip_path = run_dir / info.get("model_file", rf.MODEL_ZIP)
-    if not zip_path.exists():
-        raise FileNotFoundError(f"{zip_path} is missing: the run's status is {info.get('status')!r}; "
-                                "a stopped run gets its model.zip when resumed to the end (--resume)")
     if zip_path.resolve().parent != run_dir.resolve():
         raise ValueError(f"{run_dir / rf.RUN_JSON}: model_file must be a file in the run folder")
+    source = model_source(run_dir)  # a stopped run without model.zip: its latest checkpoint
     normalizer = ObservationNormalizer.from_dict(info["normalizer"])
     n = int(info["observation_space"]["shape"][0])
     obs_space = gym.spaces.Box(0.0, 1.0, (n,), np.float32)
@@ -134,10 +185,17 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
     kwargs["hidden_sizes"] = check_hidden_sizes(kwargs.get("hidden_sizes"), n, act_space.shape[0],
                                             run_dir / rf.RUN_JSON)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
-    state = _read_policy_weights(zip_path)
+    if zip_path.exists():
+        state = _read_policy_weights(zip_path)
+    else:
+        from training.checkpoint import latest_checkpoint
+
+        state = _read_checkpoint_weights(latest_checkpoint(run_dir) / "policy.pt")
     try:
         policy.load_state_dict(state, strict=True)
     except RuntimeError as exc:
         raise ValueError(f"{zip_path}: weights do not fit the network in run.json ({exc})") from exc
-    return TrainedAgent(policy, normalizer, info.get("name", run_dir.name), info["algo"], int(info["seed"]),
-                        run_dir)
+    agent = TrainedAgent(policy, normalizer, info.get("name", run_dir.name), info["algo"], int(info["seed"]),
+                         run_dir)
+    agent.source = source
+    return agent
