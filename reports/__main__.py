@@ -25,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--reference-agent", default=None,
                    help="algorithm or agent the US-120 figures compare against the others "
                         "(default: activeplr)")
+    b.add_argument("--actions", choices=["stochastic", "deterministic"], default="stochastic",
+                   help="action mode of the episodes the report uses, per scenario set where "
+                        "evaluated (default: the original's sampled actions; else deterministic)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     lp = sub.add_parser("learning", help="trained runs vs their initial policies, RBC and random")
     lp.add_argument("results", help="results folder holding the runs, RUN/initial, rbc and random")
@@ -38,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         res = build_report(args.results, args.out, args.reference_agent, quiet=args.quiet,
-                           force=args.force)
+                           force=args.force, actions=args.actions)
     except (ReportInputError, FileNotFoundError, NotADirectoryError) as exc:
         return refuse("python -m reports build", exc)
     except KeyboardInterrupt:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from reports import figures, sections, setup
+from reports import figures, scopes, sections, setup
 from reports.document import Document, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, Results, load_results
@@ -120,7 +120,8 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
-                 quiet: bool = False, force: bool = False) -> BuildResult:
+                 quiet: bool = False, force: bool = False,
+                 actions: str = scopes.ORIGINAL_ACTIONS) -> BuildResult:
     """Build the report for ``results_dir`` into ``out_dir``.
 
     Parameters
@@ -135,6 +136,11 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         No progress bar.
     force : bool
         Replace ``out_dir`` even if it holds files this function did not write.
+    actions : {"stochastic", "deterministic"}
+        Action mode of the episodes every section and claim uses, per scenario set where
+        evaluated (else the other; :func:`reports.scopes.protocol_view`). Default: the
+        original's sampled actions. At 15 min the original's last-sub-step convention is used
+        (the mean convention is shown beside it in the claims table).
 
     Returns
     -------
@@ -147,17 +153,20 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     """
     _check_out(Path(out_dir), force)  # before the (long) load and computation
     res: Results = load_results(results_dir)
-    ok = res.ok
-    if ok.empty:
+    if res.ok.empty:
         raise ReportInputError(f"{results_dir}: every episode failed; nothing to report. See the "
                                "error column of episodes.parquet.")
+    if actions not in scopes.ACTION_MODES:
+        raise ReportInputError(f"actions must be one of {list(scopes.ACTION_MODES)}, got {actions!r}")
+    ok, protocol = scopes.protocol_view(res.ok, actions, scopes.ORIGINAL_AGGREGATION)
+    mean_view, _ = scopes.protocol_view(res.ok, actions, "mean")
     ref, note = resolve_reference(ok, reference)
     ref_algos = set(ok.loc[(ok["algo"] == ref) | (ok["agent"] == ref), "algo"])
     baselines = [a for a in algo_order(ok["algo"].unique()) if a not in ref_algos]
     ctx = sections.Context(
         reference=ref, baselines=baselines, runs=res.runs,
         agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
-        energy_unit=_energy_unit(ok))
+        energy_unit=_energy_unit(ok), protocol=protocol, mean_view=mean_view, all_ok=res.ok)
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
@@ -168,7 +177,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         doc = Document(f"weatherfit report: {res.path.name}",
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
-            ("headline", lambda: sections.headline(ok, w)),
+            ("headline", lambda: sections.headline(ok, w, ctx)),
             ("setup", lambda: setup.section(res, ref, note, w.table)),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("per environment", lambda: sections.per_scenario(ok, ctx, w)),

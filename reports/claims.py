@@ -191,6 +191,7 @@ def _coverage_note(rows: pd.DataFrame, claim: Claim) -> str:
 
 
 def _measure(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> stats.Estimate | None:
+    """Today's measure: the mean over training seeds of paired per-episode ratios."""
     a, b = claim.a, claim.b
     if claim.kind == "improvement":
         return stats.mean_estimate(stats.improvement_pairs(rows, a, b), stats.IMPROVEMENT)
@@ -207,6 +208,28 @@ def _measure(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> stats.Estima
     if claim.kind == "median_improvement":
         return stats.median_estimate(stats.improvement_pairs(rows, a, b), stats.IMPROVEMENT)
     raise ValueError(f"unknown claim kind {claim.kind!r}")
+
+
+def _measure_paper(claim: Claim, rows: pd.DataFrame) -> stats.Estimate | None:
+    """The paper's measure: ratios of means over the environments (the original's writeup)."""
+    a, b = claim.a, claim.b
+    if claim.kind == "improvement":
+        return stats.ratio_of_means_improvement(rows, a, b)
+    if claim.kind == "reduction":
+        return stats.ratio_of_means_reduction(rows, a, b, "comfort_violation_days")
+    if claim.kind == "drop":
+        return stats.ratio_of_means_drop(rows, a)
+    if claim.kind == "drop_gap":
+        return stats.drop_gap_estimate(stats.ratio_of_means_drop(rows, a),
+                                       stats.ratio_of_means_drop(rows, b))
+    if claim.kind == "median_improvement":
+        return stats.ratio_median_estimate(rows, a, b)
+    raise ValueError(f"unknown claim kind {claim.kind!r}")
+
+
+#: How each claim is measured: the paper's ratio of means (decides the verdict) or today's
+#: paired per-episode ratio (shown beside it).
+MEASURES = ("paper", "paired")
 
 
 def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
@@ -241,64 +264,100 @@ def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
     return {"verdict": v, "explanation": text + note, "value": float(wins), "n": n}
 
 
-def evaluate_claims(ok: pd.DataFrame,
-                    claims: tuple[Claim, ...] = PAPER_CLAIMS) -> pd.DataFrame:
-    """Measure each claim on the finished episodes.
+def _measured_text(c: Claim, est: stats.Estimate) -> str:
+    signed = c.kind in ("improvement", "median_improvement", "drop_gap")
+    if c.kind == "median_improvement":
+        return (f"{_fmt(est.value, c.unit)} [{est.ci_low:.1f}, {est.ci_high:.1f}] "
+                f"(median, bootstrap 95 %)")
+    sem = "" if not np.isfinite(est.sem) else f" ± {est.sem:.1f}"
+    ci = "" if not est.has_interval else f" [{est.ci_low:.1f}, {est.ci_high:.1f}]"
+    return (f"{_fmt(est.value, c.unit, signed)}{sem}{ci} ({est.n_units} "
+            f"{est.unit_kind}{'s' if est.n_units != 1 else ''})")
+
+
+def _one(ok: pd.DataFrame, c: Claim, measure: str) -> dict:
+    """One claim measured one way on one set of episodes: value, interval, text, verdict."""
+    fid = None if c.kind in ("drop", "drop_gap") else "1h"
+    rows = _scope_rows(ok, c.scope, fid)
+    out = {"value": np.nan, "sem": np.nan, "ci_low": np.nan, "ci_high": np.nan, "n_units": 0,
+           "unit_kind": "", "n_pairs": 0, "method": "", "measured": "n/a"}
+    why = _missing(ok, c, rows)
+    if why:
+        return {**out, "verdict": NOT_MEASURABLE, "explanation": why}
+    if c.kind == "wins_all":
+        w = _wins_all(ok, c, rows)
+        measured = "n/a" if not np.isfinite(w["value"]) else f"{w['value']:.0f} of {w['n']}"
+        return {**out, "value": w["value"], "measured": measured, "verdict": w["verdict"],
+                "explanation": w["explanation"],
+                "method": "count of configurations where the mean reward (over seeds) beats "
+                          "every baseline's"}
+    est = _measure_paper(c, rows) if measure == "paper" else _measure(ok, c, rows)
+    signed = c.kind in ("improvement", "median_improvement", "drop_gap")
+    v, why = verdict(c.paper_value, est, c.unit, signed)
+    if est is None:
+        return {**out, "verdict": v, "explanation": why}
+    return {**out, "value": est.value, "sem": est.sem, "ci_low": est.ci_low, "ci_high": est.ci_high,
+            "n_units": est.n_units, "unit_kind": est.unit_kind, "n_pairs": est.n_pairs,
+            "method": est.method, "measured": _measured_text(c, est), "verdict": v,
+            "explanation": why + _coverage_note(rows, c)}
+
+
+#: Numeric columns of each measurement in the claims table.
+_NUMBERS = ("value", "sem", "ci_low", "ci_high")
+
+
+def evaluate_claims(ok: pd.DataFrame, claims: tuple[Claim, ...] = PAPER_CLAIMS,
+                    mean_convention: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Measure each claim on the finished episodes, the paper's way and today's.
 
     Parameters
     ----------
     ok : DataFrame
-        Finished episodes (``status == "ok"``).
+        Finished episodes (``status == "ok"``) of one protocol view
+        (:func:`reports.scopes.protocol_view`: one action mode per scenario set and, at
+        15 min, the original's last-sub-step convention).
     claims : tuple of Claim
         Claims to check (default: the paper's).
+    mean_convention : DataFrame, optional
+        The same episodes under the 15 min mean convention; the Sim2Real claims are measured
+        on it too (the paper's way) and shown beside.
 
     Returns
     -------
     DataFrame
-        One row per claim: ``key``, ``claim``, ``paper``, ``measured`` (text), ``verdict``,
-        ``explanation`` and the numbers ``paper_value``, ``value``, ``sem``, ``ci_low``,
-        ``ci_high``, ``n_units``, ``unit_kind``, ``n_pairs``, ``method``.
+        One row per claim: ``key``, ``claim``, ``paper``, ``measured`` (the paper's ratio of
+        means, text), ``verdict`` (decided by it), ``explanation``, ``paired`` and
+        ``paired_verdict`` (today's mean of paired per-episode ratios), ``mean_convention`` and
+        ``mean_convention_verdict`` (Sim2Real claims under the 15 min mean convention, else
+        empty), and the numbers ``paper_value``, ``value``, ``sem``, ``ci_low``, ``ci_high``,
+        ``n_units``, ``unit_kind``, ``n_pairs``, ``method``, ``paired_value``, ``paired_sem``,
+        ``paired_ci_low``, ``paired_ci_high``, ``paired_method``, ``mean_convention_value``,
+        ``mean_convention_ci_low``, ``mean_convention_ci_high``.
     """
     out = []
     for c in claims:
-        fid = None if c.kind in ("drop", "drop_gap") else "1h"
-        rows = _scope_rows(ok, c.scope, fid)
         paper = ("≈ " if c.approx else "") + (
             f"{c.paper_value:.0f} of {US120_SIZE}" if c.kind == "wins_all"
             else _fmt(c.paper_value, c.unit,
                       signed=c.kind in ("improvement", "median_improvement", "drop_gap")))
+        main = _one(ok, c, "paper")
+        paired = _one(ok, c, "paired")
         row = {"key": c.key, "claim": c.text, "paper": paper, "paper_value": c.paper_value,
-               "value": np.nan, "sem": np.nan, "ci_low": np.nan, "ci_high": np.nan,
-               "n_units": 0, "unit_kind": "", "n_pairs": 0, "method": "", "measured": "n/a"}
-        why = _missing(ok, c, rows)
-        if why:
-            out.append({**row, "verdict": NOT_MEASURABLE, "explanation": why})
-            continue
-        if c.kind == "wins_all":
-            w = _wins_all(ok, c, rows)
-            measured = "n/a" if not np.isfinite(w["value"]) else f"{w['value']:.0f} of {w['n']}"
-            out.append({**row, "value": w["value"], "measured": measured,
-                        "verdict": w["verdict"], "explanation": w["explanation"],
-                        "method": "count of configurations where the mean reward (over seeds) "
-                                  "beats every baseline's"})
-            continue
-        est = _measure(ok, c, rows)
-        signed = c.kind in ("improvement", "median_improvement", "drop_gap")
-        v, why = verdict(c.paper_value, est, c.unit, signed)
-        if est is None:
-            out.append({**row, "verdict": v, "explanation": why})
-            continue
-        sem = "" if not np.isfinite(est.sem) else f" ± {est.sem:.1f}"
-        if c.kind == "median_improvement":
-            measured = (f"{_fmt(est.value, c.unit)} [{est.ci_low:.1f}, {est.ci_high:.1f}] "
-                        f"(median, bootstrap 95 %)")
+               **main, "paired": paired["measured"], "paired_verdict": paired["verdict"],
+               **{f"paired_{k}": paired[k] for k in (*_NUMBERS, "method")}}
+        if c.kind in ("drop", "drop_gap") and mean_convention is not None:
+            alt = _one(mean_convention, c, "paper")
+            row.update(mean_convention=alt["measured"], mean_convention_verdict=alt["verdict"],
+                       mean_convention_value=alt["value"], mean_convention_ci_low=alt["ci_low"],
+                       mean_convention_ci_high=alt["ci_high"])
         else:
-            measured = (f"{_fmt(est.value, c.unit, signed)}{sem} (SEM, {est.n_units} "
-                        f"{est.unit_kind}{'s' if est.n_units != 1 else ''})")
-        out.append({**row, "value": est.value, "sem": est.sem, "ci_low": est.ci_low,
-                    "ci_high": est.ci_high, "n_units": est.n_units, "unit_kind": est.unit_kind,
-                    "n_pairs": est.n_pairs, "method": est.method, "measured": measured,
-                    "verdict": v, "explanation": why + _coverage_note(rows, c)})
-    cols = ["key", "claim", "paper", "measured", "verdict", "explanation", "paper_value",
-            "value", "sem", "ci_low", "ci_high", "n_units", "unit_kind", "n_pairs", "method"]
+            row.update(mean_convention="", mean_convention_verdict="",
+                       mean_convention_value=np.nan, mean_convention_ci_low=np.nan,
+                       mean_convention_ci_high=np.nan)
+        out.append(row)
+    cols = ["key", "claim", "paper", "measured", "verdict", "explanation", "paired",
+            "paired_verdict", "mean_convention", "mean_convention_verdict", "paper_value",
+            "value", "sem", "ci_low", "ci_high", "n_units", "unit_kind", "n_pairs", "method",
+            "paired_value", "paired_sem", "paired_ci_low", "paired_ci_high", "paired_method",
+            "mean_convention_value", "mean_convention_ci_low", "mean_convention_ci_high"]
     return pd.DataFrame(out, columns=cols)

@@ -25,3 +25,82 @@ def us120(ok: pd.DataFrame, weather: str = "ou", fidelity: str = TRAIN_FIDELITY)
     """Episodes on the US configurations with ``weather`` ("ou" as in the paper, or "real")."""
     return ok[(ok["scenario_set"] == "us120") & (ok["fidelity"] == fidelity)
               & (ok["weather"] == weather)]
+
+
+#: The original code's 15 min convention: the hour's reward and observation are the last
+#: sub-step's (Sinergym 2.x); "mean" averages the four sub-steps.
+ORIGINAL_AGGREGATION = "last"
+AGGREGATIONS: tuple[str, ...] = ("last", "mean")
+#: The original evaluated with exploration on (sampled actions).
+ORIGINAL_ACTIONS = "stochastic"
+ACTION_MODES: tuple[str, ...] = ("stochastic", "deterministic")
+
+
+def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,
+                  aggregation: str = ORIGINAL_AGGREGATION) -> tuple[pd.DataFrame, dict]:
+    """One consistent set of episodes: one action mode per scenario set, one 15 min convention.
+
+    A results folder may hold each episode under both action modes and, at 15 min, both reward
+    conventions; comparisons must not mix them. Per scenario set the trained agents' episodes
+    with ``actions`` are kept when there are any (else the deterministic ones: e.g. the US-120
+    set is evaluated deterministically only); the untrained baselines act the same in both
+    modes, so theirs are taken in the mode used, else from the other mode. At 15 min the
+    episodes with ``aggregation`` are kept (else the other convention, when it is the only one
+    evaluated); the 1 h episodes are the same under both (one sub-step per hour) and are
+    labelled with the convention used so that they pair with the 15 min ones.
+
+    Parameters
+    ----------
+    ok : DataFrame
+        Finished episodes (with ``actions`` and ``reward_aggregation``).
+    actions : {"stochastic", "deterministic"}
+        Preferred action mode.
+    aggregation : {"last", "mean"}
+        Preferred 15 min convention.
+
+    Returns
+    -------
+    DataFrame
+        The selected episodes, ``actions`` and ``reward_aggregation`` relabelled as used.
+    dict
+        ``actions``: scenario set -> mode used; ``aggregation``: the convention used at 15 min
+        (None when there are no 15 min episodes).
+    """
+    if actions not in ACTION_MODES:
+        raise ValueError(f"actions must be one of {ACTION_MODES}, got {actions!r}")
+    if aggregation not in AGGREGATIONS:
+        raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {aggregation!r}")
+    df = ok.copy()
+    if "actions" not in df.columns:
+        df["actions"] = "deterministic"
+    df["actions"] = df["actions"].fillna("deterministic")
+    quarter = df["fidelity"] == "15min"
+    have = set(df.loc[quarter, "reward_aggregation"].dropna())
+    used_agg = aggregation if aggregation in have or not have else sorted(have)[0]
+    df = df[~quarter | (df["reward_aggregation"] == used_agg)].copy()
+    hourly = df["fidelity"] != "15min"
+    df.loc[hourly, "reward_aggregation"] = used_agg
+    untrained = df["train_seed"].isna()
+    used: dict[str, str] = {}
+    parts = []
+    for sset, g in df.groupby("scenario_set", sort=False):
+        trained_modes = set(g.loc[g["train_seed"].notna(), "actions"])
+        mode = actions if actions in trained_modes or not trained_modes else "deterministic"
+        if mode not in trained_modes and trained_modes:
+            mode = sorted(trained_modes)[0]
+        used[str(sset)] = mode
+        t = g[g["train_seed"].notna() & (g["actions"] == mode)]
+        b = g[untrained.loc[g.index]]
+        # Baselines: their episodes in the mode used, else the other mode's (they act the same).
+        b = b.assign(_pref=(b["actions"] != mode).astype(int)).sort_values("_pref", kind="stable")
+        key = [c for c in ("agent", "scenario", "fidelity", "eval_seed", "episode_days", "start_day",
+                           "weather", "reward_aggregation") if c in b.columns]
+        b = b.drop_duplicates(key, keep="first").drop(columns="_pref")
+        parts += [t, b]
+    out = pd.concat(parts) if parts else df.iloc[0:0]
+    out = out.assign(actions=out["scenario_set"].map(used)) if len(out) else out
+    # 1 h episodes evaluated under both conventions are the same episode: keep one.
+    key = [c for c in ("agent", "scenario", "fidelity", "eval_seed", "episode_days", "start_day",
+                       "weather", "reward_aggregation", "actions") if c in out.columns]
+    out = out.drop_duplicates(key, keep="first").sort_index()
+    return out, {"actions": used, "aggregation": used_agg if have else None}

@@ -22,6 +22,9 @@ class Context:
     runs: dict[str, RunInfo]
     agent_algo: dict[str, str]
     energy_unit: str
+    protocol: dict | None = None
+    mean_view: pd.DataFrame | None = None
+    all_ok: pd.DataFrame | None = None
 
 
 def _fmt_table(df: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
@@ -37,14 +40,35 @@ def _fmt_table(df: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     return out
 
 
-def headline(ok: pd.DataFrame, w) -> list:
+def protocol_text(protocol: dict | None) -> str:
+    """One sentence naming the action mode per scenario set and the 15 min convention used."""
+    if not protocol:
+        return ""
+    modes = "; ".join(f"{k}: {v}" for k, v in protocol.get("actions", {}).items())
+    agg = protocol.get("aggregation")
+    conv = {"last": "the original's last sub-step (Sinergym 2.x: the hour's reward and "
+                    "observation are the fourth sub-step's)",
+            "mean": "the mean of the four sub-steps"}.get(agg, "none evaluated")
+    return (f"Episodes used: actions per scenario set — {modes or 'none'} (stochastic = the "
+            "original's sampled actions, exploration on; deterministic = the policy mean; the RBC "
+            f"and random controllers act the same in both); 15 min convention: {conv}.")
+
+
+def headline(ok: pd.DataFrame, w, ctx: Context | None = None) -> list:
     """Section 8 (shown first): the paper's claims against this run's measurements."""
-    t = claims.evaluate_claims(ok)
+    mean_view = ctx.mean_view if ctx is not None else None
+    t = claims.evaluate_claims(ok, mean_convention=mean_view)
     path = w.table("claims", t)
     counts = t["verdict"].value_counts()
     summary = ", ".join(f"{counts[v]} {v}" for v in claims.VERDICTS if v in counts)
-    shown = t[["claim", "paper", "measured", "verdict", "explanation"]].rename(
-        columns={"claim": "paper's claim", "paper": "paper value", "measured": "this run"})
+    cols = {"claim": "paper's claim", "paper": "paper value",
+            "measured": "this run, the paper's way (ratio of means)", "verdict": "verdict",
+            "paired": "this run, paired per-episode ratio", "paired_verdict": "paired verdict"}
+    if mean_view is not None and (t["mean_convention"] != "").any():
+        cols.update(mean_convention="15 min mean convention (paper's way)",
+                    mean_convention_verdict="verdict (mean convention)")
+    cols["explanation"] = "explanation (paper's way)"
+    shown = t[list(cols)].rename(columns=cols)
     return [Heading("Headline: the paper's claims"),
             Paragraph(f"Each quantitative claim of the paper beside the value measured in this "
                       f"run, with its uncertainty. Verdicts: {summary}. A claim holds when the "
@@ -52,10 +76,22 @@ def headline(ok: pd.DataFrame, w) -> list:
                       "direction only' means the effect is real but of a different size; "
                       "'inconclusive' means the interval contains both 0 and the paper's value. "
                       "Rewards are compared at the training fidelity (1 h) unless the claim is "
-                      "about Sim2Real. Improvements are 100 (R_A − R_B) / |R_B| per episode "
-                      "pair (same scenario, fidelity, evaluation seed and episode settings, so "
-                      "the same weather noise), the baseline averaged over its training seeds; "
-                      "the uncertainty is over the agent's training seeds."),
+                      "about Sim2Real."),
+            Paragraph("Two ways of computing a relative change are shown side by side. The "
+                      "paper's (the original's writeup/utils.py), which decides the verdict: "
+                      "each agent's reward is averaged per environment over its runs, then over "
+                      "the environments, and only then compared — 100 (R_A − R_B) / |R_B| of "
+                      "those means (a ratio of means; Sim2Real drops 100 (R_1h − R_15min) / "
+                      "|R_1h| likewise; US-120 medians take the ratio of the means on each "
+                      "configuration); its 95 % interval is the delta method's over training "
+                      "seeds. Today's paired per-episode ratio: 100 (R_A − R_B) / |R_B| for every "
+                      "pair of episodes with the same scenario, fidelity, evaluation seed and "
+                      "settings (the same weather noise), the baseline averaged over its "
+                      "training seeds, then the mean over the agent's training seeds (t "
+                      "interval)."),
+            Paragraph(protocol_text(ctx.protocol if ctx is not None else None)
+                      + (" The Sim2Real claims are also measured under the 15 min mean "
+                         "convention, beside." if mean_view is not None else "")),
             Table(shown, "", path, verdict_column="verdict")]
 
 

@@ -344,3 +344,216 @@ def clearly_different(m1: float, s1: float, n1: int, m2: float, s2: float, n2: i
         return m1 != m2
     dof = (va + vb) ** 2 / (va ** 2 / (n1 - 1) + vb ** 2 / (n2 - 1))
     return bool(abs(m1 - m2) > float(sps.t.ppf(0.5 + CONFIDENCE / 2, dof)) * se)
+
+
+# -- The paper's way: ratios of means over the environments ---------------------------------
+# The original's writeup (writeup/utils.py) averages each agent's reward per environment over
+# its runs, then over the environments, and only then divides: a ratio of means. The
+# functions below compute that point value and an interval by the delta method over training
+# seeds (the unit of replication, as for the paired per-episode ratios above).
+
+
+def _who(df: pd.DataFrame, who: str) -> pd.DataFrame:
+    return df[(df["algo"] == who) | (df["agent"] == who)]
+
+
+def unit_scenario_means(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Mean of ``metric`` per unit (training seed) and scenario, over evaluation seeds.
+
+    Returns
+    -------
+    DataFrame
+        Index: unit; columns: scenarios.
+    """
+    u = _with_units(rows)
+    return u.pivot_table(index="unit", columns="scenario", values=metric, aggfunc="mean")
+
+
+def _t_half(sem: float, dof: float) -> float:
+    return float(sps.t.ppf(0.5 + CONFIDENCE / 2, dof)) * sem
+
+
+def _ratio_estimate(value: float, sem: float, dof: float, n_units: int, kind: str, n_pairs: int,
+                    method: str) -> Estimate:
+    if not (np.isfinite(sem) and np.isfinite(dof) and dof >= 1):
+        return Estimate(value, float("nan"), float("nan"), float("nan"), n_units, kind, n_pairs,
+                        method + " (too few units for an interval)")
+    half = _t_half(sem, dof)
+    return Estimate(value, sem, value - half, value + half, n_units, kind, n_pairs, method)
+
+
+def ratio_of_means_improvement(rows: pd.DataFrame, agent: str, baseline: str,
+                               metric: str = "reward_mean") -> Estimate | None:
+    """The paper's relative improvement ``100 (R_A - R_B) / |R_B|`` of means over environments.
+
+    ``R_X`` is the mean over the environments both agents were evaluated on of X's mean there
+    (over its training seeds and evaluation seeds). The interval is the delta method's:
+    ``SE = 100 / |R_B| * sqrt(SE_A^2 + (R_A / R_B)^2 SE_B^2)`` with ``SE_X`` the standard error
+    over X's training seeds of their means over the environments (0 for an untrained
+    baseline: one unit, whose variation over evaluation seeds is the weather's, shared with
+    the agent), and a t quantile with Welch-Satterthwaite degrees of freedom.
+
+    Parameters
+    ----------
+    rows : DataFrame
+        Episodes of the scope (one action mode, one fidelity convention).
+    agent, baseline : str
+        Algorithms or agent names.
+    metric : str
+        Column compared (higher is better: rewards).
+
+    Returns
+    -------
+    Estimate or None
+        None when the two share no environment.
+    """
+    a_rows, b_rows = _who(rows, agent), _who(rows, baseline)
+    if a_rows.empty or b_rows.empty:
+        return None
+    ma, mb = unit_scenario_means(a_rows, metric), unit_scenario_means(b_rows, metric)
+    envs = [s for s in ma.columns if s in mb.columns and ma[s].notna().any() and mb[s].notna().any()]
+    if not envs:
+        return None
+    ua, ub = ma[envs].mean(axis=1).dropna(), mb[envs].mean(axis=1).dropna()
+    a, b = float(ua.mean()), float(ub.mean())
+    if b == 0:
+        return None
+    value = 100.0 * (a - b) / abs(b)
+    na, nb = len(ua), len(ub)
+    va = ua.var(ddof=1) / na if na >= 2 else float("nan")
+    vb = ub.var(ddof=1) / nb if nb >= 2 else 0.0
+    c1, c2 = va, (a / b) ** 2 * vb
+    sem = 100.0 / abs(b) * float(np.sqrt(c1 + c2))
+    if c2 > 0 and np.isfinite(c1) and c1 + c2 > 0:
+        dof = (c1 + c2) ** 2 / (c1 ** 2 / (na - 1) + c2 ** 2 / (nb - 1))
+    else:
+        dof = na - 1
+    kind = _kind(_with_units(a_rows))
+    n_pairs = int(len(a_rows[a_rows["scenario"].isin(envs)]))
+    return _ratio_estimate(value, sem, dof, na, kind, n_pairs,
+                           f"ratio of means over {len(envs)} environment(s) (the paper's); delta-method "
+                           f"95 % interval over {na} and {nb} units")
+
+
+def ratio_of_means_reduction(rows: pd.DataFrame, agent: str, baseline: str,
+                             metric: str = "comfort_violation_days") -> Estimate | None:
+    """The paper's relative reduction ``100 (R_B - R_A) / R_B`` of a lower-is-better mean.
+
+    The negative of :func:`ratio_of_means_improvement` on ``metric`` (R_B > 0).
+    """
+    est = ratio_of_means_improvement(rows, agent, baseline, metric)
+    if est is None:
+        return None
+    b_mean = float(unit_scenario_means(_who(rows, baseline), metric).mean(axis=1).mean())
+    if not b_mean > 0:
+        return None
+    return Estimate(-est.value, est.sem, -est.ci_high, -est.ci_low, est.n_units, est.unit_kind,
+                    est.n_pairs, est.method.replace("ratio of means", "reduction, ratio of means"))
+
+
+def ratio_of_means_drop(rows: pd.DataFrame, who: str,
+                        metric: str = "reward_mean") -> Estimate | None:
+    """The paper's Sim2Real drop ``100 (R_1h - R_15min) / |R_1h|`` of means over environments.
+
+    Per training seed u, ``x_u`` and ``y_u`` are its means at 1 h and 15 min over the
+    environments evaluated at both; ``R`` are their means over seeds. Delta-method interval:
+    ``SE = 100 sd(y_u - r x_u) / (sqrt(n) |mean x|)`` with ``r = mean y / mean x``, t with
+    n - 1 degrees of freedom.
+
+    Returns
+    -------
+    Estimate or None
+        None without episodes at both fidelities.
+    """
+    mine = _who(rows, who)
+    lo_rows, hi_rows = mine[mine["fidelity"] == "1h"], mine[mine["fidelity"] == "15min"]
+    if lo_rows.empty or hi_rows.empty:
+        return None
+    mx, my = unit_scenario_means(lo_rows, metric), unit_scenario_means(hi_rows, metric)
+    envs = [s for s in mx.columns if s in my.columns]
+    units = [u for u in mx.index if u in my.index]
+    if not envs or not units:
+        return None
+    x = mx.loc[units, envs].mean(axis=1)
+    y = my.loc[units, envs].mean(axis=1)
+    ok_units = x.notna() & y.notna()
+    x, y = x[ok_units].to_numpy(float), y[ok_units].to_numpy(float)
+    if len(x) == 0 or x.mean() == 0:
+        return None
+    xm, ym = float(x.mean()), float(y.mean())
+    value = 100.0 * (xm - ym) / abs(xm)
+    n = len(x)
+    r = ym / xm
+    sem = 100.0 * float(np.std(y - r * x, ddof=1)) / (np.sqrt(n) * abs(xm)) if n >= 2 else float("nan")
+    kind = _kind(_with_units(mine))
+    n_pairs = int(hi_rows["scenario"].isin(envs).sum())  # 15 min episodes with 1 h partners' envs
+    return _ratio_estimate(value, sem, n - 1, n, kind, n_pairs,
+                           f"ratio of means over {len(envs)} environment(s) (the paper's); delta-method "
+                           f"95 % interval over {n} units")
+
+
+def drop_gap_estimate(a: Estimate | None, b: Estimate | None) -> Estimate | None:
+    """``b.value - a.value`` (percentage points) of two independent drops, Welch interval."""
+    if a is None or b is None:
+        return None
+    diff = b.value - a.value
+    if not (np.isfinite(a.sem) and np.isfinite(b.sem)):
+        return Estimate(diff, float("nan"), float("nan"), float("nan"), min(a.n_units, b.n_units),
+                        a.unit_kind, a.n_pairs + b.n_pairs, "difference of two drops (too few units "
+                        "for an interval)")
+    va, vb = a.sem ** 2, b.sem ** 2
+    se = float(np.sqrt(va + vb))
+    if se == 0:
+        return Estimate(diff, 0.0, diff, diff, min(a.n_units, b.n_units), a.unit_kind,
+                        a.n_pairs + b.n_pairs, "difference of two drops")
+    dof = (va + vb) ** 2 / (va ** 2 / max(a.n_units - 1, 1) + vb ** 2 / max(b.n_units - 1, 1))
+    half = _t_half(se, dof)
+    return Estimate(diff, se, diff - half, diff + half, min(a.n_units, b.n_units), a.unit_kind,
+                    a.n_pairs + b.n_pairs, "difference of two ratio-of-means drops; Welch 95 % "
+                                           "interval")
+
+
+def ratio_median_estimate(rows: pd.DataFrame, agent: str, baseline: str,
+                          metric: str = "reward_mean", *, n_boot: int = N_BOOTSTRAP,
+                          seed: int = 0) -> Estimate | None:
+    """Median over configurations of ``100 (m_A - m_B) / |m_B|``, m the means over seeds there.
+
+    The paper's US-120 figure: each configuration's improvement is a ratio of the agents' means
+    on it. The bootstrap resamples the agent's units, the baseline's units and the
+    configurations independently (percentile interval).
+
+    Returns
+    -------
+    Estimate or None
+    """
+    a_rows, b_rows = _who(rows, agent), _who(rows, baseline)
+    if a_rows.empty or b_rows.empty:
+        return None
+    ma, mb = unit_scenario_means(a_rows, metric), unit_scenario_means(b_rows, metric)
+    envs = [s for s in ma.columns if s in mb.columns]
+    if not envs:
+        return None
+    A, B = ma[envs].to_numpy(float), mb[envs].to_numpy(float)
+
+    def med(a_mat, b_mat):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            am, bm = np.nanmean(a_mat, axis=-2), np.nanmean(b_mat, axis=-2)
+            return np.nanmedian(100.0 * (am - bm) / np.abs(bm), axis=-1)
+
+    point = float(med(A, B))
+    n_a, n_b, n_s = A.shape[0], B.shape[0], len(envs)
+    if n_s * n_a < 2:
+        lo = hi = sem = float("nan")
+    else:
+        rng = np.random.default_rng(seed)
+        ia = rng.integers(0, n_a, size=(n_boot, n_a))
+        ib = rng.integers(0, n_b, size=(n_boot, n_b))
+        js = rng.integers(0, n_s, size=(n_boot, n_s))
+        boots = med(A[ia[:, :, None], js[:, None, :]], B[ib[:, :, None], js[:, None, :]])
+        lo, hi = np.nanpercentile(boots, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)])
+        sem = float(np.nanstd(boots, ddof=1))
+    kind = _kind(_with_units(a_rows))
+    return Estimate(point, sem, float(lo), float(hi), n_a, kind, int(len(a_rows)),
+                    f"median over {n_s} configurations of the ratio of means there (the paper's); "
+                    f"95 % bootstrap interval ({n_boot} resamples)")
