@@ -51,8 +51,12 @@ def _nan0(x) -> float:
     return 0.0 if x is None or not np.isfinite(x) else float(x)
 
 
-def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str]) -> plt.Figure:
-    """Panel A: reward on phi0; panel B: reward averaged over the handcrafted environments."""
+def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str],
+                    milestones: tuple[int, ...] = ()) -> plt.Figure:
+    """Panel A: reward on phi0; panel B: reward averaged over the handcrafted environments.
+
+    ``milestones`` (timesteps) reached by the curves are marked with dotted vertical lines.
+    """
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), sharex=True)
     panels = [("phi0", "A. Base environment φ0"),
               ("handcrafted", f"B. Mean over {len(handcrafted)} handcrafted environments")]
@@ -70,6 +74,14 @@ def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str]) -> plt
                                                                  algo=algo))
             lo, hi = g["mean"] - g["sem"].fillna(0), g["mean"] + g["sem"].fillna(0)
             ax.fill_between(g["timesteps"], lo, hi, color=c, alpha=0.2, lw=0)
+        if not d.empty:
+            for m in milestones:
+                if d["timesteps"].max() >= m:
+                    ax.axvline(m, color="black", lw=0.8, ls=":",
+                               gid=gid("training_curves", panel=panel, milestone=m))
+                    ax.annotate(f"{m / 1e6:g}M" if m >= 1e6 else f"{m / 1e3:g}k", (m, 1.0),
+                                xycoords=("data", "axes fraction"), xytext=(2, -10),
+                                textcoords="offset points", fontsize=7)
         ax.set_title(sub, fontsize=10, loc="left")
         ax.set_xlabel("Training timesteps (1 step = 1 simulated hour)")
         ax.set_ylabel(REWARD_LABEL)
@@ -290,14 +302,15 @@ def energy_comfort(df: pd.DataFrame, title: str, energy_unit: str) -> plt.Figure
     return fig
 
 
-def violation_days(df: pd.DataFrame, title: str) -> plt.Figure:
-    """Grouped bars of comfort-violation days per agent and environment (plus their mean)."""
+def violation_days(df: pd.DataFrame, title: str, ylabel: str = "Comfort-violation days (days)",
+                   figure: str = "violation_days") -> plt.Figure:
+    """Grouped bars of comfort violations per agent and environment (plus their mean)."""
     fig, ax = plt.subplots(figsize=(12, 4.6))
     algos = algo_order(df["algo"].unique())
     groups = [g for g in scenario_order(df["scenario"].unique()) if g != MEAN_OF_SIX]
     groups += [MEAN_OF_SIX] if (df["scenario"] == MEAN_OF_SIX).any() else []
-    _grouped_bars(ax, df, groups, algos, "violation_days", {}, algos)
-    ax.set_ylabel("Comfort-violation days (days)")
+    _grouped_bars(ax, df, groups, algos, figure, {}, algos)
+    ax.set_ylabel(ylabel)
     ax.set_xlabel("Environment (1 h simulation)")
     _dedupe_legend(ax, fontsize=8, ncol=min(len(algos), 8), loc="lower center",
                    bbox_to_anchor=(0.5, 1.0), title="Agent; error bar = ± SEM",
@@ -324,6 +337,47 @@ def ou_vs_real(df: pd.DataFrame, title: str) -> plt.Figure:
     ax.set_ylabel("Mean reward per hour, station's real weather (dimensionless)")
     ax.legend(fontsize=8, title="Agent", title_fontsize=8, markerscale=2)
     ax.grid(alpha=0.3)
+    _title(fig, title)
+    fig.tight_layout()
+    return fig
+
+
+ASCENT_LABELS = {
+    "ascent_uncertainty_phi0": "Critic uncertainty at the start level",
+    "ascent_uncertainty_end": "Critic uncertainty at the proposed level",
+    "ascent_grad_norm_phi0": "Gradient norm at the start level",
+    "ascent_regulariser": "Regulariser (γ-weighted distance term)",
+    "ascent_distance": "Distance of the proposed level from φ0",
+}
+
+
+def ascent_diagnostics(df: pd.DataFrame, title: str) -> plt.Figure:
+    """One panel per levels.csv ascent diagnostic against training timesteps, per algorithm."""
+    diags = [d for d in ASCENT_LABELS if d in set(df["diagnostic"])]
+    ncol = min(3, len(diags))
+    nrow = int(np.ceil(len(diags) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.4 * nrow), squeeze=False)
+    algos = algo_order(df["algo"].unique())
+    for k, diag in enumerate(diags):
+        ax = axes[k // ncol, k % ncol]
+        d = df[df["diagnostic"] == diag]
+        for algo in algos:
+            g = d[d["algo"] == algo].sort_values("timesteps")
+            if g.empty:
+                continue
+            c = algo_colour(algo, algos)
+            ax.plot(g["timesteps"], g["mean"], color=c, lw=1.5, marker="o", ms=3,
+                    label=f"{algo_label(algo)} (n={int(g['n_seeds'].max())})",
+                    gid=gid("ascent_diagnostics", diagnostic=diag, algo=algo))
+            e = g["sem"].fillna(0)
+            ax.fill_between(g["timesteps"], g["mean"] - e, g["mean"] + e, color=c, alpha=0.2, lw=0)
+        ax.set_title(ASCENT_LABELS[diag], fontsize=9, loc="left")
+        ax.set_xlabel("Training timesteps")
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    for k in range(len(diags), nrow * ncol):
+        axes[k // ncol, k % ncol].axis("off")
+    axes[0, 0].legend(fontsize=8, title="Agent (seeds); band = ± SEM", title_fontsize=8)
     _title(fig, title)
     fig.tight_layout()
     return fig

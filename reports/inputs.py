@@ -41,6 +41,7 @@ class RunInfo:
     run_dir: Path | None
     run_json: dict[str, Any] = field(default_factory=dict)
     eval_curve: pd.DataFrame | None = None
+    levels: pd.DataFrame | None = None  # levels.csv: the curriculum's levels and ascent diagnostics
     problem: str | None = None  # why run.json / eval_curve.csv could not be read
 
 
@@ -237,6 +238,15 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
             problems.append(f"{curve}: unreadable ({exc})")
     else:
         problems.append(f"{curve} missing")
+    levels = run_dir / "levels.csv"
+    if levels.is_file():  # optional: runs made before the ascent diagnostics have none
+        try:
+            lv = pd.read_csv(levels)
+            if "timesteps" not in lv.columns:
+                raise ValueError(f"needs a timesteps column, has {list(lv.columns)}")
+            info.levels = lv
+        except (ValueError, pd.errors.ParserError) as exc:
+            problems.append(f"{levels}: unreadable ({exc})")
     info.problem = "; ".join(problems) or None
     return info
 

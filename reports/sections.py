@@ -108,11 +108,55 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
         return blocks
     csv = w.table("training_curves", df)
     png = w.figure("training_curves",
-                   figures.training_curves(df, titles.training_curves(df), common))
+                   figures.training_curves(df, titles.training_curves(df), common,
+                                           tables.MILESTONES))
+    reached = [m for m in tables.MILESTONES if len(df) and df["timesteps"].max() >= m]
+    last = int(df["timesteps"].max()) if len(df) else 0
+    marks = (f"Dotted lines mark the milestones reached ({', '.join(f'{m:,}' for m in reached)} "
+             "steps)." if reached else "No milestone (" + ", ".join(f"{m:,}" for m in
+                                                                     tables.MILESTONES)
+             + " steps) is reached yet.")
     blocks.append(Figure(png, "Reward against training timesteps per agent",
-                         "Mean reward per hour during training, mean ± SEM across training seeds"
-                         f" (n in the legend). A: on φ0; B: averaged over "
-                         f"{', '.join(scenario_label(s) for s in common)}.", [csv]))
+                         "Mean reward per hour during training (each run's eval_curve.csv, "
+                         "deterministic policy, the run's evaluation seed), mean ± SEM across "
+                         f"training seeds (n in the legend), up to {last:,} steps. A: on φ0; B: "
+                         f"averaged over {', '.join(scenario_label(s) for s in common)}. "
+                         + marks, [csv]))
+    ms = tables.milestone_rewards(df)
+    csv_m = w.table("training_milestones", ms)
+    shown = ms.copy()
+    shown["milestone"] = shown["milestone"].map(lambda m: f"{m:,}")
+    shown["reached"] = shown["reached"].map({True: "yes", False: "not yet"})
+    blocks.append(Table(_fmt_table(shown), "Reward at each milestone: the last evaluation at or "
+                        "before it on the seeds' common curve (mean ± SEM over seeds); 'not yet' "
+                        "when the curves stop short of it.", csv_m))
+    return blocks
+
+
+def ascent(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """The gradient ascent's diagnostics over training (levels.csv of ActiveRL / ActivePLR)."""
+    blocks: list = [Heading("Ascent diagnostics over training")]
+    df = tables.ascent_diagnostics(ctx.runs, ctx.agent_algo)
+    if df.empty:
+        return blocks + [Paragraph("Not available: no run folder has a levels.csv with ascent "
+                                   "diagnostics (only ActiveRL and ActivePLR propose levels by "
+                                   "gradient ascent).")]
+    csv = w.table("ascent_diagnostics", df)
+    png = w.figure("ascent_diagnostics", figures.ascent_diagnostics(
+        df, "How far the uncertainty ascent moves the levels during training"))
+    dist = df[df["diagnostic"] == "ascent_distance"].sort_values("timesteps")
+    text = ""
+    if len(dist):
+        last = dist.groupby("algo").tail(1)
+        text = " Distance from φ0 at the last round: " + "; ".join(
+            f"{algo_label(r['algo'])} {r['mean']:.3g} at {int(r['timesteps']):,} steps"
+            for _, r in last.iterrows()) + "."
+    blocks.append(Figure(png, "Ascent diagnostics against training timesteps",
+                         "Per round (the levels proposed at that training timestep), mean over "
+                         "the proposed levels of each run, then mean ± SEM over seeds: the "
+                         "critic's MC-dropout uncertainty at the start level and at the proposed "
+                         "one, the gradient norm at the start, the regulariser and the proposed "
+                         "level's distance from φ0 (levels.csv)." + text, [csv]))
     return blocks
 
 
@@ -207,6 +251,23 @@ def energy_comfort(ok: pd.DataFrame, ctx: Context, w) -> list:
     return blocks
 
 
+def violation_time(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """The paper's comfort violation time: % of occupied hours with PPD > 20 %."""
+    blocks: list = [Heading("Comfort violation time")]
+    df = tables.violation_days(ok, "comfort_violation_pct")
+    if df.empty:
+        return blocks + [Paragraph("Not available: no finished handcrafted 1h episodes.")]
+    csv = w.table("violation_time", df)
+    png = w.figure("violation_time", figures.violation_days(
+        df, "Comfort violation time per agent and environment",
+        ylabel="Comfort violation time (% of occupied hours)", figure="violation_time"))
+    blocks.append(Figure(png, "Comfort violation time per agent and environment",
+                         "Share of occupied hours with PPD > 20 % (the paper's comfort "
+                         "violation time), 1 h simulation, mean ± SEM over seeds; 'Mean of 6' "
+                         "averages the environments.", [csv]))
+    return blocks
+
+
 def violation_days(ok: pd.DataFrame, ctx: Context, w) -> list:
     """Section 7: comfort-violation days per agent and environment."""
     blocks: list = [Heading("Comfort-violation days")]
@@ -227,18 +288,54 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
     """Section 9 (beyond the paper): OU surrogate against each station's real weather."""
     both, agree = tables.ou_vs_real(ok)
     if both.empty:
-        return []
+        return [Heading("OU surrogate against real weather"),
+                Paragraph("Not available: needs US-120 episodes at 1 h under both the OU surrogate "
+                          "and --weather real for the same agents.")]
+    summ = tables.ou_vs_real_summary(both)
     csv = w.table("ou_vs_real", both)
     csv_a = w.table("ou_vs_real_agreement", agree)
+    csv_s = w.table("ou_vs_real_summary", summ)
     png = w.figure("ou_vs_real", figures.ou_vs_real(both, titles.ou_vs_real(agree)))
-    r = both["reward_ou"].corr(both["reward_real"])
+
+    def stat(name: str, algo: str = "all") -> float:
+        v = summ[(summ["statistic"] == name) & (summ["algo"] == algo)]["value"]
+        return float(v.iloc[0]) if len(v) else float("nan")
+
     same = agree["same_best"].mean() * 100 if len(agree) else float("nan")
+    per_algo = summ[summ["statistic"].isin(["pearson_over_stations", "spearman_over_stations"])]
+    per_algo = per_algo.pivot_table(index="algo", columns="statistic", values="value",
+                                    sort=False).reset_index()
+    n_st = summ[(summ["statistic"] == "pearson_over_stations") & (summ["algo"] != "all")]
+    per_algo = per_algo.merge(n_st[["algo", "n"]].rename(columns={"n": "stations"}), on="algo",
+                              how="left")
+    ranking = summ[summ["statistic"].isin(["mean_reward_ou", "mean_reward_real"])].pivot_table(
+        index="algo", columns="statistic", values="value", sort=False).reset_index()
+    for col in ("mean_reward_ou", "mean_reward_real"):
+        if col in ranking:
+            ranking[col.replace("mean_reward", "rank")] = ranking[col].rank(ascending=False)
+    best = "the same" if stat("same_best_agent") == 1 else "a different"
     return [Heading("OU surrogate against real weather"),
-            Paragraph(f"On {both['scenario'].nunique()} stations evaluated with both the "
-                      f"perturbed Tucson weather (OU) and the station's own EPW: Pearson r of "
-                      f"rewards = {r:.2f}; the same agent is best under both on {same:.0f} % of "
-                      f"stations; median Spearman rank agreement "
-                      f"{np.nanmedian(agree['spearman']) if len(agree) else float('nan'):.2f}."),
+            Paragraph(f"Is the OU surrogate (Tucson weather perturbed with a station's fitted OU "
+                      f"parameters) a fair stand-in for the station's real weather? On "
+                      f"{both['scenario'].nunique()} stations evaluated under both at 1 h: Pearson "
+                      f"r of per-station rewards over stations (all agents pooled) = "
+                      f"{stat('pearson_over_stations'):.2f}, Spearman ρ = "
+                      f"{stat('spearman_over_stations'):.2f}. The ranking of the "
+                      f"{len(ranking)} agents by mean reward "
+                      f"agrees with Spearman ρ = {stat('ranking_spearman'):.2f} and Kendall τ = "
+                      f"{stat('ranking_kendall'):.2f}; {best} agent is best under both. Per "
+                      f"station, the same agent is best under both on {same:.0f} % of stations "
+                      f"(median per-station Spearman "
+                      f"{np.nanmedian(agree['spearman']) if len(agree) else float('nan'):.2f})."),
             Figure(png, "Reward under OU against real weather",
                    "One point per agent and station (mean over seeds); the dashed line is "
-                   "equality.", [csv, csv_a])]
+                   "equality.", [csv, csv_a, csv_s]),
+            Table(_fmt_table(per_algo.rename(columns={
+                "pearson_over_stations": "Pearson r over stations",
+                "spearman_over_stations": "Spearman ρ over stations"})),
+                "Per agent: correlation over stations of its reward under the OU surrogate and "
+                "under the real EPW ('all': every agent's points pooled).", csv_s),
+            Table(_fmt_table(ranking.rename(columns={
+                "mean_reward_ou": "mean reward (OU)", "mean_reward_real": "mean reward (real)",
+                "rank_ou": "rank (OU)", "rank_real": "rank (real)"})),
+                "The agents ranked by mean reward over the stations evaluated under both.", csv_s)]

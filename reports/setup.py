@@ -102,6 +102,57 @@ def agents_display(agents: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _hyperparameters(rj: dict) -> dict[str, str]:
+    """A run's hyperparameters as display strings (run.json ``hyperparameters`` + its budget)."""
+    hp = rj.get("hyperparameters")
+    out = {k: json.dumps(v) if not isinstance(v, str) else v for k, v in (hp or {}).items()} \
+        if isinstance(hp, dict) else {}
+    if "timesteps" in rj:
+        out["timesteps (target)"] = json.dumps(rj["timesteps"])
+    return out
+
+
+def hyperparameter_tables(res: Results) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The trained agents' hyperparameters: those that differ between agents, and the shared ones.
+
+    Parameters
+    ----------
+    res : Results
+        Loaded results (run folders' run.json).
+
+    Returns
+    -------
+    DataFrame
+        ``parameter`` and one column per algorithm (its value; ``differs per seed: a / b``
+        when its seeds disagree; empty when its runs do not record it): only the parameters
+        whose value is not the same for every trained agent.
+    DataFrame
+        ``parameter``, ``value``: the parameters every trained agent shares, once.
+    """
+    per_agent = {a: _hyperparameters(r.run_json) for a, r in res.runs.items() if r.run_json}
+    if not per_agent:
+        return pd.DataFrame(columns=["parameter"]), pd.DataFrame(columns=["parameter", "value"])
+    algo_of = {a: str(res.runs[a].run_json.get("algo", "?")) for a in per_agent}
+    keys = list(dict.fromkeys(k for hp in per_agent.values() for k in hp))
+    shared, differing = [], []
+    algos = algo_order(set(algo_of.values()))
+    for k in keys:
+        values = {a: hp.get(k) for a, hp in per_agent.items()}
+        distinct = set(values.values())
+        if len(distinct) == 1 and None not in distinct:
+            shared.append({"parameter": k, "value": next(iter(distinct))})
+            continue
+        row = {"parameter": k}
+        for algo in algos:
+            vals = list(dict.fromkeys(v for a, v in values.items() if algo_of[a] == algo))
+            shown = ["(not recorded)" if v is None else v for v in vals]
+            row[algo_label(algo)] = shown[0] if len(shown) == 1 else \
+                "differs per seed: " + " / ".join(shown)
+        differing.append(row)
+    return (pd.DataFrame(differing, columns=["parameter", *[algo_label(a) for a in algos]]),
+            pd.DataFrame(shared, columns=["parameter", "value"]))
+
+
 def scenarios_table(res: Results) -> pd.DataFrame:
     """One row per scenario set and weather: counts, names, fidelities, seeds, episode length."""
     ep = res.episodes
@@ -208,10 +259,21 @@ def section(res: Results, reference: str, reference_note: str | None,
     blocks.append(Bullets(facts))
     blocks.append(Heading("Agents", 3))
     agents = agents_table(res)
-    blocks.append(Table(agents_display(agents), "One row per algorithm; hyperparameters, "
-                        "versions and commit come from each run's run.json. The full table (one "
-                        "row per agent, with run folders and the manifest's run.json hashes) is "
-                        "the CSV.", write_table("agents", agents)))
+    blocks.append(Table(agents_display(agents).drop(columns=["hyperparameters"]),
+                        "One row per algorithm; versions and commit come from each run's "
+                        "run.json. The full table (one row per agent, with every hyperparameter, "
+                        "run folders and the manifest's run.json hashes) is the CSV.",
+                        write_table("agents", agents)))
+    differing, shared = hyperparameter_tables(res)
+    if len(differing) or len(shared):
+        blocks.append(Heading("Hyperparameters", 3))
+        blocks.append(Table(differing, "The hyperparameters that differ between the trained "
+                            "agents (from each run's run.json), one column per algorithm."
+                            if len(differing) else "No hyperparameter differs between the "
+                            "trained agents.", write_table("hyperparameters_differing", differing)))
+        blocks.append(Table(shared, "The hyperparameters every trained agent shares, once "
+                            "(recorded by every run, used or not by its curriculum).",
+                            write_table("hyperparameters_shared", shared), max_rows=80))
     blocks.append(Heading("Scenarios, fidelities and episodes", 3))
     scen = scenarios_table(res)
     blocks.append(Table(scen, "", write_table("scenarios", scen)))

@@ -198,8 +198,16 @@ def energy_comfort(ok: pd.DataFrame) -> pd.DataFrame:
     return _ordered(df)
 
 
-def violation_days(ok: pd.DataFrame) -> pd.DataFrame:
-    """Comfort-violation days per algorithm and handcrafted environment, plus their mean.
+def violation_days(ok: pd.DataFrame, metric: str = "comfort_violation_days") -> pd.DataFrame:
+    """Comfort violations per algorithm and handcrafted environment (1 h), plus their mean.
+
+    Parameters
+    ----------
+    ok : DataFrame
+        Finished episodes.
+    metric : str
+        ``comfort_violation_days`` (days with any occupied hour of PPD > 20 %) or
+        ``comfort_violation_pct`` (the paper's comfort violation time: % of occupied hours).
 
     Returns
     -------
@@ -208,10 +216,98 @@ def violation_days(ok: pd.DataFrame) -> pd.DataFrame:
         ``n_train_seeds``.
     """
     rows = scopes.handcrafted(ok)
-    df = stats.group_summary(rows, "comfort_violation_days", ["algo", "scenario"])
-    overall = stats.group_summary(rows, "comfort_violation_days", ["algo"])
+    df = stats.group_summary(rows, metric, ["algo", "scenario"])
+    overall = stats.group_summary(rows, metric, ["algo"])
     overall.insert(1, "scenario", MEAN_OF_SIX)
     return _ordered(pd.concat([df, overall], ignore_index=True))
+
+
+#: Training budgets at which the report is rebuilt (issue: 250 k, 500 k and 1 M steps).
+MILESTONES: tuple[int, ...] = (250_000, 500_000, 1_000_000)
+
+
+def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] = MILESTONES) -> pd.DataFrame:
+    """The training curves' reward at each milestone an algorithm's seeds all reached.
+
+    Parameters
+    ----------
+    curves : DataFrame
+        :func:`training_curves`'s table (panel, algo, timesteps, mean, sem, n_seeds).
+    milestones : tuple of int
+        Timesteps.
+
+    Returns
+    -------
+    DataFrame
+        ``panel``, ``algo``, ``milestone``, ``reached`` (the seeds' common curve reaches it),
+        ``timesteps`` (the last evaluation at or before the milestone), ``mean``, ``sem``,
+        ``n_seeds``; not-reached milestones have NaN values.
+    """
+    rows = []
+    for (panel, algo), g in curves.groupby(["panel", "algo"], sort=False):
+        g = g.sort_values("timesteps")
+        for m in milestones:
+            reached = bool(g["timesteps"].max() >= m)
+            at = g[g["timesteps"] <= m].tail(1) if reached else g.iloc[0:0]
+            rows.append({"panel": panel, "algo": algo, "milestone": m, "reached": reached,
+                         "timesteps": float(at["timesteps"].iloc[0]) if len(at) else np.nan,
+                         "mean": float(at["mean"].iloc[0]) if len(at) else np.nan,
+                         "sem": float(at["sem"].iloc[0]) if len(at) else np.nan,
+                         "n_seeds": int(g["n_seeds"].iloc[0])})
+    return pd.DataFrame(rows, columns=["panel", "algo", "milestone", "reached", "timesteps", "mean",
+                                       "sem", "n_seeds"])
+
+
+#: levels.csv columns written by the ascent (ActiveRL / ActivePLR) per proposed level.
+ASCENT_COLUMNS: tuple[str, ...] = ("ascent_uncertainty_phi0", "ascent_uncertainty_end",
+                                   "ascent_grad_norm_phi0", "ascent_regulariser", "ascent_distance")
+
+
+def ascent_diagnostics(runs: dict[str, RunInfo], agent_algo: dict[str, str]) -> pd.DataFrame:
+    """The ascent diagnostics of levels.csv over training, mean ± SEM over seeds per round.
+
+    Each run's rows that carry ascent diagnostics (levels proposed by the gradient ascent) are
+    averaged per training timestep (the round's start), then over the algorithm's seeds at
+    each timestep that seeds share.
+
+    Parameters
+    ----------
+    runs : dict
+        Agent name -> run folder info (``levels``).
+    agent_algo : dict
+        Agent name -> algorithm.
+
+    Returns
+    -------
+    DataFrame
+        ``algo``, ``diagnostic`` (a levels.csv column), ``timesteps``, ``mean``, ``sem``,
+        ``n_seeds``, ``n_levels`` (levels averaged).
+    """
+    per_run = []
+    for agent, r in runs.items():
+        lv = r.levels
+        if lv is None or lv.empty or agent not in agent_algo:
+            continue
+        cols = [c for c in ASCENT_COLUMNS if c in lv.columns]
+        if not cols:
+            continue
+        d = lv[["timesteps", *cols]].apply(pd.to_numeric, errors="coerce")
+        d = d.dropna(subset=cols, how="all")
+        if d.empty:
+            continue
+        long = d.melt(id_vars="timesteps", var_name="diagnostic", value_name="value").dropna()
+        g = long.groupby(["diagnostic", "timesteps"])["value"].agg(["mean", "size"]).reset_index()
+        g["agent"], g["algo"] = agent, agent_algo[agent]
+        per_run.append(g)
+    cols = ["algo", "diagnostic", "timesteps", "mean", "sem", "n_seeds", "n_levels"]
+    if not per_run:
+        return pd.DataFrame(columns=cols)
+    allr = pd.concat(per_run, ignore_index=True)
+    out = allr.groupby(["algo", "diagnostic", "timesteps"]).agg(
+        n_seeds=("mean", "size"), n_levels=("size", "sum"),
+        sem=("mean", lambda v: v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else np.nan),
+        mean=("mean", "mean")).reset_index()
+    return _ordered(out[cols], None)
 
 
 def ou_vs_real(ok: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -245,6 +341,67 @@ def ou_vs_real(ok: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
                       "n_algos": len(g)})
     return _ordered(both[cols]), pd.DataFrame(
         agree, columns=["scenario", "spearman", "same_best", "n_algos"])
+
+
+def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
+    """How far the OU surrogate stands in for real weather, as tidy statistics.
+
+    Parameters
+    ----------
+    both : DataFrame
+        :func:`ou_vs_real`'s per algorithm and station table (``reward_ou``, ``reward_real``).
+
+    Returns
+    -------
+    DataFrame
+        ``statistic``, ``algo`` (an algorithm, or ``all``), ``value``, ``n``:
+
+        - ``pearson_over_stations`` / ``spearman_over_stations``: per agent, the correlation
+          over stations of its reward under OU and under the real EPW (all agents pooled in
+          ``all``); n = stations;
+        - ``ranking_spearman`` / ``ranking_kendall``: agreement of the agents' ranking by mean
+          reward over the stations evaluated under both; n = agents;
+        - ``same_best_agent``: 1 when the same agent is best under both, else 0;
+        - ``mean_reward_ou`` / ``mean_reward_real``: each agent's mean over those stations.
+    """
+    from scipy import stats as sps
+
+    rows: list[dict] = []
+    if both.empty:
+        return pd.DataFrame(rows, columns=["statistic", "algo", "value", "n"])
+
+    def corr(g: pd.DataFrame, algo: str) -> None:
+        n = len(g)
+        ok = n >= 3 and g["reward_ou"].nunique() > 1 and g["reward_real"].nunique() > 1
+        rows.append({"statistic": "pearson_over_stations", "algo": algo, "n": n,
+                     "value": float(g["reward_ou"].corr(g["reward_real"])) if ok else np.nan})
+        rows.append({"statistic": "spearman_over_stations", "algo": algo, "n": n,
+                     "value": float(sps.spearmanr(g["reward_ou"], g["reward_real"])[0]) if ok
+                     else np.nan})
+
+    for algo in algo_order(both["algo"].unique()):
+        corr(both[both["algo"] == algo], algo)
+    corr(both, "all")
+    # Ranking of agents: on the stations every agent has under both weathers.
+    wide_ou = both.pivot_table(index="scenario", columns="algo", values="reward_ou")
+    wide_real = both.pivot_table(index="scenario", columns="algo", values="reward_real")
+    common = wide_ou.dropna().index.intersection(wide_real.dropna().index)
+    m_ou, m_real = wide_ou.loc[common].mean(), wide_real.loc[common].mean()
+    n_agents = len(m_ou)
+    for algo in algo_order(m_ou.index):
+        rows.append({"statistic": "mean_reward_ou", "algo": algo, "value": float(m_ou[algo]),
+                     "n": len(common)})
+        rows.append({"statistic": "mean_reward_real", "algo": algo, "value": float(m_real[algo]),
+                     "n": len(common)})
+    enough = n_agents >= 3 and len(common) > 0
+    rows.append({"statistic": "ranking_spearman", "algo": "all", "n": n_agents,
+                 "value": float(sps.spearmanr(m_ou, m_real)[0]) if enough else np.nan})
+    rows.append({"statistic": "ranking_kendall", "algo": "all", "n": n_agents,
+                 "value": float(sps.kendalltau(m_ou, m_real)[0]) if enough else np.nan})
+    rows.append({"statistic": "same_best_agent", "algo": "all", "n": n_agents,
+                 "value": float(m_ou.idxmax() == m_real.idxmax()) if n_agents and len(common)
+                 else np.nan})
+    return pd.DataFrame(rows, columns=["statistic", "algo", "value", "n"])
 
 
 def trained_algos(algos) -> list[str]:

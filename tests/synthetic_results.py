@@ -204,6 +204,14 @@ def make_synthetic_results(root: Path, name: str = "synth", *, n_stations: int =
                                   "reward_mean": start + (f - start) * progress
                                   + float(rng.normal(0, 0.01))})
             pd.DataFrame(curve).to_csv(run_dir / "eval_curve.csv", index=False)
+            if "active" in algo:  # levels proposed by the ascent, with its diagnostics
+                levels = [{"episode": 3 * r + i, "round": r, "timesteps": r * 26_280,
+                           "source": "ascent", "ascent_distance": 0.01 * (r + 1) * (1 + ts),
+                           "ascent_uncertainty_phi0": 0.02 / (r + 1),
+                           "ascent_uncertainty_end": 0.015 / (r + 1),
+                           "ascent_grad_norm_phi0": 0.01, "ascent_regulariser": 0.001}
+                          for r in range(4) for i in range(3)]
+                pd.DataFrame(levels).to_csv(run_dir / "levels.csv", index=False)
             entry["path"] = str(run_dir.resolve())
             entry["run_json_sha256"] = _sha(run_dir / "run.json")
         manifest_agents[agent] = entry

@@ -22,7 +22,7 @@ from synthetic_results import make_synthetic_results
 ROOT = Path(__file__).resolve().parents[1]
 EXPECTED_FIGURES = {"training_curves", "per_scenario_rewards", "sim2real_drop",
                     "us120_improvement", "us120_map", "energy_comfort", "violation_days",
-                    "ou_vs_real"}
+                    "violation_time", "ascent_diagnostics", "ou_vs_real"}
 
 
 def test_folder_layout(full_report):
@@ -33,7 +33,9 @@ def test_folder_layout(full_report):
     csvs = {p.stem for p in (out / "tables").glob("*.csv")}
     assert {"claims", "agents", "scenarios", "failures", "training_curves",
             "per_scenario_rewards", "sim2real_drop", "us120_improvement", "us120_summary",
-            "energy_comfort", "violation_days", "ou_vs_real"} <= csvs
+            "energy_comfort", "violation_days", "violation_time", "ou_vs_real",
+            "ou_vs_real_summary", "training_milestones", "ascent_diagnostics",
+            "hyperparameters_differing", "hyperparameters_shared"} <= csvs
     assert not list(out.parent.glob(".report.tmp-*")), "staging folder left behind"
     for link in full_report.document.links():
         assert (out / link).is_file(), link
@@ -77,11 +79,16 @@ def test_every_figure_draws_exactly_its_csv(full_report):
         n_checked = 0
         for a in arts:
             k = a["keys"]
-            if name == "training_curves":
+            if name == "training_curves" and "milestone" in k:
+                # a milestone line: drawn only when the curves reach it, at its timestep
+                assert a["x"][0] == int(k["milestone"]) <= df["timesteps"].max()
+                n_checked += 1
+                continue
+            if name in ("training_curves", "ascent_diagnostics"):
                 r = _row(df, k).sort_values("timesteps")
                 np.testing.assert_allclose(a["x"], r["timesteps"])
                 np.testing.assert_allclose(a["y"], r["mean"])
-            elif name in ("per_scenario_rewards", "violation_days"):
+            elif name in ("per_scenario_rewards", "violation_days", "violation_time"):
                 r = _row(df, k)
                 assert len(r) == 1, (name, k)
                 assert a["height"] == pytest.approx(r["mean"].iloc[0], rel=1e-12)
@@ -107,8 +114,11 @@ def test_every_figure_draws_exactly_its_csv(full_report):
             n_checked += 1
         assert n_checked == len(arts)
     # and nothing in the bar tables was left undrawn
-    for name in ("per_scenario_rewards", "violation_days"):
+    for name in ("per_scenario_rewards", "violation_days", "violation_time"):
         assert len([a for a in drawn[name] if a["kind"] == "bar"]) == len(csvs[name])
+    # the synthetic curves reach 300,000 steps: the 250 k milestone is marked, 500 k and 1 M not
+    marked = {a["keys"]["milestone"] for a in drawn["training_curves"] if "milestone" in a["keys"]}
+    assert marked == {"250000"}
     assert sum(len(a["offsets"]) for a in drawn["us120_map"]) == len(csvs["us120_map"])
 
 
@@ -203,8 +213,10 @@ def test_partial_results_build_with_not_measurable_sections(tmp_path):
     t = rep.claims.set_index("key")
     assert t.loc["plr_vs_vanilla_phi0", "verdict"] == claims.NOT_MEASURABLE
     assert t.loc["dr_vs_rbc_phi0", "verdict"] != claims.NOT_MEASURABLE
+    assert "Not available: no run folder has a levels.csv with ascent diagnostics" in html
+    assert "Not available: needs US-120 episodes at 1 h under both the OU surrogate" in html
     assert {p.stem for p in (rep.out_dir / "figures").glob("*.png")} == {
-        "per_scenario_rewards", "energy_comfort", "violation_days"}
+        "per_scenario_rewards", "energy_comfort", "violation_days", "violation_time"}
 
 
 def test_reference_may_be_one_agent(tmp_path):
