@@ -80,12 +80,17 @@ class SweepRun:
         return cmd
 
 
-def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path) -> list[SweepRun]:
-    """The runs of a sweep, ``OUT/<algo>-s<seed>``."""
+def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path, label: str = "") -> list[SweepRun]:
+    """The runs of a sweep, ``OUT/<algo>-s<seed>`` (``OUT/<algo>-<label>-s<seed>`` for a variant)."""
+    from training.train import LABEL_PATTERN
+
     unknown = [a for a in algos if a not in ALGOS]
     if unknown:
         raise ValueError(f"unknown algorithms {unknown}; choose from {ALGOS}")
-    return [SweepRun(a, int(s), Path(out) / f"{a}-s{s}") for a in algos for s in seeds]
+    if label and not LABEL_PATTERN.fullmatch(label):
+        raise ValueError(f"--label must be letters, digits, '.' or '_', got {label!r}")
+    stem = (lambda a: f"{a}-{label}") if label else (lambda a: a)
+    return [SweepRun(a, int(s), Path(out) / f"{stem(a)}-s{s}") for a in algos for s in seeds]
 
 
 def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[int, float, str]:
@@ -128,7 +133,7 @@ def _episodes(run: SweepRun) -> int | None:
 def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str | Path, *,
           train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
           address: str | None = None, quiet: bool = False,
-          run_timeout: float | None = None) -> pd.DataFrame:
+          run_timeout: float | None = None, label: str = "") -> pd.DataFrame:
     """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, episodes,
     rc, wall_s, note).
 
@@ -144,6 +149,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     run_timeout : wall-clock limit of each run's process in seconds (default
         :func:`default_run_timeout`); past it the process group is killed, ``note`` says
         ``timeout`` and the run stays resumable.
+    label : a variant of the algorithms (``TrainConfig.label``): runs are named
+        ``<algo>-<label>-s<seed>`` and trained with ``--label``.
 
     A run whose folder is locked by another process (a training run in progress) is
     skipped with a message; its ``note`` says so.
@@ -154,7 +161,9 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
 
     from training.run_lock import lock_path, run_is_locked
 
-    runs = plan(algos, seeds, out)
+    runs = plan(algos, seeds, out, label)
+    if label:
+        train_args = [*train_args, "--label", label]
     limit = run_timeout if run_timeout is not None else default_run_timeout(timesteps)
     busy = {r.name for r in runs if run_is_locked(r.out)}
     for r in runs:
@@ -200,6 +209,73 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
                         columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s", "note"])
 
 
+STATUS_COLUMNS = ("run", "algo", "label", "seed", "status", "episodes", "timesteps", "target_timesteps",
+                  "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
+
+
+def sweep_status(out: str | Path) -> pd.DataFrame:
+    """Where every run of a sweep folder stands (from run.json and eval_curve.csv).
+
+    Parameters
+    ----------
+    out : a sweep folder (``OUT/<run>/run.json``).
+
+    Returns
+    -------
+    One row per run folder, :data:`STATUS_COLUMNS`: training status, episodes and
+    environment steps done, the target, the summed wall time of its processes (s), and
+    the training curve's φ0 reward per hour at its first and latest evaluation (with the
+    episode of the latest; NaN before any).
+    """
+    rows = []
+    for run_json in sorted(Path(out).glob("*/run.json")):
+        run = run_json.parent
+        info = json.loads(run_json.read_text())
+        cfg = info.get("config") or {}
+        first = last = last_ep = float("nan")
+        curve = run / "eval_curve.csv"
+        if curve.is_file():
+            c = pd.read_csv(curve)
+            c = c[c["scenario"] == "phi0"].sort_values("episode")
+            if len(c):
+                first, last, last_ep = (float(c["reward_mean"].iloc[0]), float(c["reward_mean"].iloc[-1]),
+                                        float(c["episode"].iloc[-1]))
+        rows.append({"run": run.name, "algo": info.get("algo"), "label": cfg.get("label", ""),
+                     "seed": info.get("seed"), "status": info.get("status"),
+                     "episodes": info.get("episodes", 0), "timesteps": info.get("num_timesteps", 0),
+                     "target_timesteps": info.get("timesteps"), "wall_time_s": info.get("wall_time_s", 0.0),
+                     "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})
+    return pd.DataFrame(rows, columns=list(STATUS_COLUMNS))
+
+
+def add_status_parser(sub) -> None:
+    """``python -m training status OUT``: the argparse subcommand."""
+    p = sub.add_parser("status", help="where every run of a sweep folder stands",
+                       description="One line per run of a sweep folder: status, episodes, steps, wall "
+                                   "time, the φ0 training-curve reward at its first and latest evaluation.")
+    p.add_argument("out", type=Path, help="sweep folder (holds <run>/run.json)")
+    p.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV")
+    p.set_defaults(func=_cmd_status)
+
+
+def _cmd_status(args) -> int:
+    from weatherfit.atomic import write_text
+    from weatherfit.cli_args import refuse
+
+    if not args.out.is_dir():
+        return refuse("python -m training status", f"{args.out}: no such sweep folder")
+    table = sweep_status(args.out)
+    if table.empty:
+        return refuse("python -m training status", f"{args.out}: holds no run folders (<run>/run.json)")
+    if args.csv is not None:
+        write_text(args.csv, table.to_csv(index=False))
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    total = table["timesteps"].sum()
+    print(f"{len(table)} runs, {total:,} environment steps, {table['wall_time_s'].sum() / 3600:.2f} h of run "
+          "processes")
+    return 0
+
+
 def add_sweep_parser(sub) -> None:
     """``python -m training sweep``: the argparse subcommand."""
     p = sub.add_parser("sweep", help="train one run per (algorithm, seed), in parallel, resumable",
@@ -219,6 +295,9 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--run-timeout", type=positive_float, default=None, metavar="SECONDS",
                    help="wall-clock limit of each run's process; past it the run is killed and left "
                         "resumable (default: 10x an upper estimate, about 3 h for 20,160 steps)")
+    p.add_argument("--label", default="",
+                   help="a variant (e.g. gamma0.005 with -- --ascent-gamma 0.005): runs OUT/<algo>-<label>-s<seed>, "
+                        "reported as algorithm <algo>-<label>")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("train_args", nargs="*", help="extra arguments for `python -m training train` (after --)")
@@ -234,7 +313,7 @@ def _cmd_sweep(args) -> int:
     t0 = time.perf_counter()
     table = sweep(args.algos, args.seeds, args.timesteps, args.out, train_args=extra, executor=args.executor,
                   workers=args.workers, address=args.address, quiet=args.quiet,
-                  run_timeout=args.run_timeout)
+                  run_timeout=args.run_timeout, label=args.label)
     print(table.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     print(f"sweep wall time {time.perf_counter() - t0:.0f} s; logs in {args.out}/<run>/{LOG_NAME}")
     failed = table[(table["rc"] != 0) | (table["status"] == "failed") | table["note"].str.startswith("timeout")]
