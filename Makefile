@@ -56,11 +56,33 @@ zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
 		--timesteps $(ZOO_TIMESTEPS) $(if $(ZOO_DAYS),--episode-days $(ZOO_DAYS),) --out $(ZOO_OUT) \
 		-- $(ZOO_TRAIN_ARGS)
+# The paper's evaluation protocol on the zoo (README "Results"): the runs under ZOO_V2 and
+# both baselines, full-year episodes from 1 January (EVAL_DAYS=D for D-day test episodes), into
+# ZOO_RESULTS. Resumable: rerun to continue (add EVAL_ARGS=--retry-failed after failures).
+#  1. phi0 + the 5 extremes, 1 h and 15 min, eval seeds 0 1 2, deterministic actions, the
+#     15 min mean convention, then the original's last-sub-step convention (15 min only:
+#     at 1 h both are the same episode);
+#  2. the same with the original's stochastic actions (trained runs only: the RBC and random
+#     controllers act the same in both modes, the report takes theirs from step 1);
+#  3. US-120 at 1 h, eval seed 0, every agent;
+#  4. US-120 with each station's real EPW at 1 h, eval seed 0: vanilla, ActivePLR, ActiveRL,
+#     RBC and random (the OU surrogate against real weather).
+ZOO_V2 ?= runs/zoo-v2
+ZOO_RESULTS ?= results/zoo-v2
+ZOO_REPORT ?= reports/out/zoo-v2
+EVAL_DAYS ?=
+ZOO_V2_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_V2)/*/run.json))
+REAL_WEATHER_RUNS = $(filter $(ZOO_V2)/vanilla-% $(ZOO_V2)/activeplr-% $(ZOO_V2)/activerl-%,$(ZOO_V2_RUNS))
+ZOO_EVAL = $(PY) -m evaluation run --out $(ZOO_RESULTS) $(if $(EVAL_DAYS),--episode-days $(EVAL_DAYS),) $(EVAL_ARGS)
+HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
 evaluate-zoo:
-	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios phi0 extreme \
-		--fidelity 1h 15min --seeds 0 1 2 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
-	$(PY) -m evaluation run --agents $(ZOO_RUNS) rbc random --scenarios us120 \
-		--fidelity 1h 15min --seeds 0 --episode-days $(EVAL_DAYS) --out results/zoo $(EVAL_ARGS)
+	@test -n "$(ZOO_V2_RUNS)" || { echo "make evaluate-zoo: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0
+	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
@@ -69,11 +91,15 @@ benchmark:
 	$(PY) benchmarks/bench_training.py
 	$(PY) benchmarks/bench_evaluation.py
 
-# HTML + Markdown comparison report of the standard evaluation (results/zoo from `make evaluate`).
-REPORT_RESULTS ?= results/zoo
-REPORT_OUT ?= reports/out/zoo
+# HTML + Markdown report of the zoo's evaluation (ZOO_RESULTS from `make evaluate-zoo`) with the
+# paper's protocol: stochastic actions where evaluated, the original's 15 min convention (the
+# mean one beside), the paper's ratios of means deciding the verdicts. REPORT_ARGS for e.g.
+# `--actions deterministic`.
+REPORT_RESULTS ?= $(ZOO_RESULTS)
+REPORT_OUT ?= $(ZOO_REPORT)
+REPORT_ARGS ?=
 report:
-	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT)
+	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT) $(REPORT_ARGS)
 
 clean:
 	rm -rf .pytest_cache build *.egg-info

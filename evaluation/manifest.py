@@ -83,6 +83,17 @@ def scenario_record(scenario: Any) -> dict[str, Any]:
     return rec
 
 
+def scenario_entry(scenario: Any) -> str:
+    """The manifest's name for a scenario: its name, plus `` [real]`` under ``--weather real``.
+
+    A US station is a scenario under both weathers (the same name, another weather file),
+    so one results folder can hold both sets and still tell a changed scenario from the other
+    weather of the same one.
+    """
+    mode = getattr(scenario, "weather_mode", "ou")
+    return scenario.name if mode == "ou" else f"{scenario.name} [{mode}]"
+
+
 def agent_record(agent: AgentSpec) -> dict[str, Any]:
     """Identity of one agent for the manifest."""
     return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
@@ -131,11 +142,11 @@ def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec
             )
     old_scen = existing.get("scenarios", {})
     for s in scenarios:
-        old = old_scen.get(s.name)
+        old = old_scen.get(scenario_entry(s))
         if old is not None and old.get("sha256") != scenario_record(s)["sha256"]:
             raise ManifestMismatch(
-                f"scenario {s.name!r} changed since these results were made (config or weather file "
-                "differs from manifest.json). Write to a new --out folder."
+                f"scenario {scenario_entry(s)!r} changed since these results were made (config or weather "
+                "file differs from manifest.json). Write to a new --out folder."
             )
 
 
@@ -173,7 +184,7 @@ def write_manifest(
     m["manifest_version"] = MANIFEST_VERSION
     m["results"] = store.root.name
     m.setdefault("agents", {}).update({a.name: agent_record(a) for a in agents})
-    m.setdefault("scenarios", {}).update({s.name: scenario_record(s) for s in scenarios})
+    m.setdefault("scenarios", {}).update({scenario_entry(s): scenario_record(s) for s in scenarios})
     m["scenario_files"] = scenario_files()
     m["code_version"] = code_version()
     m["python"] = sys.version.split()[0]
