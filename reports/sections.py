@@ -173,7 +173,8 @@ def per_scenario(ok: pd.DataFrame, ctx: Context, w) -> list:
     blocks.append(Figure(png, "Mean reward per agent and environment",
                          "Mean reward per hour (higher is better), ± SEM over training seeds "
                          "(each seed first averaged over its evaluation seeds; the untrained RBC "
-                         "and random controllers have no error bar).", [csv]))
+                         "and random controllers have no error bar). " + protocol_text(ctx.protocol),
+                         [csv]))
     return blocks
 
 
@@ -190,7 +191,7 @@ def sim2real(ok: pd.DataFrame, ctx: Context, w) -> list:
                          "Drop = 100 (R_1h − R_15min) / |R_1h| per episode pair (same agent, "
                          "environment and evaluation seed), averaged over the handcrafted "
                          "environments; mean ± SEM over seeds. Actions are held for the four "
-                         "15-min timesteps.", [csv]))
+                         "15-min timesteps. " + protocol_text(ctx.protocol), [csv]))
     return blocks
 
 
