@@ -272,3 +272,34 @@ def test_kill_and_resume_subprocess(tmp_path):
     df = load_results(out)
     assert len(df) == 12 and df["key"].is_unique and (df["status"] == "ok").all()
     assert len(json.loads((out / "manifest.json").read_text())["invocations"]) == 2
+
+
+def test_a_station_under_ou_and_real_weather_shares_one_results_folder(tmp_path, pool):
+    """The manifest names a real-weather station apart from its OU scenario; a changed one is
+    still refused."""
+    ou = load_scenarios(("us120",), weather="ou")[:2]
+    real = load_scenarios(("us120",), weather="real")[:2]
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    out = tmp_path / "r"
+    run_evaluation(out, [RBC], ou, **kw)
+    s = run_evaluation(out, [RBC], real, weather="real", **kw)
+    assert s.ran == 2 and len(load_results(out)) == 4
+    m = json.loads((out / "manifest.json").read_text())
+    assert {f"{x.name} [real]" for x in real} <= set(m["scenarios"]) and {x.name for x in ou} <= set(m["scenarios"])
+    moved = dataclasses.replace(real[0], weather=ou[0].weather)
+    with pytest.raises(ManifestMismatch, match=r"\[real\]' changed"):
+        run_evaluation(out, [RBC], [moved], weather="real", **kw)
+
+
+def test_actions_mode_is_a_key_and_recorded(tmp_path, scen, pool):
+    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    out = tmp_path / "r"
+    run_evaluation(out, [RBC], [scen["phi0"]], **kw)
+    s = run_evaluation(out, [RBC], [scen["phi0"]], actions="stochastic", **kw)
+    assert s.ran == 1  # another episode, not the deterministic one again
+    df = load_results(out)
+    assert sorted(df["actions"]) == ["deterministic", "stochastic"]
+    m = json.loads((out / "manifest.json").read_text())
+    assert [i["settings"]["actions"] for i in m["invocations"]] == ["deterministic", "stochastic"]
+    with pytest.raises(ValueError, match="actions must be one of"):
+        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], actions="greedy")
