@@ -8,6 +8,10 @@ Verdict rule for a claimed value v with a measured 95 % interval [lo, hi]:
 * ``does not hold`` - the interval excludes v and does not show an effect of v's sign;
 * ``not measurable`` - an agent, fidelity or scenario set the claim needs is absent.
 
+Each claim is measured two ways (:data:`MEASURES`): the paper's, a ratio of means over the
+environments as the original's ``writeup/utils.py`` computes it, which decides the verdict; and
+today's mean of paired per-episode ratios, shown beside it with its own verdict.
+
 "Beats every baseline on all 120 configurations" is a count: it ``holds`` when all 120 were
 measured against every baseline and won, ``does not hold`` after one loss (or tie), and is
 ``inconclusive`` when every measured configuration was won but fewer than 120 (or not all
@@ -37,8 +41,8 @@ US120_SIZE = 120
 class Claim:
     """One quantitative claim of the paper.
 
-    ``kind`` selects how it is measured: ``improvement`` (paired relative reward improvement of
-    ``a`` over ``b``, mean over units), ``reduction`` (relative reduction of comfort-violation
+    ``kind`` selects what is measured: ``improvement`` (relative reward improvement of
+    ``a`` over ``b``), ``reduction`` (relative reduction of comfort-violation
     days of ``a`` against ``b``), ``drop`` (Sim2Real drop of ``a``), ``drop_gap`` (drop of ``b``
     minus drop of ``a``, percentage points), ``median_improvement`` (median over US
     configurations), ``wins_all`` (``a`` beats every baseline on every US configuration).
