@@ -110,6 +110,7 @@ PAPER_CLAIMS: tuple[Claim, ...] = (
 def _fmt(x: float, unit: str, signed: bool = True) -> str:
     if not np.isfinite(x):
         return "n/a"
+    x = 0.0 if round(x, 1) == 0 else x  # no "−0.0"
     s = f"{x:+.1f}" if signed else f"{x:.1f}"
     return s.replace("-", "−") + (" %" if unit == "%" else f" {unit}")
 
@@ -268,13 +269,17 @@ def _wins_all(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> dict:
     return {"verdict": v, "explanation": text + note, "value": float(wins), "n": n}
 
 
+def _one_decimal(x: float) -> str:
+    return f"{0.0 if round(x, 1) == 0 else x:.1f}"
+
+
 def _measured_text(c: Claim, est: stats.Estimate) -> str:
     signed = c.kind in ("improvement", "median_improvement", "drop_gap")
     if c.kind == "median_improvement":
         return (f"{_fmt(est.value, c.unit)} [{est.ci_low:.1f}, {est.ci_high:.1f}] "
                 f"(median, bootstrap 95 %)")
     sem = "" if not np.isfinite(est.sem) else f" ± {est.sem:.1f}"
-    ci = "" if not est.has_interval else f" [{est.ci_low:.1f}, {est.ci_high:.1f}]"
+    ci = "" if not est.has_interval else f" [{_one_decimal(est.ci_low)}, {_one_decimal(est.ci_high)}]"
     return (f"{_fmt(est.value, c.unit, signed)}{sem}{ci} ({est.n_units} "
             f"{est.unit_kind}{'s' if est.n_units != 1 else ''})")
 

@@ -75,6 +75,7 @@ def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str],
             lo, hi = g["mean"] - g["sem"].fillna(0), g["mean"] + g["sem"].fillna(0)
             ax.fill_between(g["timesteps"], lo, hi, color=c, alpha=0.2, lw=0)
         if not d.empty:
+            ax.set_xlim(0, max(float(d["timesteps"].max()), 1.0) * 1.05)  # no negative timesteps
             for m in milestones:
                 if d["timesteps"].max() >= m:
                     ax.axvline(m, color="black", lw=0.8, ls=":",
@@ -371,6 +372,7 @@ def ascent_diagnostics(df: pd.DataFrame, title: str) -> plt.Figure:
                     gid=gid("ascent_diagnostics", diagnostic=diag, algo=algo))
             e = g["sem"].fillna(0)
             ax.fill_between(g["timesteps"], g["mean"] - e, g["mean"] + e, color=c, alpha=0.2, lw=0)
+        ax.set_xlim(0, max(float(d["timesteps"].max()), 1.0) * 1.05)  # no negative timesteps
         ax.set_title(ASCENT_LABELS[diag], fontsize=9, loc="left")
         ax.set_xlabel("Training timesteps")
         ax.grid(alpha=0.3)
