@@ -122,10 +122,12 @@ def todo_tasks(store: ResultStore, tasks: Sequence[EpisodeTask], retry_failed: b
 
 
 def summary_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Per agent, scenario set and fidelity: episode counts and mean metrics."""
+    """Per agent, scenario set, fidelity, weather, 15 min convention and action mode: episode
+    counts and mean metrics (the settings are kept apart, never averaged together)."""
     if df.empty:
         return pd.DataFrame()
-    g = df.groupby(["agent", "scenario_set", "fidelity"], sort=True)
+    keys = ["agent", "scenario_set", "fidelity", "weather", "reward_aggregation", "actions"]
+    g = df.groupby([k for k in keys if k in df.columns], sort=True, dropna=False)
     out = g.agg(
         ok=("status", lambda s: int((s == "ok").sum())),
         failed=("status", lambda s: int((s == "failed").sum())),
