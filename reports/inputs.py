@@ -27,6 +27,8 @@ SCENARIO_SETS: tuple[str, ...] = ("phi0", "extreme", "us120")
 FIDELITIES: tuple[str, ...] = ("1h", "15min")
 STATUSES: tuple[str, ...] = ("ok", "failed")
 WEATHERS: tuple[str, ...] = ("ou", "real")
+ACTIONS: tuple[str, ...] = ("deterministic", "stochastic")
+AGGREGATIONS: tuple[str, ...] = ("mean", "last")
 
 
 class ReportInputError(ValueError):
@@ -96,9 +98,12 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
     if df.empty:
         raise ReportInputError(f"{path}: the episodes table has no rows.")
     df = df.copy()
-    for col in ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather"):
+    for col in ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather", "actions",
+                "reward_aggregation"):
         df[col] = df[col].astype("str").where(df[col].notna(), None)
     df["weather"] = df["weather"].fillna("ou")
+    df["actions"] = df["actions"].fillna("deterministic")
+    df["reward_aggregation"] = df["reward_aggregation"].fillna("mean")
     for col in NUMERIC_COLUMNS:
         try:
             df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
@@ -113,7 +118,8 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
                 f"{df.loc[bad, col].iloc[0]!r} for {_describe(df[bad].iloc[0])}.")
         df[col] = values.astype("Int64")
     for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", FIDELITIES),
-                         ("status", STATUSES), ("weather", WEATHERS)):
+                         ("status", STATUSES), ("weather", WEATHERS), ("actions", ACTIONS),
+                         ("reward_aggregation", AGGREGATIONS)):
         bad = sorted({str(v) for v in df[col]} - set(allowed))
         if bad:
             raise ReportInputError(
