@@ -16,13 +16,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from evaluation.agents import AgentSpec, build_policy
-from evaluation.schema import FIDELITIES
+from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from evaluation.store import episode_key
 from training.building import DEFAULT_BUILDING
 from training.rollout import rollout
 from weatherfit.scenarios import WEATHER_MODES
 
-REWARD_AGGREGATIONS = ("mean", "last")
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
 #: An upper estimate of one episode's wall time: start-up plus seconds per simulated day.
 #: Measured on the zoo's 4,692 episodes (2 cores): median 0.054 s/day at 1 h and 0.070 s/day
@@ -54,6 +53,9 @@ class EpisodeTask:
         How the scenarios were loaded (recorded; the scenario already holds its weather).
     reward_aggregation : {"mean", "last"}
         How the 4 sub-step rewards of an hour combine at 15 min.
+    actions : {"deterministic", "stochastic"}
+        A trained agent's action: the policy mean, or a sample from its Gaussian with a
+        generator seeded from (eval seed, scenario) (the same noise stream for every agent).
     traces : bool
         Return per-step traces too.
     building : str
@@ -69,6 +71,7 @@ class EpisodeTask:
     start_day: int | None = None
     weather: str = "ou"
     reward_aggregation: str = "mean"
+    actions: str = "deterministic"
     traces: bool = False
     building: str = DEFAULT_BUILDING
 
@@ -78,6 +81,8 @@ class EpisodeTask:
         if self.reward_aggregation not in REWARD_AGGREGATIONS:
             raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, "
                              f"got {self.reward_aggregation!r}")
+        if self.actions not in ACTION_MODES:
+            raise ValueError(f"actions must be one of {ACTION_MODES}, got {self.actions!r}")
         if self.weather not in WEATHER_MODES:
             raise ValueError(f"weather must be one of {WEATHER_MODES}, got {self.weather!r}")
         if self.episode_days is not None and not 1 <= self.episode_days <= 365:
@@ -96,6 +101,7 @@ class EpisodeTask:
             "start_day": self.start_day,
             "weather": self.weather,
             "reward_aggregation": self.reward_aggregation,
+            "actions": self.actions,
         }
 
     @property
@@ -232,7 +238,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     t0 = time.perf_counter()
     try:
         _limit_threads()
-        policy = build_policy(task.agent, task.eval_seed)
+        policy = build_policy(task.agent, task.eval_seed, task.actions, task.scenario.name)
         _limit_threads()  # loading a trained agent imports torch
         env = _env_for(task)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}

@@ -44,6 +44,7 @@ def plan_tasks(
     reward_aggregation: str = "mean",
     traces: bool = False,
     building: str = DEFAULT_BUILDING,
+    actions: str = "deterministic",
 ) -> list[EpisodeTask]:
     """Every (agent, scenario, fidelity, seed) episode, in execution order.
 
@@ -53,7 +54,7 @@ def plan_tasks(
     scenarios : weatherfit.scenarios.Scenario list (unique names)
     fidelities : subset of ``("1h", "15min")``
     seeds : evaluation seeds
-    episode_days, start_day, weather, reward_aggregation, traces, building
+    episode_days, start_day, weather, reward_aggregation, traces, building, actions
         See :class:`evaluation.episode.EpisodeTask`.
 
     Returns
@@ -80,7 +81,7 @@ def plan_tasks(
     tasks = [
         EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), episode_days=episode_days,
                     start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces,
-                    building=building)
+                    building=building, actions=actions)
         for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
         for s in scenarios
         for seed in dict.fromkeys(seeds)
@@ -122,10 +123,14 @@ def todo_tasks(store: ResultStore, tasks: Sequence[EpisodeTask], retry_failed: b
 
 
 def summary_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Per agent, scenario set and fidelity: episode counts and mean metrics."""
+    """Episode counts and mean metrics per agent, scenario set, fidelity, weather, 15 min convention and action mode.
+
+    The settings are kept apart, never averaged together.
+    """
     if df.empty:
         return pd.DataFrame()
-    g = df.groupby(["agent", "scenario_set", "fidelity"], sort=True)
+    keys = ["agent", "scenario_set", "fidelity", "weather", "reward_aggregation", "actions"]
+    g = df.groupby([k for k in keys if k in df.columns], sort=True, dropna=False)
     out = g.agg(
         ok=("status", lambda s: int((s == "ok").sum())),
         failed=("status", lambda s: int((s == "failed").sum())),
@@ -148,6 +153,7 @@ def run_evaluation(
     start_day: int | None = None,
     weather: str = "ou",
     reward_aggregation: str = "mean",
+    actions: str = "deterministic",
     traces: bool = False,
     building: str = DEFAULT_BUILDING,
     retry_failed: bool = False,
@@ -163,8 +169,10 @@ def run_evaluation(
     ----------
     out : path
         ``results/NAME``.
-    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, traces, building
+    agents, scenarios, fidelities, seeds, episode_days, start_day, weather
         The plan (see :func:`plan_tasks`).
+    reward_aggregation, actions, traces, building
+        The plan's episode settings (see :func:`plan_tasks`).
     retry_failed : bool
         Also rerun the episodes recorded as failed.
     executor : LocalExecutor or RayExecutor, optional
@@ -191,7 +199,7 @@ def run_evaluation(
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
                            reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                           episode_timeout)
+                           episode_timeout, actions)
 
 
 @contextlib.contextmanager
@@ -211,19 +219,19 @@ def _exclusive(path: Path):
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
                 reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                episode_timeout=None) -> RunSummary:
+                episode_timeout=None, actions="deterministic") -> RunSummary:
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
     tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                       reward_aggregation, traces, building)
+                       reward_aggregation, traces, building, actions)
     existing = read_manifest(store)
     check_compatible(existing, agents, scenarios, building)
     todo = todo_tasks(store, tasks, retry_failed=retry_failed)
     executor = executor or LocalExecutor()
     settings = {"fidelities": list(fidelities), "seeds": [int(s) for s in seeds], "episode_days": episode_days,
                 "start_day": start_day, "weather": weather, "reward_aggregation": reward_aggregation,
-                "traces": traces, "retry_failed": retry_failed, "building": building}
+                "actions": actions, "traces": traces, "retry_failed": retry_failed, "building": building}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

@@ -22,7 +22,13 @@ KEY_COLUMNS: tuple[str, ...] = (
     "start_day",
     "weather",
     "reward_aggregation",
+    "actions",
 )
+
+#: Key columns added after results folders existed, with the value every earlier episode had.
+#: An episode's key hashes such a column only when it differs from this default, so the
+#: keys (and file names) of earlier results stay valid and a rerun resumes them.
+LATER_KEY_DEFAULTS: dict[str, str] = {"actions": "deterministic"}
 
 #: Columns on which two agents' episodes are paired (common random numbers:
 #: same scenario, fidelity, seed and settings -> same OU noise realisation).
@@ -54,6 +60,7 @@ SCHEMA = pa.schema(
         ("start_day", pa.int64()),
         ("weather", pa.string()),
         ("reward_aggregation", pa.string()),
+        ("actions", pa.string()),
         ("steps", pa.int64()),
         ("reward_mean", pa.float64()),
         ("reward_sum", pa.float64()),
@@ -160,6 +167,14 @@ def rows_to_table(rows: list[dict], schema: pa.Schema = SCHEMA) -> pa.Table:
 FIDELITIES: dict[str, int] = {"1h": 1, "15min": 4}
 #: ``status`` values.
 STATUSES: tuple[str, ...] = ("ok", "failed")
+#: ``reward_aggregation`` values: how the 4 sub-step rewards of an hour combine at 15 min.
+REWARD_AGGREGATIONS: tuple[str, ...] = ("mean", "last")
+#: ``actions`` values: how a trained agent acts: the Gaussian policy's mean (default), or a
+#: sample from it (the original code evaluated with RLlib's exploration on). Baselines act
+#: the same in both.
+ACTION_MODES: tuple[str, ...] = ("deterministic", "stochastic")
+#: What an empty value of a column means in results written before the column existed.
+EMPTY_MEANS: dict[str, str] = {"weather": "ou", "actions": "deterministic", "reward_aggregation": "mean"}
 #: Columns a finished episode must have filled (``evaluation.load_results`` adds any schema
 #: column a file lacks as nulls, so an absent column shows up here as empty values).
 REQUIRED_FILLED: tuple[str, ...] = (
@@ -175,7 +190,8 @@ NUMERIC_COLUMNS: tuple[str, ...] = (
 #: Columns read as nullable integers.
 INTEGER_COLUMNS: tuple[str, ...] = ("train_seed", "eval_seed", "episode_days", "start_day")
 #: Columns read as strings (None where null).
-STRING_COLUMNS: tuple[str, ...] = ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather")
+STRING_COLUMNS: tuple[str, ...] = ("agent", "algo", "scenario_set", "scenario", "fidelity", "status", "weather",
+                                   "actions", "reward_aggregation")
 
 
 class SchemaError(ValueError):
@@ -191,7 +207,8 @@ def _typed(df: pd.DataFrame, path: object) -> pd.DataFrame:
     df = df.copy()
     for col in STRING_COLUMNS:
         df[col] = df[col].astype("str").where(df[col].notna(), None)
-    df["weather"] = df["weather"].fillna("ou")
+    for col, value in EMPTY_MEANS.items():
+        df[col] = df[col].fillna(value)
     for col in NUMERIC_COLUMNS:
         try:
             df[col] = pd.to_numeric(df[col], errors="raise").astype(float)
@@ -213,7 +230,8 @@ def _check_values(df: pd.DataFrame, path: object) -> None:
     from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 
     for col, allowed in (("scenario_set", SCENARIO_SETS), ("fidelity", tuple(FIDELITIES)),
-                         ("status", STATUSES), ("weather", WEATHER_MODES)):
+                         ("status", STATUSES), ("weather", WEATHER_MODES), ("actions", ACTION_MODES),
+                         ("reward_aggregation", REWARD_AGGREGATIONS)):
         bad = sorted({str(v) for v in df[col]} - set(allowed))
         if bad:
             raise SchemaError(f"{path}: column {col!r} has value(s) {bad}; allowed: {list(allowed)}.")
@@ -258,15 +276,15 @@ def validate_episodes(df: pd.DataFrame, path: object = "episodes") -> pd.DataFra
     Returns
     -------
     pandas.DataFrame
-        A copy with metrics as float, integers as ``Int64``, ``weather`` defaulting to ``"ou"``,
-        the index reset.
+        A copy with metrics as float, integers as ``Int64``, empty ``weather``, ``actions``
+        and ``reward_aggregation`` read as :data:`EMPTY_MEANS` says, the index reset.
 
     Raises
     ------
     SchemaError
         On a non-numeric metric, a non-integer seed, an unknown scenario set, fidelity,
-        status or weather, an empty required column in a finished episode, an agent with
-        several algorithms or a repeated episode key.
+        status, weather, action mode or reward aggregation, an empty required column in a
+        finished episode, an agent with several algorithms or a repeated episode key.
     """
     df = _typed(df, path)
     _check_values(df, path)
