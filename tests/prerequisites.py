@@ -51,18 +51,18 @@ class NoSilentSkips:
     def __init__(self) -> None:
         self.skipped: list[tuple[str, str]] = []
 
-    def pytest_runtest_logreport(self, report) -> None:  # noqa: D102
+    def pytest_runtest_logreport(self, report) -> None:
         if report.skipped and not hasattr(report, "wasxfail"):
             reason = str(report.longrepr[-1]) if isinstance(report.longrepr, tuple) else str(report.longrepr)
             if not any(ok in reason for ok in EXPLICIT_SKIPS):
                 self.skipped.append((report.nodeid, reason))
 
-    def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: D102
+    def pytest_terminal_summary(self, terminalreporter) -> None:
         if in_ci() and self.skipped:
             terminalreporter.section("skipped under CI=true (a failure)", red=True)
             for nodeid, reason in self.skipped:
                 terminalreporter.line(f"{nodeid}: {reason}")
 
-    def pytest_sessionfinish(self, session, exitstatus) -> None:  # noqa: D102
+    def pytest_sessionfinish(self, session, exitstatus) -> None:
         if in_ci() and self.skipped and exitstatus == 0:
             session.exitstatus = 1

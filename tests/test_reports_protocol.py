@@ -10,7 +10,7 @@ from scipy import stats as sps
 
 from reports import claims, scopes, stats, tables
 from reports.inputs import Results, RunInfo
-from reports.setup import hyperparameter_tables
+from reports.setup_section import hyperparameter_tables
 from test_reports_stats import episodes
 
 
