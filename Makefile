@@ -94,9 +94,10 @@ benchmark:
 # HTML + Markdown report of the zoo's evaluation (ZOO_RESULTS from `make evaluate-zoo`) with the
 # paper's protocol: stochastic actions where evaluated, the original's 15 min convention (the
 # mean one beside), the paper's ratios of means deciding the verdicts. REPORT_ARGS for e.g.
-# `--actions deterministic`.
-REPORT_RESULTS ?= $(ZOO_RESULTS)
-REPORT_OUT ?= $(ZOO_REPORT)
+# `--actions deterministic`. Until the retrained zoo has been evaluated (no
+# ZOO_RESULTS/manifest.json), it rebuilds the committed first zoo's report instead.
+REPORT_RESULTS ?= $(if $(wildcard $(ZOO_RESULTS)/manifest.json),$(ZOO_RESULTS),results/zoo)
+REPORT_OUT ?= $(if $(wildcard $(ZOO_RESULTS)/manifest.json),$(ZOO_REPORT),reports/out/zoo)
 REPORT_ARGS ?=
 report:
 	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT) $(REPORT_ARGS)
