@@ -7,14 +7,14 @@ agent's name.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import warnings
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from weatherfit.provenance import RunFileError, read_run, run_json_path
 
 #: Baseline controllers built by ``training.controllers.make_controller``.
 BASELINES = ("rbc", "random")
@@ -55,6 +55,7 @@ class AgentSpec:
 
     @property
     def is_baseline(self) -> bool:
+        """True for the rule-based and random controllers (no run folder)."""
         return self.path is None
 
 
@@ -83,14 +84,15 @@ def resolve_agent(spec: str) -> AgentSpec:
             f"agent {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor a run folder; "
             "give a folder made by `python -m training train` (with run.json)"
         )
-    run_json = path / "run.json"
+    run_json = run_json_path(path)
     if not run_json.is_file():
         raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
-    raw = run_json.read_bytes()
     try:
-        meta = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{run_json} is not valid JSON ({exc}); re-run training or fix the file") from None
+        record = read_run(run_json)
+    except RunFileError as exc:
+        reason = exc.__cause__ or "top level is not an object"
+        raise ValueError(f"{run_json} is not valid JSON ({reason}); re-run training or fix the file") from None
+    meta = record.data
     for field in ("algo", "seed"):
         if field not in meta:
             raise ValueError(f"{run_json} lacks the field {field!r} (needs algo and seed)")
@@ -122,8 +124,8 @@ def resolve_agent(spec: str) -> AgentSpec:
         algo=str(meta["algo"]) + (f"-{label}" if (label := (meta.get("config") or {}).get("label")) else ""),
         train_seed=seed,
         path=str(path.resolve()),
-        run_json_sha256=hashlib.sha256(raw).hexdigest(),
-        building=str((meta.get("config") or {}).get("building", "small_office")),
+        run_json_sha256=record.sha256,
+        building=record.building,
         model_source=source,
     )
 
@@ -172,7 +174,7 @@ class SampledActions:
         self.agent.reset()
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """mean + std * N(0, 1), clipped to the action box [-1, 1] (as SB3 and RLlib clip)."""
+        """Sample ``mean + std * N(0, 1)``, clipped to the action box [-1, 1] (as SB3 and RLlib clip)."""
         mean, std = self.agent.action_distribution(obs)
         sample = mean + std * self.rng.standard_normal(mean.shape)
         return np.clip(sample, -1.0, 1.0).astype(np.float32)

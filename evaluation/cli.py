@@ -1,4 +1,4 @@
-"""``python -m evaluation``: run evaluations and summarise results folders.
+r"""``python -m evaluation``: run evaluations and summarise results folders.
 
 Examples
 --------
@@ -16,11 +16,10 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from evaluation.episode import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS, WEATHER_MODES
+from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from training.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
-
-SCENARIO_SETS = ("phi0", "extreme", "us120")
+from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 
 
 def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:
@@ -60,6 +59,7 @@ def select_scenarios(tokens: Sequence[str], weather: str = "ou") -> list:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m evaluation`` parser (subcommands run, summary, ...)."""
     p = OneLineParser(prog="python -m evaluation", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -74,7 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="results folder, e.g. results/NAME")
     r.add_argument("--executor", choices=["local", "ray"], default="local")
     r.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
-    r.add_argument("--workers", type=int_range(1, 1024), default=None, help="worker processes / CPUs (default: one per core)")
+    r.add_argument("--workers", type=int_range(1, 1024), default=None,
+                   help="worker processes / CPUs (default: one per core)")
     r.add_argument("--tasks-per-worker", type=positive_int, default=None,
                    help="episodes before a worker process is replaced (EnergyPlus leaks memory)")
     r.add_argument("--episode-days", type=day_of_year, default=None, help="days per episode (default: the full year)")
@@ -114,6 +115,7 @@ def _print_table(df: pd.DataFrame) -> None:
 
 
 def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Run ``python -m evaluation run`` from the parsed flags; returns the exit code."""
     from evaluation.agents import resolve_agents
     from evaluation.executors import DEFAULT_TASKS_PER_WORKER, make_executor
     from evaluation.runner import run_evaluation
@@ -127,7 +129,8 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     summary = run_evaluation(
         args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
         start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
-        actions=args.actions, traces=args.traces, building=args.building, retry_failed=args.retry_failed, executor=executor,
+        actions=args.actions, traces=args.traces, building=args.building, retry_failed=args.retry_failed,
+        executor=executor,
         quiet=args.quiet, argv=argv, episode_timeout=args.episode_timeout,
     )
     n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0

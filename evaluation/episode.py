@@ -16,16 +16,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from evaluation.agents import AgentSpec, build_policy
+from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from evaluation.store import episode_key
 from training.building import DEFAULT_BUILDING
+from training.rollout import rollout
+from weatherfit.scenarios import WEATHER_MODES
 
-#: Simulation timesteps per hour of each fidelity (the paper: 1 h training, 15 min "Sim2Real").
-FIDELITIES = {"1h": 1, "15min": 4}
-REWARD_AGGREGATIONS = ("mean", "last")
-WEATHER_MODES = ("ou", "real")
-#: How a trained agent acts: the Gaussian policy's mean (default), or a sample from it (the
-#: original code evaluated with RLlib's exploration on). Baselines act the same in both.
-ACTION_MODES = ("deterministic", "stochastic")
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
 #: An upper estimate of one episode's wall time: start-up plus seconds per simulated day.
 #: Measured on the zoo's 4,692 episodes (2 cores): median 0.054 s/day at 1 h and 0.070 s/day
@@ -83,7 +79,8 @@ class EpisodeTask:
         if self.fidelity not in FIDELITIES:
             raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {self.fidelity!r}")
         if self.reward_aggregation not in REWARD_AGGREGATIONS:
-            raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, got {self.reward_aggregation!r}")
+            raise ValueError(f"reward_aggregation must be one of {REWARD_AGGREGATIONS}, "
+                             f"got {self.reward_aggregation!r}")
         if self.actions not in ACTION_MODES:
             raise ValueError(f"actions must be one of {ACTION_MODES}, got {self.actions!r}")
         if self.weather not in WEATHER_MODES:
@@ -109,6 +106,7 @@ class EpisodeTask:
 
     @property
     def key(self) -> str:
+        """The episode's key (hash of :meth:`key_fields`), its file name in the store."""
         return episode_key(self.key_fields())
 
     def describe(self) -> dict[str, object]:
@@ -140,7 +138,7 @@ def _float_or_none(x: object) -> float | None:
 
 
 def _now() -> str:
-    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
 def default_timeout(task: EpisodeTask) -> float:
@@ -244,24 +242,12 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         _limit_threads()  # loading a trained agent imports torch
         env = _env_for(task)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}
-        obs, _ = env.reset(seed=int(task.eval_seed), options=options)
-        policy.reset()
-        rewards: list[float] = []
-        infos: list[dict] = []
-        actions: list = []
-        done = False
-        while not done:
-            action = policy.act(obs)
-            obs, reward, terminated, truncated, info = env.step(action)
-            rewards.append(float(reward))
-            infos.append(info)
-            if task.traces:
-                actions.append(action)
-            done = terminated or truncated
-        metrics = episode_metrics(rewards, infos)
+        played = rollout(policy.act, env, seed=int(task.eval_seed), options=options, after_reset=policy.reset,
+                         keep_actions=task.traces)
+        metrics = episode_metrics(played.rewards, played.infos)
         row = {**task.describe(), **metrics, "status": "ok", "wall_time_s": time.perf_counter() - t0,
                "finished_at": _now()}
-        traces = episode_traces(row, rewards, infos, actions) if task.traces else None
+        traces = episode_traces(row, played.rewards, played.infos, played.actions) if task.traces else None
         return EpisodeResult(row=row, traces=traces)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a recorded row
         _drop_env()

@@ -20,7 +20,8 @@ from typing import Any
 import pandas as pd
 
 from evaluation.agents import AgentSpec
-from evaluation.episode import (FIDELITIES, EpisodeResult, EpisodeTask, default_timeout, failed_result,
+from evaluation.schema import FIDELITIES
+from evaluation.episode import (EpisodeResult, EpisodeTask, default_timeout, failed_result,
                                 run_episode)
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
@@ -122,8 +123,10 @@ def todo_tasks(store: ResultStore, tasks: Sequence[EpisodeTask], retry_failed: b
 
 
 def summary_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Per agent, scenario set, fidelity, weather, 15 min convention and action mode: episode
-    counts and mean metrics (the settings are kept apart, never averaged together)."""
+    """Episode counts and mean metrics per agent, scenario set, fidelity, weather, 15 min convention and action mode.
+
+    The settings are kept apart, never averaged together.
+    """
     if df.empty:
         return pd.DataFrame()
     keys = ["agent", "scenario_set", "fidelity", "weather", "reward_aggregation", "actions"]
@@ -166,8 +169,10 @@ def run_evaluation(
     ----------
     out : path
         ``results/NAME``.
-    agents, scenarios, fidelities, seeds, episode_days, start_day, weather, reward_aggregation, actions, traces, building
+    agents, scenarios, fidelities, seeds, episode_days, start_day, weather
         The plan (see :func:`plan_tasks`).
+    reward_aggregation, actions, traces, building
+        The plan's episode settings (see :func:`plan_tasks`).
     retry_failed : bool
         Also rerun the episodes recorded as failed.
     executor : LocalExecutor or RayExecutor, optional

@@ -28,11 +28,11 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from evaluation.schema import KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, TRACE_SCHEMA, rows_to_table, table_to_frame
+from evaluation.schema import (KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, STATUSES, TRACE_SCHEMA, rows_to_table,
+                               table_to_frame)
 from weatherfit import atomic
 from weatherfit.atomic import atomic_path
 
-STATUSES = ("ok", "failed")
 COMPACTED_NAME = "episodes.parquet"
 KEY_HEX_CHARS = 16  # 64 bits: collisions are negligible for millions of episodes
 
@@ -140,6 +140,7 @@ class ResultStore:
         return self.trace_path(fields).exists()
 
     def trace_path(self, fields: Mapping[str, object]) -> Path:
+        """Where the per-step traces of the episode with these key fields go."""
         return self.traces_dir / f"{readable_name(fields)}--{episode_key(fields)}.parquet"
 
     def read_episodes(self) -> pd.DataFrame:

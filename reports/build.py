@@ -4,13 +4,13 @@ from __future__ import annotations
 import shutil
 import tempfile
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
 
 import pandas as pd
 from tqdm import tqdm
 
-from reports import figures, scopes, sections, setup
+from reports import figures, scopes, sections, setup_section
 from reports.document import Document, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, Results, load_results
@@ -165,7 +165,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     baselines = [a for a in algo_order(ok["algo"].unique()) if a not in ref_algos]
     ctx = sections.Context(
         reference=ref, baselines=baselines, runs=res.runs,
-        agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"])),
+        agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"], strict=True)),
         energy_unit=_energy_unit(ok), protocol=protocol, mean_view=mean_view, all_ok=res.ok)
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -173,12 +173,12 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     normal_mode(staging, directory=True)  # mkdtemp makes it private (0700)
     try:
         w = Writer(staging)
-        now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
         doc = Document(f"weatherfit report: {res.path.name}",
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
             ("headline", lambda: sections.headline(ok, w, ctx)),
-            ("setup", lambda: setup.section(res, ref, note, w.table)),
+            ("setup", lambda: setup_section.section(res, ref, note, w.table)),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("ascent", lambda: sections.ascent(ok, ctx, w)),
             ("per environment", lambda: sections.per_scenario(ok, ctx, w)),
@@ -188,7 +188,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             ("violation time", lambda: sections.violation_time(ok, ctx, w)),
             ("violation days", lambda: sections.violation_days(ok, ctx, w)),
             ("ou vs real", lambda: sections.ou_vs_real(ok, ctx, w)),
-            ("failures", lambda: setup.failures_section(res, w.table)),
+            ("failures", lambda: setup_section.failures_section(res, w.table)),
         ]
         bar = tqdm(steps, desc="report", unit="section", disable=quiet)
         for name, make in bar:

@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import pandas as pd
 
+from evaluation.schema import ACTION_MODES as SCHEMA_ACTION_MODES
+from evaluation.schema import REWARD_AGGREGATIONS
+
 #: The paper's handcrafted environments are the phi0 and extreme sets (6 environments).
 HANDCRAFTED_SETS: tuple[str, ...] = ("phi0", "extreme")
 #: Fidelity the agents were trained at (claims other than Sim2Real are measured there).
@@ -30,10 +33,13 @@ def us120(ok: pd.DataFrame, weather: str = "ou", fidelity: str = TRAIN_FIDELITY)
 #: The original code's 15 min convention: the hour's reward and observation are the last
 #: sub-step's (Sinergym 2.x); "mean" averages the four sub-steps.
 ORIGINAL_AGGREGATION = "last"
-AGGREGATIONS: tuple[str, ...] = ("last", "mean")
+#: The results' reward aggregations (evaluation.schema), the original's first.
+AGGREGATIONS: tuple[str, ...] = (ORIGINAL_AGGREGATION,
+                                 *(a for a in REWARD_AGGREGATIONS if a != ORIGINAL_AGGREGATION))
 #: The original evaluated with exploration on (sampled actions).
 ORIGINAL_ACTIONS = "stochastic"
-ACTION_MODES: tuple[str, ...] = ("stochastic", "deterministic")
+#: The results' action modes (evaluation.schema), the original's first.
+ACTION_MODES: tuple[str, ...] = (ORIGINAL_ACTIONS, *(m for m in SCHEMA_ACTION_MODES if m != ORIGINAL_ACTIONS))
 
 
 def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,

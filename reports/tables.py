@@ -6,7 +6,7 @@ import pandas as pd
 
 from reports import scopes, stats
 from reports.inputs import RunInfo
-from reports.style import SCENARIO_ORDER, UNTRAINED, algo_order, scenario_order
+from reports.style import SCENARIO_ORDER, algo_order, scenario_order
 
 #: Label of the "mean over the environments" group in per-scenario figures.
 MEAN_OF_SIX = "mean of 6"
@@ -82,7 +82,7 @@ def training_curves(runs: dict[str, RunInfo], agent_algo: dict[str, str],
             n = mat.shape[0]
             sem = mat.std(axis=0, ddof=1) / np.sqrt(n) if n >= 2 else np.full(len(grid), np.nan)
             rows += [{"panel": panel, "algo": algo, "timesteps": t, "mean": m, "sem": e,
-                      "n_seeds": n} for t, m, e in zip(grid, mat.mean(axis=0), sem)]
+                      "n_seeds": n} for t, m, e in zip(grid, mat.mean(axis=0), sem, strict=False)]
     df = pd.DataFrame(rows, columns=["panel", "algo", "timesteps", "mean", "sem", "n_seeds"])
     return _ordered(df, None), common
 
@@ -403,7 +403,3 @@ def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
                  else np.nan})
     return pd.DataFrame(rows, columns=["statistic", "algo", "value", "n"])
 
-
-def trained_algos(algos) -> list[str]:
-    """The algorithms that are trained (Sim2Real is about them)."""
-    return [a for a in algo_order(algos) if a not in UNTRAINED]

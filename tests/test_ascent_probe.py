@@ -19,7 +19,7 @@ def test_gamma_decides_whether_levels_leave_phi0_and_the_probe_is_reproducible()
     assert torch.equal(torch.get_rng_state(), before)  # the caller's stream is untouched
     assert list(df.columns) == ["run", "timesteps", "gamma", "seed", "distance", "uncertainty_phi0",
                                 "uncertainty_end"]
-    d = dict(zip(df["gamma"], df["distance"]))
+    d = dict(zip(df["gamma"], df["distance"], strict=True))
     # The paper's γ = 0.5 outweighs the uncertainty's gradient: the level stays at φ0.
     assert d[0.5] < 0.01
     # Without the soft constraint the same ascent moves the level far.

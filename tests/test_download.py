@@ -15,11 +15,11 @@ import pytest
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault
-from weatherfit.catalog import catalog
-from weatherfit.download import _DestLock, download, summarize
-from weatherfit.download_index import INDEX_NAME
+from weatherfit.scrape.catalog import catalog
+from weatherfit.scrape.download import _DestLock, download, summarize
+from weatherfit.scrape.download_index import INDEX_NAME
 from weatherfit.epw import read_epw
-from weatherfit.session import user_agent
+from weatherfit.scrape.session import user_agent
 
 REPO = Path(__file__).resolve().parents[1]
 # Loopback HTTP against the replica: seconds each; a hang (a stuck lock, a request without a
@@ -58,7 +58,7 @@ def test_full_crawl_gets_each_station_once_with_the_right_sha256(make_site, mani
     paths = [r.path for r in site.file_requests()]
     assert len(paths) == 200 and set(paths) == {st.s3_path("epw") for st in site.stations}
     assert all(r.status == 200 for r in site.file_requests())
-    assert dict(zip(out["title"], out["sha256"])) == manifest
+    assert dict(zip(out["title"], out["sha256"], strict=True)) == manifest
     assert len(assert_clean(tmp_path / "d", manifest)) == 200
     with sqlite3.connect(tmp_path / INDEX_NAME) as db:
         rows = db.execute("SELECT url, path, sha256, bytes, http_status, status, fetched_at "
@@ -326,7 +326,7 @@ def test_rate_limit_holds_on_the_server_side(make_site, tmp_path, monkeypatch):
     against the configured rate with the tolerance this run's own latency spread allows
     (client and server share the monotonic clock: the replica runs in this process). No
     wall-clock bound, so a loaded machine cannot fail it."""
-    from weatherfit.session import RateLimiter
+    from weatherfit.scrape.session import RateLimiter
 
     slots: list[float] = []
     real_wait = RateLimiter.wait
@@ -351,7 +351,7 @@ def test_rate_limit_holds_on_the_server_side(make_site, tmp_path, monkeypatch):
     slots.sort()
     assert len(starts) == 11 and len(slots) == len(starts)  # one slot per attempt
     eps = 1e-3
-    assert all(b - a >= 1 / rate - eps for a, b in zip(slots, slots[1:])), np.diff(slots)
+    assert all(b - a >= 1 / rate - eps for a, b in zip(slots, slots[1:], strict=False)), np.diff(slots)
     # the k-th request the server saw started no earlier than the k-th slot
     latency = np.array(starts) - np.array(slots)
     assert latency.min() >= -eps, latency

@@ -133,9 +133,9 @@ def test_leap_year_accepted(tmp_path, epw_text):
     lines = _lines(epw_text)
     header, data = lines[:8], lines[8:]
     # Insert Feb 29 (24 rows) after Feb 28, into a file of one calendar year (2004).
-    feb28_end = next(i for i, l in enumerate(data) if l.split(",")[1:4] == ["2", "28", "24"])
-    feb29 = [",".join(["2004", "2", "29"] + l.split(",")[3:]) for l in data[feb28_end - 23:feb28_end + 1]]
-    data = [",".join(["2004"] + l.split(",")[1:]) for l in data]
+    feb28_end = next(i for i, line in enumerate(data) if line.split(",")[1:4] == ["2", "28", "24"])
+    feb29 = [",".join(["2004", "2", "29"] + line.split(",")[3:]) for line in data[feb28_end - 23:feb28_end + 1]]
+    data = [",".join(["2004"] + line.split(",")[1:]) for line in data]
     data = data[:feb28_end + 1] + feb29 + data[feb28_end + 1:]
     df, _ = read_epw(_write(tmp_path, header + data))
     assert len(df) == 8784 and df.index.is_unique and df.index[0].year == 2004
@@ -185,3 +185,18 @@ def test_subset_read_still_checks_field_counts(tmp_path, epw_text):
     lines[300] = ",".join(lines[300].split(",")[:30])
     with pytest.raises(EPWError, match=r"line 301: 30 fields, expected 35"):
         read_epw(_write(tmp_path, lines), columns=["temp_air"])
+
+
+def test_parse_epw_reads_bytes_and_buffers_as_read_epw_reads_the_file(base_epw, tmp_path):
+    import io
+
+    from weatherfit.epw import parse_epw
+
+    df, meta = read_epw(base_epw)
+    raw = Path(base_epw).read_bytes()
+    for data in (raw, io.BytesIO(raw)):
+        got, got_meta = parse_epw(data, source="download of the base file")
+        pd.testing.assert_frame_equal(got, df)
+        assert got_meta == {k: v for k, v in meta.items() if k != "path"} and "path" not in got_meta
+    with pytest.raises(EPWError, match=r"^download of the base file: line 1: not an EPW file"):
+        parse_epw(b"<html>not found</html>\n" * 9, source="download of the base file")

@@ -23,6 +23,7 @@ import torch
 from training import run_files as rf
 from training.normalization import ObservationNormalizer
 from training.policy import MCDropoutPolicy
+from weatherfit.provenance import read_run
 
 #: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
 MAX_POLICY_BYTES = 64 * 1024 * 1024
@@ -145,7 +146,7 @@ def check_hidden_sizes(sizes: Any, n_obs: int, n_act: int, where: Path) -> tuple
         raise ValueError(f"{where}: observation/action sizes {n_obs}/{n_act} are out of range")
     # Actor and critic trunks (at most two), the action mean and the value head.
     widths = [n_obs, *sizes]
-    trunk = sum((a + 1) * b for a, b in zip(widths, widths[1:]))
+    trunk = sum((a + 1) * b for a, b in zip(widths, widths[1:], strict=False))
     params = 2 * trunk + (sizes[-1] + 1) * (n_act + 1) + n_act
     if 4 * params > MAX_POLICY_BYTES:
         raise ValueError(f"{where}: policy_kwargs.hidden_sizes {list(sizes)} make a network of about "
@@ -170,7 +171,7 @@ def load_agent(run_dir: str | Path, *, checkpoint: bool = False) -> TrainedAgent
     see :func:`model_source`).
     """
     run_dir = Path(run_dir)
-    info = rf.read_json(run_dir / rf.RUN_JSON)
+    info = read_run(run_dir).data
     for key in ("policy_kwargs", "normalizer", "observation_space", "action_space", "algo", "seed"):
         if key not in info:
             raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")

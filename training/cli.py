@@ -1,7 +1,7 @@
 """Command line: ``python -m training simulate --controller rbc --scenario phi0 --days 7``.
 
 ``python -m training --algo activeplr --timesteps T --seed S --out runs/NAME`` (or the
-``train`` subcommand) trains an agent: see :mod:`training.train_cli`.
+``train`` subcommand) trains an agent: see :mod:`training.train_command`.
 
 ``simulate`` runs a baseline controller in :class:`training.env.BuildingEnv` and prints a
 per-day summary (energy, comfort violations, mean PPD while occupied).
@@ -12,7 +12,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -36,18 +36,12 @@ def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame
     """Run one episode and return one row per agent step (the step info)."""
     from tqdm import tqdm
 
-    obs, info = env.reset(seed=seed)
-    controller.reset()
-    rows = []
-    total = env.episode_steps
-    with tqdm(total=total, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
-        while True:
-            obs, reward, terminated, truncated, step_info = env.step(controller.act(obs))
-            rows.append({**step_info, "reward": reward})
-            bar.update()
-            if terminated or truncated:
-                break
-    return pd.DataFrame(rows)
+    from training.rollout import rollout
+
+    with tqdm(total=env.episode_steps, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
+        played = rollout(controller.act, env, seed=seed, after_reset=controller.reset, on_step=bar.update)
+    return pd.DataFrame([{**info, "reward": reward} for reward, info in zip(played.rewards, played.infos,
+                                                                            strict=True)])
 
 
 def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFrame:
@@ -63,6 +57,7 @@ def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFr
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``python -m training simulate``: one baseline episode, a per-day table and a summary line."""
     from training.controllers import make_controller
     from training.env import BuildingEnv
 
@@ -99,6 +94,7 @@ def building_header(env) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m training`` parser (simulate, train, sweep)."""
     parser = OneLineParser(prog="python -m training", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
@@ -118,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
-    from training.train_cli import add_train_parser
+    from training.train_command import add_train_parser
 
     add_train_parser(sub)
     from training.sweep import add_status_parser, add_sweep_parser
@@ -132,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m training``; ``--algo ...`` without a subcommand means ``train``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0].startswith("--") and argv[0] != "--help":
         argv = ["train", *argv]  # `python -m training --algo ...` is the train command

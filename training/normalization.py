@@ -15,7 +15,7 @@ normalised weather part of the first observation, so the map must not drift in t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -113,7 +113,7 @@ class ObservationNormalizer:
                 "weather_index": list(self.weather_index)}
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "ObservationNormalizer":
+    def from_dict(cls, d: Mapping) -> ObservationNormalizer:
         """Inverse of :meth:`to_dict`."""
         return cls(tuple(d["names"]), np.asarray(d["low"], float), np.asarray(d["high"], float),
                    tuple(int(i) for i in d["weather_index"]))
@@ -166,20 +166,6 @@ def build_normalizer(names: Sequence[str], space: gym.spaces.Box | None = None,
                                  tuple(found[v.name] for v in VARIABLES))
 
 
-def physical_to_level(weather: np.ndarray) -> np.ndarray:
-    """Five physical weather values (``VARIABLES`` order) -> φ in [0, 1]^5 (clipped)."""
-    lo = np.array([v.lower for v in VARIABLES])
-    hi = np.array([v.upper for v in VARIABLES])
-    return np.clip((np.asarray(weather, float) - lo) / (hi - lo), 0.0, 1.0)
-
-
-def level_to_physical(phi: np.ndarray) -> np.ndarray:
-    """φ -> the five physical weather values it stands for (``lo + φ (hi - lo)``)."""
-    lo = np.array([v.lower for v in VARIABLES])
-    hi = np.array([v.upper for v in VARIABLES])
-    return lo + np.asarray(phi, float) * (hi - lo)
-
-
 class NormalizeObservation(gym.ObservationWrapper):
     """Gymnasium wrapper: raw observation -> fixed-range [0, 1] observation.
 
@@ -191,7 +177,7 @@ class NormalizeObservation(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, normalizer: ObservationNormalizer | None = None) -> None:
         super().__init__(env)
-        names = tuple(getattr(env.unwrapped, "observation_names"))
+        names = tuple(env.unwrapped.observation_names)
         # The env's building-specific ranges (e.g. the observed zone's design occupancy).
         ranges = getattr(env.unwrapped, "observation_ranges", None)
         self.normalizer = normalizer or build_normalizer(names, env.observation_space, ranges)

@@ -31,7 +31,8 @@ completed rounds) and writes the episodes to levels.csv with status ``failed`` /
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import math
 
@@ -44,20 +45,19 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
+from training.callbacks import fire_round_end, fire_update_end
 from training.curricula import LevelChoice, LevelContext, LevelSampler
 from training.normalization import ObservationNormalizer
 from training.plr import trajectory_score
+from weatherfit.variables import DAYS_PER_YEAR
 
 #: SeedSequence stream ids (kept apart from each other and from the env's own streams).
 EPISODE_SEED_STREAM = 0x5EED
 START_DAY_STREAM = 0xDA7
-DAYS_PER_YEAR = 365
 #: Tolerance of the check that the env applied exactly the chosen level.
 LEVEL_ATOL = 1e-9
 #: Consecutive failed rounds after which training gives up.
 MAX_CONSECUTIVE_FAILURES = 10
-#: Characters of an EnergyPlus error kept in levels.csv.
-ERROR_CHARS = 300
 
 
 def _is_energyplus_error(exc: BaseException) -> bool:
@@ -100,7 +100,8 @@ class ExplicitLevelReset(gym.Wrapper):
     def _placeholder(self) -> np.ndarray:
         return np.zeros(self.observation_space.shape, self.observation_space.dtype)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: D102
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start the episode the options choose; without options defer (placeholder, no run)."""
         if not options:
             self.pending = True
             return self._placeholder(), {"deferred": True}
@@ -119,7 +120,8 @@ class ExplicitLevelReset(gym.Wrapper):
         self.pending = False
         return obs, info
 
-    def step(self, action):  # noqa: D102
+    def step(self, action):
+        """Step the env; after an EnergyPlus failure an inert transition, before a real reset an error."""
         if self.failure is not None:
             return self._placeholder(), 0.0, False, False, {}
         if self.pending:
@@ -170,24 +172,23 @@ class RoundDriver:
     calendar_fn : start day -> (month, day, hour, day_of_week) of the window's first
         observation, written into s0's calendar entries (None: keep base_obs').
     score_function : PLR score kind.
-    on_round_end : called with each finished RoundRecord (writes levels.csv).
+
+    :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
+    the ``on_round_end`` of its round callbacks (:mod:`training.callbacks`).
     """
 
     def __init__(self, curriculum: LevelSampler, normalizer: ObservationNormalizer, seed: int,
                  base_obs: np.ndarray, base_config: np.ndarray, episode_days: int | None,
                  base_level_fn: Callable[[int], np.ndarray],
                  calendar_fn: Callable[[int], tuple[float, ...]] | None = None,
-                 score_function: str = "value_loss",
-                 on_round_end: Callable[[RoundRecord], None] | None = None) -> None:
+                 score_function: str = "value_loss") -> None:
         self.curriculum, self.normalizer, self.seed = curriculum, normalizer, int(seed)
         self.base_obs = np.asarray(base_obs, np.float32)
         self.base_config = np.asarray(base_config, float)
         self.episode_days = episode_days
         self.base_level_fn, self.calendar_fn = base_level_fn, calendar_fn
         self.score_function = score_function
-        self.on_round_end = on_round_end
         self.current: RoundRecord | None = None
-        self.after_update: Callable[["CurriculumPPO"], bool] | None = None
         self.consecutive_failures = 0
 
     def start_day(self, episode: int) -> int:
@@ -201,13 +202,13 @@ class RoundDriver:
         s0[list(self.normalizer.weather_index)] = np.asarray(self.base_level_fn(day), np.float32)
         if self.calendar_fn is not None and self.episode_days is not None:
             names = self.normalizer.names
-            for name, value in zip(("month", "day", "hour", "day_of_week"), self.calendar_fn(day)):
+            for name, value in zip(("month", "day", "hour", "day_of_week"), self.calendar_fn(day), strict=False):
                 if name in names:
                     i = names.index(name)
                     s0[i] = self.normalizer.normalize_entry(i, value)
         return s0
 
-    def begin_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:
+    def begin_round(self, model: CurriculumPPO, env: VecEnv) -> RoundRecord:
         """Choose the round's levels and reset every env with its own."""
         n = env.num_envs
         first = self.curriculum.episode
@@ -237,7 +238,7 @@ class RoundDriver:
         env.set_options(options)
         obs = env.reset()
         infos = list(env.reset_infos)
-        for c, info, opt in zip(choices, infos, options):
+        for c, info, opt in zip(choices, infos, options, strict=True):
             if info.get("deferred"):
                 raise RuntimeError(f"episode {c.episode}: the env deferred an explicit reset")
             if "energyplus_error" in info:  # died in the warm-up: end_round discards the round
@@ -257,7 +258,7 @@ class RoundDriver:
                                    first_weather=self.normalizer.phi(np.asarray(obs)))
         return self.current
 
-    def end_round(self, model: "CurriculumPPO", env: VecEnv) -> RoundRecord:
+    def end_round(self, model: CurriculumPPO, env: VecEnv) -> RoundRecord:
         """Check the rollout was one whole episode per env; score and record each."""
         rec, buf = self.current, model.rollout_buffer
         n = buf.n_envs
@@ -272,8 +273,6 @@ class RoundDriver:
             nan = float("nan")
             rec.scores, rec.returns, rec.lengths = [nan] * n, [nan] * n, [0] * n
             rec.updated = False
-            if self.on_round_end is not None:
-                self.on_round_end(rec)
             return rec
         self.consecutive_failures = 0
         starts = np.asarray(buf.episode_starts)
@@ -288,8 +287,6 @@ class RoundDriver:
         rec.lengths = [int(e["l"]) for e in episodes]
         self.curriculum.record(rec.choices, rec.scores)
         rec.updated = self.curriculum.round_updates(rec.choices)
-        if self.on_round_end is not None:
-            self.on_round_end(rec)
         return rec
 
 
@@ -364,9 +361,11 @@ def adapt_kl_coef(kl_coef: float, kl: float, kl_target: float) -> float:
 class CurriculumPPO(PPO):
     """PPO whose rollouts are curriculum rounds (see the module docstring).
 
-    Set :attr:`driver` before ``learn``. ``driver.after_update(model) -> bool`` runs after
-    each round's update (evaluation, checkpoints); returning False stops training
-    before the next round.
+    ``driver`` (a :class:`RoundDriver`) chooses, hands over and scores each round's
+    levels. The run's extras are callbacks passed to ``learn``: every
+    :class:`training.callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
+    the round is scored and ``on_update_end()`` after its update; one returning False
+    stops training before the next round.
 
     ``update="rllib"`` (default) replaces SB3's ``PPO.train`` by the loss of RLlib 2.2's
     ``ppo_torch_policy`` (what the original code ran):
@@ -388,9 +387,13 @@ class CurriculumPPO(PPO):
 
     driver: RoundDriver | None = None
     _stop = False
+    #: The callback of the running ``learn`` (its round callbacks get the round events).
+    _round_callback: Any = None
 
-    def __init__(self, *args: Any, update: str = "rllib", vf_loss_clip: float | None = 10.0,
-                 kl_coef: float = 0.2, kl_target: float = 0.01, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, driver: RoundDriver | None = None, update: str = "rllib",
+                 vf_loss_clip: float | None = 10.0, kl_coef: float = 0.2, kl_target: float = 0.01,
+                 **kwargs: Any) -> None:
+        self.driver = driver
         self.update = update
         self.vf_loss_clip = None if vf_loss_clip is None else float(vf_loss_clip)
         self.kl_coef_init = float(kl_coef)
@@ -401,7 +404,7 @@ class CurriculumPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         # The driver holds the curriculum, closures and the evaluation env: run state
         # that belongs in checkpoints (JSON), never in the model zip's pickled data.
-        return [*super()._excluded_save_params(), "driver", "_stop", "update_threads"]
+        return [*super()._excluded_save_params(), "driver", "_stop", "update_threads", "_round_callback"]
 
     def algorithm_state(self) -> dict[str, float]:
         """What a checkpoint must hold beyond the policy and optimiser (the KL coefficient)."""
@@ -421,19 +424,22 @@ class CurriculumPPO(PPO):
         if n is not None and th.get_num_threads() != n:
             th.set_num_threads(n)
 
-    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):  # noqa: D102
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):
+        """One round: choose and hand over the levels, play one episode per env, score them."""
         if self.driver is None:
             raise RuntimeError("CurriculumPPO.driver is not set")
         if self._stop:
             return False
         self._threads(1 if self.update_threads is not None else None)
+        self._round_callback = callback
         self.driver.begin_round(self, env)
         ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:
-            self.driver.end_round(self, env)
+            fire_round_end(callback, self.driver.end_round(self, env))
         return ok
 
-    def train(self) -> None:  # noqa: D102
+    def train(self) -> None:
+        """Update θ (unless the round says not to), then fire the round callbacks' update event."""
         rec = self.driver.current if self.driver is not None else None
         if rec is not None and not rec.updated:
             # Robust PLR: the new-level round is scored but θ and the optimiser state
@@ -445,7 +451,7 @@ class CurriculumPPO(PPO):
                 super().train() if self.update == "sb3" else self._rllib_update()
             finally:
                 self._threads(1 if self.update_threads is not None else None)
-        if self.driver is not None and self.driver.after_update is not None and not self.driver.after_update(self):
+        if not fire_update_end(self._round_callback):
             self._stop = True
 
     # -- the RLlib loss ------------------------------------------------------------
@@ -487,7 +493,7 @@ class CurriculumPPO(PPO):
         sums = th.zeros(len(names))
         count = 0
         stop = False
-        for epoch in range(self.n_epochs):
+        for _epoch in range(self.n_epochs):
             perm = th.randperm(n)
             for b in range(n_batches):
                 idx = perm[b * bs:(b + 1) * bs]
@@ -513,7 +519,7 @@ class CurriculumPPO(PPO):
             self._n_updates += 1
             if stop:
                 break
-        means = dict(zip(names, (sums / max(count, 1)).tolist()))
+        means = dict(zip(names, (sums / max(count, 1)).tolist(), strict=True))
         used = self.kl_coef
         if self.kl_coef > 0.0:
             self.kl_coef = adapt_kl_coef(self.kl_coef, means["kl"], self.kl_target)

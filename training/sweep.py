@@ -8,7 +8,6 @@ rerunning the same sweep command continues where it stopped, across sessions.
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -17,11 +16,12 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import pandas as pd
 
 from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
+from weatherfit.provenance import read_run, run_json_path
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
@@ -35,8 +35,10 @@ RUN_TIMEOUT_FACTOR = 10.0
 
 
 def default_run_timeout(timesteps: int) -> float:
-    """Default wall-clock limit of one ``python -m training train`` process, in seconds
-    (e.g. 11,280 s = 3.1 h for the zoo's 20,160 steps, which took 3-7 minutes)."""
+    """Default wall-clock limit of one ``python -m training train`` process, in seconds.
+
+    E.g. 11,280 s = 3.1 h for the zoo's 20,160 steps, which took 3-7 minutes.
+    """
     return RUN_TIMEOUT_FACTOR * (RUN_STARTUP_S + RUN_S_PER_STEP * timesteps)
 
 
@@ -50,15 +52,15 @@ class SweepRun:
 
     @property
     def name(self) -> str:
+        """The run folder's name (``<algo>-s<seed>``)."""
         return self.out.name
 
     def status(self) -> str:
         """``new``, or the ``status`` of its run.json (running / stopped / complete / failed)."""
-        run_json = self.out / "run.json"
-        if not run_json.is_file():
+        if not run_json_path(self.out).is_file():
             return "new"
         try:
-            return str(json.loads(run_json.read_text()).get("status", "unknown"))
+            return str(read_run(self.out).data.get("status", "unknown"))
         except ValueError:
             return "unreadable"
 
@@ -67,12 +69,13 @@ class SweepRun:
         if self.status() != "complete":
             return True
         try:
-            done = int(json.loads((self.out / "run.json").read_text()).get("timesteps", 0))
+            done = int(read_run(self.out).data.get("timesteps", 0))
         except (OSError, ValueError, TypeError):
             return True
         return done < timesteps
 
     def command(self, timesteps: int, train_args: Sequence[str]) -> list[str]:
+        """The ``python -m training train`` command line that runs or resumes this run."""
         cmd = [sys.executable, "-m", "training", "train", "--algo", self.algo, "--seed", str(self.seed),
                "--timesteps", str(timesteps), "--out", str(self.out), "--quiet", *train_args]
         if self.status() != "new":
@@ -125,7 +128,7 @@ def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[
 
 def _episodes(run: SweepRun) -> int | None:
     try:
-        return int(json.loads((run.out / "run.json").read_text()).get("episodes"))
+        return int(read_run(run.out).episodes)
     except (OSError, ValueError, TypeError):
         return None
 
@@ -134,8 +137,9 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
           train_args: Sequence[str] = (), executor: str = "local", workers: int | None = None,
           address: str | None = None, quiet: bool = False,
           run_timeout: float | None = None, label: str = "") -> pd.DataFrame:
-    """Run (or continue) a sweep; returns one row per run (algo, seed, run, status, episodes,
-    rc, wall_s, note).
+    """Run (or continue) a sweep.
+
+    Returns one row per run (algo, seed, run, status, episodes, rc, wall_s, note).
 
     Parameters
     ----------
@@ -230,7 +234,7 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
     rows = []
     for run_json in sorted(Path(out).glob("*/run.json")):
         run = run_json.parent
-        info = json.loads(run_json.read_text())
+        info = read_run(run_json).data
         cfg = info.get("config") or {}
         first = last = last_ep = float("nan")
         curve = run / "eval_curve.csv"

@@ -28,16 +28,16 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
 from weatherfit import atomic
 from weatherfit.ou import as_config, simulate
-from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, VARIABLES
+from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, HOURS_PER_YEAR, VARIABLES
 
-HOURS_PER_YEAR = 8760
 #: Bounds of the phi <-> mu mapping (the paper's bounds table), in VARIABLES order.
 LEVEL_LOWER = np.array([v.lower for v in VARIABLES])
 LEVEL_UPPER = np.array([v.upper for v in VARIABLES])
@@ -143,12 +143,6 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     return out
 
 
-def describe(config: np.ndarray) -> dict[str, Any]:
-    """A configuration as ``{variable: [sigma, mu, tau]}`` (JSON friendly)."""
-    cfg = as_config(config)
-    return {v.name: [float(x) for x in cfg[k]] for k, v in enumerate(VARIABLES)}
-
-
 #: The fields :func:`perturb` changes, in file order, with how they are written (one decimal
 #: for temperatures and wind speed, integers for RH, beam and direction - what
 #: ``weatherfit.epw.write_epw`` writes for the frames ``perturb`` returns).
@@ -208,6 +202,6 @@ class EpisodeWeatherWriter:
             values = data[field].to_numpy()
             cols.append(values.astype(np.int64).tolist() if fmt == "{:d}" else values.astype(float).tolist())
         fmt = self._template.format
-        lines = [fmt(*parts) for parts in zip(*self._pieces, *cols)]
+        lines = [fmt(*parts) for parts in zip(*self._pieces, *cols, strict=False)]
         content = self.eol.join(self.header + lines) + self.eol
         return atomic.write_bytes(Path(path), content.encode(self.encoding))

@@ -18,7 +18,6 @@ import os
 import re
 import shutil
 import sys
-import types
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,12 +26,12 @@ import pandas as pd
 import requests
 from tqdm.auto import tqdm
 
-from weatherfit.download_index import INDEX_NAME, DownloadIndex
-from weatherfit.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
+from weatherfit.scrape.download_index import INDEX_NAME, DownloadIndex
+from weatherfit.scrape.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
                               fetch_file, publish, temp_path, utc_now)
-from weatherfit.checksums import sha256_file
+from weatherfit.provenance import sha256_file
 from weatherfit.paths import resolve_cache
-from weatherfit.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
+from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
                                 DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,
                                 make_session, refusal)
 
@@ -79,7 +78,7 @@ class DestinationBusy(RuntimeError):
 
 def default_allowed_hosts(sources: Iterable[str]) -> frozenset[str]:
     """The hosts of the configured sites of ``sources`` (environment overrides included)."""
-    from weatherfit.sites import SOURCES, resolve_site
+    from weatherfit.scrape.sites import SOURCES, resolve_site
 
     out: set[str] = set()
     for source in sources:
@@ -164,7 +163,7 @@ class _DestLock:
         self.folder = folder
         self.fh = None
 
-    def __enter__(self) -> "_DestLock":
+    def __enter__(self) -> _DestLock:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.fh = open(self.folder / _LOCK_NAME, "a+")
         try:
@@ -188,6 +187,47 @@ class _DestLock:
             self.fh.close()
 
 
+def _allowed_hosts(catalog_rows: Any, rows: list[dict[str, Any]],
+                   allowed_hosts: Iterable[str] | None) -> frozenset[str]:
+    """The hosts a download may contact: given, else recorded by the catalogue, else the rows' sites'."""
+    if allowed_hosts is None:
+        recorded = getattr(catalog_rows, "attrs", {}).get("allowed_hosts")
+        allowed_hosts = recorded if recorded is not None else default_allowed_hosts(
+            {_text(r.get("source")) or "" for r in rows})
+    return frozenset(allowed_hosts)
+
+
+def _fetch_all(pending: list[FileJob], ctx: FetchContext, workers: int, index: DownloadIndex,
+               finish: Callable[[dict[str, Any]], None]) -> None:
+    """Fetch ``pending`` on ``workers`` threads, handing each outcome to ``finish``.
+
+    On any exception (a failed ``finish`` or an interrupt) the fetches stop, the files
+    that finished meanwhile are indexed (they are on disk), and the exception goes on.
+    """
+    order = {id(j): j.order for j in pending}
+    with cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="weatherfit-dl") as pool:
+        futures = {pool.submit(fetch_file, j, ctx): j for j in pending}
+        done: set = set()
+        try:
+            for fut in cf.as_completed(futures):
+                done.add(fut)
+                res = fut.result()
+                if res is not None:
+                    res["order"] = order[id(futures[fut])]
+                    finish(res)
+        except BaseException:
+            ctx.stop.set()
+            pool.shutdown(wait=True, cancel_futures=True)
+            # Files that finished while we were stopping are on disk: index them.
+            for fut in futures:
+                if fut in done or fut.cancelled() or fut.exception() is not None:
+                    continue
+                res = fut.result()
+                if res is not None and res["status"] == "ok":
+                    index.record(res)
+            raise
+
+
 def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
              dest: str | os.PathLike | None = None, cache: str | os.PathLike | None = None,
              workers: int = 4, rate: float | None = DEFAULT_RATE, keep_design_days: bool = False,
@@ -203,7 +243,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
 
     Parameters
     ----------
-    catalog_rows : rows of :func:`weatherfit.catalog.catalog` (a DataFrame, or mappings
+    catalog_rows : rows of :func:`weatherfit.scrape.catalog.catalog` (a DataFrame, or mappings
         with ``title``, ``source``, ``url_epw`` and/or ``url_zip``).
     dest : folder for ``<title>.epw`` files; default ``<cache>/epw/<source>/``.
     cache : cache folder holding the download index (default
@@ -212,7 +252,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     rate : requests per second per host, every attempt counted; None = unlimited.
     keep_design_days : fetch the zip and keep ``<title>.ddy`` and ``<title>.stat``.
     prefer : "epw" (direct file when offered) or "zip".
-    session : HTTP session (default :func:`weatherfit.session.make_session` built from
+    session : HTTP session (default :func:`weatherfit.scrape.session.make_session` built from
         ``rate``, ``retries``, ``backoff_factor``, ``backoff_max``, ``retry_after_max``).
     timeout : (connect, read) seconds per request.
     retries : urllib3 retries per request (connection errors, read timeouts, 429, 5xx),
@@ -226,7 +266,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         an exception raised there stops the run (in-flight files finish or are dropped,
         and nothing partial is left).
     allowed_hosts : ``host:port`` keys that may be contacted, every redirect hop included
-        (default: those :func:`weatherfit.catalog.catalog` recorded in the rows'
+        (default: those :func:`weatherfit.scrape.catalog.catalog` recorded in the rows'
         ``attrs``, else the configured sites of the rows' sources). A link elsewhere is
         refused with its reason, not fetched.
 
@@ -243,11 +283,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     cache_dir = resolve_cache(cache)
     dest_path = Path(dest).expanduser() if dest is not None else None
     rows = _rows(catalog_rows)
-    if allowed_hosts is None:
-        recorded = getattr(catalog_rows, "attrs", {}).get("allowed_hosts")
-        allowed_hosts = recorded if recorded is not None else default_allowed_hosts(
-            {_text(r.get("source")) or "" for r in rows})
-    allowed = frozenset(allowed_hosts)
+    allowed = _allowed_hosts(catalog_rows, rows, allowed_hosts)
     jobs, outcomes = _plan(rows, dest_path, cache_dir, keep_design_days, prefer, allowed)
     own = session is None
     if own:
@@ -287,28 +323,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
             file_bar.update(1)
             if on_result is not None:
                 on_result(hit)
-        order = {id(j): j.order for j in pending}
-        with cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="weatherfit-dl") as pool:
-            futures = {pool.submit(fetch_file, j, ctx): j for j in pending}
-            done: set = set()
-            try:
-                for fut in cf.as_completed(futures):
-                    done.add(fut)
-                    res = fut.result()
-                    if res is not None:
-                        res["order"] = order[id(futures[fut])]
-                        finish(res)
-            except BaseException:
-                ctx.stop.set()
-                pool.shutdown(wait=True, cancel_futures=True)
-                # Files that finished while we were stopping are on disk: index them.
-                for fut, job in futures.items():
-                    if fut in done or fut.cancelled() or fut.exception() is not None:
-                        continue
-                    res = fut.result()
-                    if res is not None and res["status"] == "ok":
-                        index.record(res)
-                raise
+        _fetch_all(pending, ctx, workers, index, finish)
     finally:
         for lock in entered:
             lock.__exit__(None, None, None)
@@ -336,14 +351,3 @@ def summarize(outcomes: pd.DataFrame) -> str:
     for row in outcomes[outcomes["status"] == "failed"].itertuples():
         lines.append(f"  failed {row.title}: {row.reason}")
     return "\n".join(lines)
-
-
-class _CallableModule(types.ModuleType):
-    """Lets ``weatherfit.download(...)`` work even after ``import weatherfit.download``
-    has bound the package attribute to this module instead of the function."""
-
-    def __call__(self, *args, **kwargs):
-        return download(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
