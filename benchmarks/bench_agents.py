@@ -28,14 +28,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from training.ascent import generate_level  # noqa: E402
+from training.learning.ascent import generate_level  # noqa: E402
 
 
 def bench_levels(n_levels: int, seed: int = 0) -> dict[str, float]:
     """Median seconds per level for each ascent method (same policy, same s0)."""
     import gymnasium as gym
 
-    from training.policy import MCDropoutPolicy
+    from training.learning.policy import MCDropoutPolicy
 
     torch.manual_seed(seed)
     policy = MCDropoutPolicy(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),
@@ -59,7 +59,7 @@ def bench_levels(n_levels: int, seed: int = 0) -> dict[str, float]:
 
 def bench_training(episodes: int, episode_days: int, seed: int = 0) -> dict[str, dict[str, float]]:
     """Steps/s of vanilla and ActivePLR training runs on EnergyPlus (same settings)."""
-    from training.train import TrainConfig, train
+    from training.runs.train_run import TrainConfig, train
 
     out = {}
     with tempfile.TemporaryDirectory(prefix="bench-agents-") as tmp:
@@ -84,7 +84,7 @@ def bench_predict(n_steps: int = 2000, rounds: int = 7, seed: int = 0) -> dict[s
     import gymnasium as gym
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    from training.policy import MCDropoutPolicy
+    from training.learning.policy import MCDropoutPolicy
 
     torch.manual_seed(seed)
     policy = MCDropoutPolicy(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),

@@ -29,8 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from training.env import BuildingEnv, setpoints_to_action  # noqa: E402
-from training.simulation import energyplus_api  # noqa: E402
+from training.env.building_env import BuildingEnv, setpoints_to_action  # noqa: E402
+from training.env.simulation import energyplus_api  # noqa: E402
 
 HEATING, COOLING = 21.0, 24.0
 

@@ -43,9 +43,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from training.policy import MCDropoutPolicy  # noqa: E402
-from training.rounds import CurriculumPPO, RoundDriver  # noqa: E402
-from training.train import TrainConfig, train  # noqa: E402
+from training.learning.policy import MCDropoutPolicy  # noqa: E402
+from training.learning.curriculum_ppo import CurriculumPPO, RoundDriver  # noqa: E402
+from training.runs.train_run import TrainConfig, train  # noqa: E402
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY  # noqa: E402
 
 YEAR = HOURS_PER_DAY * DAYS_PER_YEAR
@@ -107,7 +107,7 @@ def one_run(updates: int, root: Path, threads: int) -> dict[str, float]:
 
 def sweep_two(updates: int, root: Path) -> dict[str, float]:
     """Two vanilla runs in parallel through ``python -m training sweep``; aggregate rate."""
-    from training.sweep import sweep
+    from training.runs.sweep import sweep
 
     t0 = time.perf_counter()
     table = sweep(["vanilla"], [0, 1], updates * 3 * YEAR, root / "sweep", workers=2, quiet=True,
@@ -127,7 +127,7 @@ def references(root: Path) -> dict[str, float]:
 
     kwargs = {}
     if "building" in inspect.signature(bench_env.episode).parameters:
-        from training.train import TrainConfig as _T
+        from training.runs.train_run import TrainConfig as _T
 
         kwargs["building"] = getattr(_T, "building", None) or "5zone"
     reset_s, episode_s, _cpu, run_dir = bench_env.episode(1, root / "ref", 0, **kwargs)
@@ -140,12 +140,12 @@ def level_generation(repeats: int = 3) -> float:
     """Median seconds per ActiveRL level (cooper, N = 91, C = 10) with the default network."""
     import gymnasium as gym
 
-    from training.ascent import generate_level
+    from training.learning.ascent import generate_level
 
     torch.set_num_threads(1)
     n_obs = 20
     try:
-        from training.env import OBSERVATION_NAMES
+        from training.env.building_env import OBSERVATION_NAMES
 
         n_obs = len(OBSERVATION_NAMES)
     except ImportError:

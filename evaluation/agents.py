@@ -16,7 +16,7 @@ import numpy as np
 
 from weatherfit.provenance import RunFileError, read_run, run_json_path
 
-#: Baseline controllers built by ``training.controllers.make_controller``.
+#: Baseline controllers built by ``training.env.controllers.make_controller``.
 BASELINES = ("rbc", "random")
 
 
@@ -41,7 +41,7 @@ class AgentSpec:
         Building the run was trained on (``run.json`` config ``building``; runs made before
         the option ran ``small_office``); None for the baselines (they run on any building).
     model_source : str or None
-        Where the weights come from (``training.agent.model_source``): ``model.zip``, or a
+        Where the weights come from (``training.runs.trained_agent.model_source``): ``model.zip``, or a
         stopped run's latest checkpoint with its timesteps; None for the baselines.
     """
 
@@ -101,7 +101,7 @@ def resolve_agent(spec: str) -> AgentSpec:
     except (TypeError, ValueError):
         raise ValueError(f"{run_json}: field 'seed' must be an integer, got {meta['seed']!r}") from None
     if "policy_kwargs" in meta:  # bound a stranger's network before any worker builds it
-        from training.agent import check_hidden_sizes
+        from training.runs.trained_agent import check_hidden_sizes
 
         shape = (meta.get("observation_space") or {}).get("shape") or [1]
         n_act = len((meta.get("action_space") or {}).get("low") or [0])
@@ -109,7 +109,7 @@ def resolve_agent(spec: str) -> AgentSpec:
             check_hidden_sizes((meta["policy_kwargs"] or {}).get("hidden_sizes"), int(shape[0]), n_act, run_json)
         except (TypeError, AttributeError) as exc:
             raise ValueError(f"{run_json}: malformed policy_kwargs/observation_space ({exc})") from None
-    from training.agent import model_source
+    from training.runs.trained_agent import model_source
 
     try:
         source = model_source(path)
@@ -158,7 +158,7 @@ class SampledActions:
 
     Parameters
     ----------
-    agent : training.agent.TrainedAgent
+    agent : training.runs.trained_agent.TrainedAgent
     seed : sequence of int
         Seed of the noise generator (``numpy.random.default_rng``).
     """
@@ -205,7 +205,7 @@ def build_policy(agent: AgentSpec, eval_seed: int, actions: str = "deterministic
     if actions not in ("deterministic", "stochastic"):
         raise ValueError(f"actions must be 'deterministic' or 'stochastic', got {actions!r}")
     if agent.is_baseline:
-        from training.controllers import make_controller
+        from training.env.controllers import make_controller
 
         return make_controller(agent.name, seed=eval_seed)
     cache_key = (agent.path, agent.run_json_sha256)

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
-from training.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
 from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 

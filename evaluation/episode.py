@@ -18,8 +18,8 @@ from typing import Any
 from evaluation.agents import AgentSpec, build_policy
 from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from evaluation.store import episode_key
-from training.building import DEFAULT_BUILDING
-from training.rollout import rollout
+from training.env.building import DEFAULT_BUILDING
+from training.runs.rollout import rollout
 from weatherfit.scenarios import WEATHER_MODES
 
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
@@ -59,7 +59,7 @@ class EpisodeTask:
     traces : bool
         Return per-step traces too.
     building : str
-        ``training.building.BUILDINGS`` key. Not a key column: one results folder holds one
+        ``training.env.building.BUILDINGS`` key. Not a key column: one results folder holds one
         building (its manifest records which and refuses another).
     """
 
@@ -158,7 +158,7 @@ def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = fl
     ----------
     task : EpisodeTask
     exc : BaseException
-        ``training.env.EnergyPlusError`` carries ``err_excerpt`` (the .err file's severe lines).
+        ``training.env.building_env.EnergyPlusError`` carries ``err_excerpt`` (the .err file's severe lines).
     wall_time_s : float
         Time spent before the failure.
     """
@@ -195,7 +195,7 @@ _ENV: dict[tuple, Any] = {}
 
 
 def _env_for(task: EpisodeTask) -> Any:
-    from training.env import BuildingEnv
+    from training.env.building_env import BuildingEnv
 
     settings = (FIDELITIES[task.fidelity], task.reward_aggregation, task.episode_days, task.start_day,
                 task.building)
@@ -218,7 +218,7 @@ def _drop_env() -> None:
 
 
 def run_episode(task: EpisodeTask) -> EpisodeResult:
-    """Run one episode with ``training.env.BuildingEnv`` and return its metrics row.
+    """Run one episode with ``training.env.building_env.BuildingEnv`` and return its metrics row.
 
     The env is reset with ``seed=task.eval_seed`` and the scenario's config and weather
     file; the agent acts once per hour (at 15 min the env holds the action for the

@@ -101,7 +101,7 @@ def _run_task(fn: Callable[[Any], Any], index: int, task: Any) -> Any:
     A lock-free shared array, not a queue: a worker killed mid-report must not leave a
     half-written message or a held lock behind. CLOCK_MONOTONIC is system-wide on Linux.
     """
-    sim = sys.modules.get("training.simulation")
+    sim = sys.modules.get("training.env.simulation")
     if sim is not None and sim.engine_stuck():
         # An earlier episode here left EnergyPlus running (it would not stop): this process
         # can run no more simulations. Exit; the pool reruns the task in a fresh worker.

@@ -1,6 +1,6 @@
 """Episode metrics and per-step traces from the environment's step infos.
 
-The environment (``training.env.BuildingEnv``) reports on every agent step (one
+The environment (``training.env.building_env.BuildingEnv``) reports on every agent step (one
 hour, whatever the simulation fidelity) ``power_w`` (HVAC electric demand, hour
 mean, W), ``ppd`` (%), ``occupants``, the two reward terms ``energy_term`` and
 ``comfort_term`` (reward = their sum) and ``comfort_violation`` (occupied and

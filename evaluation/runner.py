@@ -26,7 +26,7 @@ from evaluation.episode import (EpisodeResult, EpisodeTask, default_timeout, fai
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
-from training.building import DEFAULT_BUILDING
+from training.env.building import DEFAULT_BUILDING
 
 LOCK_NAME = ".lock"
 #: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
@@ -66,7 +66,7 @@ def plan_tasks(
     for f in fidelities:
         if f not in FIDELITIES:
             raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
-    from training.building import BUILDINGS
+    from training.env.building import BUILDINGS
 
     if building not in BUILDINGS:
         raise ValueError(f"unknown building {building!r}; choose from {sorted(BUILDINGS)}")

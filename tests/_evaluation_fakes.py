@@ -64,7 +64,7 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
     if task.scenario.name == "stuck":
         import threading
 
-        import training.simulation as sim
+        import training.env.simulation as sim
 
         class _StuckSimulation:  # what Simulation.close leaves behind after CLOSE_TIMEOUT_S
             _closed, _stopping = False, True
@@ -83,7 +83,7 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
             raise FakeEnergyPlusError("EnergyPlus failed (fake)")
         except FakeEnergyPlusError as exc:
             return failed_result(task, exc, 0.1)
-    sim = sys.modules.get("training.simulation")
+    sim = sys.modules.get("training.env.simulation")
     if sim is not None and sim._ACTIVE is not None and not sim._ACTIVE._closed:
         # What Simulation.start does when this process's EnergyPlus slot is still held.
         return failed_result(task, RuntimeError("another EnergyPlus simulation is active in this process"), 0.1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from training.env import OBSERVATION_NAMES
+from training.env.building_env import OBSERVATION_NAMES
 from weatherfit.variables import VARIABLES
 
 LO = np.array([v.lower for v in VARIABLES])
@@ -91,7 +91,7 @@ class CrashingBuildingEnv(FakeBuildingEnv):
     def reset(self, *, seed=None, options=None):
         obs, info = super().reset(seed=seed, options=options)
         if self.phi[1] < 0.1:
-            from training.simulation import EnergyPlusError
+            from training.env.simulation import EnergyPlusError
 
             raise EnergyPlusError("EnergyPlus ended before the run period started",
                                   err_excerpt="** Severe  ** CalcHeatBalanceInsideSurf: out of bounds")
@@ -99,7 +99,7 @@ class CrashingBuildingEnv(FakeBuildingEnv):
 
     def step(self, action):
         if self.phi[0] > 0.8 and self._t == 5:
-            from training.simulation import EnergyPlusError
+            from training.env.simulation import EnergyPlusError
 
             self._t = None
             raise EnergyPlusError("EnergyPlus failed", err_excerpt="** Severe  ** Temperature (high) out of bounds")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from training.ascent import generate_level
-from training.policy import MCDropoutPolicy
+from training.learning.ascent import generate_level
+from training.learning.policy import MCDropoutPolicy
 
 OBS = gym.spaces.Box(0.0, 1.0, (20,), np.float32)
 ACT = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from training.curricula import CurriculumConfig, LevelContext, make_sampler
-from training.plr import PLRBuffer, trajectory_score
+from training.learning.curricula import CurriculumConfig, LevelContext, make_sampler
+from training.learning.plr import PLRBuffer, trajectory_score
 
 CTX = LevelContext(s0=np.zeros((4, 20)), phi_index=(0, 1, 2, 3, 4))
 

@@ -7,7 +7,7 @@ from torch import nn
 
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from training.policy import MCDropoutPolicy
+from training.learning.policy import MCDropoutPolicy
 
 OBS = gym.spaces.Box(0.0, 1.0, (20,), np.float32)
 ACT = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)

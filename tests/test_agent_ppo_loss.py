@@ -8,8 +8,8 @@ import torch
 from torch.distributions import Normal, kl_divergence
 
 import fake_building_env as fake
-from training.rounds import adapt_kl_coef, rllib_ppo_loss
-from training.train import PPOConfig, TrainConfig, train
+from training.learning.curriculum_ppo import adapt_kl_coef, rllib_ppo_loss
+from training.runs.train_run import PPOConfig, TrainConfig, train
 
 
 def batch(seed=0, b=64, a=2):
@@ -145,7 +145,7 @@ def test_cli_defaults_are_the_original_schedule_and_bad_values_exit_2(tmp_path):
     from pathlib import Path
 
     from training.cli import build_parser
-    from training.train_command import config_from_args
+    from training.runs.train_command import config_from_args
 
     args = build_parser().parse_args(["train", "--algo", "vanilla", "--timesteps", "26280", "--out", "x"])
     cfg = config_from_args(args)

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import fake_building_env as fake
-from training.curricula import CurriculumConfig
-from training.rounds import episode_start_day
-from training.train import PPOConfig, TrainConfig, train
+from training.learning.curricula import CurriculumConfig
+from training.learning.curriculum_ppo import episode_start_day
+from training.runs.train_run import PPOConfig, TrainConfig, train
 
 from weatherfit.provenance import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
@@ -78,7 +78,7 @@ def test_replayed_full_years_keep_their_mu(full_year_rows):
 
 def _episode_epw(options, seed, tmp, episode_days):
     """The EPW the real environment writes for an episode reset with ``options`` and ``seed``."""
-    from training.env import BuildingEnv
+    from training.env.building_env import BuildingEnv
 
     env = BuildingEnv(episode_days=episode_days, keep_run_dir=True, run_root=str(tmp))
     try:

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from training.agent import load_agent
-from training.curricula import ALGORITHMS
-from training.rounds import CurriculumPPO
-from training.train import TrainConfig, train
+from training.runs.trained_agent import load_agent
+from training.learning.curricula import ALGORITHMS
+from training.learning.curriculum_ppo import CurriculumPPO
+from training.runs.train_run import TrainConfig, train
 
 pytestmark = pytest.mark.energyplus
 
@@ -21,8 +21,8 @@ SOURCES = {"vanilla": {"base"}, "dr": {"uniform"}, "rplr": {"uniform", "replay"}
 @pytest.fixture(scope="module")
 def real_observations():
     """Raw observations from a real episode (RBC actions), 12 hours of July."""
-    from training.controllers import make_controller
-    from training.env import BuildingEnv
+    from training.env.controllers import make_controller
+    from training.env.building_env import BuildingEnv
 
     env = BuildingEnv(episode_days=1)
     ctl = make_controller("rbc")

@@ -13,9 +13,9 @@ import pytest
 import torch
 
 import fake_building_env as fake
-from training.agent import load_agent
-from training.curricula import CurriculumConfig
-from training.train import TrainConfig, train
+from training.runs.trained_agent import load_agent
+from training.learning.curricula import CurriculumConfig
+from training.runs.train_run import TrainConfig, train
 
 DAYS = 1  # 24-step episodes
 
@@ -154,8 +154,8 @@ def test_loaded_agent_acts_like_the_trained_policy(tmp_path):
     agent = load_agent(out)
     info = json.loads((out / "run.json").read_text())
     assert agent.algo == "vanilla" and agent.name == "v"
-    from training.checkpoint import latest_checkpoint
-    from training.policy import MCDropoutPolicy
+    from training.runs.checkpoint import latest_checkpoint
+    from training.learning.policy import MCDropoutPolicy
     import gymnasium as gym
 
     pol = MCDropoutPolicy(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),
@@ -225,7 +225,7 @@ def test_levels_csv_records_the_ascent_diagnostics(tmp_path):
 
 
 def test_a_run_from_before_the_diagnostics_resumes_with_its_own_header(tmp_path):
-    from training.train import LEGACY_LEVEL_COLUMNS
+    from training.runs.train_run import LEGACY_LEVEL_COLUMNS
 
     kw = dict(curriculum=CurriculumConfig(n_plr=3, ascent_steps=3), checkpoint_every=1)
     b = run(tmp_path, "activeplr", 4, seed=2, name="old", stop_after_episodes=2, **kw)

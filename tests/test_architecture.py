@@ -5,7 +5,10 @@ from __future__ import annotations
 import base64
 import importlib
 import json
+import os
 import random
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -38,20 +41,28 @@ def test_committed_runs_are_there():
 
 @pytest.mark.parametrize("run", MODEL_RUNS[:3] + MODEL_RUNS[-2:], ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_a_committed_model_zip_unpickles_through_the_old_policy_path(run):
-    from training.policy import MCDropoutPolicy
-    from training.rounds import CurriculumPPO
+    from stable_baselines3 import PPO
+
+    from training.learning.curriculum_ppo import CurriculumPPO
+    from training.learning.policy import MCDropoutPolicy
 
     raw = json.loads(zipfile.ZipFile(run / "model.zip").read("data"))
-    assert b"training.policy" in base64.b64decode(raw["policy_class"][":serialized:"])
+    serialized = base64.b64decode(raw["policy_class"][":serialized:"])
+    # The zip names the module's former path, not its home.
+    assert b"training.policy" in serialized and b"training.learning" not in serialized
     model = CurriculumPPO.load(run / "model.zip", device="cpu")
     assert type(model.policy) is MCDropoutPolicy
+    assert type(PPO.load(run / "model.zip", device="cpu").policy) is MCDropoutPolicy
     # run.json records the class by module path; that path still names the class.
     recorded = json.loads((run / "run.json").read_text())["hyperparameters"]["policy_class"]
     module, _, name = recorded.rpartition(".")
     assert getattr(importlib.import_module(module), name) is MCDropoutPolicy
-    # The evaluation's loader (weights only, no unpickling) and SB3's agree on the action.
-    from training.agent import load_agent
+    # The evaluation's loader (weights only, no unpickling) and SB3's agree on the action,
+    # through the loader's former path and its home.
+    from training.agent import load_agent as load_agent_old
+    from training.runs.trained_agent import load_agent
 
+    assert load_agent_old is load_agent
     agent = load_agent(run)
     obs = np.random.default_rng(0).uniform(0, 1, model.observation_space.shape).astype(np.float32)
     expected = model.predict(obs, deterministic=True)[0]
@@ -59,11 +70,48 @@ def test_a_committed_model_zip_unpickles_through_the_old_policy_path(run):
     np.testing.assert_array_equal(agent.policy.predict(obs, deterministic=True)[0], expected)
 
 
+def test_a_fresh_interpreter_unpickles_a_committed_zip_without_importing_training_first():
+    # SB3's loader is the first to touch ``training``: pickle imports training.policy itself.
+    code = ("import sys; from stable_baselines3 import PPO; "
+            f"m = PPO.load({str(MODEL_RUNS[0] / 'model.zip')!r}, device='cpu'); "
+            "cls = type(m.policy); import training.learning.policy as home; "
+            "assert cls is home.MCDropoutPolicy, cls; "
+            "assert sys.modules['training.policy'] is home; print(cls.__module__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "training.learning.policy"
+
+
+@pytest.mark.parametrize("old", sorted(__import__("training").MOVED_MODULES))
+def test_every_former_module_path_is_its_home_module(old):
+    import training
+
+    home = importlib.import_module(training.MOVED_MODULES[old])
+    assert importlib.import_module(old) is home is sys.modules[old]
+    # The module keeps its own identity: name, spec and file are its home's.
+    assert home.__name__ == home.__spec__.name == training.MOVED_MODULES[old]
+    assert Path(home.__file__).resolve().parent.parent == REPO / "training"
+    assert training.public_module_name(home.__name__) == old
+
+
+def test_training_env_re_exports_the_environment_module():
+    import training.env
+    from training.env import building_env
+
+    assert set(building_env.__all__) <= set(training.env.__all__)
+    for name in training.env.__all__:
+        assert getattr(training.env, name) is getattr(building_env, name), name
+    assert training.BuildingEnv is building_env.BuildingEnv
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        training.env.nothing  # noqa: B018 - the attribute access is the test
+
+
 @pytest.mark.parametrize("run", CHECKPOINT_RUNS[:2], ids=lambda p: p.name)
 def test_a_committed_checkpoint_loads_into_the_model_of_its_run(run):
-    from training.checkpoint import latest_checkpoint, load_checkpoint
-    from training.rounds import CurriculumPPO
-    from training.train import FRESH_RUN_STATE
+    from training.runs.checkpoint import latest_checkpoint, load_checkpoint
+    from training.learning.curriculum_ppo import CurriculumPPO
+    from training.runs.train_run import FRESH_RUN_STATE
 
     model = CurriculumPPO.load(run / "initial" / "model.zip", device="cpu")
     ckpt = latest_checkpoint(run)
@@ -141,7 +189,7 @@ def test_the_vocabulary_has_one_home():
 def test_round_callbacks_fire_in_order_and_any_can_stop():
     from stable_baselines3.common.callbacks import CallbackList
 
-    from training.callbacks import RoundCallback, fire_round_end, fire_update_end
+    from training.runs.callbacks import RoundCallback, fire_round_end, fire_update_end
 
     calls = []
 
@@ -166,7 +214,7 @@ def test_round_callbacks_fire_in_order_and_any_can_stop():
 
 
 def test_rollout_plays_one_episode_and_keeps_what_was_asked():
-    from training.rollout import rollout
+    from training.runs.rollout import rollout
 
     env = gym.wrappers.TimeLimit(gym.make("Pendulum-v1").unwrapped, max_episode_steps=7)
     steps = []
@@ -178,8 +226,8 @@ def test_rollout_plays_one_episode_and_keeps_what_was_asked():
 
 def test_gymnasium_ids_cover_the_buildings():
     import training
-    from training.building import BUILDINGS, DEFAULT_BUILDING
-    from training.env import BuildingEnv
+    from training.env.building import BUILDINGS, DEFAULT_BUILDING
+    from training.env.building_env import BuildingEnv
 
     assert sorted(training.REGISTERED_BUILDINGS) == sorted(BUILDINGS)
     for building in (None, *BUILDINGS):
@@ -209,7 +257,7 @@ def test_gymnasium_make_gives_an_environment_that_runs(tmp_path):
 def test_round_callback_list_steps_only_the_callbacks_that_want_steps():
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from training.callbacks import RoundCallback, RoundCallbackList
+    from training.runs.callbacks import RoundCallback, RoundCallbackList
 
     class Stepper(BaseCallback):
         def __init__(self):

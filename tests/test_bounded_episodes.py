@@ -110,8 +110,8 @@ def test_ray_cancels_a_hung_episode(tmp_path, scen, monkeypatch):
 
 _STUCK_ENGINE = r"""
 import os, sys, threading, time
-import training.simulation as sim_mod
-from training.env import BuildingEnv
+import training.env.simulation as sim_mod
+from training.env.building_env import BuildingEnv
 
 sim_mod.HANDOFF_TIMEOUT_S = 3.0
 sim_mod.CLOSE_TIMEOUT_S = 2.0

@@ -23,8 +23,8 @@ HOT_DRY = [1.0, 0.0, 0.5, 1.0, 0.0]
 
 
 def test_an_extreme_level_at_15_minutes_under_random_setpoints(tmp_path):
-    from training.controllers import make_controller
-    from training.env import BuildingEnv
+    from training.env.controllers import make_controller
+    from training.env.building_env import BuildingEnv
 
     env = BuildingEnv(timesteps_per_hour=4, episode_days=1, start_day=190, run_root=tmp_path)
     ctl = make_controller("random", seed=1)
@@ -49,8 +49,8 @@ def test_an_extreme_level_at_15_minutes_under_random_setpoints(tmp_path):
 
 
 def test_one_training_round_on_two_environments(tmp_path):
-    from training.agent import load_agent
-    from training.train import TrainConfig, train
+    from training.runs.trained_agent import load_agent
+    from training.runs.train_run import TrainConfig, train
 
     cfg = TrainConfig(algo="activeplr", timesteps=2 * 24, seed=0, episode_days=1, n_envs=2,
                       eval_every=0, checkpoint_every=0)

@@ -68,7 +68,7 @@ def test_sampled_actions_are_seeded_clipped_and_common_to_agents():
 
 def test_a_stopped_run_is_loaded_from_its_latest_checkpoint():
     _need_run()
-    from training.agent import load_agent, model_source
+    from training.runs.trained_agent import load_agent, model_source
 
     meta = json.loads((RUN / "run.json").read_text())
     assert meta["status"] != "complete" and not (RUN / "model.zip").exists()

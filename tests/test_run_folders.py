@@ -35,8 +35,8 @@ def test_a_second_training_process_on_a_run_folder_is_refused(tmp_path):
 
 
 def test_train_holds_the_lock_while_it_runs(tmp_path, monkeypatch):
-    from training import train as train_mod
-    from training.run_lock import run_is_locked
+    from training.runs import train_run as train_mod
+    from training.runs.run_lock import run_is_locked
     from weatherfit.locks import FolderBusy
 
     seen = {}
@@ -62,7 +62,7 @@ def _hanging_command(pid_file: Path) -> list[str]:
 
 
 def test_sweep_kills_a_run_past_its_limit_and_skips_a_locked_one(tmp_path, monkeypatch, capsys):
-    from training import sweep as sweep_mod
+    from training.runs import sweep as sweep_mod
 
     pid_file = tmp_path / "pids"
     ran = tmp_path / "ran-dr"
@@ -90,7 +90,7 @@ def test_sweep_kills_a_run_past_its_limit_and_skips_a_locked_one(tmp_path, monke
 
 
 def test_default_run_limit_is_generous():
-    from training.sweep import default_run_timeout
+    from training.runs.sweep import default_run_timeout
 
     # The zoo's runs took 188-402 s for 20,160 steps.
     assert default_run_timeout(20160) > 10 * 402
@@ -99,8 +99,8 @@ def test_default_run_limit_is_generous():
 def test_state_files_are_fsynced_before_they_replace_the_old_ones(tmp_path, monkeypatch):
     import torch
 
-    from training.checkpoint import save_checkpoint
-    from training.run_files import write_json
+    from training.runs.checkpoint import save_checkpoint
+    from training.runs.run_files import write_json
 
     events: list[tuple[str, str]] = []
     real_fsync, real_replace = os.fsync, os.replace
@@ -162,7 +162,7 @@ def test_a_huge_network_in_a_strangers_run_json_is_refused_quickly(tmp_path):
     t0 = time.monotonic()
     with pytest.raises(ValueError, match=r"hidden_sizes \[20000, 20000\].*over the 64 MiB cap"):
         resolve_agent(str(run))
-    from training.agent import load_agent
+    from training.runs.trained_agent import load_agent
 
     with pytest.raises(ValueError, match="over the 64 MiB cap"):
         load_agent(run)

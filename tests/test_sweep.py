@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from training.sweep import plan, sweep
+from training.runs.sweep import plan, sweep
 
 ARGS = ["--episode-days", "1", "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "1"]
 
@@ -35,7 +35,7 @@ def test_labelled_run_records_its_label_and_evaluates_as_its_own_algorithm(tmp_p
     assert (info["algo"], info["config"]["label"], info["name"]) == ("vanilla", "probe", "vanilla-probe-s0")
     spec = resolve_agent(str(out / "vanilla-probe-s0"))
     assert (spec.name, spec.algo) == ("vanilla-probe-s0", "vanilla-probe")
-    from training.sweep import sweep_status
+    from training.runs.sweep import sweep_status
 
     st = sweep_status(out).set_index("run").loc["vanilla-probe-s0"]
     assert (st["algo"], st["label"], st["status"], st["episodes"], st["timesteps"]) == \

@@ -4,9 +4,9 @@ from pathlib import Path
 import pyenergyplus
 import pytest
 
-from training.building import (BUILDINGS, MAX_WARMUP_DAYS, SINERGYM_MODEL_SHA256, ZONES, ZONES_5ZONE, ModelError,
-                               convert_idf, day_of_year_to_date, design_conditions, design_days, get_building,
-                               load_model, prepare_model, run_period, sinergym_model_path)
+from training.env.building import (BUILDINGS, MAX_WARMUP_DAYS, SINERGYM_MODEL_SHA256, ZONES, ZONES_5ZONE, ModelError,
+                                   convert_idf, day_of_year_to_date, design_conditions, design_days, get_building,
+                                   load_model, prepare_model, run_period, sinergym_model_path)
 from weatherfit.provenance import sha256_file
 from weatherfit.basefile import base_weather_path
 from weatherfit.epw import read_epw

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from training.cli import daily_summary, main
-from training.controllers import RandomController, RuleBasedController, make_controller
-from training.env import OBSERVATION_NAMES, Setpoints, action_to_setpoints, setpoints_to_action
+from training.env.controllers import RandomController, RuleBasedController, make_controller
+from training.env.building_env import OBSERVATION_NAMES, Setpoints, action_to_setpoints, setpoints_to_action
 
 M, D, OCC = (OBSERVATION_NAMES.index(n) for n in ("month", "day", "occupants"))
 
@@ -74,7 +74,7 @@ def test_daily_summary_sums_energy_per_day():
 
 def _make_env(seed):
     def factory():
-        from training.env import BuildingEnv
+        from training.env.building_env import BuildingEnv
 
         return BuildingEnv(episode_days=1, start_day=30 + seed)
     return factory

@@ -3,11 +3,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from training import env as env_module
-from training.controllers import RandomController, RuleBasedController
-from training.env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError, Setpoints,
-                          action_to_setpoints, setpoints_to_action)
-from training.simulation import Sensor, Simulation
+from training.env import building_env as env_module
+from training.env.controllers import RandomController, RuleBasedController
+from training.env.building_env import (OBSERVATION_NAMES, OBSERVATION_UNITS, BuildingEnv, EnergyPlusError, Setpoints,
+                                       action_to_setpoints, setpoints_to_action)
+from training.env.simulation import Sensor, Simulation
 from weatherfit.epw import read_epw
 
 pytestmark = pytest.mark.energyplus

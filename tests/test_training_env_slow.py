@@ -4,8 +4,8 @@ import time
 
 import pytest
 
-from training.controllers import make_controller
-from training.env import BuildingEnv
+from training.env.controllers import make_controller
+from training.env.building_env import BuildingEnv
 
 # A full year at 15 min takes a few minutes on two loaded cores.
 pytestmark = [pytest.mark.slow, pytest.mark.energyplus, pytest.mark.timeout(1800)]
@@ -46,7 +46,7 @@ def rbc_years(tmp_path_factory):
 
 @pytest.mark.parametrize("tph", [1, 4])
 def test_full_year_with_the_rbc(rbc_years, tph):
-    from training.building import DEFAULT_BUILDING
+    from training.env.building import DEFAULT_BUILDING
 
     steps, kwh, violations, root = rbc_years[tph]
     assert steps == 8760
@@ -67,7 +67,7 @@ def test_the_two_fidelities_agree_on_a_year(rbc_years):
     """Same building, weather and controller: sub-hourly simulation changes energy by a few per
     cent (3.7 % on the small office, 4.7 % on the 5Zone) and comfort by tens of per cent at
     most, not by a factor."""
-    from training.building import DEFAULT_BUILDING
+    from training.env.building import DEFAULT_BUILDING
 
     (_, kwh1, viol1, _), (_, kwh4, viol4, _) = rbc_years[1], rbc_years[4]
     assert abs(kwh4 - kwh1) / kwh1 < 0.10

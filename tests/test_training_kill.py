@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from process_helpers import repo_env as _env
-from training.checkpoint import latest_checkpoint
-from training.run_files import read_json
+from training.runs.checkpoint import latest_checkpoint
+from training.runs.run_files import read_json
 
 pytestmark = [pytest.mark.energyplus, pytest.mark.timeout(900)]
 

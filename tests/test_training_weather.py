@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from training.weather import (LEVEL_LOWER, LEVEL_UPPER, base_at, config_to_level, dew_point,
-                              level_to_config, noise_draws, perturb)
+from training.env.weather import (LEVEL_LOWER, LEVEL_UPPER, base_at, config_to_level, dew_point,
+                                  level_to_config, noise_draws, perturb)
 from weatherfit.basefile import base_weather_path
 from weatherfit.epw import read_epw, write_epw
 from weatherfit.variables import EPW_COLUMNS
@@ -109,7 +109,7 @@ def test_sinergym_dict_config_is_accepted(base):
 
 
 def test_the_episode_writer_writes_what_write_epw_writes(base, tmp_path):
-    from training.weather import EpisodeWeatherWriter
+    from training.env.weather import EpisodeWeatherWriter
 
     df, meta = base
     writer = EpisodeWeatherWriter(df, meta)

@@ -1,9 +1,9 @@
 """Command line: ``python -m training simulate --controller rbc --scenario phi0 --days 7``.
 
 ``python -m training --algo activeplr --timesteps T --seed S --out runs/NAME`` (or the
-``train`` subcommand) trains an agent: see :mod:`training.train_command`.
+``train`` subcommand) trains an agent: see :mod:`training.runs.train_command`.
 
-``simulate`` runs a baseline controller in :class:`training.env.BuildingEnv` and prints a
+``simulate`` runs a baseline controller in :class:`training.env.building_env.BuildingEnv` and prints a
 per-day summary (energy, comfort violations, mean PPD while occupied).
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from training.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING
 from weatherfit.cli_args import OneLineParser, day_of_year, refuse, seed_int
 
 
@@ -36,7 +36,7 @@ def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame
     """Run one episode and return one row per agent step (the step info)."""
     from tqdm import tqdm
 
-    from training.rollout import rollout
+    from training.runs.rollout import rollout
 
     with tqdm(total=env.episode_steps, disable=quiet, unit="h", desc=f"{controller.name} episode") as bar:
         played = rollout(controller.act, env, seed=seed, after_reset=controller.reset, on_step=bar.update)
@@ -58,8 +58,8 @@ def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFr
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``python -m training simulate``: one baseline episode, a per-day table and a summary line."""
-    from training.controllers import make_controller
-    from training.env import BuildingEnv
+    from training.env.controllers import make_controller
+    from training.env.building_env import BuildingEnv
 
     config, weather = scenario_setup(args.scenario, args.weather)
     env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
@@ -114,14 +114,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
-    from training.train_command import add_train_parser
+    from training.runs.train_command import add_train_parser
 
     add_train_parser(sub)
-    from training.sweep import add_status_parser, add_sweep_parser
+    from training.runs.sweep import add_status_parser, add_sweep_parser
 
     add_sweep_parser(sub)
     add_status_parser(sub)
-    from training.ascent_probe import add_probe_parser
+    from training.learning.ascent_probe import add_probe_parser
 
     add_probe_parser(sub)
     return parser

@@ -234,7 +234,7 @@ def convert_idf(idf: str | os.PathLike | None = None, cache: str | os.PathLike |
     A fresh (deep-copied) epJSON dict.
     """
     # Imported here: the EnergyPlus library loads only when a model is really needed.
-    from training.simulation import energyplus_api
+    from training.env.simulation import energyplus_api
 
     idf = Path(idf) if idf is not None else packaged_idf()
     data = idf.read_bytes()

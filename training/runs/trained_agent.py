@@ -20,9 +20,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from training import run_files as rf
-from training.normalization import ObservationNormalizer
-from training.policy import MCDropoutPolicy
+from training.runs import run_files as rf
+from training.env.normalization import ObservationNormalizer
+from training.learning.policy import MCDropoutPolicy
 from weatherfit.provenance import read_run
 
 #: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
@@ -95,7 +95,7 @@ def model_source(run_dir: str | Path) -> str:
     FileNotFoundError
         Neither exists.
     """
-    from training.checkpoint import latest_checkpoint
+    from training.runs.checkpoint import latest_checkpoint
 
     run_dir = Path(run_dir)
     info = rf.read_json(run_dir / rf.RUN_JSON)
@@ -189,7 +189,7 @@ def load_agent(run_dir: str | Path, *, checkpoint: bool = False) -> TrainedAgent
                                             run_dir / rf.RUN_JSON)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
     if checkpoint or not zip_path.exists():
-        from training.checkpoint import latest_checkpoint
+        from training.runs.checkpoint import latest_checkpoint
 
         ckpt = latest_checkpoint(run_dir)
         if ckpt is None:

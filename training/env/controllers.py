@@ -4,11 +4,11 @@
   original code called it, plus the paper's occupancy rule: June 1 - September 30
   heating/cooling 26/29 degC, otherwise 20/23.5 degC, and (0, 50) degC - the HVAC off -
   whenever the observed zones (SPACE1-1 for the 5Zone) have no occupants. Its actions are
-  :class:`training.env.Setpoints`, sent to EnergyPlus as they are: the original's RBC
+  :class:`training.env.building_env.Setpoints`, sent to EnergyPlus as they are: the original's RBC
   bypassed the agent's action ranges (heating 26 degC is above the agent's 22.5).
 - :class:`RandomController`: heating ~ U(15, 22.5), cooling ~ U(22.5, 30) degC.
 
-Observations are the raw ones of :class:`training.env.BuildingEnv` (index 0 month,
+Observations are the raw ones of :class:`training.env.building_env.BuildingEnv` (index 0 month,
 1 day, 17 occupants).
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from training.env import COOLING_RANGE, HEATING_RANGE, OBSERVATION_NAMES, Setpoints, setpoints_to_action
+from training.env.building_env import COOLING_RANGE, HEATING_RANGE, OBSERVATION_NAMES, Setpoints, setpoints_to_action
 
 MONTH, DAY, OCCUPANTS = (OBSERVATION_NAMES.index(n) for n in ("month", "day", "occupants"))
 #: (heating, cooling) degC of the RBC.

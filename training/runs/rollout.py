@@ -1,7 +1,7 @@
 """One episode of a policy in an environment: the loop every caller shares.
 
 ``python -m training simulate`` (a baseline's per-step table), the training curve
-(:mod:`training.curve`) and the evaluation harness (:mod:`evaluation.episode`) all
+(:mod:`training.runs.eval_curve`) and the evaluation harness (:mod:`evaluation.episode`) all
 play episodes through :func:`rollout`, as SB3's single ``evaluate_policy`` serves its
 ``EvalCallback``.
 """

@@ -2,7 +2,7 @@
 
 Two ``--resume`` processes (or a second sweep on a run still marked running) would
 write the same checkpoints and CSV rows. :func:`locked_run` wraps
-:func:`training.train.train` so that the second one is refused at once with
+:func:`training.runs.train_run.train` so that the second one is refused at once with
 :class:`weatherfit.locks.FolderBusy`; the kernel releases the lock when the holder
 exits, even on SIGKILL, so a killed run can be resumed immediately.
 """

@@ -34,8 +34,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from training import ascent as asc
-from training.plr import SCORE_FUNCTIONS, PLRBuffer
+from training.learning import ascent as asc
+from training.learning.plr import SCORE_FUNCTIONS, PLRBuffer
 
 ALGORITHMS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 N_LEVEL_DIMS: int = 5
@@ -58,7 +58,7 @@ class LevelChoice:
         that made the level, so they reproduce its μ and window; new levels get their
         own episode's start day from the driver. None: not yet set.
     diagnostics : the ascent's numbers for a level made by uncertainty ascent
-        (:meth:`training.ascent.AscentResult.diagnostics`), else None.
+        (:meth:`training.learning.ascent.AscentResult.diagnostics`), else None.
     """
 
     episode: int

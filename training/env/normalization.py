@@ -155,7 +155,7 @@ def build_normalizer(names: Sequence[str], space: gym.spaces.Box | None = None,
             low[i], high[i] = float(space.low[i]), float(space.high[i])
         else:
             raise ValueError(f"no physical range for observation entry {i} {name!r}: add it to "
-                             "training.normalization.OTHER_RANGES or pass ranges={name: (lo, hi)}")
+                             "training.env.normalization.OTHER_RANGES or pass ranges={name: (lo, hi)}")
         if not high[i] > low[i]:
             raise ValueError(f"empty range [{low[i]}, {high[i]}] for observation entry {name!r}")
     missing = [v.name for v in VARIABLES if v.name not in found]

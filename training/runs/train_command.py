@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from training.building import BUILDINGS, DEFAULT_BUILDING
-from training.curricula import ALGORITHMS, CurriculumConfig
+from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.learning.curricula import ALGORITHMS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
-from training.plr import SCORE_FUNCTIONS
-from training.curve import CURVE_SETS
-from training.train import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
+from training.learning.plr import SCORE_FUNCTIONS
+from training.runs.eval_curve import CURVE_SETS
+from training.runs.train_run import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
 
 
 def _optional_float(text: str) -> float | None:
@@ -69,7 +69,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
                    help="variant label, e.g. gamma0.005 for an ablation; evaluation reports the run as "
                         "<algo>-<label> (default: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.train.PPOConfig)")
+    g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.runs.train_run.PPOConfig)")
     d = PPOConfig()
     for name in ("learning_rate", "clip_range", "gamma", "gae_lambda", "ent_coef", "vf_coef",
                  "kl_coef", "kl_target", "adam_eps"):
@@ -139,8 +139,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
-    from training import run_files as rf
-    from training.train import train
+    from training.runs import run_files as rf
+    from training.runs.train_run import train
     from weatherfit.locks import FolderBusy
     from weatherfit.provenance import read_run
 

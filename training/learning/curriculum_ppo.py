@@ -45,10 +45,10 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from training.callbacks import fire_round_end, fire_update_end
-from training.curricula import LevelChoice, LevelContext, LevelSampler
-from training.normalization import ObservationNormalizer
-from training.plr import trajectory_score
+from training.runs.callbacks import fire_round_end, fire_update_end
+from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
+from training.env.normalization import ObservationNormalizer
+from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
 
 #: SeedSequence stream ids (kept apart from each other and from the env's own streams).
@@ -61,7 +61,7 @@ MAX_CONSECUTIVE_FAILURES = 10
 
 
 def _is_energyplus_error(exc: BaseException) -> bool:
-    from training.simulation import EnergyPlusError
+    from training.env.simulation import EnergyPlusError
 
     return isinstance(exc, EnergyPlusError)
 
@@ -174,7 +174,7 @@ class RoundDriver:
     score_function : PLR score kind.
 
     :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
-    the ``on_round_end`` of its round callbacks (:mod:`training.callbacks`).
+    the ``on_round_end`` of its round callbacks (:mod:`training.runs.callbacks`).
     """
 
     def __init__(self, curriculum: LevelSampler, normalizer: ObservationNormalizer, seed: int,
@@ -363,7 +363,7 @@ class CurriculumPPO(PPO):
 
     ``driver`` (a :class:`RoundDriver`) chooses, hands over and scores each round's
     levels. The run's extras are callbacks passed to ``learn``: every
-    :class:`training.callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
+    :class:`training.runs.callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
     the round is scored and ``on_update_end()`` after its update; one returning False
     stops training before the next round.
 

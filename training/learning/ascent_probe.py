@@ -46,10 +46,10 @@ def probe_run(run_dir: str | Path, gammas: Sequence[float] = PAPER_GAMMAS,
 
 
 def _probe(run_dir: Path, gammas: Sequence[float], seeds: Sequence[int]) -> pd.DataFrame:
-    from training import run_files as rf
-    from training.agent import load_agent
-    from training.ascent import generate_level
-    from training.train import TrainConfig
+    from training.runs import run_files as rf
+    from training.runs.trained_agent import load_agent
+    from training.learning.ascent import generate_level
+    from training.runs.train_run import TrainConfig
 
     info = rf.read_json(run_dir / rf.RUN_JSON)
     agent = load_agent(run_dir, checkpoint=not (run_dir / info.get("model_file", rf.MODEL_ZIP)).exists())

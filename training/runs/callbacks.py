@@ -3,7 +3,7 @@
 SB3's loop (``OnPolicyAlgorithm.learn``) has no event between two rounds of a curriculum:
 after the episodes are scored (levels.csv) and after the PPO update (evaluation,
 checkpoint, stop). :class:`RoundCallback` adds those two events to
-``BaseCallback``; :class:`training.rounds.CurriculumPPO` fires them on every
+``BaseCallback``; :class:`training.learning.curriculum_ppo.CurriculumPPO` fires them on every
 ``RoundCallback`` inside the callback passed to ``learn`` (also inside a
 ``CallbackList``). The rest follows stable-baselines3's ``common/callbacks.py``:
 :class:`CurveEvalCallback` is its ``EvalCallback`` counted in episodes,
@@ -25,15 +25,15 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from training import run_files as rf
-from training.ascent import DIAGNOSTIC_COLUMNS
-from training.checkpoint import save_checkpoint
-from training.curve import EVAL_COLUMNS, evaluate_policy
+from training.runs import run_files as rf
+from training.learning.ascent import DIAGNOSTIC_COLUMNS
+from training.runs.checkpoint import save_checkpoint
+from training.runs.eval_curve import EVAL_COLUMNS, evaluate_policy
 from weatherfit.variables import VARIABLE_NAMES
 
 if TYPE_CHECKING:
-    from training.curricula import LevelSampler
-    from training.rounds import CurriculumPPO, RoundRecord
+    from training.learning.curricula import LevelSampler
+    from training.learning.curriculum_ppo import CurriculumPPO, RoundRecord
 
 #: Characters of an EnergyPlus error kept in levels.csv.
 ERROR_CHARS = 300
@@ -238,7 +238,7 @@ class CurveEvalCallback(RoundCallback):
 # -- checkpoints, the final model, the stop ----------------------------------------------
 
 class RunCheckpointCallback(RoundCallback):
-    """SB3's ``CheckpointCallback`` for a run folder (see :mod:`training.checkpoint`).
+    """SB3's ``CheckpointCallback`` for a run folder (see :mod:`training.runs.checkpoint`).
 
     Checkpoints after the update of every round that crosses a multiple of ``every``
     episodes and of the round at which ``stop`` says to stop; at the end of a finished

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from training.run_files import read_json, write_json
+from training.runs.run_files import read_json, write_json
 from weatherfit.atomic import fsync_tree
 
 CHECKPOINT_DIR = "checkpoints"

@@ -85,7 +85,7 @@ class SweepRun:
 
 def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path, label: str = "") -> list[SweepRun]:
     """The runs of a sweep, ``OUT/<algo>-s<seed>`` (``OUT/<algo>-<label>-s<seed>`` for a variant)."""
-    from training.train import LABEL_PATTERN
+    from training.runs.train_run import LABEL_PATTERN
 
     unknown = [a for a in algos if a not in ALGOS]
     if unknown:
@@ -163,7 +163,7 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
 
     from tqdm import tqdm
 
-    from training.run_lock import lock_path, run_is_locked
+    from training.runs.run_lock import lock_path, run_is_locked
 
     runs = plan(algos, seeds, out, label)
     if label:

@@ -33,7 +33,7 @@ def curve_scenarios(sets: tuple[str, ...] = CURVE_SETS) -> list[Any]:
 def play_episode(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, *, seed: int,
                  options: dict[str, Any]) -> dict[str, float]:
     """One episode with ``act`` (normalised obs -> action); returns reward mean and sum."""
-    from training.rollout import rollout
+    from training.runs.rollout import rollout
 
     rewards = rollout(act, env, seed=seed, options=options).rewards
     return {"reward_mean": float(np.mean(rewards)), "reward_sum": float(np.sum(rewards)),
@@ -68,7 +68,7 @@ def evaluate_policy(model: Any, env: gym.Env, scenarios: list[Any], *, seed: int
             try:
                 reward_mean = play_episode(act, env, seed=seed, options=options)["reward_mean"]
             except Exception as exc:  # EnergyPlus may die on an extreme scenario
-                from training.simulation import EnergyPlusError
+                from training.env.simulation import EnergyPlusError
 
                 if not isinstance(exc, EnergyPlusError):
                     raise

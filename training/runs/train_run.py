@@ -21,12 +21,12 @@ folder gets:
 * ``progress.csv`` — SB3's log (one row per round);
 * ``eval_curve.csv`` — timesteps, episode, scenario, reward_mean every ``eval_every``
   episodes (and at the start and the end);
-* ``checkpoints/latest`` — see :mod:`training.checkpoint`; ``resume=True`` continues
+* ``checkpoints/latest`` — see :mod:`training.runs.checkpoint`; ``resume=True`` continues
   from it bit-for-bit.
 
 Episodes are full years (8760 hourly steps, as in the paper) unless ``episode_days`` asks
 for windows with a start day drawn per episode from the run seed. A PPO rollout is one
-whole episode in each of the ``n_envs`` environments (see :mod:`training.rounds`).
+whole episode in each of the ``n_envs`` environments (see :mod:`training.learning.curriculum_ppo`).
 """
 from __future__ import annotations
 
@@ -48,18 +48,19 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from training import run_files as rf
-from training.building import DEFAULT_BUILDING
-from training.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
-                                EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
-                                RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
-from training.checkpoint import latest_checkpoint, load_checkpoint
-from training.curricula import ALGORITHMS, CurriculumConfig, make_sampler
-from training.normalization import NormalizeObservation, ObservationNormalizer
-from training.policy import MCDropoutPolicy
-from training.rounds import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
-from training.run_lock import locked_run
-from training.curve import CURVE_SETS, curve_scenarios
+from training.runs import run_files as rf
+from training import public_module_name
+from training.env.building import DEFAULT_BUILDING
+from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
+                                     EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
+                                     RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
+from training.runs.checkpoint import latest_checkpoint, load_checkpoint
+from training.learning.curricula import ALGORITHMS, CurriculumConfig, make_sampler
+from training.env.normalization import NormalizeObservation, ObservationNormalizer
+from training.learning.policy import MCDropoutPolicy
+from training.learning.curriculum_ppo import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.runs.run_lock import locked_run
+from training.runs.eval_curve import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
 from weatherfit.provenance import git_commit, package_versions, read_run, sha256_file, write_run
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
@@ -87,7 +88,7 @@ class PPOConfig:
     clipped at 10 (``vf_clip_param``), an adaptive KL penalty (coefficient 0.2,
     target 0.01), advantages standardised over the whole train batch, no gradient
     clipping, Adam with torch's eps. ``update="rllib"`` is that loss
-    (:meth:`training.rounds.CurriculumPPO.train`); ``update="sb3"`` is SB3's own
+    (:meth:`training.learning.curriculum_ppo.CurriculumPPO.train`); ``update="sb3"`` is SB3's own
     ``PPO.train`` (what runs made before this schedule used: their run.json lacks
     ``update`` and reads back as "sb3").
 
@@ -178,7 +179,7 @@ class TrainConfig:
     n_envs : environments; > 1 runs them in subprocesses (default 3: with full years,
         3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
-    building : ``training.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
+    building : ``training.env.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
     eval_every : training-curve evaluation every this many episodes (0 = never).
     eval_sets : scenario sets of the training curve ("phi0", "extreme"; default both, the
         paper's Fig. 3); ("phi0",) makes each evaluation one episode instead of six.
@@ -222,7 +223,7 @@ class TrainConfig:
             raise ValueError(f"--episode-days must be 1..365, got {self.episode_days}")
         if self.n_envs < 1:
             raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
-        from training.building import BUILDINGS
+        from training.env.building import BUILDINGS
 
         if self.building not in BUILDINGS:
             raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
@@ -269,15 +270,15 @@ class TrainConfig:
 # -- environments ----------------------------------------------------------------------
 
 def default_env_factory(**kwargs: Any) -> gym.Env:
-    """The real environment: ``training.env.BuildingEnv(**kwargs)``."""
-    from training.env import BuildingEnv
+    """The real environment: ``training.env.building_env.BuildingEnv(**kwargs)``."""
+    from training.env.building_env import BuildingEnv
 
     return BuildingEnv(**kwargs)
 
 
 def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]) -> gym.Env:
     # Monitor outermost so SB3 sees episode returns; ExplicitLevelReset inside it so
-    # the VecEnv's automatic reset becomes a no-op (see training.rounds).
+    # the VecEnv's automatic reset becomes a no-op (see training.learning.curriculum_ppo).
     return Monitor(ExplicitLevelReset(NormalizeObservation(env_factory(**env_kwargs))))
 
 
@@ -299,7 +300,7 @@ def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]
 
 def _window_level_fn(base_config: np.ndarray, weather_path: Path) -> Callable[[int], np.ndarray]:
     """Start day -> φ0 of that window: the level the base configuration implies there."""
-    from training.weather import base_at, config_to_level
+    from training.env.weather import base_at, config_to_level
     from weatherfit.epw import read_epw
 
     df, _ = read_epw(weather_path)
@@ -312,7 +313,7 @@ def _window_level_fn(base_config: np.ndarray, weather_path: Path) -> Callable[[i
 
 def _calendar_fn(base_day_of_week: float) -> Callable[[int], tuple[float, ...]]:
     """Start day -> calendar entries of its first observation (dated the hour before)."""
-    from training.building import day_of_year_to_date
+    from training.env.building import day_of_year_to_date
 
     def fn(day: int) -> tuple[float, ...]:
         prev = (int(day) - 2) % DAYS_PER_YEAR + 1
@@ -325,7 +326,7 @@ def _calendar_fn(base_day_of_week: float) -> Callable[[int], tuple[float, ...]]:
 
 def _base_reset(env: gym.Env) -> tuple[np.ndarray, dict[str, Any]]:
     """The base environment's first observation (Jan 1); retried on EnergyPlus failures."""
-    from training.simulation import EnergyPlusError
+    from training.env.simulation import EnergyPlusError
 
     errors = []
     for k in range(BASE_RESET_TRIES):
@@ -352,7 +353,8 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
         "update": model.update, "vf_loss_clip": model.vf_loss_clip, "kl_coef": model.kl_coef_init,
         "kl_target": model.kl_target,
         "stats_window_size": model._stats_window_size, "device": str(model.device),
-        "policy_class": f"{type(pol).__module__}.{type(pol).__name__}",
+        # Under the path every committed run.json records (the policy's module moved since).
+        "policy_class": f"{public_module_name(type(pol).__module__)}.{type(pol).__name__}",
         "optimizer_class": f"{type(pol.optimizer).__module__}.{type(pol.optimizer).__name__}",
         "optimizer_kwargs": dict(pol.optimizer_kwargs),
         "ortho_init": pol.ortho_init, "log_std_init": pol.log_std_init,

@@ -1,14 +1,14 @@
 """``BuildingEnv``: a Gymnasium environment on the real EnergyPlus engine.
 
-The building is one of :data:`training.building.BUILDINGS` (default ``"5zone"``,
+The building is one of :data:`training.env.building.BUILDINGS` (default ``"5zone"``,
 Sinergym's 5ZoneAutoDXVAV, the paper's; ``"small_office"`` the DOE small office), sized
 for the base weather (Tucson); each episode runs EnergyPlus on the base EPW (or
-``weather_path``) plus OU noise drawn from the reset seed (:mod:`training.weather`).
+``weather_path``) plus OU noise drawn from the reset seed (:mod:`training.env.weather`).
 
 Observation: ``Box`` of 20 raw physical values (:data:`OBSERVATION_NAMES`,
 :data:`OBSERVATION_UNITS`): the calendar, then the 16 variables of Sinergym 2.1.3's 5Zone
 environment (the original code's). Zone entries describe the building's observed zones
-(:attr:`training.building.Building.observed_zones`: SPACE1-1 for the 5Zone, as in the
+(:attr:`training.env.building.Building.observed_zones`: SPACE1-1 for the 5Zone, as in the
 original; the floor-area mean of all five zones for the small office), PPD is weighted by
 occupants, the occupant count is summed.
 
@@ -55,7 +55,7 @@ Sinergym's RBC5Zone sends raw setpoints, e.g. (0, 50) degC to switch the HVAC of
 Heating is always clamped to <= cooling (EnergyPlus dies on heating > cooling). The
 agent acts hourly; at 4 time steps per hour an action is held for 4 time steps.
 
-Reward (:class:`training.reward.Reward`, the paper's): energy term + comfort term, the
+Reward (:class:`training.env.reward.Reward`, the paper's): energy term + comfort term, the
 comfort term on the observed zones' PPD and occupancy (``comfort="building"``: the
 occupant-weighted PPD of every conditioned zone and the building's occupants); at 4
 steps per hour the hourly reward is the mean of the sub-step rewards
@@ -90,11 +90,11 @@ from collections.abc import Callable, Mapping, Sequence
 import gymnasium as gym
 import numpy as np
 
-from training.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, design_conditions,
-                               get_building, load_model, people_by_zone, prepare_model, write_model)
-from training.reward import POWER_SOURCES, Reward
-from training.simulation import Actuator, EnergyPlusError, Sensor, Simulation
-from training.weather import EpisodeWeatherWriter, base_at, config_to_level, level_to_config, perturb
+from training.env.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, design_conditions,
+                                   get_building, load_model, people_by_zone, prepare_model, write_model)
+from training.env.reward import POWER_SOURCES, Reward
+from training.env.simulation import Actuator, EnergyPlusError, Sensor, Simulation
+from training.env.weather import EpisodeWeatherWriter, base_at, config_to_level, level_to_config, perturb
 from weatherfit.epw import read_epw
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
@@ -226,7 +226,7 @@ class BuildingEnv(gym.Env):
     raw_setpoints : actions are (heating, cooling) in degC instead of [-1, 1].
     base_weather_path : EPW whose design conditions size the HVAC (``None`` = the base EPW).
     building : ``"5zone"`` (default, the paper's) or ``"small_office"``
-        (:data:`training.building.BUILDINGS`).
+        (:data:`training.env.building.BUILDINGS`).
     comfort : ``"zone"`` (the observed zones' PPD and occupants, the paper's) or
         ``"building"`` (occupant-weighted PPD of every conditioned zone).
     """
