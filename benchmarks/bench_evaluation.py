@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from evaluation.agents import resolve_agents  # noqa: E402
 from evaluation.executors import LocalExecutor, RayExecutor  # noqa: E402
+from evaluation.episode import EpisodeSettings  # noqa: E402
 from evaluation.runner import run_evaluation  # noqa: E402
 from weatherfit.scenarios import load_scenarios  # noqa: E402
 
@@ -42,7 +43,8 @@ def timed(out: Path, executor, args: argparse.Namespace) -> tuple[float, pd.Data
     phi0 = load_scenarios(("phi0",))[0]
     t0 = time.perf_counter()
     s = run_evaluation(out, resolve_agents(["rbc"]), [phi0], [args.fidelity], list(range(args.episodes)),
-                       episode_days=args.episode_days, start_day=args.start_day, executor=executor, quiet=True)
+                       settings=EpisodeSettings(episode_days=args.episode_days, start_day=args.start_day),
+                       executor=executor, quiet=True)
     wall = time.perf_counter() - t0
     if s.any_failed:
         raise SystemExit(f"episodes failed in {out}: {s.results['error'].dropna().unique()[:3]}")

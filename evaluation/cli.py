@@ -118,6 +118,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """Run ``python -m evaluation run`` from the parsed flags; returns the exit code."""
     from evaluation.agents import resolve_agents
     from evaluation.executors import DEFAULT_TASKS_PER_WORKER, make_executor
+    from evaluation.episode import EpisodeSettings
     from evaluation.runner import run_evaluation
 
     if args.start_day is not None and args.episode_days is None:
@@ -127,11 +128,12 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     executor = make_executor(args.executor, workers=args.workers, address=args.address,
                              tasks_per_worker=args.tasks_per_worker or DEFAULT_TASKS_PER_WORKER)
     summary = run_evaluation(
-        args.out, agents, scenarios, args.fidelity, args.seeds, episode_days=args.episode_days,
-        start_day=args.start_day, weather=args.weather, reward_aggregation=args.reward_aggregation,
-        actions=args.actions, traces=args.traces, building=args.building, retry_failed=args.retry_failed,
-        executor=executor,
-        quiet=args.quiet, argv=argv, episode_timeout=args.episode_timeout,
+        args.out, agents, scenarios, args.fidelity, args.seeds,
+        settings=EpisodeSettings(episode_days=args.episode_days, start_day=args.start_day, weather=args.weather,
+                                 reward_aggregation=args.reward_aggregation, actions=args.actions,
+                                 traces=args.traces, building=args.building),
+        retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
+        episode_timeout=args.episode_timeout,
     )
     n_failed = int((summary.results["status"] == "failed").sum()) if len(summary.results) else 0
     if not args.quiet:

@@ -34,17 +34,11 @@ TIMEOUT_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
-class EpisodeTask:
-    """Everything a worker needs to run one episode (picklable, no open resources).
+class EpisodeSettings:
+    """How the episodes of an evaluation are played: the same for every one of its tasks.
 
     Attributes
     ----------
-    agent : AgentSpec
-    scenario : weatherfit.scenarios.Scenario
-        Carries the (5, 3) OU config, the EPW to perturb, set name and station info.
-    fidelity : {"1h", "15min"}
-    eval_seed : int
-        Reset seed: the OU noise realisation (common to all agents).
     episode_days : int or None
         None = full year.
     start_day : int or None
@@ -63,10 +57,6 @@ class EpisodeTask:
         building (its manifest records which and refuses another).
     """
 
-    agent: AgentSpec
-    scenario: Any
-    fidelity: str
-    eval_seed: int
     episode_days: int | None = None
     start_day: int | None = None
     weather: str = "ou"
@@ -74,6 +64,32 @@ class EpisodeTask:
     actions: str = "deterministic"
     traces: bool = False
     building: str = DEFAULT_BUILDING
+
+
+#: The paper's settings: full-year episodes, OU weather, deterministic actions, the 15 min mean.
+DEFAULT_SETTINGS = EpisodeSettings()
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeTask(EpisodeSettings):
+    """Everything a worker needs to run one episode (picklable, no open resources).
+
+    The episode settings are the :class:`EpisodeSettings` fields; the task adds:
+
+    Attributes
+    ----------
+    agent : AgentSpec
+    scenario : weatherfit.scenarios.Scenario
+        Carries the (5, 3) OU config, the EPW to perturb, set name and station info.
+    fidelity : {"1h", "15min"}
+    eval_seed : int
+        Reset seed: the OU noise realisation (common to all agents).
+    """
+
+    agent: AgentSpec
+    scenario: Any
+    fidelity: str
+    eval_seed: int
 
     def __post_init__(self) -> None:
         if self.fidelity not in FIDELITIES:

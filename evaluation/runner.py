@@ -13,7 +13,7 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,12 +21,11 @@ import pandas as pd
 
 from evaluation.agents import AgentSpec
 from evaluation.schema import FIDELITIES
-from evaluation.episode import (EpisodeResult, EpisodeTask, default_timeout, failed_result,
-                                run_episode)
+from evaluation.episode import (DEFAULT_SETTINGS, EpisodeResult, EpisodeSettings, EpisodeTask,
+                                default_timeout, failed_result, run_episode)
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
-from training.env.building import DEFAULT_BUILDING
 
 LOCK_NAME = ".lock"
 #: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
@@ -38,13 +37,7 @@ def plan_tasks(
     scenarios: Sequence[Any],
     fidelities: Sequence[str],
     seeds: Sequence[int],
-    episode_days: int | None = None,
-    start_day: int | None = None,
-    weather: str = "ou",
-    reward_aggregation: str = "mean",
-    traces: bool = False,
-    building: str = DEFAULT_BUILDING,
-    actions: str = "deterministic",
+    settings: EpisodeSettings = DEFAULT_SETTINGS,
 ) -> list[EpisodeTask]:
     """Every (agent, scenario, fidelity, seed) episode, in execution order.
 
@@ -54,8 +47,8 @@ def plan_tasks(
     scenarios : weatherfit.scenarios.Scenario list (unique names)
     fidelities : subset of ``("1h", "15min")``
     seeds : evaluation seeds
-    episode_days, start_day, weather, reward_aggregation, traces, building, actions
-        See :class:`evaluation.episode.EpisodeTask`.
+    settings : EpisodeSettings
+        How every episode is played (:class:`evaluation.episode.EpisodeSettings`).
 
     Returns
     -------
@@ -68,6 +61,7 @@ def plan_tasks(
             raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
     from training.env.building import BUILDINGS
 
+    building = settings.building
     if building not in BUILDINGS:
         raise ValueError(f"unknown building {building!r}; choose from {sorted(BUILDINGS)}")
     for a in agents:
@@ -79,9 +73,7 @@ def plan_tasks(
     if dupes:
         raise ValueError(f"scenario names must be unique, repeated: {dupes}")
     tasks = [
-        EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), episode_days=episode_days,
-                    start_day=start_day, weather=weather, reward_aggregation=reward_aggregation, traces=traces,
-                    building=building, actions=actions)
+        EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), **asdict(settings))
         for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
         for s in scenarios
         for seed in dict.fromkeys(seeds)
@@ -149,13 +141,7 @@ def run_evaluation(
     fidelities: Sequence[str] = ("1h", "15min"),
     seeds: Sequence[int] = (0,),
     *,
-    episode_days: int | None = None,
-    start_day: int | None = None,
-    weather: str = "ou",
-    reward_aggregation: str = "mean",
-    actions: str = "deterministic",
-    traces: bool = False,
-    building: str = DEFAULT_BUILDING,
+    settings: EpisodeSettings = DEFAULT_SETTINGS,
     retry_failed: bool = False,
     executor: LocalExecutor | RayExecutor | None = None,
     quiet: bool = False,
@@ -169,10 +155,10 @@ def run_evaluation(
     ----------
     out : path
         ``results/NAME``.
-    agents, scenarios, fidelities, seeds, episode_days, start_day, weather
+    agents, scenarios, fidelities, seeds
         The plan (see :func:`plan_tasks`).
-    reward_aggregation, actions, traces, building
-        The plan's episode settings (see :func:`plan_tasks`).
+    settings : EpisodeSettings
+        How every episode is played (:class:`evaluation.episode.EpisodeSettings`).
     retry_failed : bool
         Also rerun the episodes recorded as failed.
     executor : LocalExecutor or RayExecutor, optional
@@ -197,9 +183,8 @@ def run_evaluation(
     store = ResultStore(out)
     store.root.mkdir(parents=True, exist_ok=True)
     with _exclusive(store.root / LOCK_NAME):
-        return _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                           reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                           episode_timeout, actions)
+        return _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor,
+                           quiet, episode_fn, argv, episode_timeout)
 
 
 @contextlib.contextmanager
@@ -217,27 +202,28 @@ def _exclusive(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                reward_aggregation, traces, building, retry_failed, executor, quiet, episode_fn, argv,
-                episode_timeout=None, actions="deterministic") -> RunSummary:
+def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor, quiet,
+                episode_fn, argv, episode_timeout=None) -> RunSummary:
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
-    tasks = plan_tasks(agents, scenarios, fidelities, seeds, episode_days, start_day, weather,
-                       reward_aggregation, traces, building, actions)
+    tasks = plan_tasks(agents, scenarios, fidelities, seeds, settings)
     existing = read_manifest(store)
-    check_compatible(existing, agents, scenarios, building)
+    check_compatible(existing, agents, scenarios, settings.building)
     todo = todo_tasks(store, tasks, retry_failed=retry_failed)
     executor = executor or LocalExecutor()
-    settings = {"fidelities": list(fidelities), "seeds": [int(s) for s in seeds], "episode_days": episode_days,
-                "start_day": start_day, "weather": weather, "reward_aggregation": reward_aggregation,
-                "actions": actions, "traces": traces, "retry_failed": retry_failed, "building": building}
+    # The manifest's settings, in the order it has always recorded them.
+    recorded = {"fidelities": list(fidelities), "seeds": [int(x) for x in seeds],
+                "episode_days": settings.episode_days, "start_day": settings.start_day,
+                "weather": settings.weather, "reward_aggregation": settings.reward_aggregation,
+                "actions": settings.actions, "traces": settings.traces, "retry_failed": retry_failed,
+                "building": settings.building}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),
                   "workers": getattr(executor, "workers", None), "planned": len(tasks),
                   "to_run": len(todo)}
-    manifest = write_manifest(store, existing, agents, scenarios, settings, invocation)
+    manifest = write_manifest(store, existing, agents, scenarios, recorded, invocation)
 
     n_ok = n_failed = 0
     if todo:
@@ -272,6 +258,6 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, episode_days, s
     invocation.update(end_time=now_iso(), wall_time_s=wall, ran=n_ok + n_failed, ok=n_ok, failed=n_failed,
                       episodes_ok=int((df["status"] == "ok").sum()),
                       episodes_failed=int((df["status"] == "failed").sum()))
-    manifest = write_manifest(store, manifest, agents, scenarios, settings, invocation)
+    manifest = write_manifest(store, manifest, agents, scenarios, recorded, invocation)
     return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), ran=n_ok + n_failed, ok=n_ok,
                       failed=n_failed, wall_time_s=wall, results=df, manifest=manifest)

@@ -15,6 +15,7 @@ from process_helpers import alive as _alive
 from _evaluation_fakes import fake_episode
 from evaluation.agents import AgentSpec
 from evaluation.executors import LocalExecutor
+from evaluation.episode import EpisodeSettings
 from evaluation.runner import run_evaluation
 from weatherfit.scenarios import load_scenarios
 
@@ -36,7 +37,7 @@ def test_a_hung_episode_times_out_and_its_worker_is_replaced(tmp_path, scen, mon
     monkeypatch.setenv("EVAL_FAKE_PIDS", str(pids))  # spawned workers inherit it
     t0 = time.monotonic()
     s = run_evaluation(tmp_path / "res", [RBC, RANDOM], [scen["hang"], scen["phi0"]], ["1h"], [0, 1],
-                       episode_days=1, executor=LocalExecutor(workers=2), quiet=True,
+                       settings=EpisodeSettings(episode_days=1), executor=LocalExecutor(workers=2), quiet=True,
                        episode_fn=fake_episode, episode_timeout=2.0)
     wall = time.monotonic() - t0
     df = s.results.set_index("scenario")
@@ -58,7 +59,7 @@ def test_a_worker_whose_engine_would_not_stop_is_replaced(tmp_path, scen, monkey
     pids.mkdir()
     monkeypatch.setenv("EVAL_FAKE_PIDS", str(pids))
     s = run_evaluation(tmp_path / "res", [RBC], [scen["stuck"], scen["phi0"]], ["1h"], [0, 1, 2],
-                       episode_days=1, executor=LocalExecutor(workers=1), quiet=True,
+                       settings=EpisodeSettings(episode_days=1), executor=LocalExecutor(workers=1), quiet=True,
                        episode_fn=fake_episode)
     df = s.results.set_index("scenario")
     assert (df.loc["stuck", "status"] == "failed").all()
@@ -93,8 +94,8 @@ def test_ray_cancels_a_hung_episode(tmp_path, scen, monkeypatch):
                                        "PYTHONPATH": os.pathsep.join([str(TESTS.parent), str(TESTS)])}})
     try:
         s = run_evaluation(tmp_path / "res", [RBC], [scen["hang"], scen["phi0"]], ["1h"], [0],
-                           episode_days=1, executor=RayExecutor(startup_grace_s=15.0), quiet=True,
-                           episode_fn=fake_episode, episode_timeout=3.0)
+                           settings=EpisodeSettings(episode_days=1), executor=RayExecutor(startup_grace_s=15.0),
+                           quiet=True, episode_fn=fake_episode, episode_timeout=3.0)
     finally:
         ray.shutdown()
     df = s.results.set_index("scenario")

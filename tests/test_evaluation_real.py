@@ -23,6 +23,7 @@ import pytest
 from evaluation.agents import resolve_agents
 from evaluation.analysis import load_results, relative_improvement, sim2real_drop
 from evaluation.executors import LocalExecutor, RayExecutor
+from evaluation.episode import EpisodeSettings
 from evaluation.runner import run_evaluation
 from prerequisites import require
 from process_watch import DescendantWatch
@@ -107,7 +108,7 @@ def test_real_ray_gives_the_same_metrics(local_run, tmp_path):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         s = run_evaluation(tmp_path / "ray", agents, [sc["phi0"], sc["cold_snap"]], ["1h", "15min"], [3],
-                           episode_days=2, start_day=10, executor=RayExecutor(), quiet=True)
+                           settings=EpisodeSettings(episode_days=2, start_day=10), executor=RayExecutor(), quiet=True)
     finally:
         ray.shutdown()
     remote = s.results
@@ -124,8 +125,9 @@ def test_failing_episode_is_recorded_and_others_go_on(tmp_path):
     bad = write_epw(df, meta, tmp_path / "broken.epw")
     broken = dataclasses.replace(phi0, name="broken_weather", weather=bad)
     agents = resolve_agents(["rbc"])
-    s = run_evaluation(tmp_path / "res", agents, [broken, phi0], ["1h"], [0], episode_days=1, start_day=100,
-                       executor=LocalExecutor(workers=2), quiet=True)
+    s = run_evaluation(tmp_path / "res", agents, [broken, phi0], ["1h"], [0],
+                       settings=EpisodeSettings(episode_days=1, start_day=100), executor=LocalExecutor(workers=2),
+                       quiet=True)
     r = s.results.set_index("scenario")
     assert s.any_failed and (s.ok, s.failed) == (1, 1)
     assert r.loc["phi0", "status"] == "ok" and r.loc["phi0", "steps"] == 24
@@ -204,7 +206,7 @@ def test_trained_run_folder_is_evaluated(tmp_path):
     agents = resolve_agents([str(run), "rbc"])
     assert (agents[0].name, agents[0].algo, agents[0].train_seed) == ("vanilla-s0", "vanilla", 0)
     phi0 = load_scenarios(("phi0",))[0]
-    kw = dict(episode_days=1, start_day=10, quiet=True)
+    kw = dict(settings=EpisodeSettings(episode_days=1, start_day=10), quiet=True)
     s = run_evaluation(tmp_path / "res", agents, [phi0], ["1h"], [0], executor=LocalExecutor(workers=1), **kw)
     assert not s.any_failed and s.ok == 2
     df = s.results

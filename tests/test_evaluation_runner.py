@@ -25,11 +25,15 @@ from evaluation.agents import AgentSpec, resolve_agent, resolve_agents
 from evaluation.analysis import load_results
 from evaluation.executors import LocalExecutor
 from evaluation.manifest import ManifestMismatch
+from evaluation.episode import EpisodeSettings
 from evaluation.runner import plan_tasks, run_evaluation
 from weatherfit.scenarios import load_scenarios
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
+#: One-day episodes (the fake episode's 24 hourly steps), with and without traces.
+DAY = EpisodeSettings(episode_days=1)
+DAY_TRACES = EpisodeSettings(episode_days=1, traces=True)
 RBC, RANDOM = AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)
 
 
@@ -47,7 +51,8 @@ def pool():
 
 
 def test_plan_order_and_keys(scen):
-    tasks = plan_tasks([RBC, RANDOM], [scen["phi0"], scen["drought"]], ["1h", "15min"], [0, 1], episode_days=2)
+    tasks = plan_tasks([RBC, RANDOM], [scen["phi0"], scen["drought"]], ["1h", "15min"], [0, 1],
+                       EpisodeSettings(episode_days=2))
     assert len(tasks) == 16 and len({t.key for t in tasks}) == 16
     assert [t.fidelity for t in tasks[:8]] == ["15min"] * 8  # slow ones first
     assert [t.agent.name for t in tasks[:2]] == ["rbc", "random"]  # paired episodes adjacent
@@ -56,13 +61,13 @@ def test_plan_order_and_keys(scen):
     with pytest.raises(ValueError, match="unique"):
         plan_tasks([RBC], [scen["phi0"], scen["phi0"]], ["1h"], [0])
     with pytest.raises(ValueError, match="episode_days"):
-        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], episode_days=400)
+        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], EpisodeSettings(episode_days=400))
 
 
 def test_run_resume_failures_retry_and_manifest(tmp_path, scen, pool):
     out = tmp_path / "res"
     args = dict(agents=[RBC, RANDOM], scenarios=[scen["phi0"], scen["broken"], scen["drought"]],
-                fidelities=["1h", "15min"], seeds=[0, 1], episode_days=1, executor=pool, quiet=True,
+                fidelities=["1h", "15min"], seeds=[0, 1], settings=DAY, executor=pool, quiet=True,
                 episode_fn=fake_episode)
     s1 = run_evaluation(out, **args)
     assert (s1.planned, s1.skipped, s1.ran, s1.failed) == (24, 0, 24, 8)
@@ -109,7 +114,7 @@ def test_retry_succeeds_and_replaces_failure(tmp_path, scen, pool, monkeypatch):
     out, marker = tmp_path / "res", tmp_path / "still-broken"
     marker.touch()
     monkeypatch.setenv("EVAL_FAKE_FLAKY", str(marker))
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     flaky = dataclasses.replace(scen["phi0"], name="flaky")
     s1 = run_evaluation(out, [RBC], [flaky, scen["phi0"]], **kw)
     assert (s1.ok, s1.failed) == (1, 1) and len(list((out / "errors").glob("*.txt"))) == 1
@@ -128,13 +133,13 @@ def test_concurrent_runs_into_one_folder_are_refused(tmp_path, scen, pool):
     with open(out / ".lock", "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running evaluation would
         with pytest.raises(ValueError, match="another evaluation is writing"):
-            run_evaluation(out, [RBC], [scen["phi0"]], ["1h"], [0], episode_days=1, executor=pool, quiet=True,
+            run_evaluation(out, [RBC], [scen["phi0"]], ["1h"], [0], settings=DAY, executor=pool, quiet=True,
                            episode_fn=fake_episode)
     assert not (out / "episodes").exists()
 
 
 def test_common_random_numbers_and_determinism(tmp_path, scen, pool):
-    kw = dict(fidelities=["1h"], seeds=[0, 1], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0, 1], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     a = run_evaluation(tmp_path / "a", [RBC, RANDOM], [scen["phi0"], scen["cold_snap"]], **kw).results
     b = run_evaluation(tmp_path / "b", [RBC, RANDOM], [scen["phi0"], scen["cold_snap"]],
                        **{**kw, "executor": LocalExecutor(workers=1)}).results
@@ -148,7 +153,7 @@ def test_common_random_numbers_and_determinism(tmp_path, scen, pool):
 
 def test_worker_crash_is_isolated(tmp_path, scen, pool):
     s = run_evaluation(tmp_path / "res", [RBC, RANDOM], [scen["crash"], scen["phi0"]], ["1h"], [0, 1],
-                       episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+                       settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     df = s.results.set_index(["scenario"])
     assert (df.loc["crash", "status"] == "failed").all()
     assert df.loc["crash", "error"].str.contains("WorkerDied").all()
@@ -157,15 +162,15 @@ def test_worker_crash_is_isolated(tmp_path, scen, pool):
 
 def test_traces_written_and_requested_later(tmp_path, scen, pool):
     out = tmp_path / "res"
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     run_evaluation(out, [RBC], [scen["phi0"]], **kw)
     assert not (out / "traces").exists()
-    s = run_evaluation(out, [RBC], [scen["phi0"]], **kw, traces=True)
+    s = run_evaluation(out, [RBC], [scen["phi0"]], **dict(kw, settings=DAY_TRACES))
     assert s.ran == 1  # rerun to get the traces asked for this time
     (trace,) = (out / "traces").glob("*.parquet")
     t = pd.read_parquet(trace)
     assert len(t) == 24 and t["reward"].mean() == pytest.approx(s.results["reward_mean"].item())
-    assert run_evaluation(out, [RBC], [scen["phi0"]], **kw, traces=True).ran == 0
+    assert run_evaluation(out, [RBC], [scen["phi0"]], **dict(kw, settings=DAY_TRACES)).ran == 0
 
 
 def test_agent_specs(tmp_path):
@@ -193,7 +198,7 @@ def test_changed_agent_is_refused(tmp_path, scen, pool):
     run = tmp_path / "runs" / "ppo_s0"
     run.mkdir(parents=True)
     (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": {"building": "5zone"}}))
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
     assert json.loads((tmp_path / "res" / "manifest.json").read_text())["settings"]["building"] == "5zone"
     (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True,
@@ -203,8 +208,9 @@ def test_changed_agent_is_refused(tmp_path, scen, pool):
 
 
 def test_one_building_per_results_folder_and_agents_keep_theirs(tmp_path, scen, pool):
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
-    run_evaluation(tmp_path / "res", [RBC], [scen["phi0"]], building="small_office", **kw)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
+    run_evaluation(tmp_path / "res", [RBC], [scen["phi0"]],
+                   **dict(kw, settings=EpisodeSettings(episode_days=1, building="small_office")))
     with pytest.raises(ManifestMismatch, match="ran on the small_office building, not 5zone"):
         run_evaluation(tmp_path / "res", [RBC], [scen["phi0"]], **kw)
     old = tmp_path / "runs" / "old_s0"  # a run from before the option: the small office
@@ -213,7 +219,7 @@ def test_one_building_per_results_folder_and_agents_keep_theirs(tmp_path, scen, 
     assert resolve_agent(str(old)).building == "small_office"
     with pytest.raises(ValueError, match="trained on the small_office building; evaluate it with --building"):
         plan_tasks([resolve_agent(str(old))], [scen["phi0"]], ["1h"], [0])
-    assert plan_tasks([resolve_agent(str(old))], [scen["phi0"]], ["1h"], [0], building="small_office")
+    assert plan_tasks([resolve_agent(str(old))], [scen["phi0"]], ["1h"], [0], EpisodeSettings(building="small_office"))
 
 
 def _alive(pid: int) -> bool:
@@ -235,12 +241,13 @@ def test_kill_and_resume_subprocess(tmp_path):
         from _evaluation_fakes import fake_episode
         from evaluation.agents import AgentSpec
         from evaluation.executors import LocalExecutor
+        from evaluation.episode import EpisodeSettings
         from evaluation.runner import run_evaluation
         from weatherfit.scenarios import load_scenarios
         if __name__ == "__main__":
             sc = load_scenarios(("phi0", "extreme"))
             agents = [AgentSpec("rbc", "rbc", None), AgentSpec("random", "random", None)]
-            s = run_evaluation({str(out)!r}, agents, sc, ["1h"], [0], episode_days=1,
+            s = run_evaluation({str(out)!r}, agents, sc, ["1h"], [0], settings=EpisodeSettings(episode_days=1),
                                executor=LocalExecutor(workers=2), quiet=True, episode_fn=fake_episode)
             print("RAN", s.ran, "SKIPPED", s.skipped)
     """))
@@ -279,27 +286,28 @@ def test_a_station_under_ou_and_real_weather_shares_one_results_folder(tmp_path,
     still refused."""
     ou = load_scenarios(("us120",), weather="ou")[:2]
     real = load_scenarios(("us120",), weather="real")[:2]
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     out = tmp_path / "r"
     run_evaluation(out, [RBC], ou, **kw)
-    s = run_evaluation(out, [RBC], real, weather="real", **kw)
+    s = run_evaluation(out, [RBC], real, **dict(kw, settings=EpisodeSettings(episode_days=1, weather="real")))
     assert s.ran == 2 and len(load_results(out)) == 4
     m = json.loads((out / "manifest.json").read_text())
     assert {f"{x.name} [real]" for x in real} <= set(m["scenarios"]) and {x.name for x in ou} <= set(m["scenarios"])
     moved = dataclasses.replace(real[0], weather=ou[0].weather)
     with pytest.raises(ManifestMismatch, match=r"\[real\]' changed"):
-        run_evaluation(out, [RBC], [moved], weather="real", **kw)
+        run_evaluation(out, [RBC], [moved], **dict(kw, settings=EpisodeSettings(episode_days=1, weather="real")))
 
 
 def test_actions_mode_is_a_key_and_recorded(tmp_path, scen, pool):
-    kw = dict(fidelities=["1h"], seeds=[0], episode_days=1, executor=pool, quiet=True, episode_fn=fake_episode)
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     out = tmp_path / "r"
     run_evaluation(out, [RBC], [scen["phi0"]], **kw)
-    s = run_evaluation(out, [RBC], [scen["phi0"]], actions="stochastic", **kw)
+    s = run_evaluation(out, [RBC], [scen["phi0"]],
+                       **dict(kw, settings=EpisodeSettings(episode_days=1, actions="stochastic")))
     assert s.ran == 1  # another episode, not the deterministic one again
     df = load_results(out)
     assert sorted(df["actions"]) == ["deterministic", "stochastic"]
     m = json.loads((out / "manifest.json").read_text())
     assert [i["settings"]["actions"] for i in m["invocations"]] == ["deterministic", "stochastic"]
     with pytest.raises(ValueError, match="actions must be one of"):
-        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], actions="greedy")
+        plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], EpisodeSettings(actions="greedy"))
