@@ -57,6 +57,8 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
     assert (hp["batch_size"], hp["gae_lambda"], hp["vf_coef"], hp["vf_loss_clip"], hp["kl_coef"],
             hp["kl_target"], hp["update"], hp["max_grad_norm"]) == (48, 1.0, 1.0, 10.0, 0.2, 0.01, "rllib", None)
     assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
+    # The policy under the path every committed run.json records, though its module moved.
+    assert hp["policy_class"] == "training.policy.MCDropoutPolicy"
     rows = read_csv(out / "levels.csv")
     # DR's extreme levels can kill EnergyPlus: such rounds are logged and redone
     assert all(r["status"] == "ok" or (algo in ("dr", "rplr") and r["status"] == "failed") for r in rows)
