@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from training.agent import load_agent
-from training.curricula import ALGORITHMS
-from training.rounds import CurriculumPPO
-from training.train import TrainConfig, train
+from training.runs.trained_agent import load_agent
+from training.learning.curricula import ALGORITHMS
+from training.learning.curriculum_ppo import CurriculumPPO
+from training.runs.train_run import TrainConfig, train
 
 pytestmark = pytest.mark.energyplus
 
@@ -21,8 +21,8 @@ SOURCES = {"vanilla": {"base"}, "dr": {"uniform"}, "rplr": {"uniform", "replay"}
 @pytest.fixture(scope="module")
 def real_observations():
     """Raw observations from a real episode (RBC actions), 12 hours of July."""
-    from training.controllers import make_controller
-    from training.env import BuildingEnv
+    from training.env.controllers import make_controller
+    from training.env.building_env import BuildingEnv
 
     env = BuildingEnv(episode_days=1)
     ctl = make_controller("rbc")
@@ -57,6 +57,8 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
     assert (hp["batch_size"], hp["gae_lambda"], hp["vf_coef"], hp["vf_loss_clip"], hp["kl_coef"],
             hp["kl_target"], hp["update"], hp["max_grad_norm"]) == (48, 1.0, 1.0, 10.0, 0.2, 0.01, "rllib", None)
     assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
+    # The policy under the path every committed run.json records, though its module moved.
+    assert hp["policy_class"] == "training.policy.MCDropoutPolicy"
     rows = read_csv(out / "levels.csv")
     # DR's extreme levels can kill EnergyPlus: such rounds are logged and redone
     assert all(r["status"] == "ok" or (algo in ("dr", "rplr") and r["status"] == "failed") for r in rows)
