@@ -52,7 +52,7 @@ def _probe(run_dir: Path, gammas: Sequence[float], seeds: Sequence[int]) -> pd.D
     from training.runs.train_run import TrainConfig
 
     info = rf.read_json(run_dir / rf.RUN_JSON)
-    agent = load_agent(run_dir, checkpoint=not (run_dir / info.get("model_file", rf.MODEL_ZIP)).exists())
+    agent = load_agent(run_dir)  # model.zip, or a stopped run's latest checkpoint
     cur = TrainConfig.from_dict(info["config"]).curriculum
     s0 = np.asarray(info["base_observation"], np.float32)
     index = agent.normalizer.weather_index

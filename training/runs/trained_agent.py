@@ -155,14 +155,13 @@ def check_hidden_sizes(sizes: Any, n_obs: int, n_act: int, where: Path) -> tuple
     return tuple(sizes)
 
 
-def load_agent(run_dir: str | Path, *, checkpoint: bool = False) -> TrainedAgent:
+def load_agent(run_dir: str | Path) -> TrainedAgent:
     """The agent of a training run folder.
 
     Parameters
     ----------
-    run_dir : a folder written by ``python -m training --algo ...`` (run.json + model.zip).
-    checkpoint : take the weights of the run's latest checkpoint even when model.zip exists
-        (a stopped run without model.zip is loaded from its latest checkpoint either way).
+    run_dir : a folder written by ``python -m training --algo ...`` (run.json + model.zip,
+        or for a stopped run its latest checkpoint).
 
     Returns
     -------
@@ -188,16 +187,10 @@ def load_agent(run_dir: str | Path, *, checkpoint: bool = False) -> TrainedAgent
     kwargs["hidden_sizes"] = check_hidden_sizes(kwargs.get("hidden_sizes"), n, act_space.shape[0],
                                             run_dir / rf.RUN_JSON)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
-    if checkpoint or not zip_path.exists():
+    if not zip_path.exists():  # model_source has checked that the run has a checkpoint
         from training.runs.checkpoint import latest_checkpoint
 
-        ckpt = latest_checkpoint(run_dir)
-        if ckpt is None:
-            raise FileNotFoundError(f"{run_dir}: no checkpoint (checkpoints/latest/state.json) to load")
-        if checkpoint:
-            steps = rf.read_json(ckpt / "state.json").get("num_timesteps")
-            source = f"checkpoint {ckpt.relative_to(run_dir)} at {steps} timesteps"
-        state = _read_checkpoint_weights(ckpt / "policy.pt")
+        state = _read_checkpoint_weights(latest_checkpoint(run_dir) / "policy.pt")
     else:
         state = _read_policy_weights(zip_path)
     try:
