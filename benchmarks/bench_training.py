@@ -163,6 +163,37 @@ def level_generation(repeats: int = 3) -> float:
     return statistics.median(times)
 
 
+def adam_step_ab(steps: int = 300) -> dict[str, float]:
+    """Mean ms per Adam step on the default network: per-tensor loop vs foreach.
+
+    The same random gradients feed both; the final parameters are compared bit for bit
+    (the update runs the foreach kernels, see ``CurriculumPPO.optimizer_foreach``).
+    """
+    import gymnasium as gym
+
+    torch.set_num_threads(1)
+    pol = MCDropoutPolicy(gym.spaces.Box(0.0, 1.0, (20,), np.float32),
+                          gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 5e-5)
+    start = [p.detach().clone() for p in pol.parameters()]
+    out: dict[str, float] = {}
+    final = {}
+    for foreach in (False, True):
+        params = [p.clone().requires_grad_(True) for p in start]
+        opt = torch.optim.Adam(params, lr=5e-5, eps=1e-5, foreach=foreach)
+        gen = torch.Generator().manual_seed(0)
+        total = 0.0
+        for _ in range(steps):
+            for p in params:
+                p.grad = torch.randn(p.shape, generator=gen)
+            t0 = time.perf_counter()
+            opt.step()
+            total += time.perf_counter() - t0
+        out["foreach_ms" if foreach else "loop_ms"] = 1e3 * total / steps
+        final[foreach] = params
+    out["identical"] = float(all(torch.equal(a, b) for a, b in zip(final[False], final[True], strict=True)))
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=2, help="PPO updates per run (26,280 steps each)")
@@ -179,6 +210,7 @@ def main() -> int:
     try:
         ref = {} if args.skip_references else references(root)
         level_s = level_generation()
+        adam = adam_step_ab()
         one = one_run(args.updates, root, args.threads)
         two = None if args.skip_sweep else sweep_two(args.updates, root)
     finally:
@@ -208,6 +240,15 @@ def main() -> int:
     print(f"{'component':68s} {'s/update':>9s} {'ms/step':>8s}")
     for name, sec, kind in rows:
         print(f"{name:68s} {sec:9.2f} {1e3 * sec / steps_up:8.3f}  ({kind})")
+    minibatches = 40 * (steps_up // 128)
+    print(f"Adam step, default network: per-tensor loop {adam['loop_ms']:.2f} ms, foreach {adam['foreach_ms']:.2f} ms "
+          f"({adam['loop_ms'] / adam['foreach_ms']:.2f}x; the update uses foreach; bit-identical: "
+          f"{bool(adam['identical'])}) -> {minibatches * (adam['loop_ms'] - adam['foreach_ms']) / 1e3:.1f} s "
+          f"saved per update of {minibatches:,} minibatches")
+    print(f"bound: the PPO update alone takes {per_update['update_s']:.1f} s per {steps_up:,} steps, so even with "
+          f"free rollouts one run cannot exceed {steps_up / per_update['update_s']:.0f} steps/s on this schedule "
+          f"({args.threads} torch thread(s)), nor a two-run sweep with one core per run "
+          f"{2 * steps_up / per_update['update_s']:.0f} in aggregate")
     if ref:
         print(f"reference episode: reset {ref['env_reset_s']:.2f} s, annual episode {ref['env_episode_s']:.2f} s, "
               f"plain EnergyPlus {ref['plain_s']:.2f} s ({ref['env_episode_s'] / ref['plain_s']:.2f}x)")

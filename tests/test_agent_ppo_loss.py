@@ -165,3 +165,31 @@ def test_cli_defaults_are_the_original_schedule_and_bad_values_exit_2(tmp_path):
                          timeout=120, cwd=Path(__file__).resolve().parents[1])
     assert res.returncode == 2 and "--kl-target" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_multi_tensor_adam_update_is_bit_identical_and_leaves_the_saved_options(tmp_path, monkeypatch):
+    from training.learning.curriculum_ppo import CurriculumPPO
+
+    seen = []
+    original = torch.optim.Adam.step
+
+    def spy(self, *a, **k):
+        seen.append(self.param_groups[0]["foreach"])
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    ppo = PPOConfig(learning_rate=3e-3, n_epochs=3, batch_size=8)
+    out = {}
+    for foreach in (False, True):
+        monkeypatch.setattr(CurriculumPPO, "optimizer_foreach", foreach)
+        seen.clear()
+        run = _train(tmp_path, f"foreach-{foreach}", ppo, checkpoint_every=1)
+        # the flag is on for exactly the updates that asked for it
+        assert seen and set(seen) == ({True} if foreach else {None})
+        out[foreach] = (torch.load(run / "checkpoints/latest/policy.pt", weights_only=True),
+                        torch.load(run / "checkpoints/latest/optimizer.pt", weights_only=True))
+    (pa, oa), (pb, ob) = out[False], out[True]
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    # Adam's moments agree bit for bit and the saved options (foreach: None) are unchanged.
+    assert repr(oa) == repr(ob)
+    assert ob["param_groups"][0]["foreach"] is None

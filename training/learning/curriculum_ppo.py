@@ -420,6 +420,12 @@ class CurriculumPPO(PPO):
     #: when the other core is busy (measured: a fake-env year 6 s with 1, 22 s with 2).
     update_threads: int | None = None
 
+    #: Run the PPO update's Adam steps with PyTorch's multi-tensor ("foreach") kernels:
+    #: the same arithmetic as the per-parameter loop, bit for bit (tested), in fewer
+    #: Python-level calls -- a 2.4x faster step for this network, where the per-tensor loop
+    #: was a fifth of each minibatch. The optimiser's saved options are left as they were.
+    optimizer_foreach: bool = True
+
     def _threads(self, n: int | None) -> None:
         if n is not None and th.get_num_threads() != n:
             th.set_num_threads(n)
@@ -447,9 +453,16 @@ class CurriculumPPO(PPO):
             self.logger.record("train/skipped_update", 1)
         else:
             self._threads(self.update_threads)
+            groups = self.policy.optimizer.param_groups
+            saved = [g.get("foreach") for g in groups]
+            if self.optimizer_foreach and isinstance(self.policy.optimizer, th.optim.Adam):
+                for g in groups:
+                    g["foreach"] = True
             try:
                 super().train() if self.update == "sb3" else self._rllib_update()
             finally:
+                for g, f in zip(groups, saved, strict=True):
+                    g["foreach"] = f
                 self._threads(1 if self.update_threads is not None else None)
         if not fire_update_end(self._round_callback):
             self._stop = True
