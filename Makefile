@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo evaluate-zoo install browser lint test test-slow dataset evaluate benchmark report clean
+.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -88,6 +88,25 @@ evaluate-zoo:
 	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic
 	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0
 	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real
+
+# A milestone of the zoo (the report rebuilt at 250 k, 500 k and 1 M steps per run): once every
+# run under ZOO_V2 has at least MILESTONE thousand steps, evaluate each run's latest checkpoint
+# on phi0 and the 5 extremes, full years at 1 h, eval seed 0, with the original's sampled
+# actions (RBC and random: deterministic, they act the same either way), into
+# results/zoo-v2-<MILESTONE>k, and build reports/out/zoo-v2-<MILESTONE>k from it. A cheap
+# subset of `make evaluate-zoo` (120 annual episodes), so each landing shows where the
+# reproduction stands; resumable like it.
+MILESTONE ?= 250
+MILESTONE_RESULTS ?= results/zoo-v2-$(MILESTONE)k
+MILESTONE_REPORT ?= reports/out/zoo-v2-$(MILESTONE)k
+MILESTONE_EVAL = $(PY) -m evaluation run --out $(MILESTONE_RESULTS) --scenarios phi0 extreme --seeds 0 \
+	--fidelity 1h $(EVAL_ARGS)
+milestone:
+	@test -n "$(ZOO_V2_RUNS)" || { echo "make milestone: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
+	$(PY) -m training status $(ZOO_V2) --require-timesteps $(MILESTONE)000
+	$(MILESTONE_EVAL) --agents $(ZOO_V2_RUNS) --actions stochastic
+	$(MILESTONE_EVAL) --agents rbc random
+	$(PY) -m reports build $(MILESTONE_RESULTS) --out $(MILESTONE_REPORT) $(REPORT_ARGS)
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py

@@ -43,6 +43,18 @@ def test_labelled_run_records_its_label_and_evaluates_as_its_own_algorithm(tmp_p
     assert st["wall_time_s"] > 0 and st["phi0_first"] != st["phi0_first"]  # no curve: NaN (eval off)
 
 
+def test_status_gates_a_milestone_on_every_runs_steps(tmp_path, capsys):
+    from training.cli import main
+
+    out = tmp_path / "zoo"
+    sweep(["vanilla"], [0], 24, out, train_args=ARGS, workers=1, quiet=True)
+    assert main(["status", str(out), "--require-timesteps", "24"]) == 0
+    capsys.readouterr()
+    assert main(["status", str(out), "--require-timesteps", "25"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "1 of 1 runs have fewer than 25 steps: vanilla-s0 (24)" in err[0]
+
+
 def test_sweep_runs_skips_and_extends(tmp_path):
     out = tmp_path / "zoo"
     table = sweep(["vanilla", "rplr"], [0], 24, out, train_args=ARGS, workers=2, quiet=True)

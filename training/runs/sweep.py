@@ -259,6 +259,8 @@ def add_status_parser(sub) -> None:
                                    "time, the φ0 training-curve reward at its first and latest evaluation.")
     p.add_argument("out", type=Path, help="sweep folder (holds <run>/run.json)")
     p.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV")
+    p.add_argument("--require-timesteps", type=positive_int, default=None, metavar="N",
+                   help="exit 2 unless every run has at least N environment steps (a milestone's gate)")
     p.set_defaults(func=_cmd_status)
 
 
@@ -277,6 +279,13 @@ def _cmd_status(args) -> int:
     total = table["timesteps"].sum()
     print(f"{len(table)} runs, {total:,} environment steps, {table['wall_time_s'].sum() / 3600:.2f} h of run "
           "processes")
+    if args.require_timesteps is not None:
+        short = table[table["timesteps"] < args.require_timesteps]
+        if len(short):
+            names = ", ".join(f"{r.run} ({r.timesteps:,})" for r in short.itertuples())
+            return refuse("python -m training status",
+                          f"{args.out}: {len(short)} of {len(table)} runs have fewer than "
+                          f"{args.require_timesteps:,} steps: {names}; train them further first")
     return 0
 
 
