@@ -166,6 +166,24 @@ def test_deterministic_predict_is_sb3s_distribution_mode_bit_for_bit(shared):
     assert np.array_equal(action, np.clip(ref.numpy()[0], -1.0, 1.0))
 
 
+@pytest.mark.parametrize("shared", [True, False])
+def test_action_mean_std_is_sb3s_gaussian_bit_for_bit(shared):
+    """The sampled-action evaluation's mean and std are exactly SB3's distribution's."""
+    torch.manual_seed(4)
+    pol = make_policy(shared_trunk=shared)
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        pol.log_std.copy_(torch.tensor([-0.7, 0.3]))
+    pol.set_training_mode(False)
+    obs = torch.rand(64, OBS.shape[0])
+    with torch.no_grad():
+        mean, std = pol.action_mean_std(obs)
+        dist = ActorCriticPolicy.get_distribution(pol, obs).distribution
+    assert torch.equal(mean, dist.mean) and torch.equal(std, dist.stddev)
+    assert mean.shape == std.shape == (64, 2) and not torch.equal(std[:, 0], std[:, 1])
+
+
 def test_stochastic_predict_still_samples_through_sb3():
     pol = make_policy()
     obs = np.full(OBS.shape[0], 0.5, np.float32)

@@ -148,6 +148,29 @@ class MCDropoutPolicy(ActorCriticPolicy):
             return self.action_net(self.mlp_extractor.forward_actor(features))
         return super()._predict(observation, deterministic)
 
+    def action_mean_std(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and standard deviation of the Gaussian policy, without a distribution object.
+
+        The same tensors as ``get_distribution(obs).distribution.mean`` / ``.stddev``, bit
+        for bit: SB3's diagonal Gaussian is ``Normal(action_net(latent_pi),
+        ones_like(mean) * exp(log_std))``. Building the ``torch.distributions`` object was
+        about two thirds of a stochastic evaluation step's policy time.
+
+        Parameters
+        ----------
+        observation : (batch, obs_dim) normalised observations.
+
+        Returns
+        -------
+        (mean, std), each (batch, action_dim).
+        """
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            dist = self.get_distribution(observation).distribution
+            return dist.mean, dist.stddev
+        features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
+        mean = self.action_net(self.mlp_extractor.forward_actor(features))
+        return mean, torch.ones_like(mean) * self.log_std.exp()
+
     def value_uncertainty(self, obs: torch.Tensor, n_passes: int = N_PASSES) -> torch.Tensor:
         """Variance of the critic over ``n_passes`` stochastic dropout passes.
 

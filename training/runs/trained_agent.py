@@ -69,9 +69,9 @@ class TrainedAgent:
             raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
         with torch.no_grad():
             obs_t = torch.as_tensor(x, dtype=torch.float32).reshape(1, -1)
-            dist = self.policy.get_distribution(obs_t).distribution
-            return (dist.mean.numpy().reshape(-1).astype(np.float64),
-                    dist.stddev.numpy().reshape(-1).astype(np.float64))
+            mean, std = self.policy.action_mean_std(obs_t)
+            return (mean.numpy().reshape(-1).astype(np.float64),
+                    std.numpy().reshape(-1).astype(np.float64))
 
 
 def _read_checkpoint_weights(path: Path) -> dict[str, torch.Tensor]:
