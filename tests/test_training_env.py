@@ -256,6 +256,32 @@ def test_keep_run_dir(tmp_path):
     assert (kept / "eplus" / "eplusout.err").is_file()
 
 
+def test_each_episode_model_is_the_prepared_model_byte_for_byte(tmp_path):
+    """The cached epJSON bytes are what json.dump of the freshly prepared model writes."""
+    import json
+    from pathlib import Path
+
+    from training.env.building import prepare_model
+
+    env = make_env(tmp_path, keep_run_dir=True, episode_days=2, start_day=None)
+    infos = []
+    for seed in (0, 1, 0):  # the third reset reuses the first's start day: the cached bytes
+        _, info = env.reset(seed=seed)
+        infos.append(info)
+    env.close()
+    assert infos[0]["start_day"] == infos[2]["start_day"] != infos[1]["start_day"]
+    assert len(env._model_files) == 2
+    for info in infos:
+        fresh = prepare_model(env._model_base, design=env._design, site=env._site, timesteps_per_hour=1,
+                              start_day=info["start_day"], days=2, building=env.building)
+        ref = tmp_path / "ref.epJSON"
+        with open(ref, "w") as fh:  # the write path before the cache
+            json.dump(fresh, fh)
+        written = Path(info["run_dir"]) / "model.epJSON"
+        assert written.read_bytes() == ref.read_bytes()
+        assert json.loads(written.read_text())["RunPeriod"]["episode"]["begin_day_of_month"] > 0
+
+
 def test_gymnasium_check_env(tmp_path):
     from gymnasium.utils.env_checker import check_env
 

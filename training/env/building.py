@@ -509,17 +509,13 @@ def remove_attic(model: dict[str, Any]) -> None:
         raise ModelError(f"expected {len(ZONES)} ceilings under the attic, found {ceilings}")
 
 
-def write_model(model: dict[str, Any], path: str | os.PathLike) -> Path:
-    """Write an epJSON dict atomically; returns the path."""
+def model_json(model: dict[str, Any]) -> bytes:
+    """The epJSON file's bytes for a model dict (what :func:`write_model` writes)."""
+    return json.dumps(model).encode("utf-8")
+
+
+def write_model(model: dict[str, Any] | bytes, path: str | os.PathLike) -> Path:
+    """Write an epJSON dict (or its :func:`model_json` bytes) atomically; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(model, fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic.write_bytes(path, model if isinstance(model, bytes) else model_json(model))

@@ -91,7 +91,8 @@ import gymnasium as gym
 import numpy as np
 
 from training.env.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, design_conditions,
-                                   get_building, load_model, people_by_zone, prepare_model, write_model)
+                                   get_building, load_model, model_json, people_by_zone, prepare_model,
+                                   write_model)
 from training.env.reward import POWER_SOURCES, Reward
 from training.env.simulation import Actuator, EnergyPlusError, Sensor, Simulation
 from training.env.weather import EpisodeWeatherWriter, base_at, config_to_level, level_to_config, perturb
@@ -109,6 +110,8 @@ COOLING_RANGE = (22.5, 30.0)
 RAW_SETPOINT_RANGE = (5.0, 40.0)
 #: Parsed weather files kept per env (the base one plus a few scenario files).
 WEATHER_CACHE_SIZE = 4
+#: Prepared episode models kept as epJSON bytes (one per distinct start day and length).
+MODEL_CACHE_SIZE = 16
 #: Stream id of the start-day draw (kept apart from the weather-noise stream).
 START_DAY_STREAM = 1
 
@@ -290,6 +293,10 @@ class BuildingEnv(gym.Env):
         self._weather_cache: dict[Path, tuple[Any, dict[str, Any]]] = {}
         self._writers: dict[Path, EpisodeWeatherWriter] = {}
         self._model_base: dict[str, Any] | None = None
+        #: Episode models as epJSON bytes by (start day, days). Once the base weather is
+        #: loaded an episode's model depends on nothing else, and preparing (a deep copy)
+        #: plus serialising it was about a sixth of a reset (0.11 of 0.63 s, loaded machine).
+        self._model_files: dict[tuple[int, int], bytes] = {}
         self._sensors_ready = False
         self._people: tuple[str, ...] = ()
         self._sim: Simulation | None = None
@@ -322,6 +329,19 @@ class BuildingEnv(gym.Env):
 
             self._base_weather_path = base_weather_path()
         return self._base_weather_path
+
+    def _episode_model(self, start_day: int, days: int) -> bytes:
+        """The episode's prepared model as epJSON bytes (cached: see ``_model_files``)."""
+        key = (start_day, days)
+        data = self._model_files.get(key)
+        if data is None:
+            if len(self._model_files) >= MODEL_CACHE_SIZE:
+                del self._model_files[next(iter(self._model_files))]
+            data = self._model_files[key] = model_json(prepare_model(
+                self._model_base, design=self._design, site=self._site,
+                timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days,
+                building=self.building))
+        return data
 
     def _load_model(self) -> dict[str, Any]:
         if self._model_base is None:
@@ -439,10 +459,7 @@ class BuildingEnv(gym.Env):
                 self._writers[weather_path] = EpisodeWeatherWriter(weather_df, weather_meta)
             episode_weather = self._writers[weather_path].write(
                 perturb(weather_df, config, episode_seed, start_hour), run_dir / "weather.epw")
-            model = prepare_model(self._model_base, design=self._design, site=self._site,
-                                  timesteps_per_hour=self.timesteps_per_hour, start_day=start_day, days=days,
-                                  building=self.building)
-            model_path = write_model(model, run_dir / "model.epJSON")
+            model_path = write_model(self._episode_model(start_day, days), run_dir / "model.epJSON")
             self.episode_steps = days * HOURS_PER_DAY
             self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
                                    self._actuators, [("Zone Floor Area", z) for z in self.sensed_zones],
@@ -450,6 +467,7 @@ class BuildingEnv(gym.Env):
                                    substep_sensors=self._substep_sensors())
             readings = self._sim.start()
         except BaseException:
+            self._model_files.pop((start_day, days), None)  # nothing of a failed start is reused
             self._abandon(failed=True)
             raise
         self._steps = 0
