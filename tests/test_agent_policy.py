@@ -166,6 +166,31 @@ def test_deterministic_predict_is_sb3s_distribution_mode_bit_for_bit(shared):
     assert np.array_equal(action, np.clip(ref.numpy()[0], -1.0, 1.0))
 
 
+@pytest.mark.parametrize("shared, activation", [(True, "tanh"), (False, "relu")])
+def test_act_deterministic_is_predict_bit_for_bit(shared, activation):
+    """The lean single-observation path returns exactly what SB3's predict returns."""
+    torch.manual_seed(5)
+    pol = make_policy(shared_trunk=shared, activation=activation)
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.add_(0.3 * torch.randn_like(p))  # large enough that some actions clip
+    pol.set_training_mode(True)  # predict puts the policy in eval mode; so must the lean path
+    rng = np.random.default_rng(1)
+    clipped = 0
+    for k in range(200):
+        obs = rng.normal(0.5, 2.0, OBS.shape[0])
+        obs = obs if k % 2 else obs.astype(np.float32)
+        fast = pol.act_deterministic(obs)
+        assert not pol.training
+        ref, _ = pol.predict(obs, deterministic=True)
+        assert fast.dtype == ref.dtype == np.float32 and fast.shape == ref.shape == (2,)
+        assert np.array_equal(fast, ref)
+        clipped += int(np.any(np.abs(ref) == 1.0))
+    assert 0 < clipped < 200
+    batch = rng.random((3, OBS.shape[0])).astype(np.float32)  # a batch takes predict's path
+    assert np.array_equal(pol.act_deterministic(batch), pol.predict(batch, deterministic=True)[0])
+
+
 @pytest.mark.parametrize("shared", [True, False])
 def test_action_mean_std_is_sb3s_gaussian_bit_for_bit(shared):
     """The sampled-action evaluation's mean and std are exactly SB3's distribution's."""

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.torch_layers import FlattenExtractor
 
 #: The paper's hidden layers (two of 256 units).
 HIDDEN_SIZES: tuple[int, ...] = (256, 256)
@@ -147,6 +149,45 @@ class MCDropoutPolicy(ActorCriticPolicy):
             features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
             return self.action_net(self.mlp_extractor.forward_actor(features))
         return super()._predict(observation, deterministic)
+
+    def act_deterministic(self, observation: np.ndarray) -> np.ndarray:
+        """``predict(observation, deterministic=True)[0]`` for one observation, bit for bit, ~5x faster.
+
+        SB3's ``predict`` spends most of a single-observation call on its own checks,
+        conversions and module dispatch (measured under load: 556 us against 101 us
+        here). This path does the same arithmetic: the float32 cast, each hidden
+        ``Linear`` and its activation through the functional ops the modules call (the
+        eval-mode dropout is the identity), the action head, then the clip to the action
+        box. Anything it does not cover (another distribution, squashed output, a
+        batch) goes through ``predict``.
+
+        Parameters
+        ----------
+        observation : (obs_dim,) normalised observation (float32 or float64).
+
+        Returns
+        -------
+        (action_dim,) float32 action, clipped to the action space.
+        """
+        obs = np.asarray(observation)
+        if (obs.shape != self.observation_space.shape or self.squash_output
+                or not isinstance(self.action_dist, DiagGaussianDistribution)
+                or not isinstance(self.features_extractor, FlattenExtractor)):
+            return self.predict(obs, deterministic=True)[0]
+        self.set_training_mode(False)
+        with torch.no_grad():
+            h = torch.from_numpy(obs.astype(np.float32, copy=False).reshape(1, -1))
+            for layer in self.mlp_extractor.policy_net:
+                if isinstance(layer, nn.Linear):
+                    h = F.linear(h, layer.weight, layer.bias)
+                elif isinstance(layer, nn.Tanh):
+                    h = torch.tanh(h)
+                elif isinstance(layer, nn.ReLU):
+                    h = torch.relu(h)
+                elif not isinstance(layer, nn.Dropout):  # (eval mode: dropout is the identity)
+                    h = layer(h)
+            out = F.linear(h, self.action_net.weight, self.action_net.bias).numpy()
+        return np.clip(out, self.action_space.low, self.action_space.high)[0]
 
     def action_mean_std(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard deviation of the Gaussian policy, without a distribution object.

@@ -46,7 +46,8 @@ def evaluate_policy(model: Any, env: gym.Env, scenarios: list[Any], *, seed: int
 
     Parameters
     ----------
-    model : the SB3 model (``predict(obs, deterministic=True)``).
+    model : the SB3 model (``predict(obs, deterministic=True)``; an MCDropoutPolicy acts through
+        its equivalent ``act_deterministic``).
     env : a *normalised* single environment (``NormalizeObservation``-wrapped).
     scenarios : ``weatherfit.scenarios.Scenario`` objects (config, weather).
     seed : evaluation reset seed (the same for every evaluation: CRN).
@@ -55,8 +56,10 @@ def evaluate_policy(model: Any, env: gym.Env, scenarios: list[Any], *, seed: int
     """
     was_training = model.policy.training
 
+    lean = getattr(model.policy, "act_deterministic", None)  # MCDropoutPolicy: predict, bit for bit
+
     def act(obs: np.ndarray) -> np.ndarray:
-        return model.predict(obs, deterministic=True)[0]
+        return lean(obs) if lean is not None else model.predict(obs, deterministic=True)[0]
 
     rows = []
     try:

@@ -55,8 +55,7 @@ class TrainedAgent:
         x = self.normalizer.normalize(np.asarray(obs, dtype=np.float64))
         if x.shape != (len(self.normalizer.names),):
             raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
-        action, _ = self.policy.predict(x, deterministic=True)
-        return np.asarray(action, dtype=np.float32)
+        return np.asarray(self.policy.act_deterministic(x), dtype=np.float32)
 
     def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation (2,) each of the Gaussian policy for one raw observation.
