@@ -8,8 +8,9 @@
    EnergyPlus environment, in the same run.
 3. One deterministic action (``predict``, one observation, the default network) as
    SB3's ``ActorCriticPolicy`` computes it (a distribution object, a walk over every
-   module to set eval mode) vs ``MCDropoutPolicy``'s path, interleaved in the same run:
-   the per-step cost of every evaluation episode.
+   module to set eval mode) vs ``MCDropoutPolicy.predict`` vs ``act_deterministic`` (what
+   evaluation and the training curve call), interleaved in the same run: the per-step
+   cost of every evaluation episode.
 
     python benchmarks/bench_agents.py [--levels 20] [--episodes 3] [--episode-days 2] [--skip-training]
 """
@@ -100,17 +101,23 @@ def bench_predict(n_steps: int = 2000, rounds: int = 7, seed: int = 0) -> dict[s
     reference = SB3Path(gym.spaces.Box(0, 1, (20,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32),
                         lambda _: 5e-5)
     reference.load_state_dict(policy.state_dict())
-    times: dict[str, list[float]] = {"sb3": [], "fast": []}
+    times: dict[str, list[float]] = {"sb3": [], "fast": [], "lean": []}
     for _ in range(rounds):
-        for name, pol in (("sb3", reference), ("fast", policy)):
+        for name, act in (("sb3", lambda x: reference.predict(x, deterministic=True)),
+                          ("fast", lambda x: policy.predict(x, deterministic=True)),
+                          ("lean", policy.act_deterministic)):
             t0 = time.perf_counter()
             for x in obs:
-                pol.predict(x, deterministic=True)
+                act(x)
             times[name].append((time.perf_counter() - t0) / n_steps * 1e6)
-    same = all(np.array_equal(reference.predict(x, deterministic=True)[0], policy.predict(x, deterministic=True)[0])
-               for x in obs[:200])
+    def agree(x: np.ndarray) -> bool:
+        ref = reference.predict(x, deterministic=True)[0]
+        return np.array_equal(ref, policy.predict(x, deterministic=True)[0]) and np.array_equal(
+            ref, policy.act_deterministic(x))
+
+    same = all(agree(x) for x in obs[:200])
     return {"sb3_us": statistics.median(times["sb3"]), "fast_us": statistics.median(times["fast"]),
-            "identical": float(same)}
+            "lean_us": statistics.median(times["lean"]), "identical": float(same)}
 
 
 def main() -> int:
@@ -132,8 +139,9 @@ def main() -> int:
     pr = bench_predict()
     print(f"Deterministic predict, one observation, 2x256 shared trunk (median of 7 x 2,000, load {' '.join(load)}):")
     print(f"  SB3 ActorCriticPolicy path: {pr['sb3_us']:.0f} us/step")
-    print(f"  MCDropoutPolicy path      : {pr['fast_us']:.0f} us/step  "
-          f"(ratio {pr['sb3_us'] / pr['fast_us']:.2f}x, actions identical: {bool(pr['identical'])})")
+    print(f"  MCDropoutPolicy.predict   : {pr['fast_us']:.0f} us/step  (ratio {pr['sb3_us'] / pr['fast_us']:.2f}x)")
+    print(f"  act_deterministic (eval)  : {pr['lean_us']:.0f} us/step  (ratio {pr['sb3_us'] / pr['lean_us']:.2f}x; "
+          f"actions of all three identical: {bool(pr['identical'])})")
     if not args.skip_training:
         tr = bench_training(args.episodes, args.episode_days)
         print(f"Training throughput, {args.episodes} episodes of {args.episode_days} days, real EnergyPlus:")
