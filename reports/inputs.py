@@ -121,13 +121,27 @@ def manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _resolve_run_dir(raw: str, results_dir: Path) -> Path | None:
-    """Find a run folder named in the manifest: absolute, cwd-relative or results-relative."""
+    """Find a run folder named in the manifest: absolute, cwd-relative or results-relative.
+
+    The evaluation records absolute paths. In another checkout (a fresh clone, another
+    machine) an absolute path that does not exist is looked up by its trailing parts
+    instead, longest first (``/old/repo/runs/zoo/vanilla-s0`` -> ``runs/zoo/vanilla-s0``,
+    then ``zoo/vanilla-s0``, ...), under the same bases as a relative path.
+    """
     p = Path(raw)
-    candidates = [p] if p.is_absolute() else [
-        Path.cwd() / p, results_dir / p, results_dir.parent / p, results_dir.parent.parent / p]
-    for c in candidates:
-        if c.is_dir():
-            return c.resolve()
+    bases = [Path.cwd(), results_dir, results_dir.parent, results_dir.parent.parent]
+    if p.is_absolute():
+        if p.is_dir():
+            return p.resolve()
+        parts = p.parts[1:]
+        tails = [Path(*parts[k:]) for k in range(len(parts))]
+    else:
+        tails = [p]
+    for tail in tails:
+        for base in bases:
+            c = base / tail
+            if c.is_dir() and (tail is p or run_json_path(c).is_file()):
+                return c.resolve()
     return None
 
 

@@ -314,3 +314,25 @@ def test_bad_manifest_and_run_json_are_reported_not_fatal(tmp_path):
     rep = build_report(res, tmp_path / "out", quiet=True)
     assert "manifest.json: not valid JSON" in (rep.out_dir / "index.html").read_text()
     assert manifest["agents"]  # the fixture did have agents before we broke it
+
+
+def test_run_folders_are_found_from_another_checkout(tmp_path, monkeypatch):
+    """A manifest's absolute run paths from another machine resolve by their trailing parts."""
+    res = make_synthetic_results(tmp_path, n_stations=2, n_failed=0,
+                                 algos=("vanilla", "rbc"), fidelities=("1h",))
+    manifest = json.loads((res / "manifest.json").read_text())
+    for entry in manifest["agents"].values():
+        if entry["path"]:
+            entry["path"] = "/elsewhere/checkout/" + str(Path(entry["path"]).relative_to(tmp_path))
+    (res / "manifest.json").write_text(json.dumps(manifest))
+    monkeypatch.chdir(tmp_path)
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    notes = agents.loc["vanilla_s0", "notes"]
+    assert not isinstance(notes, str) or "not found" not in notes
+    # and a folder that exists nowhere is still reported as missing
+    manifest["agents"]["vanilla_s0"]["path"] = "/elsewhere/checkout/runs/no-such-run"
+    (res / "manifest.json").write_text(json.dumps(manifest))
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    assert "not found" in agents.loc["vanilla_s0", "notes"]
