@@ -282,6 +282,31 @@ def test_each_episode_model_is_the_prepared_model_byte_for_byte(tmp_path):
         assert json.loads(written.read_text())["RunPeriod"]["episode"]["begin_day_of_month"] > 0
 
 
+@pytest.mark.skipif(not hasattr(__import__("os"), "sched_setaffinity"), reason="Linux CPU affinity")
+def test_both_threads_share_one_cpu_during_a_run_and_the_agents_cpus_come_back(tmp_path, monkeypatch):
+    import os
+
+    before = os.sched_getaffinity(0)
+    env = make_env(tmp_path)
+    env.reset(seed=0)
+    sim = env._sim
+    assert sim.cpu in before
+    assert os.sched_getaffinity(0) == {sim.cpu} == os.sched_getaffinity(sim._thread.native_id)
+    while True:
+        *_, terminated, truncated, _ = env.step(setpoints_to_action(20, 25))
+        if terminated or truncated:
+            break
+    assert os.sched_getaffinity(0) == before  # restored when the finished run was released
+    env.reset(seed=1)
+    env.close()  # and when a run is closed early
+    assert os.sched_getaffinity(0) == before
+    monkeypatch.setenv("WEATHERFIT_PIN_ENERGYPLUS", "0")
+    env = make_env(tmp_path)
+    env.reset(seed=0)
+    assert env._sim.cpu is None and os.sched_getaffinity(0) == before
+    env.close()
+
+
 def test_gymnasium_check_env(tmp_path):
     from gymnasium.utils.env_checker import check_env
 

@@ -40,6 +40,30 @@ HANDOFF_TIMEOUT_S = 600.0
 #: Longest wait for EnergyPlus to stop when closed early; past it close() raises and the
 #: process cannot start another simulation (see :func:`engine_stuck`).
 CLOSE_TIMEOUT_S = 60.0
+#: Set to 0 to leave the two threads of a simulation free to run on any CPU.
+PIN_ENV_VAR = "WEATHERFIT_PIN_ENERGYPLUS"
+
+
+def current_cpu() -> int | None:
+    """The CPU the calling thread runs on (Linux ``/proc/thread-self/stat``), else None."""
+    try:
+        with open("/proc/thread-self/stat") as fh:
+            # fields after the ")" that closes the command name start at field 3; "processor" is 39
+            return int(fh.read().rsplit(")", 1)[1].split()[36])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def pin_thread(cpus: set[int] | None) -> set[int] | None:
+    """Restrict the calling thread to ``cpus``; return its previous CPU set (None: not supported)."""
+    if cpus is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    try:
+        before = os.sched_getaffinity(0)  # pid 0: the calling thread on Linux
+        os.sched_setaffinity(0, cpus)
+        return before
+    except OSError:
+        return None
 #: Lines of ``eplusout.err`` kept in an error message.
 ERR_EXCERPT_LINES = 40
 #: EnergyPlus ``kind_of_sim`` of a weather-file run period.
@@ -200,6 +224,11 @@ class Simulation:
         self._thread: threading.Thread | None = None
         self._state: Any = None
         self._closed = False
+        #: The CPU both threads run on during the run (None: not pinned), and the agent
+        #: thread's CPU set before it was pinned (restored when the state is released).
+        self.cpu: int | None = None
+        self._agent_cpus: set[int] | None = None
+        self._agent_ident: int | None = None
 
     # -- worker side ---------------------------------------------------------------
     def _resolve_handles(self, state: Any) -> None:
@@ -309,6 +338,7 @@ class Simulation:
             self._fail(state, exc)
 
     def _run(self) -> None:
+        pin_thread(None if self.cpu is None else {self.cpu})
         try:
             self.return_code = int(self._api.runtime.run_energyplus(
                 self._state, ["-d", str(self.out_dir), "-w", str(self.weather), str(self.model)]))
@@ -344,6 +374,17 @@ class Simulation:
         for s in self.sensors:
             if not s.meter:
                 api.exchange.request_variable(state, s.name, s.key)
+        # The agent and the EnergyPlus thread take turns, one running while the other waits.
+        # On different CPUs every hand-off has to wake an idle CPU; on a virtual machine that
+        # cost about 0.3 ms per step, doubling an annual episode (6.5 s against 3.45 s with
+        # both on one CPU, same 5Zone year, quiet two-core VM). Both go on the CPU the agent
+        # thread is on; the agent thread's own CPU set comes back when the run is released.
+        if os.environ.get(PIN_ENV_VAR, "1") != "0":
+            self.cpu = current_cpu()
+            self._agent_ident = threading.get_ident()
+            self._agent_cpus = pin_thread(None if self.cpu is None else {self.cpu})
+            if self._agent_cpus is None:
+                self.cpu = None
         self._thread = threading.Thread(target=self._run, name="energyplus", daemon=True)
         self._thread.start()
         self._wait()
@@ -412,6 +453,9 @@ class Simulation:
             # pyenergyplus keeps every registered callback alive in a module list; drop ours.
             self._api.runtime.clear_callbacks()
         self._closed = True
+        if self._agent_cpus is not None and threading.get_ident() == self._agent_ident:
+            pin_thread(self._agent_cpus)
+            self._agent_cpus = None
         with _ACTIVE_LOCK:
             if _ACTIVE is self:
                 _ACTIVE = None
