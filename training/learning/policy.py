@@ -146,9 +146,13 @@ class MCDropoutPolicy(ActorCriticPolicy):
         Stochastic actions and other distributions go through SB3's path.
         """
         if deterministic and isinstance(self.action_dist, DiagGaussianDistribution):
-            features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
-            return self.action_net(self.mlp_extractor.forward_actor(features))
+            return self._action_mean(observation)
         return super()._predict(observation, deterministic)
+
+    def _action_mean(self, observation: torch.Tensor) -> torch.Tensor:
+        """The action head's output: the diagonal Gaussian's mean (and its mode)."""
+        features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
+        return self.action_net(self.mlp_extractor.forward_actor(features))
 
     def act_deterministic(self, observation: np.ndarray) -> np.ndarray:
         """``predict(observation, deterministic=True)[0]`` for one observation, bit for bit, ~5x faster.
@@ -208,8 +212,7 @@ class MCDropoutPolicy(ActorCriticPolicy):
         if not isinstance(self.action_dist, DiagGaussianDistribution):
             dist = self.get_distribution(observation).distribution
             return dist.mean, dist.stddev
-        features = BasePolicy.extract_features(self, observation, self.pi_features_extractor)
-        mean = self.action_net(self.mlp_extractor.forward_actor(features))
+        mean = self._action_mean(observation)
         return mean, torch.ones_like(mean) * self.log_std.exp()
 
     def value_uncertainty(self, obs: torch.Tensor, n_passes: int = N_PASSES) -> torch.Tensor:

@@ -50,11 +50,16 @@ class TrainedAgent:
     def reset(self) -> None:
         """Start of an episode (the policy is memoryless)."""
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action (2,) in [-1, 1] for one raw observation (20,)."""
+    def _normalized(self, obs: np.ndarray) -> np.ndarray:
+        """One raw observation, normalised as in training (its shape checked)."""
         x = self.normalizer.normalize(np.asarray(obs, dtype=np.float64))
         if x.shape != (len(self.normalizer.names),):
             raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
+        return x
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic action (2,) in [-1, 1] for one raw observation (20,)."""
+        x = self._normalized(obs)
         return np.asarray(self.policy.act_deterministic(x), dtype=np.float32)
 
     def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -63,9 +68,7 @@ class TrainedAgent:
         Sampling from it (and clipping to [-1, 1]) is acting with exploration on, as the
         original evaluated; the mean is :meth:`act`'s action before clipping.
         """
-        x = self.normalizer.normalize(np.asarray(obs, dtype=np.float64))
-        if x.shape != (len(self.normalizer.names),):
-            raise ValueError(f"expected one observation of {len(self.normalizer.names)} values, got shape {x.shape}")
+        x = self._normalized(obs)
         with torch.no_grad():
             obs_t = torch.as_tensor(x, dtype=torch.float32).reshape(1, -1)
             mean, std = self.policy.action_mean_std(obs_t)
