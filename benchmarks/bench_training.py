@@ -4,13 +4,15 @@ The schedule is ``python -m training train``'s default (the original code's): 3
 environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO update,
 40 epochs of minibatch 128, shared 2x256 Tanh/Dropout trunk, on the default building.
 
-1. **One run using both cores**: ``--updates`` updates of a vanilla run in this process
-   (3 EnergyPlus subprocesses; the update on the default 1 torch thread), instrumented: wall time of
-   the rollouts, of the policy's forward passes inside them, of the rounds' resets, and
-   of the PPO updates.
+1. **One run**: ``--updates`` updates of a vanilla run in this process (its 3 envs
+   stepped in turn in this process, all on one CPU: the training default; the update
+   on the default 1 torch thread), instrumented: wall time of the rollouts, of the
+   policy's forward passes inside them, of the rounds' resets, and of the PPO updates.
+   Then the same run with ``SubprocVecEnv`` (one process per env, free to use both
+   cores), for the A/B (``--skip-subproc`` skips it).
 2. **A two-run sweep**: ``python -m training sweep`` with two vanilla seeds in parallel
-   (1 torch thread each), the same number of updates; aggregate steps/s over its wall time
-   (process start-up and the base episode included).
+   (one CPU and 1 torch thread each), the same number of updates; aggregate steps/s
+   over its wall time (process start-up and the base episode included).
 3. **References in the same process**: one annual episode of the environment with a
    constant action and a plain EnergyPlus run of the same prepared model
    (``bench_env.episode`` / ``bench_env.plain``): EnergyPlus vs the environment's own
@@ -21,7 +23,7 @@ Prints the breakdown table, then as its last line
 The machine's load average is printed before and after: the numbers are wall times on a
 shared 2-core machine.
 
-    python benchmarks/bench_training.py [--updates 2] [--skip-sweep] [--skip-references]
+    python benchmarks/bench_training.py [--updates 2] [--skip-sweep] [--skip-subproc] [--skip-references]
 """
 from __future__ import annotations
 
@@ -79,8 +81,11 @@ class Timers:
         self._undo.clear()
 
 
-def one_run(updates: int, root: Path, threads: int) -> dict[str, float]:
-    """Train ``updates`` default-schedule updates of a vanilla run, instrumented."""
+def one_run(updates: int, root: Path, threads: int, vec_env: str = "auto") -> dict[str, float]:
+    """Train ``updates`` default-schedule updates of a vanilla run, instrumented.
+
+    ``vec_env``: how its 3 envs run (``make_vec_env``: the default in-process, or subproc).
+    """
     cfg = TrainConfig(algo="vanilla", timesteps=updates * 3 * YEAR, seed=0, eval_every=0,
                       checkpoint_every=0, torch_threads=threads)
     timers = Timers()
@@ -91,11 +96,12 @@ def one_run(updates: int, root: Path, threads: int) -> dict[str, float]:
     marks: list[float] = []
     t0 = time.perf_counter()
     try:
-        train(cfg, root / "one-run", quiet=True, round_hook=lambda m, rec: marks.append(time.perf_counter()))
+        train(cfg, root / f"one-run-{vec_env}", quiet=True, vec_env=vec_env,
+              round_hook=lambda m, rec: marks.append(time.perf_counter()))
     finally:
         timers.restore()
     wall = time.perf_counter() - t0
-    info = json.loads((root / "one-run" / "run.json").read_text())
+    info = json.loads((root / f"one-run-{vec_env}" / "run.json").read_text())
     steps = int(info["num_timesteps"])
     cycles = timers.total["rollout"] + timers.total["update"]
     return {"steps": steps, "wall_s": wall, "cycle_s": cycles, "setup_s": wall - cycles,
@@ -106,7 +112,7 @@ def one_run(updates: int, root: Path, threads: int) -> dict[str, float]:
 
 
 def sweep_two(updates: int, root: Path) -> dict[str, float]:
-    """Two vanilla runs in parallel through ``python -m training sweep``; aggregate rate."""
+    """Two vanilla runs in parallel through ``python -m training sweep`` (one CPU each); aggregate rate."""
     from training.runs.sweep import sweep
 
     t0 = time.perf_counter()
@@ -200,6 +206,8 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads of the one-run update (default: the training default)")
     parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument("--skip-subproc", action="store_true",
+                        help="skip the one run with SubprocVecEnv (the A/B against the in-process default)")
     parser.add_argument("--skip-references", action="store_true")
     parser.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
     args = parser.parse_args()
@@ -212,6 +220,7 @@ def main() -> int:
         level_s = level_generation()
         adam = adam_step_ab()
         one = one_run(args.updates, root, args.threads)
+        sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc")
         two = None if args.skip_sweep else sweep_two(args.updates, root)
     finally:
         if args.keep is None:
@@ -221,19 +230,19 @@ def main() -> int:
     n_up = one["updates"]
     per_update = {k: one[k] / n_up for k in ("rollout_s", "inference_s", "reset_s", "update_s")}
     steps_up = 3 * YEAR
-    print(f"\none run, both cores: {n_up} updates x {steps_up:,} steps (3 envs x full year, 40 epochs of 128, "
-          f"update on {args.threads} torch threads)")
+    print(f"\none run: {n_up} updates x {steps_up:,} steps (3 envs x full year stepped in turn in the run's "
+          f"process, 40 epochs of 128, update on {args.threads} torch threads)")
     rows: list[tuple[str, float, str]] = []
     if ref:
-        eplus = 3 * ref["plain_s"] / 2  # three years on two cores
-        overhead = 3 * max(ref["env_episode_s"] - ref["plain_s"], 0.0) / 2
-        rows += [("EnergyPlus (plain run of the model, 3 years / 2 cores)", eplus, "reference"),
-                 ("env overhead (env episode - plain, 3 years / 2 cores)", overhead, "reference")]
+        eplus = 3 * ref["plain_s"]  # three years, one after the other on the run's CPU
+        overhead = 3 * max(ref["env_episode_s"] - ref["plain_s"], 0.0)
+        rows += [("EnergyPlus (plain run of the model, 3 years on one core)", eplus, "reference"),
+                 ("env overhead (env episode - plain, 3 years on one core)", overhead, "reference")]
     other = per_update["rollout_s"] - per_update["inference_s"] - per_update["reset_s"]
     rows += [("rollout wall (measured)", per_update["rollout_s"], "measured"),
              ("  of which policy inference (main process)", per_update["inference_s"], "measured"),
              ("  of which resets / level hand-over", per_update["reset_s"], "measured"),
-             ("  of which waiting on the envs, IPC, SB3 buffer", other, "measured"),
+             ("  of which stepping the envs (EnergyPlus + env), SB3 buffer", other, "measured"),
              ("PPO update (40 epochs x 205 minibatches)", per_update["update_s"], "measured"),
              ("level generation (ActiveRL/ActivePLR, 3 levels; 0 for vanilla)", 3 * level_s, "measured"),
              ("per update, vanilla (rollout + update)", per_update["rollout_s"] + per_update["update_s"], "measured")]
@@ -255,12 +264,18 @@ def main() -> int:
     print(f"one run: {one['steps']:,} steps, update cycles {one['cycle_s']:.1f} s -> {one['steps_per_s']:.0f} steps/s; "
           f"whole run {one['wall_s']:.1f} s incl. set-up {one['setup_s']:.1f} s "
           f"-> {one['steps_per_s_wall']:.0f} steps/s")
+    if sub is not None:
+        sub_rollout = sub["rollout_s"] / sub["updates"]
+        print(f"same run with SubprocVecEnv (one process per env): rollout {sub_rollout:.1f} s per update "
+              f"against {per_update['rollout_s']:.1f} in process ({sub_rollout / per_update['rollout_s']:.2f}x), "
+              f"update {sub['update_s'] / sub['updates']:.1f} s -> {sub['steps_per_s']:.0f} steps/s against "
+              f"{one['steps_per_s']:.0f}")
     if two is not None:
         print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
               f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate")
     print(f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     sweep_text = "" if two is None else f"; two-run sweep {two['steps_per_s']:.0f} in aggregate"
-    print(f"training: {one['steps_per_s']:.0f} env steps/s (one run on 2 cores, default schedule, "
+    print(f"training: {one['steps_per_s']:.0f} env steps/s (one run, default schedule, "
           f"{n_up} updates of 26,280{sweep_text}; load {load0[0]:.1f}->{load1[0]:.1f})")
     return 0
 

@@ -6,9 +6,9 @@ expected to catch its own errors (``evaluation.episode.run_episode`` does); an
 ``Outcome.exception`` only reports a system failure (a worker that died, a Ray
 node lost). The same function on the same tasks gives the same results on both.
 
-EnergyPlus keeps global state per process, so each worker process runs one
-episode at a time and workers are recycled after a number of episodes
-(``tasks_per_worker``) because the engine leaks about 0.9 MB per run.
+Each worker process runs one episode at a time (one core's worth of work: the agent
+and its EnergyPlus thread share one CPU) and workers are recycled after a number of
+episodes (``tasks_per_worker``) because the engine leaks about 0.9 MB per run.
 
 Every task has a wall-clock limit (``timeout``: seconds, or a function of the task).
 A task still running at its limit is yielded with :class:`EpisodeTimeout` and its

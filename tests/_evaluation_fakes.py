@@ -71,7 +71,7 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
             _thread = threading.Thread(target=time.sleep, args=(3600,), daemon=True)
 
         _StuckSimulation._thread.start()
-        sim._ACTIVE = _StuckSimulation()
+        sim._LIVE.add(_StuckSimulation())
         if pids:
             Path(pids, f"stuck-{os.getpid()}").touch()
         return failed_result(task, RuntimeError("EnergyPlus did not stop (fake)"), 0.1)
@@ -84,9 +84,9 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
         except FakeEnergyPlusError as exc:
             return failed_result(task, exc, 0.1)
     sim = sys.modules.get("training.env.simulation")
-    if sim is not None and sim._ACTIVE is not None and not sim._ACTIVE._closed:
-        # What Simulation.start does when this process's EnergyPlus slot is still held.
-        return failed_result(task, RuntimeError("another EnergyPlus simulation is active in this process"), 0.1)
+    if sim is not None and sim.engine_stuck():
+        # What Simulation.start does in a process whose engine would not stop.
+        return failed_result(task, RuntimeError(sim.STUCK_MESSAGE), 0.1)
     rewards, infos = fake_infos(task)
     row = {**task.describe(), **episode_metrics(rewards, infos), "status": "ok", "wall_time_s": 0.1,
            "finished_at": "2024-01-01T00:00:00+00:00"}

@@ -162,4 +162,4 @@ def test_simulation_close_does_not_wait_forever_for_a_stuck_engine(tmp_path):
     assert float(step[0].split()[1]) < 30  # 3 s hand-off limit + 2 s close limit, not forever
     assert "CLOSED" in out  # closing again after the failure returns at once
     # The process knows its engine is still busy: it refuses a second simulation.
-    assert "SECOND REFUSED another EnergyPlus simulation is active" in out, out
+    assert "SECOND REFUSED an earlier EnergyPlus run in this process did not stop" in out, out

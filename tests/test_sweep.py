@@ -2,10 +2,14 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
 
 import pytest
 
-from training.runs.sweep import plan, sweep
+from training.runs.sweep import cpu_slots, on_cpu, plan, sweep
 
 ARGS = ["--episode-days", "1", "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "1"]
 
@@ -61,6 +65,10 @@ def test_sweep_runs_skips_and_extends(tmp_path):
     assert list(table["status"]) == ["complete", "complete"] and (table["rc"] == 0).all()
     assert list(table["episodes"]) == [1, 1]
     first = (out / "vanilla-s0" / "model.zip").stat().st_mtime_ns
+    if len(os.sched_getaffinity(0)) >= 2:  # the two parallel runs went to two different CPUs
+        on = [re.findall(r"\[sweep\] on CPU (\d+)", (out / name / "train.log").read_text())
+              for name in ("vanilla-s0", "rplr-s0")]
+        assert len(on[0]) == len(on[1]) == 1 and on[0] != on[1]
     # Rerun: nothing to do, nothing touched.
     again = sweep(["vanilla", "rplr"], [0], 24, out, train_args=ARGS, workers=2, quiet=True)
     assert (again["wall_s"] == 0).all()
@@ -72,3 +80,15 @@ def test_sweep_runs_skips_and_extends(tmp_path):
     assert log.count("--resume") == 1
     levels = (out / "vanilla-s0" / "levels.csv").read_text().strip().splitlines()
     assert len(levels) == 1 + 2  # header + one row per episode, none repeated
+
+
+def test_on_cpu_runs_the_command_and_its_children_on_that_cpu():
+    cpu = max(os.sched_getaffinity(0))
+    child = "import os, subprocess, sys; print(sorted(os.sched_getaffinity(0))); sys.stdout.flush(); " \
+            "subprocess.run([sys.executable, '-c', 'import os; print(sorted(os.sched_getaffinity(0)))'])"
+    res = subprocess.run(on_cpu([sys.executable, "-c", child], cpu), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == [f"[{cpu}]", f"[{cpu}]"]
+    slots = cpu_slots(1)
+    assert slots is not None and slots.get() == min(os.sched_getaffinity(0))
+    assert cpu_slots(len(os.sched_getaffinity(0)) + 1) is None  # more workers than CPUs: no pinning

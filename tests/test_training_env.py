@@ -237,14 +237,50 @@ def test_windows_cross_new_year_and_random_starts_follow_the_seed(tmp_path):
     assert starts[1] != starts[0] and 1 <= starts[1] <= 365  # another seed, another window
 
 
-def test_one_simulation_per_process(tmp_path):
-    a, b = make_env(tmp_path), make_env(tmp_path)
-    a.reset(seed=0)
-    with pytest.raises(RuntimeError, match="another EnergyPlus simulation"):
-        b.reset(seed=0)
-    a.close()
-    b.reset(seed=0)
-    b.close()
+def _episode_alone(tmp_path, start_day, seed, actions):
+    env = make_env(tmp_path, episode_days=2, start_day=start_day)
+    out = [env.reset(seed=seed)[0]]
+    rewards = []
+    for a in actions:
+        obs, reward, *_ = env.step(a)
+        out.append(obs)
+        rewards.append(reward)
+    env.close()
+    return np.array(out), np.array(rewards)
+
+
+def test_simulations_live_together_in_one_process_as_if_alone(tmp_path):
+    """Three envs stepped in turn in one process (a DummyVecEnv's rollout) give the very
+    readings of each one run alone, and a fourth run started, finished and released in the
+    middle leaves them running (it once dropped every registered callback: a crash)."""
+    import os
+
+    from training.env import simulation
+
+    starts, seeds = (20, 120, 200), (0, 1, 2)
+    actions = [np.random.default_rng(k).uniform(-1, 1, (48, 2)).astype(np.float32) for k in range(3)]
+    alone = [_episode_alone(tmp_path, d, s, a) for d, s, a in zip(starts, seeds, actions, strict=True)]
+
+    before = os.sched_getaffinity(0)
+    envs = [make_env(tmp_path, episode_days=2, start_day=d) for d in starts]
+    obs = [[env.reset(seed=s)[0]] for env, s in zip(envs, seeds, strict=True)]
+    rewards = [[], [], []]
+    assert len({env._sim.cpu for env in envs}) == 1  # every live run on the agent thread's CPU
+    assert os.sched_getaffinity(0) == {envs[0]._sim.cpu}
+    for t in range(48):
+        if t == 24:
+            run(make_env(tmp_path, episode_days=1), setpoints_to_action(20, 25), seed=5)
+        for k, env in enumerate(envs):
+            o, r, *_ = env.step(actions[k][t])
+            obs[k].append(o)
+            rewards[k].append(r)
+    for k, env in enumerate(envs):
+        env.close()
+        np.testing.assert_array_equal(np.array(obs[k]), alone[k][0])
+        np.testing.assert_array_equal(np.array(rewards[k]), alone[k][1])
+    assert os.sched_getaffinity(0) == before  # restored once the last of them was released
+    assert not simulation._LIVE and not simulation._PINS
+    assert not simulation.engine_stuck()
 
 
 def test_keep_run_dir(tmp_path):

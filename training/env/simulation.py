@@ -17,10 +17,13 @@ One :class:`Simulation` is one EnergyPlus run (one episode) on a fresh API state
   :class:`EnergyPlusError` with an excerpt and the run folder;
 - the API state is deleted after the run (re-using a reset state segfaults).
 
-Two EnergyPlus states in one process give irreproducible results, so only one
-simulation may be active per process: run environments in parallel with processes
-(e.g. SB3's ``SubprocVecEnv``). EnergyPlus leaks about 0.9 MB per run inside the
-library, so long-lived worker processes should be recycled every few hundred episodes.
+Several simulations may be live in one process, each on its own API state and worker
+thread: three annual episodes stepped in turn from one agent thread give the same
+readings, bit for bit, as each run alone (tested). Each one owns the callbacks it
+registers and drops only those when released (pyenergyplus's ``clear_callbacks`` would
+free the live ones' and crash them). All simulations driven from one agent thread share
+one CPU with it (see :meth:`Simulation.start`). EnergyPlus leaks about 0.9 MB per run
+inside the library, so long-lived processes should be recycled every few hundred episodes.
 """
 from __future__ import annotations
 
@@ -40,6 +43,9 @@ HANDOFF_TIMEOUT_S = 600.0
 #: Longest wait for EnergyPlus to stop when closed early; past it close() raises and the
 #: process cannot start another simulation (see :func:`engine_stuck`).
 CLOSE_TIMEOUT_S = 60.0
+#: Why a process whose engine would not stop runs no more simulations (see :func:`engine_stuck`).
+STUCK_MESSAGE = ("an earlier EnergyPlus run in this process did not stop when closed and its engine "
+                 "thread still runs: start new simulations in a fresh process")
 #: Set to 0 to leave the two threads of a simulation free to run on any CPU.
 PIN_ENV_VAR = "WEATHERFIT_PIN_ENERGYPLUS"
 
@@ -70,8 +76,12 @@ ERR_EXCERPT_LINES = 40
 KIND_RUN_PERIOD_WEATHER = 3
 
 _API: Any = None
-_ACTIVE: Simulation | None = None
-_ACTIVE_LOCK = threading.Lock()
+#: Simulations started and not yet released in this process.
+_LIVE: set[Simulation] = set()
+_LIVE_LOCK = threading.Lock()
+#: Per agent thread (``threading.get_ident()``): [the CPU its simulations share, its CPU
+#: set before the first of them pinned it, how many live simulations hold the pin].
+_PINS: dict[int, list[Any]] = {}
 
 
 def energyplus_api() -> Any:
@@ -90,9 +100,61 @@ def engine_stuck() -> bool:
     Its engine thread still runs: no other simulation can start here, the process must
     be replaced.
     """
-    active = _ACTIVE
-    return active is not None and not active._closed and active._thread is not None \
-        and active._thread.is_alive() and active._stopping
+    with _LIVE_LOCK:
+        live = list(_LIVE)
+    return any(not sim._closed and sim._thread is not None and sim._thread.is_alive() and sim._stopping
+               for sim in live)
+
+
+def _registered_callbacks() -> list[Any]:
+    """The list in which pyenergyplus keeps every registered callback object alive."""
+    from pyenergyplus import runtime
+
+    return runtime.all_callbacks
+
+
+def _drop_callbacks(callbacks: Sequence[Any]) -> None:
+    """Remove these callback objects (by identity) from :func:`_registered_callbacks`."""
+    if not callbacks:
+        return
+    mine = {id(cb) for cb in callbacks}
+    with _LIVE_LOCK:
+        registered = _registered_callbacks()
+        registered[:] = [cb for cb in registered if id(cb) not in mine]
+
+
+def _pin_agent() -> int | None:
+    """Pin the calling (agent) thread to one CPU, shared by all its live simulations.
+
+    The first simulation of a thread pins it to the CPU it is on; later ones, started
+    while that one is live, get the same CPU. Returns it (None: pinning unsupported).
+    """
+    ident = threading.get_ident()
+    with _LIVE_LOCK:
+        entry = _PINS.get(ident)
+        if entry is not None:
+            entry[2] += 1
+            return entry[0]
+        cpu = current_cpu()
+        before = pin_thread(None if cpu is None else {cpu})
+        if before is None:
+            return None
+        _PINS[ident] = [cpu, before, 1]
+        return cpu
+
+
+def _unpin_agent(ident: int) -> None:
+    """Drop one simulation's hold on thread ``ident``'s pin; the last one restores its CPU set."""
+    with _LIVE_LOCK:
+        entry = _PINS.get(ident)
+        if entry is None:
+            return
+        entry[2] -= 1
+        if entry[2] > 0:
+            return
+        del _PINS[ident]
+    if threading.get_ident() == ident:  # a thread's CPU set can only be restored by itself
+        pin_thread(entry[1])
 
 
 class EnergyPlusError(RuntimeError):
@@ -227,8 +289,10 @@ class Simulation:
         #: The CPU both threads run on during the run (None: not pinned), and the agent
         #: thread's CPU set before it was pinned (restored when the state is released).
         self.cpu: int | None = None
-        self._agent_cpus: set[int] | None = None
+        #: The agent thread whose CPU pin this simulation holds (None: not pinned).
         self._agent_ident: int | None = None
+        #: The ctypes callback objects this simulation registered (kept alive until released).
+        self._callbacks: list[Any] = []
 
     # -- worker side ---------------------------------------------------------------
     def _resolve_handles(self, state: Any) -> None:
@@ -355,22 +419,24 @@ class Simulation:
     # -- agent side ----------------------------------------------------------------
     def start(self) -> np.ndarray:
         """Start EnergyPlus and return the readings at the end of warm-up, shape (1, n_sensors)."""
-        global _ACTIVE
-        with _ACTIVE_LOCK:
-            if _ACTIVE is not None and not _ACTIVE._closed:
-                raise RuntimeError(
-                    "another EnergyPlus simulation is active in this process (two EnergyPlus states in "
-                    "one process give irreproducible results): close it first, or run environments in "
-                    "separate processes (e.g. stable_baselines3 SubprocVecEnv)")
-            _ACTIVE = self
+        if self._state is not None or self._closed:
+            raise RuntimeError("a Simulation runs once; make a new one")
+        if engine_stuck():
+            raise RuntimeError(STUCK_MESSAGE)
+        with _LIVE_LOCK:
+            _LIVE.add(self)
         self._api = api = energyplus_api()
         self._lib = api.exchange.api
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._state = state = api.state_manager.new_state()
         api.runtime.set_console_output_status(state, False)
         # Callbacks first, then variable requests: both must precede run_energyplus.
-        api.runtime.callback_end_zone_timestep_after_zone_reporting(state, self._on_timestep)
-        api.runtime.callback_after_new_environment_warmup_complete(state, self._on_warmup_complete)
+        registered = _registered_callbacks()
+        with _LIVE_LOCK:
+            first = len(registered)
+            api.runtime.callback_end_zone_timestep_after_zone_reporting(state, self._on_timestep)
+            api.runtime.callback_after_new_environment_warmup_complete(state, self._on_warmup_complete)
+            self._callbacks = registered[first:]
         for s in self.sensors:
             if not s.meter:
                 api.exchange.request_variable(state, s.name, s.key)
@@ -378,13 +444,12 @@ class Simulation:
         # On different CPUs every hand-off has to wake an idle CPU; on a virtual machine that
         # cost about 0.3 ms per step, doubling an annual episode (6.5 s against 3.45 s with
         # both on one CPU, same 5Zone year, quiet two-core VM). Both go on the CPU the agent
-        # thread is on; the agent thread's own CPU set comes back when the run is released.
+        # thread is on (every live simulation of that thread: the same one); the agent thread's
+        # own CPU set comes back when the last of them is released.
         if os.environ.get(PIN_ENV_VAR, "1") != "0":
-            self.cpu = current_cpu()
-            self._agent_ident = threading.get_ident()
-            self._agent_cpus = pin_thread(None if self.cpu is None else {self.cpu})
-            if self._agent_cpus is None:
-                self.cpu = None
+            self.cpu = _pin_agent()
+            if self.cpu is not None:
+                self._agent_ident = threading.get_ident()
         self._thread = threading.Thread(target=self._run, name="energyplus", daemon=True)
         self._thread.start()
         self._wait()
@@ -440,7 +505,6 @@ class Simulation:
 
     def _release_state(self) -> None:
         """Join the worker and delete the API state (once)."""
-        global _ACTIVE
         if self._closed:
             return
         if self._thread is not None:
@@ -450,15 +514,16 @@ class Simulation:
         if self._state is not None:
             self._api.state_manager.delete_state(self._state)
             self._state = None
-            # pyenergyplus keeps every registered callback alive in a module list; drop ours.
-            self._api.runtime.clear_callbacks()
+            # pyenergyplus keeps every registered callback alive in a module list: drop ours
+            # only (clear_callbacks would free the callbacks of other live simulations).
+            _drop_callbacks(self._callbacks)
+            self._callbacks = []
         self._closed = True
-        if self._agent_cpus is not None and threading.get_ident() == self._agent_ident:
-            pin_thread(self._agent_cpus)
-            self._agent_cpus = None
-        with _ACTIVE_LOCK:
-            if _ACTIVE is self:
-                _ACTIVE = None
+        if self._agent_ident is not None:
+            _unpin_agent(self._agent_ident)
+            self._agent_ident = None
+        with _LIVE_LOCK:
+            _LIVE.discard(self)
 
     def close(self) -> None:
         """Stop EnergyPlus if it is still running and free its state. Safe to call twice."""

@@ -1,7 +1,7 @@
 """A training sweep: one run per (algorithm, seed), in parallel, resumable.
 
 Each run is ``python -m training train ... --out OUT/<algo>-s<seed>`` in its own
-process (EnergyPlus allows one simulation per process), on a local pool of workers or
+process (its envs stepped in turn on one CPU: one core per run), on a local pool of workers or
 as Ray tasks on a cluster. A run folder that already holds a ``run.json`` is resumed
 (``--resume``: from its latest checkpoint, bit-for-bit); a complete one is skipped, so
 rerunning the same sweep command continues where it stopped, across sessions.
@@ -9,6 +9,7 @@ rerunning the same sweep command continues where it stopped, across sessions.
 from __future__ import annotations
 
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from collections.abc import Sequence
 
 import pandas as pd
@@ -96,34 +98,77 @@ def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path, label: str
     return [SweepRun(a, int(s), Path(out) / f"{stem(a)}-s{s}") for a in algos for s in seeds]
 
 
-def _run_local(cmd: list[str], log: str, timeout: float | None = None) -> tuple[int, float, str]:
+def on_cpu(cmd: Sequence[str], cpu: int) -> list[str]:
+    """``cmd`` run on one CPU: its process and all it starts inherit ``{cpu}`` (Linux).
+
+    A Python stub sets the affinity and execs ``cmd`` (``cmd[0]`` an absolute path), so
+    it holds before the command's first thread exists (``Popen(preexec_fn=...)`` is not
+    safe in a threaded parent such as the sweep's pool).
+    """
+    stub = f"import os, sys; os.sched_setaffinity(0, {{{int(cpu)}}}); os.execv(sys.argv[1], sys.argv[1:])"
+    return [sys.executable, "-c", stub, *cmd]
+
+
+def cpu_slots(workers: int) -> queue.SimpleQueue | None:
+    """One CPU per local worker, so that no two runs of a sweep share one (None: not possible).
+
+    A run keeps its envs, their EnergyPlus threads and its update on one CPU (see
+    ``training.env.simulation``), and each pins to the CPU it starts on: two runs left
+    to the scheduler could start on, and stay on, the same CPU while another idles.
+    Only when there are at least as many usable CPUs as workers.
+    """
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    usable = sorted(os.sched_getaffinity(0))
+    if workers > len(usable):
+        return None
+    slots: queue.SimpleQueue = queue.SimpleQueue()
+    for cpu in usable[:workers]:
+        slots.put(cpu)
+    return slots
+
+
+def _run_local(cmd: list[str], log: str, timeout: float | None = None,
+               cpus: queue.SimpleQueue | None = None) -> tuple[int, float, str]:
     """Run one training process; returns (return code, wall seconds, note).
 
     Past ``timeout`` seconds the process and everything it started (its own session:
     subprocess environments, EnergyPlus) are killed; the note then says so, and the
-    run folder keeps its last checkpoint for a later ``--resume``.
+    run folder keeps its last checkpoint for a later ``--resume``. With ``cpus`` (a
+    queue of free CPUs) the process runs on one CPU taken from it and given back after.
     """
     Path(log).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     note = ""
-    with open(log, "a") as fh:
-        fh.write(f"\n$ {' '.join(cmd)}\n")
-        fh.flush()
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
-        try:
-            rc = proc.wait(timeout=timeout)
-        except BaseException as exc:  # the limit, or Ctrl-C / an error in the sweep itself
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            rc = proc.wait()
-            if not isinstance(exc, subprocess.TimeoutExpired):
-                raise
-            note = f"timeout: killed after {timeout:.0f} s (resume later with the same sweep command)"
-            fh.write(f"\n[sweep] {note}\n")
+    cpu = cpus.get() if cpus is not None else None
+    try:
+        with open(log, "a") as fh:
+            fh.write(f"\n$ {' '.join(cmd)}\n" + ("" if cpu is None else f"[sweep] on CPU {cpu}\n"))
+            fh.flush()
+            rc, note = _wait_killing_on_timeout(cmd if cpu is None else on_cpu(cmd, cpu), fh, timeout)
+    finally:
+        if cpu is not None:
+            cpus.put(cpu)
     return rc, time.perf_counter() - t0, note
+
+
+def _wait_killing_on_timeout(cmd: list[str], fh: Any, timeout: float | None) -> tuple[int, str]:
+    """Run ``cmd`` in its own session writing to ``fh``; past ``timeout`` kill the session."""
+    proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        return proc.wait(timeout=timeout), ""
+    except BaseException as exc:  # the limit, or Ctrl-C / an error in the sweep itself
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        rc = proc.wait()
+        if not isinstance(exc, subprocess.TimeoutExpired):
+            raise
+        note = f"timeout: killed after {timeout:.0f} s (resume later with the same sweep command)"
+        fh.write(f"\n[sweep] {note}\n")
+        return rc, note
 
 
 def _episodes(run: SweepRun) -> int | None:
@@ -183,8 +228,9 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     bar = tqdm(total=len(todo), desc="training runs", unit="run", disable=quiet)
     if executor == "local":
         n = workers or os.cpu_count() or 1
+        cpus = cpu_slots(n)
         with ThreadPoolExecutor(max_workers=n) as pool:
-            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name], limit): r for r in todo}
+            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name], limit, cpus): r for r in todo}
             for fut in as_completed(futures):
                 r = futures[fut]
                 rows[r.name]["rc"], rows[r.name]["wall_s"], rows[r.name]["note"] = fut.result()

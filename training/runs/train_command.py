@@ -16,7 +16,7 @@ from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, no
                                  positive_float, positive_int, seed_int)
 from training.learning.plr import SCORE_FUNCTIONS
 from training.runs.eval_curve import CURVE_SETS
-from training.runs.train_run import PPO_UPDATES, PolicyConfig, PPOConfig, TrainConfig
+from training.runs.train_run import PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
 
 
 def _optional_float(text: str) -> float | None:
@@ -48,11 +48,14 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--episode-days", type=day_of_year, default=None,
                    help="episode length in days with a random start day (default: full years)")
     p.add_argument("--n-envs", type=int_range(1, 64), default=TrainConfig.n_envs,
-                   help="environments, one episode each per PPO update (> 1: subprocesses; "
+                   help="environments, one episode each per PPO update ("
                         "default 3: 3 full years = 26,280 transitions per update)")
     p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
                    help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto",
+                   help="how the envs run: auto/dummy in this process, stepped in turn on one CPU "
+                        "(default), or subproc: one process each (same transitions either way)")
     p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
     p.add_argument("--eval-every", type=nonnegative_int, default=10,
@@ -158,7 +161,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             return refuse("python -m training train", exc)
     try:
         out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
-                    quiet=args.quiet)
+                    quiet=args.quiet, vec_env=args.vec_env)
     except (FolderBusy, FileExistsError) as exc:  # refused before any work
         return refuse("python -m training train", exc)
     info = read_run(out).data

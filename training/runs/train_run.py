@@ -284,16 +284,26 @@ def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any
 
 def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any], n_envs: int,
                  vec_env: str = "auto") -> VecEnv:
-    """The training VecEnv: in-process for one env, subprocesses for several.
+    """The training VecEnv: the envs stepped in turn in this process, or in subprocesses.
 
-    EnergyPlus allows one running simulation per process, so several real envs need
-    ``SubprocVecEnv`` ("auto" picks it for ``n_envs > 1``); "dummy" keeps them in
-    process (for test doubles only).
+    "auto" and "dummy" give SB3's ``DummyVecEnv``: every env's EnergyPlus run lives in
+    this process and all of them share the CPU of the agent thread, so a hand-off never
+    wakes another CPU or crosses a pipe (a rollout of 3 full years took about half the
+    wall time of ``SubprocVecEnv``'s, with the same transitions bit for bit; see
+    ``benchmarks/bench_training.py``), and a run keeps to one core, which leaves the other
+    to a second run of a sweep. "subproc" gives ``SubprocVecEnv`` (forkserver): one
+    process per env.
     """
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     fns = [functools.partial(_training_env, env_factory, dict(env_kwargs)) for _ in range(n_envs)]
-    if vec_env == "dummy" or (vec_env == "auto" and n_envs == 1):
+    if vec_env in ("auto", "dummy"):
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
+
+
+#: How the training envs run (:func:`make_vec_env`).
+VEC_ENVS = ("auto", "dummy", "subproc")
 
 
 # -- base level ------------------------------------------------------------------------
@@ -482,7 +492,7 @@ def _base_episode(eval_env: NormalizeObservation, run_json: Path | None) -> Base
         weather_path = Path(info_run["weather"]["path"])
     else:
         base_obs, base_info = _base_reset(eval_env)
-        eval_env.close()  # one EnergyPlus run per process: end this one before training's
+        eval_env.close()  # its warm-up is all the base episode needs
         base_config = np.asarray(base_info["config"], float)
         base_level = np.asarray(base_info["level"], float)
         weather_path = Path(base_info.get("weather_path", ""))
