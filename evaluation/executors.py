@@ -20,6 +20,7 @@ worker process.
 from __future__ import annotations
 
 import multiprocessing as mp
+import multiprocessing.util as mp_util
 import os
 import signal
 import sys
@@ -88,9 +89,53 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
-def _init_worker(parent_pid: int, starts: Any = None) -> None:
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (an exited worker not yet reaped, a zombie, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+    except OSError:  # pragma: no cover - no /proc
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+def _claim_cpu(cpus: Sequence[int], owners: Any) -> int | None:
+    """Take the first CPU no live worker holds (``owners``: shared pids, 0 = free); pin to it."""
+    with owners.get_lock():
+        for k, pid in enumerate(owners):
+            if pid == 0 or not _pid_alive(pid):
+                owners[k] = os.getpid()
+                break
+        else:
+            return None
+    # A worker that ends normally (max_tasks_per_child) frees its CPU on the way out.
+    mp_util.Finalize(None, _free_cpu, args=(owners, k, os.getpid()), exitpriority=10)
+    try:
+        os.sched_setaffinity(0, {cpus[k]})
+    except OSError:
+        return None
+    return cpus[k]
+
+
+def _free_cpu(owners: Any, k: int, pid: int) -> None:
+    with owners.get_lock():
+        if owners[k] == pid:
+            owners[k] = 0
+
+
+def _init_worker(parent_pid: int, starts: Any = None, cpus: Sequence[int] | None = None,
+                 owners: Any = None) -> None:
     global _STARTS
     os.environ["OMP_NUM_THREADS"] = "1"  # one episode per core: no thread oversubscription
+    if cpus is not None and owners is not None:
+        # One CPU per worker: an episode keeps its agent and EnergyPlus threads on the CPU
+        # it starts on, and two workers left to the scheduler can both start on one.
+        _claim_cpu(cpus, owners)
     _STARTS = starts
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
@@ -122,6 +167,9 @@ class LocalExecutor:
         Tasks after which a worker process is replaced.
     context : {"spawn", "forkserver"}
         Multiprocessing start method.
+    pin_workers : bool
+        With several workers and at least as many usable CPUs, each worker process
+        runs on a CPU of its own (a replaced worker takes over the free one).
     """
 
     name = "local"
@@ -131,6 +179,7 @@ class LocalExecutor:
         workers: int | None = None,
         tasks_per_worker: int = DEFAULT_TASKS_PER_WORKER,
         context: str = "spawn",
+        pin_workers: bool = True,
     ) -> None:
         if context not in ("spawn", "forkserver"):
             raise ValueError(f"context must be 'spawn' or 'forkserver' (never fork with EnergyPlus), got {context!r}")
@@ -140,13 +189,20 @@ class LocalExecutor:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
         self.tasks_per_worker = tasks_per_worker
         self.context = context
+        self.pin_workers = bool(pin_workers)
 
     def _pool(self, n_tasks: int, starts: Any = None) -> ProcessPoolExecutor:
+        width = max(1, min(self.workers, n_tasks))
+        ctx = mp.get_context(self.context)
+        cpus = owners = None
+        usable = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        if self.pin_workers and 1 < width <= len(usable):
+            cpus, owners = tuple(usable[:width]), ctx.Array("q", width)
         return ProcessPoolExecutor(
-            max_workers=max(1, min(self.workers, n_tasks)),
-            mp_context=mp.get_context(self.context),
+            max_workers=width,
+            mp_context=ctx,
             initializer=_init_worker,
-            initargs=(os.getpid(), starts),
+            initargs=(os.getpid(), starts, cpus, owners),
             max_tasks_per_child=self.tasks_per_worker,
         )
 

@@ -92,3 +92,9 @@ def fake_episode(task: EpisodeTask) -> EpisodeResult:
            "finished_at": "2024-01-01T00:00:00+00:00"}
     traces = episode_traces(row, rewards, infos, [np.zeros(2)] * len(rewards)) if task.traces else None
     return EpisodeResult(row=row, traces=traces)
+
+
+def worker_cpus(task: int) -> tuple[int, list[int]]:
+    """An executor task that reports its worker's pid and CPU set (and holds it a moment)."""
+    time.sleep(0.3)
+    return os.getpid(), sorted(os.sched_getaffinity(0))

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from _evaluation_fakes import fake_episode
+from _evaluation_fakes import fake_episode, worker_cpus
 from evaluation.agents import AgentSpec, resolve_agent, resolve_agents
 from evaluation.analysis import load_results
 from evaluation.executors import LocalExecutor
@@ -48,6 +48,23 @@ def scen():
 @pytest.fixture(scope="module")
 def pool():
     return LocalExecutor(workers=2)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two usable CPUs")
+def test_local_workers_each_get_a_cpu_of_their_own_and_replacements_take_over_the_free_one():
+    cpus = sorted(os.sched_getaffinity(0))[:2]
+    outcomes = list(LocalExecutor(workers=2, tasks_per_worker=2).map_unordered(worker_cpus, list(range(8))))
+    assert all(o.exception is None for o in outcomes)
+    by_pid: dict[int, set[int]] = {}
+    for o in outcomes:
+        pid, on = o.result
+        assert len(on) == 1  # pinned to one CPU
+        by_pid.setdefault(pid, set()).update(on)
+    assert len(by_pid) >= 4  # workers were replaced after 2 tasks each...
+    assert all(len(c) == 1 for c in by_pid.values())
+    assert {c for cs in by_pid.values() for c in cs} == set(cpus)  # ...and both CPUs stayed in use
+    unpinned = list(LocalExecutor(workers=2, pin_workers=False).map_unordered(worker_cpus, [0, 1]))
+    assert all(len(o.result[1]) == len(os.sched_getaffinity(0)) for o in unpinned)
 
 
 def test_plan_order_and_keys(scen):
