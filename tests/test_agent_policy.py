@@ -209,6 +209,37 @@ def test_action_mean_std_is_sb3s_gaussian_bit_for_bit(shared):
     assert mean.shape == std.shape == (64, 2) and not torch.equal(std[:, 0], std[:, 1])
 
 
+@pytest.mark.parametrize("shared", [True, False])
+def test_rollout_forward_is_sb3s_bit_for_bit_rng_state_included(shared):
+    """The rollout's forward (actions, values, log-probs) is SB3's, op for op, drawing the same numbers."""
+    torch.manual_seed(6)
+    pol = make_policy(shared_trunk=shared)
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        pol.log_std.copy_(torch.tensor([-0.7, 0.3]))
+    for training in (False, True):  # rollouts run in eval mode; train mode draws dropout masks too
+        pol.set_training_mode(training)
+        for k, batch in enumerate((3, 1, 64)):
+            obs = rand(batch, OBS.shape[0], seed=10 + k)
+            for deterministic in (False, True):
+                torch.manual_seed(100 + k)
+                with torch.no_grad():
+                    fast = pol(obs, deterministic=deterministic)
+                after_fast = torch.get_rng_state()
+                torch.manual_seed(100 + k)
+                with torch.no_grad():
+                    ref = ActorCriticPolicy.forward(pol, obs, deterministic=deterministic)
+                assert torch.equal(torch.get_rng_state(), after_fast)
+                for a, b in zip(fast, ref, strict=True):
+                    assert a.shape == b.shape and a.dtype == b.dtype and torch.equal(a, b)
+    # The log-probabilities keep their gradient path (the loss never uses them, but SB3 could).
+    pol.set_training_mode(False)
+    _, values, logp = pol(rand(4, OBS.shape[0]))
+    (values.sum() + logp.sum()).backward()
+    assert pol.log_std.grad is not None and pol.log_std.grad.abs().sum() > 0
+
+
 def test_stochastic_predict_still_samples_through_sb3():
     pol = make_policy()
     obs = np.full(OBS.shape[0], 0.5, np.float32)

@@ -15,6 +15,7 @@ regardless of the mode and leaves every module's mode as it was.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -85,6 +86,29 @@ class DropoutMlpExtractor(nn.Module):
         return self.value_net(features)
 
 
+def _apply(net: nn.Sequential, h: torch.Tensor) -> torch.Tensor:
+    """``net(h)`` through the functional ops its layers call, bit for bit, without module dispatch.
+
+    Linear, Tanh and ReLU are called as ``F.linear``/``torch.tanh``/``torch.relu``; a
+    Dropout in eval mode is the identity (as ``F.dropout(training=False)``); anything
+    else, a training-mode Dropout included, is called as a module.
+    """
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            h = F.linear(h, layer.weight, layer.bias)
+        elif isinstance(layer, nn.Tanh):
+            h = torch.tanh(h)
+        elif isinstance(layer, nn.ReLU):
+            h = torch.relu(h)
+        elif not (isinstance(layer, nn.Dropout) and not layer.training):
+            h = layer(h)
+    return h
+
+
+#: ``Normal.log_prob``'s constant, computed as torch computes it (bit-identical log-probs).
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+
+
 class MCDropoutPolicy(ActorCriticPolicy):
     """SB3 ``ActorCriticPolicy`` with the paper's dropout MLPs.
 
@@ -136,6 +160,39 @@ class MCDropoutPolicy(ActorCriticPolicy):
             return
         super().set_training_mode(mode)
 
+    def forward(self, obs: torch.Tensor, deterministic: bool = False
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Actions, values and log-probabilities, as SB3's ``forward``, bit for bit, lighter.
+
+        SB3 builds a ``torch.distributions.Normal`` per rollout step (argument checks,
+        broadcasting, sample validation): most of the policy's time in a rollout. The
+        diagonal Gaussian's arithmetic here is that object's, op for op: the action is
+        ``loc + eps * scale`` with ``eps`` from ``empty(shape).normal_()`` (the same draws
+        from torch's generator), and the log-probability is ``Normal.log_prob`` summed
+        over the action dimensions (tested equal, RNG state included). Other
+        distributions go through SB3's path.
+        """
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            return super().forward(obs, deterministic)
+        features = self.extract_features(obs)
+        mlp = self.mlp_extractor
+        if not self.share_features_extractor:
+            pi_features, vf_features = features
+        else:
+            pi_features = vf_features = features
+        latent_pi = _apply(mlp.policy_net, pi_features)
+        latent_vf = latent_pi if mlp.shared_trunk and vf_features is pi_features else _apply(mlp.value_net, vf_features)
+        values = F.linear(latent_vf, self.value_net.weight, self.value_net.bias)
+        loc = F.linear(latent_pi, self.action_net.weight, self.action_net.bias)
+        scale = torch.ones_like(loc) * self.log_std.exp()
+        if deterministic:
+            actions = loc
+        else:
+            eps = torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_()
+            actions = loc + eps * scale
+        log_prob = (-((actions - loc) ** 2) / (2 * scale ** 2) - scale.log() - _LOG_SQRT_2PI).sum(dim=1)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Action for ``observation``; the deterministic Gaussian one without a distribution object.
 
@@ -178,18 +235,10 @@ class MCDropoutPolicy(ActorCriticPolicy):
                 or not isinstance(self.action_dist, DiagGaussianDistribution)
                 or not isinstance(self.features_extractor, FlattenExtractor)):
             return self.predict(obs, deterministic=True)[0]
-        self.set_training_mode(False)
+        self.set_training_mode(False)  # (eval mode: every dropout is the identity)
         with torch.no_grad():
-            h = torch.from_numpy(obs.astype(np.float32, copy=False).reshape(1, -1))
-            for layer in self.mlp_extractor.policy_net:
-                if isinstance(layer, nn.Linear):
-                    h = F.linear(h, layer.weight, layer.bias)
-                elif isinstance(layer, nn.Tanh):
-                    h = torch.tanh(h)
-                elif isinstance(layer, nn.ReLU):
-                    h = torch.relu(h)
-                elif not isinstance(layer, nn.Dropout):  # (eval mode: dropout is the identity)
-                    h = layer(h)
+            h = _apply(self.mlp_extractor.policy_net,
+                       torch.from_numpy(obs.astype(np.float32, copy=False).reshape(1, -1)))
             out = F.linear(h, self.action_net.weight, self.action_net.bias).numpy()
         return np.clip(out, self.action_space.low, self.action_space.high)[0]
 
