@@ -52,10 +52,12 @@ def _nan0(x) -> float:
 
 
 def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str],
-                    milestones: tuple[int, ...] = ()) -> plt.Figure:
+                    milestones: tuple[int, ...] = (), per_run: pd.DataFrame | None = None) -> plt.Figure:
     """Panel A: reward on phi0; panel B: reward averaged over the handcrafted environments.
 
-    ``milestones`` (timesteps) reached by the curves are marked with dotted vertical lines.
+    ``milestones`` (timesteps) reached by the curves are marked with dotted vertical lines;
+    ``per_run`` (:func:`reports.tables.training_curves_per_run`) adds each seed's own curve
+    as a thin line, to its last evaluation.
     """
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), sharex=True)
     panels = [("phi0", "A. Base environment φ0"),
@@ -63,7 +65,13 @@ def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str],
     algos = algo_order(df["algo"].unique())
     for ax, (panel, sub) in zip(axes, panels, strict=False):
         d = df[df["panel"] == panel]
+        runs = per_run[per_run["panel"] == panel] if per_run is not None else None
         for algo in algos:
+            if runs is not None:
+                for agent, r in runs[runs["algo"] == algo].groupby("agent", sort=True):
+                    r = r.sort_values("timesteps")
+                    ax.plot(r["timesteps"], r["reward"], color=algo_colour(algo, algos), lw=0.7,
+                            alpha=0.45, gid=gid("training_curves", panel=panel, algo=algo, agent=agent))
             g = d[d["algo"] == algo].sort_values("timesteps")
             if g.empty:
                 continue
@@ -90,7 +98,8 @@ def training_curves(df: pd.DataFrame, title: str, handcrafted: list[str],
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 100k, 1M
         if d.empty:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", color="grey")
-    axes[0].legend(fontsize=8, title="Agent (seeds); band = ± SEM", title_fontsize=8)
+    axes[0].legend(fontsize=8, title="Agent (seeds); band = ± SEM" + ("; thin: each seed" if per_run is not None
+                                                                      else ""), title_fontsize=8)
     _title(fig, title)
     fig.tight_layout()
     return fig

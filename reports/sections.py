@@ -110,9 +110,11 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
                                 + ". Untrained baselines have no training curve."))
         return blocks
     csv = w.table("training_curves", df)
+    per_run = tables.training_curves_per_run(ctx.runs, ctx.agent_algo, hand)
+    csv_runs = w.table("training_curves_per_run", per_run)
     png = w.figure("training_curves",
                    figures.training_curves(df, titles.training_curves(df), common,
-                                           tables.MILESTONES))
+                                           tables.MILESTONES, per_run))
     reached = [m for m in tables.MILESTONES if len(df) and df["timesteps"].max() >= m]
     last = int(df["timesteps"].max()) if len(df) else 0
     marks = (f"Dotted lines mark the milestones reached ({', '.join(f'{m:,}' for m in reached)} "
@@ -122,9 +124,11 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
     blocks.append(Figure(png, "Reward against training timesteps per agent",
                          "Mean reward per hour during training (each run's eval_curve.csv, "
                          "deterministic policy, the run's evaluation seed), mean ± SEM across "
-                         f"training seeds (n in the legend), up to {last:,} steps. A: on φ0; B: "
-                         f"averaged over {', '.join(scenario_label(s) for s in common)}. "
-                         + marks, [csv]))
+                         f"training seeds (n in the legend), up to {last:,} steps, where every "
+                         "seed has been evaluated (seeds evaluated at other steps are interpolated "
+                         "onto one grid); thin lines: each seed's own curve, to its last evaluation"
+                         f". A: on φ0; B: averaged over {', '.join(scenario_label(s) for s in common)}. "
+                         + marks, [csv, csv_runs]))
     ms = tables.milestone_rewards(df)
     csv_m = w.table("training_milestones", ms)
     shown = ms.copy()

@@ -30,6 +30,45 @@ def handcrafted_names(ok: pd.DataFrame) -> list[str]:
     return scenario_order(scopes.handcrafted(ok, None)["scenario"].unique())
 
 
+def _curves_per_run(runs: dict[str, RunInfo], agent_algo: dict[str, str],
+                    handcrafted: list[str] | None) -> tuple[dict[str, dict[str, pd.Series]], list[str]]:
+    """Each run's curve per panel (timesteps -> reward) and the environments of panel B."""
+    wanted = list(handcrafted or SCENARIO_ORDER)
+    curves = {a: r.eval_curve for a, r in runs.items()
+              if r.eval_curve is not None and not r.eval_curve.empty and a in agent_algo}
+    per_run: dict[str, dict[str, pd.Series]] = {"phi0": {}, "handcrafted": {}}
+    if not curves:
+        return per_run, []
+    common = [s for s in wanted if all(s in set(c["scenario"]) for c in curves.values())]
+    for agent, c in curves.items():
+        pivot = c.pivot_table(index="timesteps", columns="scenario", values="reward_mean",
+                              aggfunc="mean").sort_index()
+        if "phi0" in pivot.columns:
+            per_run["phi0"][agent] = pivot["phi0"].dropna()
+        if common:
+            per_run["handcrafted"][agent] = pivot[common].dropna().mean(axis=1)
+    return per_run, common
+
+
+def training_curves_per_run(runs: dict[str, RunInfo], agent_algo: dict[str, str],
+                            handcrafted: list[str] | None = None) -> pd.DataFrame:
+    """Each run's own training curve, to its last evaluation (the seeds' mean stops at the shortest).
+
+    Returns
+    -------
+    DataFrame
+        ``panel`` ("phi0" or "handcrafted"), ``algo``, ``agent``, ``timesteps``, ``reward``
+        (mean reward per hour; panel B: averaged over the environments
+        :func:`training_curves` returns).
+    """
+    per_run, _ = _curves_per_run(runs, agent_algo, handcrafted)
+    rows = [{"panel": panel, "algo": agent_algo[agent], "agent": agent, "timesteps": t, "reward": r}
+            for panel, series in per_run.items() for agent, s in sorted(series.items())
+            for t, r in s.items()]
+    df = pd.DataFrame(rows, columns=["panel", "algo", "agent", "timesteps", "reward"])
+    return _ordered(df, None)
+
+
 def training_curves(runs: dict[str, RunInfo], agent_algo: dict[str, str],
                     handcrafted: list[str] | None = None) -> tuple[pd.DataFrame, list[str]]:
     """Reward during training, mean ± SEM across the seeds of each algorithm.
@@ -52,20 +91,9 @@ def training_curves(runs: dict[str, RunInfo], agent_algo: dict[str, str],
     list of str
         The environments averaged in panel B (those every run's curve has).
     """
-    wanted = list(handcrafted or SCENARIO_ORDER)
-    curves = {a: r.eval_curve for a, r in runs.items()
-              if r.eval_curve is not None and not r.eval_curve.empty and a in agent_algo}
-    if not curves:
+    per_run, common = _curves_per_run(runs, agent_algo, handcrafted)
+    if not common and not per_run["phi0"]:
         return pd.DataFrame(columns=["panel", "algo", "timesteps", "mean", "sem", "n_seeds"]), []
-    common = [s for s in wanted if all(s in set(c["scenario"]) for c in curves.values())]
-    per_run: dict[str, dict[str, pd.Series]] = {"phi0": {}, "handcrafted": {}}
-    for agent, c in curves.items():
-        pivot = c.pivot_table(index="timesteps", columns="scenario", values="reward_mean",
-                              aggfunc="mean").sort_index()
-        if "phi0" in pivot.columns:
-            per_run["phi0"][agent] = pivot["phi0"].dropna()
-        if common:
-            per_run["handcrafted"][agent] = pivot[common].dropna().mean(axis=1)
     rows = []
     for panel, series in per_run.items():
         by_algo: dict[str, list[pd.Series]] = {}

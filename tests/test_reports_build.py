@@ -35,7 +35,7 @@ def test_folder_layout(full_report):
             "per_scenario_rewards", "sim2real_drop", "us120_improvement", "us120_summary",
             "energy_comfort", "violation_days", "violation_time", "ou_vs_real",
             "ou_vs_real_summary", "training_milestones", "ascent_diagnostics",
-            "hyperparameters_differing", "hyperparameters_shared"} <= csvs
+            "hyperparameters_differing", "hyperparameters_shared", "training_curves_per_run"} <= csvs
     assert not list(out.parent.glob(".report.tmp-*")), "staging folder left behind"
     for link in full_report.document.links():
         assert (out / link).is_file(), link
@@ -53,11 +53,11 @@ def test_every_png_opens_and_is_not_flat(full_report):
         assert len(np.unique(rgb)) > 50, p.name
 
 
-def _csv_of_figures(report) -> dict[str, pd.DataFrame]:
+def _csv_of_figures(report, index: int = 0) -> dict[str, pd.DataFrame]:
     out = {}
     for b in report.document.blocks:
-        if isinstance(b, Figure):
-            out[Path(b.png).stem] = pd.read_csv(report.out_dir / b.csv[0])
+        if isinstance(b, Figure) and len(b.csv) > index:
+            out[Path(b.png).stem] = pd.read_csv(report.out_dir / b.csv[index])
     return out
 
 
@@ -72,6 +72,8 @@ def test_every_figure_draws_exactly_its_csv(full_report):
     """The numbers on each figure's artists equal the rows of the CSV linked beside it."""
     csvs = _csv_of_figures(full_report)
     assert set(csvs) == EXPECTED_FIGURES
+    per_run = _csv_of_figures(full_report, 1)["training_curves"]  # each seed's own curve
+    assert set(per_run["agent"]) and (per_run.groupby("agent")["algo"].nunique() == 1).all()
     drawn = full_report.drawn
     for name, df in csvs.items():
         arts = drawn[name]
@@ -82,6 +84,13 @@ def test_every_figure_draws_exactly_its_csv(full_report):
             if name == "training_curves" and "milestone" in k:
                 # a milestone line: drawn only when the curves reach it, at its timestep
                 assert a["x"][0] == int(k["milestone"]) <= df["timesteps"].max()
+                n_checked += 1
+                continue
+            if name == "training_curves" and "agent" in k:
+                r = _row(per_run, k).sort_values("timesteps")
+                assert len(r) >= 2, k
+                np.testing.assert_allclose(a["x"], r["timesteps"])
+                np.testing.assert_allclose(a["y"], r["reward"])
                 n_checked += 1
                 continue
             if name in ("training_curves", "ascent_diagnostics"):
@@ -113,6 +122,8 @@ def test_every_figure_draws_exactly_its_csv(full_report):
                 np.testing.assert_allclose(a["offsets"], r[["reward_ou", "reward_real"]])
             n_checked += 1
         assert n_checked == len(arts)
+    seeds_drawn = {(a["keys"]["panel"], a["keys"]["agent"]) for a in drawn["training_curves"] if "agent" in a["keys"]}
+    assert seeds_drawn == set(zip(per_run["panel"], per_run["agent"].astype(str), strict=True))
     # and nothing in the bar tables was left undrawn
     for name in ("per_scenario_rewards", "violation_days", "violation_time"):
         assert len([a for a in drawn[name] if a["kind"] == "bar"]) == len(csvs[name])

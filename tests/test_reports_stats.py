@@ -235,6 +235,13 @@ def test_training_curves_average_seeds_and_leave_gaps_for_failed_evaluations():
     assert list(hand.index) == [0, 20]  # s0 has no complete set at 10: a gap, not a number
     assert hand.loc[20, "mean"] == pytest.approx(((-0.6 - 1.6) / 2 + (-0.8 - 1.8) / 2) / 2)
     assert set(df["n_seeds"]) == {2}
+    # Each seed's own curve keeps its whole range (the mean stops where the shorter one does).
+    per_run = tables.training_curves_per_run(runs, {"vanilla_s0": "vanilla", "vanilla_s1": "vanilla"},
+                                             ["phi0", "drought"])
+    own = per_run[(per_run["panel"] == "phi0") & (per_run["agent"] == "vanilla_s1")]
+    assert list(own["timesteps"]) == [0, 20, 30] and list(own["reward"]) == [-1.2, -0.8, -0.7]
+    assert list(per_run[(per_run["panel"] == "handcrafted") & (per_run["agent"] == "vanilla_s0")]
+                ["timesteps"]) == [0, 20]
 
 
 # --- Exact verdicts on deterministic synthetic results -------------------------------------
