@@ -20,7 +20,6 @@ worker process.
 from __future__ import annotations
 
 import multiprocessing as mp
-import multiprocessing.util as mp_util
 import os
 import signal
 import sys
@@ -32,6 +31,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
+
+from weatherfit.cpu_claims import claim_cpu, pin_process
 
 #: Episodes a worker process runs before it is replaced (bounds EnergyPlus's leak to ~20 MB).
 DEFAULT_TASKS_PER_WORKER = 25
@@ -45,6 +46,9 @@ DEADLINE_POLL_S = 1.0
 #: that (a new worker first imports the project), from its submission plus this grace.
 STARTUP_GRACE_S = 120.0
 _STARTS: Any = None  # in a worker: shared doubles, start time of each task (0 = not started)
+_CPU_CLAIM: Any = None  # in a worker: its CPU claim, held for the worker's lifetime
+#: Seconds a new worker waits for a CPU to be freed (by the worker it replaces) before running unpinned.
+CLAIM_WAIT_S = 3.0
 
 
 class EpisodeTimeout(TimeoutError):
@@ -89,53 +93,17 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
-def _pid_alive(pid: int) -> bool:
-    """Whether process ``pid`` runs (an exited worker not yet reaped, a zombie, does not)."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except FileNotFoundError:
-        return False
-    except OSError:  # pragma: no cover - no /proc
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        return True
-
-
-def _claim_cpu(cpus: Sequence[int], owners: Any) -> int | None:
-    """Take the first CPU no live worker holds (``owners``: shared pids, 0 = free); pin to it."""
-    with owners.get_lock():
-        for k, pid in enumerate(owners):
-            if pid == 0 or not _pid_alive(pid):
-                owners[k] = os.getpid()
-                break
-        else:
-            return None
-    # A worker that ends normally (max_tasks_per_child) frees its CPU on the way out.
-    mp_util.Finalize(None, _free_cpu, args=(owners, k, os.getpid()), exitpriority=10)
-    try:
-        os.sched_setaffinity(0, {cpus[k]})
-    except OSError:
-        return None
-    return cpus[k]
-
-
-def _free_cpu(owners: Any, k: int, pid: int) -> None:
-    with owners.get_lock():
-        if owners[k] == pid:
-            owners[k] = 0
-
-
-def _init_worker(parent_pid: int, starts: Any = None, cpus: Sequence[int] | None = None,
-                 owners: Any = None) -> None:
-    global _STARTS
+def _init_worker(parent_pid: int, starts: Any = None, pin: bool = False) -> None:
+    global _STARTS, _CPU_CLAIM
     os.environ["OMP_NUM_THREADS"] = "1"  # one episode per core: no thread oversubscription
-    if cpus is not None and owners is not None:
+    if pin:
         # One CPU per worker: an episode keeps its agent and EnergyPlus threads on the CPU
-        # it starts on, and two workers left to the scheduler can both start on one.
-        _claim_cpu(cpus, owners)
+        # it starts on, and two workers left to the scheduler can both start on one. The
+        # claim lasts as long as this process; a replacement may start just before the
+        # worker it replaces has exited, so it waits a moment for that CPU.
+        _CPU_CLAIM = claim_cpu(wait_s=CLAIM_WAIT_S)
+        if _CPU_CLAIM is not None:
+            pin_process(_CPU_CLAIM.cpu)
     _STARTS = starts
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
@@ -168,8 +136,9 @@ class LocalExecutor:
     context : {"spawn", "forkserver"}
         Multiprocessing start method.
     pin_workers : bool
-        With several workers and at least as many usable CPUs, each worker process
-        runs on a CPU of its own (a replaced worker takes over the free one).
+        Each worker process claims a CPU no other process holds and runs on it
+        (:mod:`weatherfit.cpu_claims`; a replaced worker takes over the freed one). A
+        worker that finds every CPU claimed runs unpinned.
     """
 
     name = "local"
@@ -193,16 +162,11 @@ class LocalExecutor:
 
     def _pool(self, n_tasks: int, starts: Any = None) -> ProcessPoolExecutor:
         width = max(1, min(self.workers, n_tasks))
-        ctx = mp.get_context(self.context)
-        cpus = owners = None
-        usable = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        if self.pin_workers and 1 < width <= len(usable):
-            cpus, owners = tuple(usable[:width]), ctx.Array("q", width)
         return ProcessPoolExecutor(
             max_workers=width,
-            mp_context=ctx,
+            mp_context=mp.get_context(self.context),
             initializer=_init_worker,
-            initargs=(os.getpid(), starts, cpus, owners),
+            initargs=(os.getpid(), starts, self.pin_workers),
             max_tasks_per_child=self.tasks_per_worker,
         )
 

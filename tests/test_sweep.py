@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from training.runs.sweep import cpu_slots, on_cpu, plan, sweep
+from training.runs.sweep import on_cpu, plan, sweep
 
 ARGS = ["--episode-days", "1", "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "1"]
 
@@ -89,6 +89,3 @@ def test_on_cpu_runs_the_command_and_its_children_on_that_cpu():
     res = subprocess.run(on_cpu([sys.executable, "-c", child], cpu), capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == [f"[{cpu}]", f"[{cpu}]"]
-    slots = cpu_slots(1)
-    assert slots is not None and slots.get() == min(os.sched_getaffinity(0))
-    assert cpu_slots(len(os.sched_getaffinity(0)) + 1) is None  # more workers than CPUs: no pinning

@@ -9,7 +9,6 @@ rerunning the same sweep command continues where it stopped, across sessions.
 from __future__ import annotations
 
 import os
-import queue
 import signal
 import subprocess
 import sys
@@ -109,46 +108,31 @@ def on_cpu(cmd: Sequence[str], cpu: int) -> list[str]:
     return [sys.executable, "-c", stub, *cmd]
 
 
-def cpu_slots(workers: int) -> queue.SimpleQueue | None:
-    """One CPU per local worker, so that no two runs of a sweep share one (None: not possible).
-
-    A run keeps its envs, their EnergyPlus threads and its update on one CPU (see
-    ``training.env.simulation``), and each pins to the CPU it starts on: two runs left
-    to the scheduler could start on, and stay on, the same CPU while another idles.
-    Only when there are at least as many usable CPUs as workers.
-    """
-    if not hasattr(os, "sched_getaffinity"):
-        return None
-    usable = sorted(os.sched_getaffinity(0))
-    if workers > len(usable):
-        return None
-    slots: queue.SimpleQueue = queue.SimpleQueue()
-    for cpu in usable[:workers]:
-        slots.put(cpu)
-    return slots
-
-
 def _run_local(cmd: list[str], log: str, timeout: float | None = None,
-               cpus: queue.SimpleQueue | None = None) -> tuple[int, float, str]:
+               pin: bool = False) -> tuple[int, float, str]:
     """Run one training process; returns (return code, wall seconds, note).
 
     Past ``timeout`` seconds the process and everything it started (its own session:
     subprocess environments, EnergyPlus) are killed; the note then says so, and the
-    run folder keeps its last checkpoint for a later ``--resume``. With ``cpus`` (a
-    queue of free CPUs) the process runs on one CPU taken from it and given back after.
+    run folder keeps its last checkpoint for a later ``--resume``. With ``pin`` the
+    process runs on a CPU no other process has claimed (:mod:`weatherfit.cpu_claims`;
+    a run keeps its envs, their EnergyPlus threads and its update on one CPU, and two
+    runs left to the scheduler could share one while another idles); the claim is
+    held until it ends. With every CPU claimed, it runs unpinned.
     """
+    from weatherfit.cpu_claims import claim_cpu
+
     Path(log).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    note = ""
-    cpu = cpus.get() if cpus is not None else None
+    claim = claim_cpu() if pin else None
     try:
         with open(log, "a") as fh:
-            fh.write(f"\n$ {' '.join(cmd)}\n" + ("" if cpu is None else f"[sweep] on CPU {cpu}\n"))
+            fh.write(f"\n$ {' '.join(cmd)}\n" + ("" if claim is None else f"[sweep] on CPU {claim.cpu}\n"))
             fh.flush()
-            rc, note = _wait_killing_on_timeout(cmd if cpu is None else on_cpu(cmd, cpu), fh, timeout)
+            rc, note = _wait_killing_on_timeout(cmd if claim is None else on_cpu(cmd, claim.cpu), fh, timeout)
     finally:
-        if cpu is not None:
-            cpus.put(cpu)
+        if claim is not None:
+            claim.release()
     return rc, time.perf_counter() - t0, note
 
 
@@ -228,9 +212,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     bar = tqdm(total=len(todo), desc="training runs", unit="run", disable=quiet)
     if executor == "local":
         n = workers or os.cpu_count() or 1
-        cpus = cpu_slots(n)
         with ThreadPoolExecutor(max_workers=n) as pool:
-            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name], limit, cpus): r for r in todo}
+            futures = {pool.submit(_run_local, cmds[r.name], logs[r.name], limit, True): r for r in todo}
             for fut in as_completed(futures):
                 r = futures[fut]
                 rows[r.name]["rc"], rows[r.name]["wall_s"], rows[r.name]["note"] = fut.result()
