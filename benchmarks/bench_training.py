@@ -81,7 +81,7 @@ class Timers:
         self._undo.clear()
 
 
-def one_run(updates: int, root: Path, threads: int, vec_env: str = "auto") -> dict[str, float]:
+def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy") -> dict[str, float]:
     """Train ``updates`` default-schedule updates of a vanilla run, instrumented.
 
     ``vec_env``: how its 3 envs run (``make_vec_env``: the default in-process, or subproc).

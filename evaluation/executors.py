@@ -32,7 +32,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
-from weatherfit.cpu_claims import claim_cpu, pin_process
+from weatherfit.cpu_claims import claim_cpu, pin_thread
 
 #: Episodes a worker process runs before it is replaced (bounds EnergyPlus's leak to ~20 MB).
 DEFAULT_TASKS_PER_WORKER = 25
@@ -103,7 +103,7 @@ def _init_worker(parent_pid: int, starts: Any = None, pin: bool = False) -> None
         # worker it replaces has exited, so it waits a moment for that CPU.
         _CPU_CLAIM = claim_cpu(wait_s=CLAIM_WAIT_S)
         if _CPU_CLAIM is not None:
-            pin_process(_CPU_CLAIM.cpu)
+            pin_thread({_CPU_CLAIM.cpu})
     _STARTS = starts
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
@@ -161,9 +161,8 @@ class LocalExecutor:
         self.pin_workers = bool(pin_workers)
 
     def _pool(self, n_tasks: int, starts: Any = None) -> ProcessPoolExecutor:
-        width = max(1, min(self.workers, n_tasks))
         return ProcessPoolExecutor(
-            max_workers=width,
+            max_workers=max(1, min(self.workers, n_tasks)),
             mp_context=mp.get_context(self.context),
             initializer=_init_worker,
             initargs=(os.getpid(), starts, self.pin_workers),

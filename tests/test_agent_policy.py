@@ -23,6 +23,17 @@ def make_policy(**kw) -> MCDropoutPolicy:
     return MCDropoutPolicy(OBS, ACT, lambda _: 5e-5, **kw)
 
 
+def perturbed_policy(seed: int, shared: bool) -> MCDropoutPolicy:
+    """A policy moved off its initial weights, with a different log std per action."""
+    torch.manual_seed(seed)
+    pol = make_policy(shared_trunk=shared)
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        pol.log_std.copy_(torch.tensor([-0.7, 0.3]))
+    return pol
+
+
 def test_architecture_defaults_and_options():
     # Default: the original code's network, one shared 2 x 256 trunk, Tanh then Dropout(0.1).
     pol = make_policy()
@@ -194,12 +205,7 @@ def test_act_deterministic_is_predict_bit_for_bit(shared, activation):
 @pytest.mark.parametrize("shared", [True, False])
 def test_action_mean_std_is_sb3s_gaussian_bit_for_bit(shared):
     """The sampled-action evaluation's mean and std are exactly SB3's distribution's."""
-    torch.manual_seed(4)
-    pol = make_policy(shared_trunk=shared)
-    with torch.no_grad():
-        for p in pol.parameters():
-            p.add_(0.05 * torch.randn_like(p))
-        pol.log_std.copy_(torch.tensor([-0.7, 0.3]))
+    pol = perturbed_policy(4, shared)
     pol.set_training_mode(False)
     obs = torch.rand(64, OBS.shape[0])
     with torch.no_grad():
@@ -212,12 +218,7 @@ def test_action_mean_std_is_sb3s_gaussian_bit_for_bit(shared):
 @pytest.mark.parametrize("shared", [True, False])
 def test_rollout_forward_is_sb3s_bit_for_bit_rng_state_included(shared):
     """The rollout's forward (actions, values, log-probs) is SB3's, op for op, drawing the same numbers."""
-    torch.manual_seed(6)
-    pol = make_policy(shared_trunk=shared)
-    with torch.no_grad():
-        for p in pol.parameters():
-            p.add_(0.05 * torch.randn_like(p))
-        pol.log_std.copy_(torch.tensor([-0.7, 0.3]))
+    pol = perturbed_policy(6, shared)
     for training in (False, True):  # rollouts run in eval mode; train mode draws dropout masks too
         pol.set_training_mode(training)
         for k, batch in enumerate((3, 1, 64)):

@@ -85,10 +85,26 @@ def claim_cpu(wait_s: float = 0.0, poll_s: float = 0.05) -> CpuClaim | None:
         time.sleep(poll_s)
 
 
-def pin_process(cpu: int) -> bool:
-    """Restrict the calling thread (and the threads and processes it starts) to ``cpu``."""
+def current_cpu() -> int | None:
+    """The CPU the calling thread runs on (Linux ``/proc/thread-self/stat``), else None."""
     try:
-        os.sched_setaffinity(0, {cpu})
-    except (AttributeError, OSError):
-        return False
-    return True
+        with open("/proc/thread-self/stat") as fh:
+            # fields after the ")" that closes the command name start at field 3; "processor" is 39
+            return int(fh.read().rsplit(")", 1)[1].split()[36])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def pin_thread(cpus: set[int] | None) -> set[int] | None:
+    """Restrict the calling thread (and the threads and processes it starts later) to ``cpus``.
+
+    Returns its previous CPU set (None: not supported, or ``cpus`` is None).
+    """
+    if cpus is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    try:
+        before = os.sched_getaffinity(0)  # pid 0: the calling thread on Linux
+        os.sched_setaffinity(0, cpus)
+        return before
+    except OSError:
+        return None

@@ -38,6 +38,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from weatherfit.cpu_claims import current_cpu, pin_thread
+
 #: Seconds the agent side waits for EnergyPlus between two hand-offs before giving up.
 HANDOFF_TIMEOUT_S = 600.0
 #: Longest wait for EnergyPlus to stop when closed early; past it close() raises and the
@@ -50,26 +52,6 @@ STUCK_MESSAGE = ("an earlier EnergyPlus run in this process did not stop when cl
 PIN_ENV_VAR = "WEATHERFIT_PIN_ENERGYPLUS"
 
 
-def current_cpu() -> int | None:
-    """The CPU the calling thread runs on (Linux ``/proc/thread-self/stat``), else None."""
-    try:
-        with open("/proc/thread-self/stat") as fh:
-            # fields after the ")" that closes the command name start at field 3; "processor" is 39
-            return int(fh.read().rsplit(")", 1)[1].split()[36])
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def pin_thread(cpus: set[int] | None) -> set[int] | None:
-    """Restrict the calling thread to ``cpus``; return its previous CPU set (None: not supported)."""
-    if cpus is None or not hasattr(os, "sched_setaffinity"):
-        return None
-    try:
-        before = os.sched_getaffinity(0)  # pid 0: the calling thread on Linux
-        os.sched_setaffinity(0, cpus)
-        return before
-    except OSError:
-        return None
 #: Lines of ``eplusout.err`` kept in an error message.
 ERR_EXCERPT_LINES = 40
 #: EnergyPlus ``kind_of_sim`` of a weather-file run period.
@@ -286,8 +268,8 @@ class Simulation:
         self._thread: threading.Thread | None = None
         self._state: Any = None
         self._closed = False
-        #: The CPU both threads run on during the run (None: not pinned), and the agent
-        #: thread's CPU set before it was pinned (restored when the state is released).
+        #: The CPU both threads run on during the run (None: not pinned; the agent thread's
+        #: CPU set before the pin is kept in ``_PINS`` and restored by the last release).
         self.cpu: int | None = None
         #: The agent thread whose CPU pin this simulation holds (None: not pinned).
         self._agent_ident: int | None = None

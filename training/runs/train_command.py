@@ -53,8 +53,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
                    help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto",
-                   help="how the envs run: auto/dummy in this process, stepped in turn on one CPU "
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
+                   help="how the envs run: dummy in this process, stepped in turn on one CPU "
                         "(default), or subproc: one process each (same transitions either way)")
     p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")

@@ -283,13 +283,13 @@ def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any
 
 
 def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any], n_envs: int,
-                 vec_env: str = "auto") -> VecEnv:
+                 vec_env: str = "dummy") -> VecEnv:
     """The training VecEnv: the envs stepped in turn in this process, or in subprocesses.
 
-    "auto" and "dummy" give SB3's ``DummyVecEnv``: every env's EnergyPlus run lives in
+    "dummy" (default) gives SB3's ``DummyVecEnv``: every env's EnergyPlus run lives in
     this process and all of them share the CPU of the agent thread, so a hand-off never
-    wakes another CPU or crosses a pipe (a rollout of 3 full years took about half the
-    wall time of ``SubprocVecEnv``'s, with the same transitions bit for bit; see
+    wakes another CPU or crosses a pipe (one run's rollout of 3 full years: 29.8 s against
+    37.9 s with ``SubprocVecEnv``, the same transitions bit for bit; see
     ``benchmarks/bench_training.py``), and a run keeps to one core, which leaves the other
     to a second run of a sweep. "subproc" gives ``SubprocVecEnv`` (forkserver): one
     process per env.
@@ -297,13 +297,13 @@ def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     fns = [functools.partial(_training_env, env_factory, dict(env_kwargs)) for _ in range(n_envs)]
-    if vec_env in ("auto", "dummy"):
+    if vec_env == "dummy":
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
 
 
 #: How the training envs run (:func:`make_vec_env`).
-VEC_ENVS = ("auto", "dummy", "subproc")
+VEC_ENVS = ("dummy", "subproc")
 
 
 # -- base level ------------------------------------------------------------------------
@@ -554,7 +554,7 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
-          vec_env: str = "auto", scenarios: list[Any] | None = None,
+          vec_env: str = "dummy", scenarios: list[Any] | None = None,
           base_level_fn: Callable[[int], np.ndarray] | None = None,
           round_hook: Callable[[CurriculumPPO, RoundRecord], None] | None = None) -> Path:
     """Train, writing the run folder ``out``; returns its path.
@@ -569,7 +569,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     quiet : no progress bar.
     env_factory, env_kwargs : environment constructor and extra keywords (default
         ``BuildingEnv``); tests pass a double here.
-    vec_env : "auto", "dummy" or "subproc".
+    vec_env : "dummy" (the envs in this process) or "subproc" (:func:`make_vec_env`).
     scenarios : training-curve scenarios (default φ0 and the five extremes).
     base_level_fn : start day -> φ0 of a window (default: from the base EPW).
     round_hook : called as ``hook(model, round_record)`` after each round's update
