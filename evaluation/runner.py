@@ -207,6 +207,7 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry
     from tqdm.auto import tqdm
 
     store.remove_partial_files()
+    store.restore_from_compacted()  # a fresh clone of a landed evaluation has its rows, not its files
     tasks = plan_tasks(agents, scenarios, fidelities, seeds, settings)
     existing = read_manifest(store)
     check_compatible(existing, agents, scenarios, settings.building)

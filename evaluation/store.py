@@ -6,7 +6,8 @@ Layout::
       episodes/<readable>--<key>.<status>.parquet   one row per finished episode (status ok|failed)
       traces/<readable>--<key>.parquet              per-step traces (``--traces``)
       errors/<readable>--<key>.txt                  traceback and EnergyPlus .err excerpt of failures
-      episodes.parquet                              all rows, compacted (atomic)
+      episodes.parquet                              all rows, compacted (atomic); the committed
+                                                    part: a fresh clone restores episodes/ from it
       manifest.json                                 see :mod:`evaluation.manifest`
 
 Every file is written to a temporary name and moved into place with ``os.replace``,
@@ -28,8 +29,8 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from evaluation.schema import (KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, STATUSES, TRACE_SCHEMA, rows_to_table,
-                               table_to_frame)
+from evaluation.schema import (KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, STATUSES, TRACE_SCHEMA, SchemaError,
+                               rows_to_table, table_to_frame)
 from weatherfit import atomic
 from weatherfit.atomic import atomic_path
 
@@ -211,14 +212,78 @@ class ResultStore:
                 stale.unlink(missing_ok=True)
         return path
 
+    def restore_from_compacted(self) -> int:
+        """Give every row of ``episodes.parquet`` that has no episode file its file again.
+
+        The episode files are what a run resumes from and what :meth:`compact` reads, but
+        only the compacted file and the manifest are committed (``results/*/episodes/`` is
+        git-ignored). In a fresh clone of a landed, unfinished evaluation the rows are
+        there and the files are not: without this a rerun would play those episodes again
+        and its compaction would drop them. A key that has a file keeps it (the file is
+        the newer record). The restored files get the compacted file's modification time,
+        so the compacted file does not look stale for them.
+
+        Returns
+        -------
+        int
+            How many episode files were written.
+
+        Raises
+        ------
+        SchemaError
+            If the compacted file has columns outside :data:`~evaluation.schema.SCHEMA`
+            (they would be lost), an unknown status, or a row whose ``key`` is not the hash
+            of its key columns (the file was edited or damaged: restore it from git).
+        """
+        if not self.compacted_path.exists():
+            return 0
+        table = pq.read_table(self.compacted_path)
+        if table.num_rows == 0:
+            return 0
+        extra = sorted(set(table.column_names) - set(SCHEMA.names))
+        if extra:
+            raise SchemaError(f"{self.compacted_path}: columns {extra} are not results columns; "
+                              "restore the file from git or move it away")
+        # Files written before a column existed lack it: add it as nulls, as load_results does.
+        table = pa.Table.from_arrays(
+            [table.column(f.name).cast(f.type) if f.name in table.column_names else pa.nulls(table.num_rows, f.type)
+             for f in SCHEMA], schema=SCHEMA)
+        have = self.status_by_key()
+        stamp = self.compacted_path.stat()
+        n = 0
+        for i, row in enumerate(table.to_pylist()):
+            key = episode_key(row)
+            if row["key"] != key:
+                raise SchemaError(f"{self.compacted_path}: row {i} ({row['agent']}/{row['scenario']}/"
+                                  f"{row['fidelity']}/eval seed {row['eval_seed']}) has key {row['key']!r} but its "
+                                  f"key columns hash to {key!r}; restore the file from git")
+            if row["status"] not in STATUSES:
+                raise SchemaError(f"{self.compacted_path}: row {i} has status {row['status']!r}; "
+                                  f"allowed: {list(STATUSES)}")
+            if key in have:
+                continue
+            self.episodes_dir.mkdir(parents=True, exist_ok=True)
+            path = self.episodes_dir / f"{readable_name(row)}--{key}.{row['status']}.parquet"
+            # No fsync: the compacted file still holds the row if the machine dies now.
+            with atomic_path(path) as tmp:
+                pq.write_table(table.slice(i, 1), tmp)
+            os.utime(path, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+            have[key] = row["status"]
+            n += 1
+        return n
+
     def compact(self) -> Path:
         """Write all rows into ``episodes.parquet`` (sorted by key columns), atomically.
+
+        Rows the compacted file holds without an episode file are restored first
+        (:meth:`restore_from_compacted`), so compacting never drops a recorded episode.
 
         Returns
         -------
         pathlib.Path
             The compacted file.
         """
+        self.restore_from_compacted()
         df = self.read_episodes()
         df = df.sort_values(["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "key"], kind="stable")
         table = pa.Table.from_pandas(df, schema=SCHEMA, preserve_index=False)

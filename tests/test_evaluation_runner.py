@@ -328,3 +328,31 @@ def test_actions_mode_is_a_key_and_recorded(tmp_path, scen, pool):
     assert [i["settings"]["actions"] for i in m["invocations"]] == ["deterministic", "stochastic"]
     with pytest.raises(ValueError, match="actions must be one of"):
         plan_tasks([RBC], [scen["phi0"]], ["1h"], [0], EpisodeSettings(actions="greedy"))
+
+
+def test_a_landed_evaluation_resumes_in_a_fresh_clone(tmp_path, scen, pool):
+    # Only episodes.parquet and manifest.json are committed (the repository's .gitignore
+    # keeps results/*/episodes/ out): a clone must skip the landed episodes and keep them.
+    repo = tmp_path / "repo"
+    (repo / "results").mkdir(parents=True)
+    (repo / ".gitignore").write_text((REPO / ".gitignore").read_text())
+    kw = dict(agents=[RBC, RANDOM], scenarios=[scen["phi0"], scen["drought"]], fidelities=["1h"],
+              settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
+    first = run_evaluation(repo / "results" / "res", seeds=[0], **kw)
+    assert first.ran == 4
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@example.org"]
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run([*git, "-C", str(repo), "add", "-A"], check=True)
+    subprocess.run([*git, "-C", str(repo), "commit", "-q", "-m", "landing"], check=True)
+    subprocess.run(["git", "clone", "-q", str(repo), str(tmp_path / "clone")], check=True)
+    res = tmp_path / "clone" / "results" / "res"
+    assert sorted(p.name for p in res.iterdir()) == ["episodes.parquet", "manifest.json"]
+
+    second = run_evaluation(res, seeds=[0, 1], **kw)
+    assert (second.planned, second.skipped, second.ran) == (8, 4, 4)
+    df = load_results(res)
+    assert len(df) == 8 and (df.status == "ok").all()
+    landed = first.results.set_index("key").sort_index()
+    again = df.set_index("key").loc[landed.index]
+    pd.testing.assert_frame_equal(again[landed.columns], landed)
+    assert len(json.loads((res / "manifest.json").read_text())["invocations"]) == 2

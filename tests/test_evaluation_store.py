@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from evaluation import store as store_mod
-from evaluation.schema import KEY_COLUMNS
+from evaluation.schema import KEY_COLUMNS, SchemaError
 from evaluation.store import ResultStore, episode_key
 
 BASE = dict(agent="rbc", scenario="phi0", fidelity="1h", eval_seed=0, episode_days=2, start_day=10,
@@ -105,3 +106,51 @@ def test_compaction_is_sorted_complete_and_detects_staleness(tmp_path):
     assert t.column("eval_seed").to_pylist() == [0, 1, 2]
     st.write_episode(ok_row(eval_seed=3))
     assert st.is_compacted_stale()
+
+
+def test_rows_of_the_compacted_file_get_their_episode_files_back(tmp_path):
+    # A fresh clone of a landed evaluation: episodes.parquet is committed, episodes/ is not.
+    st = ResultStore(tmp_path / "r")
+    for seed in (0, 1):
+        st.write_episode(ok_row(eval_seed=seed, reward_mean=-float(seed)))
+    st.write_episode(ok_row(eval_seed=2, status="failed", reward_mean=None, error="EnergyPlusError: x"))
+    st.compact()
+    before = st.read_episodes()
+    for p in st.episode_files():
+        p.unlink()
+    assert st.status_by_key() == {}
+    assert st.restore_from_compacted() == 3
+    assert sorted(st.status_by_key().values()) == ["failed", "ok", "ok"]
+    assert not st.is_compacted_stale()  # the restored files carry the compacted file's time
+    after = st.read_episodes()
+    cols = list(before.columns)
+    assert after.sort_values("key")[cols].reset_index(drop=True).equals(
+        before.sort_values("key").reset_index(drop=True))
+    assert st.restore_from_compacted() == 0  # every key has its file
+    # A newer file for a key wins; a new episode and a compaction keep every old row.
+    st.write_episode(ok_row(eval_seed=2, reward_mean=-2.5))
+    st.write_episode(ok_row(eval_seed=3, reward_mean=-3.0))
+    for seed in (0, 1):  # as in a clone that ran seeds 2 and 3 only
+        (p,) = st.episodes_dir.glob(f"rbc__phi0__1h__s{seed}--*")
+        p.unlink()
+    st.compact()
+    t = pq.read_table(st.compacted_path).to_pandas()
+    assert t["eval_seed"].tolist() == [0, 1, 2, 3] and t["status"].tolist() == ["ok"] * 4
+    assert t["reward_mean"].tolist() == [0.0, -1.0, -2.5, -3.0]
+
+
+def test_a_damaged_compacted_file_is_refused_by_name(tmp_path):
+    st = ResultStore(tmp_path / "r")
+    st.write_episode(ok_row())
+    st.compact()
+    t = pq.read_table(st.compacted_path)
+    for p in st.episode_files():
+        p.unlink()
+    edited = t.set_column(t.schema.get_field_index("eval_seed"), "eval_seed", pa.array([5], pa.int64()))
+    pq.write_table(edited, st.compacted_path)
+    with pytest.raises(SchemaError, match=r"episodes\.parquet: row 0 \(rbc/phi0/1h/eval seed 5\) has key"):
+        st.restore_from_compacted()
+    pq.write_table(t.append_column("bogus", pa.array([1])), st.compacted_path)
+    with pytest.raises(SchemaError, match=r"columns \['bogus'\] are not results columns"):
+        st.compact()
+    assert st.status_by_key() == {}  # nothing half-restored
