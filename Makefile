@@ -80,14 +80,20 @@ ZOO_V2_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_V2)/*/run.json))
 REAL_WEATHER_RUNS = $(filter $(ZOO_V2)/vanilla-% $(ZOO_V2)/activeplr-% $(ZOO_V2)/activerl-%,$(ZOO_V2_RUNS))
 ZOO_EVAL = $(PY) -m evaluation run --out $(ZOO_RESULTS) $(if $(EVAL_DAYS),--episode-days $(EVAL_DAYS),) $(EVAL_ARGS)
 HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
+# A step that ends 1 (some episodes failed; they are recorded, see ZOO_RESULTS/errors/) lets
+# the later steps run, so one weather that EnergyPlus cannot simulate does not hold up the
+# rest; any other status (2 bad input, 130 interrupted) stops. The last line ends 1 while any
+# episode of the folder is failed (rerun with EVAL_ARGS=--retry-failed).
+NEXT_STEP_ON_FAILED = || { rc=$$?; [ $$rc -eq 1 ] || exit $$rc; }
 evaluate-zoo:
 	@test -n "$(ZOO_V2_RUNS)" || { echo "make evaluate-zoo: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0
-	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real $(NEXT_STEP_ON_FAILED)
+	$(PY) -m evaluation summary $(ZOO_RESULTS) --check
 
 # A milestone of the zoo (the report rebuilt at 250 k, 500 k and 1 M steps per run): once every
 # run under ZOO_V2 has at least MILESTONE thousand steps, evaluate each run's latest checkpoint
@@ -104,9 +110,10 @@ MILESTONE_EVAL = $(PY) -m evaluation run --out $(MILESTONE_RESULTS) --scenarios 
 milestone:
 	@test -n "$(ZOO_V2_RUNS)" || { echo "make milestone: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
 	$(PY) -m training status $(ZOO_V2) --require-timesteps $(MILESTONE)000
-	$(MILESTONE_EVAL) --agents $(ZOO_V2_RUNS) --actions stochastic
-	$(MILESTONE_EVAL) --agents rbc random
+	$(MILESTONE_EVAL) --agents $(ZOO_V2_RUNS) --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(MILESTONE_EVAL) --agents rbc random $(NEXT_STEP_ON_FAILED)
 	$(PY) -m reports build $(MILESTONE_RESULTS) --out $(MILESTONE_REPORT) $(REPORT_ARGS)
+	$(PY) -m evaluation summary $(MILESTONE_RESULTS) --check
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py

@@ -7,6 +7,7 @@ Examples
     python -m evaluation run --agents runs/A rbc random --scenarios phi0 extreme us120 \\
         --fidelity 1h 15min --seeds 0 1 2 --out results/NAME
     python -m evaluation summary results/NAME
+    python -m evaluation summary results/NAME --check   # exit 1 while any episode failed
 """
 from __future__ import annotations
 
@@ -100,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("summary", help="print the summary table of a results folder")
     s.add_argument("results", help="results folder or parquet file")
+    s.add_argument("--check", action="store_true",
+                   help="exit 1 when any episode of the folder is recorded as failed (the end of a multi-step "
+                        "evaluation such as `make evaluate-zoo`)")
     return p
 
 
@@ -156,7 +160,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_run(args, argv)
         from evaluation.analysis import load_results
 
-        _print_table(load_results(args.results))
+        df = load_results(args.results)
+        _print_table(df)
+        n_failed = int((df["status"] == "failed").sum())
+        if args.check and n_failed:
+            print(f"{n_failed} episode(s) of {args.results} failed: see its errors/ and rerun the evaluation "
+                  "with --retry-failed", file=sys.stderr)
+            return 1
         return 0
     except (ValueError, FileNotFoundError) as exc:
         return refuse(f"python -m evaluation {args.command}", exc)

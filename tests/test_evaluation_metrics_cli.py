@@ -79,3 +79,19 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["run", "--agents", "rbc", "--out", "x", "--fidelity", "30min"])
     assert not (tmp_path / "r").exists()  # nothing written on bad input
+
+
+def test_summary_check_exits_1_while_an_episode_is_failed(tmp_path, capsys):
+    from evaluation.store import ResultStore
+
+    st = ResultStore(tmp_path / "r")
+    row = dict(agent="rbc", algo="rbc", scenario_set="phi0", scenario="phi0", fidelity="1h", eval_seed=0,
+               episode_days=1, start_day=1, weather="ou", reward_aggregation="mean", steps=24,
+               reward_mean=-1.0, energy_kwh=1.0, comfort_violation_days=0.0, status="ok")
+    st.write_episode(row)
+    st.write_episode(dict(row, eval_seed=1, status="failed", reward_mean=None, error="EnergyPlusError: x"))
+    assert main(["summary", str(st.root)]) == 0  # a summary alone reports, it does not judge
+    assert main(["summary", str(st.root), "--check"]) == 1
+    assert f"1 episode(s) of {st.root} failed" in capsys.readouterr().err
+    st.write_episode(dict(row, eval_seed=1))  # the retry passed
+    assert main(["summary", str(st.root), "--check"]) == 0

@@ -1,0 +1,73 @@
+"""The multi-step Makefile targets: an episode failure lets later steps run, bad input stops.
+
+`make evaluate-zoo` and `make milestone` run with PY pointing at a stand-in that logs its
+arguments and exits with a chosen status (the evaluation itself is tested elsewhere); this
+pins down the recipe's control flow with the real make.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+
+
+@pytest.fixture
+def fake_py(tmp_path):
+    script = tmp_path / "py"
+    script.write_text(textwrap.dedent("""\
+        #!/bin/sh
+        echo "$*" >> "$FAKE_LOG"
+        case "$*" in
+          *"evaluation run"*) exit "${FAKE_RC_RUN:-0}" ;;
+          *"evaluation summary"*) exit "${FAKE_RC_SUMMARY:-0}" ;;
+        esac
+        exit 0
+        """))
+    script.chmod(0o755)
+    runs = tmp_path / "zoo"
+    for name in ("vanilla-s0", "activeplr-s0"):
+        (runs / name).mkdir(parents=True)
+        (runs / name / "run.json").write_text("{}")
+    return script, runs
+
+
+def _make(target, fake_py, tmp_path, **rc):
+    script, runs = fake_py
+    log = tmp_path / f"{target}-{'-'.join(f'{k}{v}' for k, v in rc.items())}.log"
+    env = {**os.environ, "FAKE_LOG": str(log), **{k: str(v) for k, v in rc.items()}}
+    p = subprocess.run(["make", "-s", "-C", str(REPO), target, f"PY={script}", f"ZOO_V2={runs}",
+                        f"ZOO_RESULTS={tmp_path / 'res'}", f"MILESTONE_RESULTS={tmp_path / 'ms'}",
+                        f"MILESTONE_REPORT={tmp_path / 'ms-report'}"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    calls = log.read_text().splitlines() if log.exists() else []
+    return p.returncode, calls
+
+
+def test_evaluate_zoo_goes_on_past_failed_episodes_and_ends_failed(fake_py, tmp_path):
+    rc, calls = _make("evaluate-zoo", fake_py, tmp_path)
+    assert rc == 0 and len(calls) == 7 and calls[-1].endswith("--check")
+    assert sum("evaluation run" in c for c in calls) == 6
+    # every step ends 1 (some episodes failed): all six still run, the check decides
+    rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=1, FAKE_RC_SUMMARY=1)
+    assert rc != 0 and len(calls) == 7 and "--weather real" in calls[5]
+    # bad input (2) stops at the first step
+    rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=2)
+    assert rc != 0 and len(calls) == 1
+
+
+def test_milestone_builds_its_report_after_failed_episodes_and_stops_on_bad_input(fake_py, tmp_path):
+    rc, calls = _make("milestone", fake_py, tmp_path, FAKE_RC_RUN=1, FAKE_RC_SUMMARY=1)
+    steps = [c.split()[1] for c in calls]
+    assert rc != 0 and steps == ["training", "evaluation", "evaluation", "reports", "evaluation"]
+    assert calls[-1].endswith("--check")
+    rc, calls = _make("milestone", fake_py, tmp_path)
+    assert rc == 0 and len(calls) == 5
+    rc, calls = _make("milestone", fake_py, tmp_path, FAKE_RC_RUN=2)
+    assert rc != 0 and len(calls) == 2  # the status check, then the first step
