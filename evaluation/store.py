@@ -237,9 +237,14 @@ class ResultStore:
         """
         if not self.compacted_path.exists():
             return 0
-        table = pq.read_table(self.compacted_path)
-        if table.num_rows == 0:
+        have = self.status_by_key()
+        # Every run and every compaction calls this: read the keys alone unless one lacks its file.
+        if "key" not in pq.read_schema(self.compacted_path).names:
+            raise SchemaError(f"{self.compacted_path}: no 'key' column; restore the file from git or move it away")
+        keys = pq.read_table(self.compacted_path, columns=["key"]).column("key").to_pylist()
+        if all(k in have for k in keys):
             return 0
+        table = pq.read_table(self.compacted_path)
         extra = sorted(set(table.column_names) - set(SCHEMA.names))
         if extra:
             raise SchemaError(f"{self.compacted_path}: columns {extra} are not results columns; "
@@ -248,8 +253,8 @@ class ResultStore:
         table = pa.Table.from_arrays(
             [table.column(f.name).cast(f.type) if f.name in table.column_names else pa.nulls(table.num_rows, f.type)
              for f in SCHEMA], schema=SCHEMA)
-        have = self.status_by_key()
         stamp = self.compacted_path.stat()
+        self.episodes_dir.mkdir(parents=True, exist_ok=True)
         n = 0
         for i, row in enumerate(table.to_pylist()):
             key = episode_key(row)
@@ -262,7 +267,6 @@ class ResultStore:
                                   f"allowed: {list(STATUSES)}")
             if key in have:
                 continue
-            self.episodes_dir.mkdir(parents=True, exist_ok=True)
             path = self.episodes_dir / f"{readable_name(row)}--{key}.{row['status']}.parquet"
             # No fsync: the compacted file still holds the row if the machine dies now.
             with atomic_path(path) as tmp:
