@@ -77,7 +77,9 @@ ZOO_RESULTS ?= results/zoo-v2
 ZOO_REPORT ?= reports/out/zoo-v2
 EVAL_DAYS ?=
 ZOO_V2_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_V2)/*/run.json))
-REAL_WEATHER_RUNS = $(filter $(ZOO_V2)/vanilla-% $(ZOO_V2)/activeplr-% $(ZOO_V2)/activerl-%,$(ZOO_V2_RUNS))
+# The real-weather set is the issue's three algorithms only: `activerl-s%`, not `activerl-%`,
+# so the labelled gamma ablation (`activerl-gamma0.005-s*`, 360 more annual episodes) is left out.
+REAL_WEATHER_RUNS = $(filter $(ZOO_V2)/vanilla-s% $(ZOO_V2)/activeplr-s% $(ZOO_V2)/activerl-s%,$(ZOO_V2_RUNS))
 ZOO_EVAL = $(PY) -m evaluation run --out $(ZOO_RESULTS) $(if $(EVAL_DAYS),--episode-days $(EVAL_DAYS),) $(EVAL_ARGS)
 HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
 # A step that ends 1 (some episodes failed; they are recorded, see ZOO_RESULTS/errors/) lets

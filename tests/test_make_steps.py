@@ -32,7 +32,7 @@ def fake_py(tmp_path):
         """))
     script.chmod(0o755)
     runs = tmp_path / "zoo"
-    for name in ("vanilla-s0", "activeplr-s0"):
+    for name in ("vanilla-s0", "activeplr-s0", "activerl-s0", "activerl-gamma0.005-s0", "dr-s0"):
         (runs / name).mkdir(parents=True)
         (runs / name / "run.json").write_text("{}")
     return script, runs
@@ -60,6 +60,23 @@ def test_evaluate_zoo_goes_on_past_failed_episodes_and_ends_failed(fake_py, tmp_
     # bad input (2) stops at the first step
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=2)
     assert rc != 0 and len(calls) == 1
+
+
+def _agents(call):
+    args = call.split()
+    start = args.index("--agents") + 1
+    end = next(i for i in range(start, len(args)) if args[i].startswith("--"))
+    return [Path(a).name for a in args[start:end]]
+
+
+def test_evaluate_zoo_takes_every_run_to_us120_and_the_three_algorithms_to_real_weather(fake_py, tmp_path):
+    rc, calls = _make("evaluate-zoo", fake_py, tmp_path)
+    us120 = [c for c in calls if "us120" in c]
+    assert rc == 0 and len(us120) == 2 and "--weather real" in us120[1]
+    assert sorted(_agents(us120[0])) == sorted(["vanilla-s0", "activeplr-s0", "activerl-s0",
+                                                "activerl-gamma0.005-s0", "dr-s0", "rbc", "random"])
+    # the labelled ablation and DR are not in the real-weather set
+    assert sorted(_agents(us120[1])) == ["activeplr-s0", "activerl-s0", "random", "rbc", "vanilla-s0"]
 
 
 def test_milestone_builds_its_report_after_failed_episodes_and_stops_on_bad_input(fake_py, tmp_path):
