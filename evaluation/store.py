@@ -239,12 +239,14 @@ class ResultStore:
             return 0
         have = self.status_by_key()
         # Every run and every compaction calls this: read the keys alone unless one lacks its file.
-        if "key" not in pq.read_schema(self.compacted_path).names:
-            raise SchemaError(f"{self.compacted_path}: no 'key' column; restore the file from git or move it away")
-        keys = pq.read_table(self.compacted_path, columns=["key"]).column("key").to_pylist()
-        if all(k in have for k in keys):
-            return 0
-        table = pq.read_table(self.compacted_path)
+        # One open of the file: its footer (schema) is parsed once for both reads.
+        with pq.ParquetFile(self.compacted_path) as compacted:
+            if "key" not in compacted.schema_arrow.names:
+                raise SchemaError(f"{self.compacted_path}: no 'key' column; restore the file from git or move it away")
+            keys = compacted.read(columns=["key"]).column("key").to_pylist()
+            if all(k in have for k in keys):
+                return 0
+            table = compacted.read()
         extra = sorted(set(table.column_names) - set(SCHEMA.names))
         if extra:
             raise SchemaError(f"{self.compacted_path}: columns {extra} are not results columns; "
