@@ -1,6 +1,6 @@
 """The paper's evaluation protocol in the harness: stochastic actions, stopped runs evaluated
-from their latest checkpoint, both 15 min conventions — with real EnergyPlus on 2-day episodes
-and the committed partial checkpoints of runs/zoo-v2 (read only)."""
+from their latest checkpoint, both 15 min conventions — with real EnergyPlus on 1-day episodes
+and a committed run of runs/zoo-v2 (read only; the stopped run is a copy without its model)."""
 from __future__ import annotations
 
 import json
@@ -27,6 +27,22 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 def _need_run() -> None:
     if not (RUN / "checkpoints" / "latest" / "policy.pt").is_file():
         pytest.fail(f"{RUN} has no committed checkpoint; the protocol tests use it")
+
+
+@pytest.fixture
+def stopped_run(tmp_path: Path) -> Path:
+    """A copy of the committed run as a run that stopped before its step budget: its
+    checkpoint, no ``model.zip``, ``run.json`` status "stopped" (the state of every zoo-v2
+    run between two stretches)."""
+    _need_run()
+    import shutil
+
+    dst = tmp_path / "runs" / RUN.name
+    shutil.copytree(RUN, dst, ignore=shutil.ignore_patterns("model.zip", "previous", "tmp", ".weatherfit.lock"))
+    meta = json.loads((dst / "run.json").read_text())
+    meta["status"] = "stopped"
+    (dst / "run.json").write_text(json.dumps(meta, indent=2))
+    return dst
 
 
 class _Gaussian:
@@ -66,40 +82,53 @@ def test_sampled_actions_are_seeded_clipped_and_common_to_agents():
     assert w.min() == -1.0 and w.max() == 1.0  # clipped to the action box
 
 
-def test_a_stopped_run_is_loaded_from_its_latest_checkpoint():
-    _need_run()
+def test_a_stopped_run_is_loaded_from_its_latest_checkpoint(stopped_run):
     from training.runs.trained_agent import load_agent, model_source
 
-    meta = json.loads((RUN / "run.json").read_text())
-    assert meta["status"] != "complete" and not (RUN / "model.zip").exists()
-    steps = json.loads((RUN / "checkpoints" / "latest" / "state.json").read_text())["num_timesteps"]
-    assert model_source(RUN) == f"checkpoint checkpoints/latest at {steps} timesteps"
-    agent = load_agent(RUN)
-    assert agent.source == model_source(RUN)
+    run = stopped_run
+    steps = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())["num_timesteps"]
+    assert model_source(run) == f"checkpoint checkpoints/latest at {steps} timesteps"
+    agent = load_agent(run)
+    assert agent.source == model_source(run)
     n = agent.normalizer
     for frac in (0.25, 0.5, 0.75):  # raw observations across the normaliser's ranges
         raw = n.low + frac * (n.high - n.low)
         mean, std = agent.action_distribution(raw)
         np.testing.assert_allclose(agent.act(raw), np.clip(mean, -1, 1), atol=1e-6)
         assert mean.shape == std.shape == (2,) and np.all(std > 0)
-    spec = resolve_agent(str(RUN))
-    assert spec.model_source == model_source(RUN)
+    spec = resolve_agent(str(run))
+    assert spec.model_source == model_source(run)
+
+
+def test_a_complete_run_is_loaded_from_its_model_with_its_last_checkpoints_weights():
+    import torch
+
+    from training.runs.trained_agent import _read_policy_weights, load_agent, model_source
+
+    run = REPO / "runs" / "zoo-v2" / "vanilla-s1"
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "complete" and meta["num_timesteps"] >= 1_000_000, meta["status"]
+    assert model_source(run) == "model.zip" and load_agent(run).source == "model.zip"
+    final = _read_policy_weights(run / "model.zip")
+    last = torch.load(run / "checkpoints" / "latest" / "policy.pt", weights_only=True)
+    assert sorted(final) == sorted(last)
+    for name, tensor in final.items():
+        assert torch.equal(tensor, last[name]), name
 
 
 @pytest.mark.energyplus
 @pytest.mark.slow  # 4 CLI invocations: about 2.5 min on two loaded cores
-def test_stochastic_and_deterministic_actions_on_real_episodes(tmp_path):
-    """1-day episodes (a Wednesday: occupied) of the committed checkpoint and the RBC under both
-    action modes and both 15 min conventions."""
-    _need_run()
-    common = ["--agents", str(RUN), "rbc", "--scenarios", "phi0", "--fidelity", "1h", "15min",
+def test_stochastic_and_deterministic_actions_on_real_episodes(tmp_path, stopped_run):
+    """1-day episodes (a Wednesday: occupied) of a stopped run's checkpoint and the RBC under
+    both action modes and both 15 min conventions."""
+    common = ["--agents", str(stopped_run), "rbc", "--scenarios", "phi0", "--fidelity", "1h", "15min",
               "--seeds", "0", "--episode-days", "1", "--start-day", "10", "--workers", "2", "--quiet"]
     out, twin = tmp_path / "r", tmp_path / "twin"
     for extra in (["--actions", "deterministic"], ["--actions", "stochastic"],
                   ["--actions", "stochastic", "--reward-aggregation", "last"]):
         res = cli("run", *common, *extra, "--out", str(out))
         assert res.returncode == 0, res.stderr
-    res = cli("run", "--agents", str(RUN), "--scenarios", "phi0", "--fidelity", "15min", "--seeds", "0",
+    res = cli("run", "--agents", str(stopped_run), "--scenarios", "phi0", "--fidelity", "15min", "--seeds", "0",
               "--episode-days", "1", "--start-day", "10", "--workers", "1", "--quiet",
               "--actions", "stochastic", "--out", str(twin))
     assert res.returncode == 0, res.stderr
