@@ -18,9 +18,23 @@ import pytest
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-#: Committed runs with a final model, and zoo-v2 runs that have only checkpoints.
+#: Committed runs with a final model, and the zoo-v2 runs' resumable checkpoints.
 MODEL_RUNS = sorted(p.parent for p in REPO.glob("runs/*/*/model.zip"))
 CHECKPOINT_RUNS = sorted(p.parent.parent for p in REPO.glob("runs/zoo-v2/*/checkpoints/latest"))
+
+
+def _zip_policy_module(run: Path) -> str:
+    """The module path a run's model.zip names for its policy class (pickled by SB3)."""
+    raw = json.loads(zipfile.ZipFile(run / "model.zip").read("data"))
+    serialized = base64.b64decode(raw["policy_class"][":serialized:"])
+    return "training.learning.policy" if b"training.learning.policy" in serialized else (
+        "training.policy" if b"training.policy" in serialized else serialized.decode("latin-1"))
+
+
+#: Zips saved before the policy moved to training.learning name its former path; the
+#: zoo-v2 zips, saved after, name its home. Both must keep loading.
+OLD_PATH_RUNS = [r for r in MODEL_RUNS if _zip_policy_module(r) == "training.policy"]
+HOME_PATH_RUNS = [r for r in MODEL_RUNS if _zip_policy_module(r) == "training.learning.policy"]
 
 
 def _manifest_runs(results: str) -> list[tuple[Path, str]]:
@@ -36,20 +50,20 @@ def _manifest_runs(results: str) -> list[tuple[Path, str]]:
 
 def test_committed_runs_are_there():
     # The checks below loop over these: an empty glob would make them pass vacuously.
-    assert len(MODEL_RUNS) >= 15 and len(CHECKPOINT_RUNS) >= 15
+    assert len(OLD_PATH_RUNS) >= 15 and len(HOME_PATH_RUNS) >= 18 and len(CHECKPOINT_RUNS) >= 18
+    assert len(OLD_PATH_RUNS) + len(HOME_PATH_RUNS) == len(MODEL_RUNS)  # no third module path
 
 
-@pytest.mark.parametrize("run", MODEL_RUNS[:3] + MODEL_RUNS[-2:], ids=lambda p: f"{p.parent.name}/{p.name}")
-def test_a_committed_model_zip_unpickles_through_the_old_policy_path(run):
+@pytest.mark.parametrize("run", OLD_PATH_RUNS[:3] + OLD_PATH_RUNS[-2:] + HOME_PATH_RUNS[:1] + HOME_PATH_RUNS[-1:],
+                         ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_a_committed_model_zip_unpickles_through_the_path_it_names(run):
     from stable_baselines3 import PPO
 
     from training.learning.curriculum_ppo import CurriculumPPO
     from training.learning.policy import MCDropoutPolicy
 
-    raw = json.loads(zipfile.ZipFile(run / "model.zip").read("data"))
-    serialized = base64.b64decode(raw["policy_class"][":serialized:"])
-    # The zip names the module's former path, not its home.
-    assert b"training.policy" in serialized and b"training.learning" not in serialized
+    # An old zip names the module's former path (an alias of its home), a new one its home.
+    assert _zip_policy_module(run) in ("training.policy", "training.learning.policy")
     model = CurriculumPPO.load(run / "model.zip", device="cpu")
     assert type(model.policy) is MCDropoutPolicy
     assert type(PPO.load(run / "model.zip", device="cpu").policy) is MCDropoutPolicy
@@ -73,7 +87,7 @@ def test_a_committed_model_zip_unpickles_through_the_old_policy_path(run):
 def test_a_fresh_interpreter_unpickles_a_committed_zip_without_importing_training_first():
     # SB3's loader is the first to touch ``training``: pickle imports training.policy itself.
     code = ("import sys; from stable_baselines3 import PPO; "
-            f"m = PPO.load({str(MODEL_RUNS[0] / 'model.zip')!r}, device='cpu'); "
+            f"m = PPO.load({str(OLD_PATH_RUNS[0] / 'model.zip')!r}, device='cpu'); "
             "cls = type(m.policy); import training.learning.policy as home; "
             "assert cls is home.MCDropoutPolicy, cls; "
             "assert sys.modules['training.policy'] is home; print(cls.__module__)")
