@@ -55,7 +55,6 @@ ZOO_TIMESTEPS ?= 262800
 ZOO_DAYS ?=
 ZOO_OUT ?= runs/zoo
 ZOO_TRAIN_ARGS ?= --eval-every 30
-EVAL_DAYS ?= 14
 ZOO_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_OUT)/*/run.json))
 zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
@@ -75,6 +74,8 @@ zoo:
 ZOO_V2 ?= runs/zoo-v2
 ZOO_RESULTS ?= results/zoo-v2
 ZOO_REPORT ?= reports/out/zoo-v2
+# Empty: full years. (A leftover `EVAL_DAYS ?= 14` of the first zoo once preceded this line
+# and, `?=` keeping the first value, made every step 14-day episodes; a test pins it now.)
 EVAL_DAYS ?=
 ZOO_V2_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_V2)/*/run.json))
 # The real-weather set is the issue's three algorithms only: `activerl-s%`, not `activerl-%`,

@@ -38,13 +38,14 @@ def fake_py(tmp_path):
     return script, runs
 
 
-def _make(target, fake_py, tmp_path, **rc):
+def _make(target, fake_py, tmp_path, *make_vars, **rc):
     script, runs = fake_py
-    log = tmp_path / f"{target}-{'-'.join(f'{k}{v}' for k, v in rc.items())}.log"
-    env = {**os.environ, "FAKE_LOG": str(log), **{k: str(v) for k, v in rc.items()}}
+    log = tmp_path / f"{target}-{'-'.join([*make_vars, *(f'{k}{v}' for k, v in rc.items())])}.log"
+    env = {k: v for k, v in os.environ.items() if k not in ("EVAL_DAYS", "EVAL_ARGS", "MAKEFLAGS")}
+    env = {**env, "FAKE_LOG": str(log), **{k: str(v) for k, v in rc.items()}}
     p = subprocess.run(["make", "-s", "-C", str(REPO), target, f"PY={script}", f"ZOO_V2={runs}",
                         f"ZOO_RESULTS={tmp_path / 'res'}", f"MILESTONE_RESULTS={tmp_path / 'ms'}",
-                        f"MILESTONE_REPORT={tmp_path / 'ms-report'}"],
+                        f"MILESTONE_REPORT={tmp_path / 'ms-report'}", *make_vars],
                        env=env, capture_output=True, text=True, timeout=60)
     calls = log.read_text().splitlines() if log.exists() else []
     return p.returncode, calls
@@ -60,6 +61,16 @@ def test_evaluate_zoo_goes_on_past_failed_episodes_and_ends_failed(fake_py, tmp_
     # bad input (2) stops at the first step
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=2)
     assert rc != 0 and len(calls) == 1
+
+
+def test_evaluate_zoo_and_milestone_play_full_years_unless_eval_days_is_given(fake_py, tmp_path):
+    for target in ("evaluate-zoo", "milestone"):
+        rc, calls = _make(target, fake_py, tmp_path)
+        runs = [c for c in calls if "evaluation run" in c]
+        assert rc == 0 and runs and not any("--episode-days" in c for c in runs), (target, runs)
+    rc, calls = _make("evaluate-zoo", fake_py, tmp_path, "EVAL_DAYS=1")
+    runs = [c for c in calls if "evaluation run" in c]
+    assert rc == 0 and len(runs) == 6 and all(" --episode-days 1 " in f"{c} " for c in runs)
 
 
 def _agents(call):
