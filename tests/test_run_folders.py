@@ -53,40 +53,63 @@ def test_train_holds_the_lock_while_it_runs(tmp_path, monkeypatch):
 
 
 def _hanging_command(pid_file: Path) -> list[str]:
-    # Stands in for `python -m training train`: starts a child and never advances.
+    # Stands in for `python -m training train`: starts a child and never advances. Both carry
+    # the PID file's path in their command line, so the test can find them without it.
     code = ("import os, subprocess, sys, time\n"
-            "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(3600)'])\n"
+            f"child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(3600)', {str(pid_file)!r}])\n"
             f"open({str(pid_file)!r}, 'w').write(f'{{os.getpid()}} {{child.pid}}')\n"
             "time.sleep(3600)\n")
-    return [sys.executable, "-c", code]
+    return [sys.executable, "-c", code, str(pid_file)]
+
+
+def _processes_naming(marker: str) -> list[int]:
+    """PIDs of live processes whose command line contains ``marker`` (Linux /proc)."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if marker.encode() in cmdline.read_bytes() and _alive(int(cmdline.parent.name)):
+                found.append(int(cmdline.parent.name))
+        except (OSError, ValueError):
+            pass
+    return found
 
 
 def test_sweep_kills_a_run_past_its_limit_and_skips_a_locked_one(tmp_path, monkeypatch, capsys):
     from training.runs import sweep as sweep_mod
 
-    pid_file = tmp_path / "pids"
-    ran = tmp_path / "ran-dr"
-    monkeypatch.setattr(sweep_mod.SweepRun, "command",
-                        lambda self, t, a: _hanging_command(pid_file) if self.algo == "vanilla"
-                        else [sys.executable, "-c", f"open({str(ran)!r}, 'w').write('x')"])
-    out = tmp_path / "zoo"
-    with _hold(out / "dr-s0" / LOCK_NAME):
-        t0 = time.monotonic()
-        table = sweep_mod.sweep(["vanilla", "dr"], [0], 24, out, workers=2, quiet=True, run_timeout=2.0)
-        wall = time.monotonic() - t0
-    rows = table.set_index("algo")
-    assert rows.loc["vanilla", "note"].startswith("timeout: killed after 2 s")
-    assert rows.loc["vanilla", "rc"] != 0
-    assert rows.loc["dr", "note"] == "skipped: locked by another process"
-    assert not ran.exists()  # the locked run's command never ran
-    assert "skipping dr-s0: another process is training it" in capsys.readouterr().err
-    parent, child = map(int, pid_file.read_text().split())
-    deadline = time.monotonic() + 10
-    while (_alive(parent) or _alive(child)) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(parent) and not _alive(child), "the timed-out run (or its child) is still running"
-    assert wall < 60
-    assert "[sweep] timeout" in (out / "vanilla-s0" / "train.log").read_text()
+    # On this kernel a process started in a new session (as the sweep starts each run) can
+    # wait seconds for its first time slice while both CPUs are busy: a short limit may then
+    # kill the stand-in before it has started its child. Every try checks the kill; tries
+    # repeat until one got as far as the child, whose death is the point of the test.
+    for attempt in range(4):
+        pid_file = tmp_path / f"pids-{attempt}"
+        ran = tmp_path / f"ran-dr-{attempt}"
+        monkeypatch.setattr(sweep_mod.SweepRun, "command",
+                            lambda self, t, a, pid_file=pid_file, ran=ran: _hanging_command(pid_file)
+                            if self.algo == "vanilla" else [sys.executable, "-c", f"open({str(ran)!r}, 'w').write('x')"])
+        out = tmp_path / f"zoo-{attempt}"
+        with _hold(out / "dr-s0" / LOCK_NAME):
+            t0 = time.monotonic()
+            table = sweep_mod.sweep(["vanilla", "dr"], [0], 24, out, workers=2, quiet=True, run_timeout=3.0)
+            wall = time.monotonic() - t0
+        rows = table.set_index("algo")
+        assert rows.loc["vanilla", "note"].startswith("timeout: killed after 3 s")
+        assert rows.loc["vanilla", "rc"] != 0
+        assert rows.loc["dr", "note"] == "skipped: locked by another process"
+        assert not ran.exists()  # the locked run's command never ran
+        assert "skipping dr-s0: another process is training it" in capsys.readouterr().err
+        assert wall < 60
+        assert "[sweep] timeout" in (out / "vanilla-s0" / "train.log").read_text()
+        deadline = time.monotonic() + 10
+        while _processes_naming(str(pid_file)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _processes_naming(str(pid_file)), "the timed-out run (or its child) is still running"
+        if pid_file.exists():
+            parent, child = map(int, pid_file.read_text().split())
+            assert not _alive(parent) and not _alive(child)
+            break
+    else:
+        pytest.fail("in 4 tries the stand-in run never started its child within the 3 s limit")
 
 
 def test_default_run_limit_is_generous():
