@@ -84,9 +84,9 @@ def test_sweep_kills_a_run_past_its_limit_and_skips_a_locked_one(tmp_path, monke
     for attempt in range(4):
         pid_file = tmp_path / f"pids-{attempt}"
         ran = tmp_path / f"ran-dr-{attempt}"
+        hang, touch = _hanging_command(pid_file), [sys.executable, "-c", f"open({str(ran)!r}, 'w').write('x')"]
         monkeypatch.setattr(sweep_mod.SweepRun, "command",
-                            lambda self, t, a, pid_file=pid_file, ran=ran: _hanging_command(pid_file)
-                            if self.algo == "vanilla" else [sys.executable, "-c", f"open({str(ran)!r}, 'w').write('x')"])
+                            lambda self, t, a, hang=hang, touch=touch: hang if self.algo == "vanilla" else touch)
         out = tmp_path / f"zoo-{attempt}"
         with _hold(out / "dr-s0" / LOCK_NAME):
             t0 = time.monotonic()
