@@ -96,7 +96,8 @@ def test_a_stopped_run_is_loaded_from_its_latest_checkpoint(stopped_run):
         mean, std = agent.action_distribution(raw)
         np.testing.assert_allclose(agent.act(raw), np.clip(mean, -1, 1), atol=1e-6)
         assert mean.shape == std.shape == (2,) and np.all(std > 0)
-    spec = resolve_agent(str(run))
+    with pytest.warns(UserWarning, match="training status is 'stopped', not 'complete'; evaluating checkpoint"):
+        spec = resolve_agent(str(run))  # the evaluation says it is not a final model
     assert spec.model_source == model_source(run)
 
 
