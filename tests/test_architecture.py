@@ -33,8 +33,9 @@ def _zip_policy_module(run: Path) -> str:
 
 #: Zips saved before the policy moved to training.learning name its former path; the
 #: zoo-v2 zips, saved after, name its home. Both must keep loading.
-OLD_PATH_RUNS = [r for r in MODEL_RUNS if _zip_policy_module(r) == "training.policy"]
-HOME_PATH_RUNS = [r for r in MODEL_RUNS if _zip_policy_module(r) == "training.learning.policy"]
+_ZIP_MODULES = {r: _zip_policy_module(r) for r in MODEL_RUNS}  # each zip read once, at collection
+OLD_PATH_RUNS = [r for r, m in _ZIP_MODULES.items() if m == "training.policy"]
+HOME_PATH_RUNS = [r for r, m in _ZIP_MODULES.items() if m == "training.learning.policy"]
 
 
 def _manifest_runs(results: str) -> list[tuple[Path, str]]:
