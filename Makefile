@@ -48,19 +48,20 @@ evaluate:
 # The reproduction at a stated budget (README "Results"): train the zoo, evaluate it, build
 # the report. Each step is resumable: rerun to continue. Training uses the default schedule
 # (the original code's: 3 envs x full years = 26,280 transitions per PPO update, 40 epochs
-# of minibatch 128, lr 5e-5; ZOO_TIMESTEPS=262800 is 10 updates per run); ZOO_DAYS=D
-# trains on D-day windows instead. A run folder that exists resumes with the settings its
-# run.json records (the committed runs/zoo: 7-day windows, 1 env, SB3's loss).
-ZOO_TIMESTEPS ?= 262800
+# of minibatch 128, lr 5e-5) for ZOO_TIMESTEPS per run: 1,051,200 = 40 updates, the budget
+# of the committed runs/zoo (the paper: 3 M; ZOO_TIMESTEPS=3153600 extends them toward it);
+# ZOO_DAYS=D trains on D-day windows instead. A run folder that exists resumes with the
+# settings its run.json records. (The gamma ablation in runs/zoo: runs/zoo/README.md.)
+ZOO_TIMESTEPS ?= 1051200
 ZOO_DAYS ?=
 ZOO_OUT ?= runs/zoo
-ZOO_TRAIN_ARGS ?= --eval-every 30
+ZOO_TRAIN_ARGS ?= --eval-every 15 --checkpoint-every 3
 ZOO_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_OUT)/*/run.json))
 zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
 		--timesteps $(ZOO_TIMESTEPS) $(if $(ZOO_DAYS),--episode-days $(ZOO_DAYS),) --out $(ZOO_OUT) \
 		-- $(ZOO_TRAIN_ARGS)
-# The paper's evaluation protocol on the zoo (README "Results"): the runs under ZOO_V2 and
+# The paper's evaluation protocol on the zoo (README "Results"): the runs under ZOO_OUT and
 # both baselines, full-year episodes from 1 January (EVAL_DAYS=D for D-day test episodes), into
 # ZOO_RESULTS. Resumable: rerun to continue (add EVAL_ARGS=--retry-failed after failures).
 #  1. phi0 + the 5 extremes, 1 h and 15 min, eval seeds 0 1 2, deterministic actions, the
@@ -71,16 +72,14 @@ zoo:
 #  3. US-120 at 1 h, eval seed 0, every agent;
 #  4. US-120 with each station's real EPW at 1 h, eval seed 0: vanilla, ActivePLR, ActiveRL,
 #     RBC and random (the OU surrogate against real weather).
-ZOO_V2 ?= runs/zoo-v2
-ZOO_RESULTS ?= results/zoo-v2
-ZOO_REPORT ?= reports/out/zoo-v2
+ZOO_RESULTS ?= results/zoo
+ZOO_REPORT ?= reports/out/zoo
 # Empty: full years. (A leftover `EVAL_DAYS ?= 14` of the first zoo once preceded this line
 # and, `?=` keeping the first value, made every step 14-day episodes; a test pins it now.)
 EVAL_DAYS ?=
-ZOO_V2_RUNS = $(patsubst %/run.json,%,$(wildcard $(ZOO_V2)/*/run.json))
 # The real-weather set is the issue's three algorithms only: `activerl-s%`, not `activerl-%`,
 # so the labelled gamma ablation (`activerl-gamma0.005-s*`, 360 more annual episodes) is left out.
-REAL_WEATHER_RUNS = $(filter $(ZOO_V2)/vanilla-s% $(ZOO_V2)/activeplr-s% $(ZOO_V2)/activerl-s%,$(ZOO_V2_RUNS))
+REAL_WEATHER_RUNS = $(filter $(ZOO_OUT)/vanilla-s% $(ZOO_OUT)/activeplr-s% $(ZOO_OUT)/activerl-s%,$(ZOO_RUNS))
 ZOO_EVAL = $(PY) -m evaluation run --out $(ZOO_RESULTS) $(if $(EVAL_DAYS),--episode-days $(EVAL_DAYS),) $(EVAL_ARGS)
 HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
 # A step that ends 1 (some episodes failed; they are recorded, see ZOO_RESULTS/errors/) lets
@@ -89,31 +88,31 @@ HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
 # episode of the folder is failed (rerun with EVAL_ARGS=--retry-failed).
 NEXT_STEP_ON_FAILED = || { rc=$$?; [ $$rc -eq 1 ] || exit $$rc; }
 evaluate-zoo:
-	@test -n "$(ZOO_V2_RUNS)" || { echo "make evaluate-zoo: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_V2_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
+	@test -n "$(ZOO_RUNS)" || { echo "make evaluate-zoo: no run folders (*/run.json) under ZOO_OUT=$(ZOO_OUT)" >&2; exit 2; }
+	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real $(NEXT_STEP_ON_FAILED)
 	$(PY) -m evaluation summary $(ZOO_RESULTS) --check
 
 # A milestone of the zoo (the report rebuilt at 250 k, 500 k and 1 M steps per run): once every
-# run under ZOO_V2 has at least MILESTONE thousand steps, evaluate each run's latest checkpoint
+# run under ZOO_OUT has at least MILESTONE thousand steps, evaluate each run's latest checkpoint
 # on phi0 and the 5 extremes, full years at 1 h, eval seed 0, with the original's sampled
 # actions (RBC and random: deterministic, they act the same either way), into
-# results/zoo-v2-<MILESTONE>k, and build reports/out/zoo-v2-<MILESTONE>k from it. A cheap
+# results/zoo-<MILESTONE>k, and build reports/out/zoo-<MILESTONE>k from it. A cheap
 # subset of `make evaluate-zoo` (120 annual episodes), so each landing shows where the
 # reproduction stands; resumable like it.
 MILESTONE ?= 250
-MILESTONE_RESULTS ?= results/zoo-v2-$(MILESTONE)k
-MILESTONE_REPORT ?= reports/out/zoo-v2-$(MILESTONE)k
+MILESTONE_RESULTS ?= results/zoo-$(MILESTONE)k
+MILESTONE_REPORT ?= reports/out/zoo-$(MILESTONE)k
 MILESTONE_EVAL = $(PY) -m evaluation run --out $(MILESTONE_RESULTS) --scenarios phi0 extreme --seeds 0 \
 	--fidelity 1h $(EVAL_ARGS)
 milestone:
-	@test -n "$(ZOO_V2_RUNS)" || { echo "make milestone: no run folders (*/run.json) under ZOO_V2=$(ZOO_V2)" >&2; exit 2; }
-	$(PY) -m training status $(ZOO_V2) --require-timesteps $(MILESTONE)000
-	$(MILESTONE_EVAL) --agents $(ZOO_V2_RUNS) --actions stochastic $(NEXT_STEP_ON_FAILED)
+	@test -n "$(ZOO_RUNS)" || { echo "make milestone: no run folders (*/run.json) under ZOO_OUT=$(ZOO_OUT)" >&2; exit 2; }
+	$(PY) -m training status $(ZOO_OUT) --require-timesteps $(MILESTONE)000
+	$(MILESTONE_EVAL) --agents $(ZOO_RUNS) --actions stochastic $(NEXT_STEP_ON_FAILED)
 	$(MILESTONE_EVAL) --agents rbc random $(NEXT_STEP_ON_FAILED)
 	$(PY) -m reports build $(MILESTONE_RESULTS) --out $(MILESTONE_REPORT) $(REPORT_ARGS)
 	$(PY) -m evaluation summary $(MILESTONE_RESULTS) --check
@@ -128,10 +127,9 @@ benchmark:
 # HTML + Markdown report of the zoo's evaluation (ZOO_RESULTS from `make evaluate-zoo`) with the
 # paper's protocol: stochastic actions where evaluated, the original's 15 min convention (the
 # mean one beside), the paper's ratios of means deciding the verdicts. REPORT_ARGS for e.g.
-# `--actions deterministic`. Until the retrained zoo has been evaluated (no
-# ZOO_RESULTS/manifest.json), it rebuilds the committed first zoo's report instead.
-REPORT_RESULTS ?= $(if $(wildcard $(ZOO_RESULTS)/manifest.json),$(ZOO_RESULTS),results/zoo)
-REPORT_OUT ?= $(if $(wildcard $(ZOO_RESULTS)/manifest.json),$(ZOO_REPORT),reports/out/zoo)
+# `--actions deterministic`.
+REPORT_RESULTS ?= $(ZOO_RESULTS)
+REPORT_OUT ?= $(ZOO_REPORT)
 REPORT_ARGS ?=
 report:
 	$(PY) -m reports build $(REPORT_RESULTS) --out $(REPORT_OUT) $(REPORT_ARGS)

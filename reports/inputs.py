@@ -120,32 +120,58 @@ def manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
     return _manifest_agents(manifest)
 
 
-def _resolve_run_dir(raw: str, results_dir: Path) -> Path | None:
+def _resolve_run_dir(raw: str, results_dir: Path, sha256: str | None = None) -> Path | None:
     """Find a run folder named in the manifest: absolute, cwd-relative or results-relative.
 
     The evaluation records absolute paths. In another checkout (a fresh clone, another
     machine) an absolute path that does not exist is looked up by its trailing parts
     instead, longest first (``/old/repo/runs/zoo/vanilla-s0`` -> ``runs/zoo/vanilla-s0``,
-    then ``zoo/vanilla-s0``, ...), under the same bases as a relative path.
+    then ``zoo/vanilla-s0``, ...), under the same bases as a relative path. With the
+    run.json sha256 the manifest recorded (``sha256``), the folder must have that run.json,
+    a copy under the bases (this checkout) is preferred to the absolute path, and a folder
+    that has moved since (``runs/zoo-v2/x`` committed as ``runs/zoo/x``) is found as
+    ``runs/NAME`` or ``runs/*/NAME``; failing all that, the one such folder whatever its
+    run.json (:func:`load_run` then notes that it is not the run.json evaluated).
     """
     p = Path(raw)
     bases = [Path.cwd(), results_dir, results_dir.parent, results_dir.parent.parent]
     if p.is_absolute():
-        if p.is_dir():
-            return p.resolve()
         parts = p.parts[1:]
         tails = [Path(*parts[k:]) for k in range(len(parts))]
     else:
         tails = [p]
+    if sha256:
+        candidates = [base / tail for tail in tails for base in bases]
+        candidates += [rj.parent for base in bases for pattern in (f"runs/{p.name}", f"runs/*/{p.name}")
+                       for rj in sorted(base.glob(f"{pattern}/run.json"))]
+        for c in [*candidates, p]:
+            if _run_json_sha256(c) == sha256:
+                return c.resolve()
+    if p.is_absolute() and p.is_dir():
+        return p.resolve()
     for tail in tails:
         for base in bases:
             c = base / tail
             if c.is_dir() and (tail is p or run_json_path(c).is_file()):
                 return c.resolve()
+    if sha256:  # moved and changed since (trained on): the one folder of that name, if one
+        named = {rj.parent.resolve() for base in bases
+                 for pattern in (f"runs/{p.name}", f"runs/*/{p.name}")
+                 for rj in base.glob(f"{pattern}/run.json")}
+        if len(named) == 1:
+            return named.pop()
     return None
 
 
-def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
+def _run_json_sha256(folder: Path) -> str | None:
+    """sha256 of a folder's run.json (None when it has none or it cannot be read)."""
+    try:
+        return read_run(folder).sha256 if run_json_path(folder).is_file() else None
+    except (OSError, RunFileError):
+        return None
+
+
+def load_run(agent: str, raw_dir: str | None, results_dir: Path, sha256: str | None = None) -> RunInfo:
     """Read one agent's run folder (``run.json`` and ``eval_curve.csv``).
 
     Parameters
@@ -156,6 +182,8 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
         The run folder as written in the manifest (``path``).
     results_dir : Path
         The results folder (relative run folders are also looked up from here).
+    sha256 : str, optional
+        The run.json sha256 the manifest recorded: finds the run folder after it moved.
 
     Returns
     -------
@@ -164,7 +192,7 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
     """
     if not raw_dir:
         return RunInfo(agent, None, problem="no run folder in the manifest")
-    run_dir = _resolve_run_dir(str(raw_dir), results_dir)
+    run_dir = _resolve_run_dir(str(raw_dir), results_dir, sha256)
     if run_dir is None:
         return RunInfo(agent, None, problem=f"run folder {raw_dir} not found")
     info = RunInfo(agent, run_dir)
@@ -174,6 +202,9 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path) -> RunInfo:
         try:
             info.record = read_run(rj)
             info.run_json = info.record.data
+            if sha256 and info.record.sha256 != sha256:
+                problems.append(f"{rj}: not the run.json evaluated (sha256 {sha256[:12]} in the manifest, "
+                                f"{info.record.sha256[:12]} now): the run changed after its evaluation")
         except RunFileError as exc:
             problems.append(str(exc))
     else:
@@ -241,5 +272,5 @@ def load_results(path: str | Path) -> Results:
     for agent in sorted(set(trained) | with_dirs):
         entry = listed.get(agent, {})
         raw = entry.get("path") or entry.get("run_dir")
-        runs[agent] = load_run(agent, raw, path)
+        runs[agent] = load_run(agent, raw, path, entry.get("run_json_sha256"))
     return Results(path, episodes, manifest, problem, runs)

@@ -69,10 +69,21 @@ def agents_table(res: Results) -> pd.DataFrame:
             "versions": _compact(rec.packages if rec else {}),
             "episodes ok": int(counts.loc[agent].get("ok", 0)),
             "episodes failed": int(counts.loc[agent].get("failed", 0)),
-            "run folder": "" if not run or not run.run_dir else str(run.run_dir),
+            "run folder": "" if not run or not run.run_dir else _shown_path(run.run_dir),
             "notes": (run.problem or "") if run else "",
         })
     return pd.DataFrame(rows)
+
+
+def _shown_path(folder: Path) -> str:
+    """A run folder relative to the working directory when inside it, else absolute.
+
+    A committed report then names ``runs/zoo/x``, not the checkout it was built in.
+    """
+    try:
+        return str(folder.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(folder)
 
 
 def agents_display(agents: pd.DataFrame) -> pd.DataFrame:

@@ -18,9 +18,9 @@ import pytest
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-#: Committed runs with a final model, and the zoo-v2 runs' resumable checkpoints.
+#: Committed runs with a final model, and the zoo runs' resumable checkpoints.
 MODEL_RUNS = sorted(p.parent for p in REPO.glob("runs/*/*/model.zip"))
-CHECKPOINT_RUNS = sorted(p.parent.parent for p in REPO.glob("runs/zoo-v2/*/checkpoints/latest"))
+CHECKPOINT_RUNS = sorted(p.parent.parent for p in REPO.glob("runs/zoo/*/checkpoints/latest"))
 
 
 def _zip_policy_module(run: Path) -> str:
@@ -31,31 +31,39 @@ def _zip_policy_module(run: Path) -> str:
         "training.policy" if b"training.policy" in serialized else serialized.decode("latin-1"))
 
 
-#: Zips saved before the policy moved to training.learning name its former path; the
-#: zoo-v2 zips, saved after, name its home. Both must keep loading.
+#: Zips saved before the policy moved to training.learning name its former path (the
+#: learning proof's runs/learning), the zoo's, saved after, name its home. Both must keep loading.
 _ZIP_MODULES = {r: _zip_policy_module(r) for r in MODEL_RUNS}  # each zip read once, at collection
 OLD_PATH_RUNS = [r for r, m in _ZIP_MODULES.items() if m == "training.policy"]
 HOME_PATH_RUNS = [r for r, m in _ZIP_MODULES.items() if m == "training.learning.policy"]
 
 
 def _manifest_runs(results: str) -> list[tuple[Path, str]]:
-    """(committed run folder, run.json sha256 the manifest recorded) of a results folder."""
+    """(committed run folder, run.json sha256 the manifest recorded) of a results folder.
+
+    The folder is the manifest path's part from ``runs/`` on, or, for runs evaluated
+    before their folder was renamed (``runs/zoo-v2/x``, committed as ``runs/zoo/x``), the
+    run of that name in the runs folder named like the results folder.
+    """
     manifest = json.loads((REPO / results / "manifest.json").read_text())
     out = []
     for agent in manifest["agents"].values():
         if agent.get("path"):
             parts = Path(agent["path"]).parts
-            out.append((REPO.joinpath(*parts[parts.index("runs"):]), agent["run_json_sha256"]))
+            folder = REPO.joinpath(*parts[parts.index("runs"):])
+            if not folder.is_dir():
+                folder = REPO / "runs" / Path(results).name / parts[-1]
+            out.append((folder, agent["run_json_sha256"]))
     return out
 
 
 def test_committed_runs_are_there():
     # The checks below loop over these: an empty glob would make them pass vacuously.
-    assert len(OLD_PATH_RUNS) >= 15 and len(HOME_PATH_RUNS) >= 18 and len(CHECKPOINT_RUNS) >= 18
+    assert len(OLD_PATH_RUNS) >= 3 and len(HOME_PATH_RUNS) >= 18 and len(CHECKPOINT_RUNS) >= 18
     assert len(OLD_PATH_RUNS) + len(HOME_PATH_RUNS) == len(MODEL_RUNS)  # no third module path
 
 
-@pytest.mark.parametrize("run", OLD_PATH_RUNS[:3] + OLD_PATH_RUNS[-2:] + HOME_PATH_RUNS[:1] + HOME_PATH_RUNS[-1:],
+@pytest.mark.parametrize("run", OLD_PATH_RUNS[:3] + HOME_PATH_RUNS[:1] + HOME_PATH_RUNS[-1:],
                          ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_a_committed_model_zip_unpickles_through_the_path_it_names(run):
     from stable_baselines3 import PPO

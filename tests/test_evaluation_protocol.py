@@ -1,6 +1,6 @@
 """The paper's evaluation protocol in the harness: stochastic actions, stopped runs evaluated
 from their latest checkpoint, both 15 min conventions — with real EnergyPlus on 1-day episodes
-and a committed run of runs/zoo-v2 (read only; the stopped run is a copy without its model)."""
+and a committed run of runs/zoo (read only; the stopped run is a copy without its model)."""
 from __future__ import annotations
 
 import json
@@ -15,7 +15,7 @@ import pytest
 from evaluation.agents import SampledActions, noise_seed, resolve_agent
 
 REPO = Path(__file__).resolve().parents[1]
-RUN = REPO / "runs" / "zoo-v2" / "vanilla-s0"
+RUN = REPO / "runs" / "zoo" / "vanilla-s0"
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
@@ -32,7 +32,7 @@ def _need_run() -> None:
 @pytest.fixture
 def stopped_run(tmp_path: Path) -> Path:
     """A copy of the committed run as a run that stopped before its step budget: its
-    checkpoint, no ``model.zip``, ``run.json`` status "stopped" (the state of every zoo-v2
+    checkpoint, no ``model.zip``, ``run.json`` status "stopped" (the state of every zoo
     run between two stretches)."""
     _need_run()
     import shutil
@@ -106,7 +106,7 @@ def test_a_complete_run_is_loaded_from_its_model_with_its_last_checkpoints_weigh
 
     from training.runs.trained_agent import _read_policy_weights, load_agent, model_source
 
-    run = REPO / "runs" / "zoo-v2" / "vanilla-s1"
+    run = REPO / "runs" / "zoo" / "vanilla-s1"
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "complete" and meta["num_timesteps"] >= 1_000_000, meta["status"]
     assert model_source(run) == "model.zip" and load_agent(run).source == "model.zip"

@@ -43,7 +43,7 @@ def _make(target, fake_py, tmp_path, *make_vars, **rc):
     log = tmp_path / f"{target}-{'-'.join([*make_vars, *(f'{k}{v}' for k, v in rc.items())])}.log"
     env = {k: v for k, v in os.environ.items() if k not in ("EVAL_DAYS", "EVAL_ARGS", "MAKEFLAGS")}
     env = {**env, "FAKE_LOG": str(log), **{k: str(v) for k, v in rc.items()}}
-    p = subprocess.run(["make", "-s", "-C", str(REPO), target, f"PY={script}", f"ZOO_V2={runs}",
+    p = subprocess.run(["make", "-s", "-C", str(REPO), target, f"PY={script}", f"ZOO_OUT={runs}",
                         f"ZOO_RESULTS={tmp_path / 'res'}", f"MILESTONE_RESULTS={tmp_path / 'ms'}",
                         f"MILESTONE_REPORT={tmp_path / 'ms-report'}", *make_vars],
                        env=env, capture_output=True, text=True, timeout=60)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -347,3 +348,34 @@ def test_run_folders_are_found_from_another_checkout(tmp_path, monkeypatch):
     rep = build_report(res, tmp_path / "out", quiet=True)
     agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
     assert "not found" in agents.loc["vanilla_s0", "notes"]
+
+
+def test_a_run_folder_that_moved_is_found_by_its_run_json_hash(tmp_path, monkeypatch):
+    """runs/zoo-v2/x committed as runs/zoo/x: the manifest's path names neither checkout."""
+    res = make_synthetic_results(tmp_path, n_stations=2, n_failed=0,
+                                 algos=("vanilla", "rbc"), fidelities=("1h",))
+    manifest = json.loads((res / "manifest.json").read_text())
+    manifest["agents"]["vanilla_s0"]["path"] = "/elsewhere/checkout/runs/zoo-v2/vanilla_s0"
+    (res / "manifest.json").write_text(json.dumps(manifest))
+    (tmp_path / "runs" / "zoo").mkdir()
+    (tmp_path / "runs" / "vanilla_s0").rename(tmp_path / "runs" / "zoo" / "vanilla_s0")
+    monkeypatch.chdir(tmp_path)
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    assert agents.loc["vanilla_s0", "run folder"] == str(Path("runs", "zoo", "vanilla_s0"))
+    assert pd.isna(agents.loc["vanilla_s0", "notes"])
+    # A folder of that name with another run.json (the run trained on after its evaluation)
+    # is still the one folder of that name: used, with a note that it is not the one evaluated.
+    rj = tmp_path / "runs" / "zoo" / "vanilla_s0" / "run.json"
+    rj.write_text(rj.read_text().replace('"seed": 0', '"seed": 7'))
+    assert '"seed": 7' in rj.read_text()
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    assert agents.loc["vanilla_s0", "run folder"] == str(Path("runs", "zoo", "vanilla_s0"))
+    assert "not the run.json evaluated" in agents.loc["vanilla_s0", "notes"]
+    # Two folders of that name, neither the one evaluated: which is meant is unknown.
+    (tmp_path / "runs" / "other").mkdir()
+    shutil.copytree(tmp_path / "runs" / "zoo" / "vanilla_s0", tmp_path / "runs" / "other" / "vanilla_s0")
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
+    assert "run folder /elsewhere/checkout/runs/zoo-v2/vanilla_s0 not found" in agents.loc["vanilla_s0", "notes"]
