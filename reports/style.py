@@ -46,8 +46,15 @@ def algo_order(algos) -> list[str]:
 
 
 def algo_label(algo: str) -> str:
-    """Display name of an algorithm (the raw name if it is not one of the paper's)."""
-    return ALGO_LABELS.get(algo, algo)
+    """Display name of an algorithm.
+
+    A labelled variant of one of the paper's (``--label``: ``activerl-gamma0.005``) is shown
+    as that algorithm with its label (``ActiveRL (gamma0.005)``); any other unknown name as is.
+    """
+    if algo in ALGO_LABELS:
+        return ALGO_LABELS[algo]
+    base, _, label = algo.partition("-")
+    return f"{ALGO_LABELS[base]} ({label})" if label and base in ALGO_LABELS else algo
 
 
 def algo_colour(algo: str, all_algos=()) -> str:

@@ -17,7 +17,7 @@ from reports import claims
 from reports.build import build_report
 from reports.document import Figure
 from reports.inputs import ReportInputError
-from reports.style import ALGO_COLOURS
+from reports.style import ALGO_COLOURS, algo_label
 from synthetic_results import make_synthetic_results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -379,3 +379,11 @@ def test_a_run_folder_that_moved_is_found_by_its_run_json_hash(tmp_path, monkeyp
     rep = build_report(res, tmp_path / "out", quiet=True)
     agents = pd.read_csv(rep.out_dir / "tables" / "agents.csv").set_index("agent")
     assert "run folder /elsewhere/checkout/runs/zoo-v2/vanilla_s0 not found" in agents.loc["vanilla_s0", "notes"]
+
+
+def test_a_labelled_variant_is_shown_as_its_algorithm_with_the_label():
+    assert algo_label("activerl") == "ActiveRL"
+    assert algo_label("activerl-gamma0.005") == "ActiveRL (gamma0.005)"
+    assert algo_label("vanilla-lr5e-4") == "Vanilla RL (lr5e-4)"
+    # Names that are not a variant of one of the paper's algorithms stay as they are.
+    assert algo_label("mystery-x") == "mystery-x" and algo_label("rbc2") == "rbc2"
