@@ -156,6 +156,18 @@ def per_scenario_rewards(df: pd.DataFrame, title: str) -> plt.Figure:
     return fig
 
 
+def _algo_ticks(ax: plt.Axes, x, algos) -> None:
+    """Algorithm names under the bars: a variant's label on its own line.
+
+    Slanted when there are more than six bars: eight labels at this width run into each other.
+    """
+    labels = [algo_label(al).replace(" (", "\n(") for al in algos]
+    if len(labels) > 6:
+        ax.set_xticks(list(x), labels, rotation=25, ha="right", rotation_mode="anchor", fontsize=9)
+    else:
+        ax.set_xticks(list(x), labels)
+
+
 def sim2real(df: pd.DataFrame, title: str) -> plt.Figure:
     """A: relative reward drop 1 h -> 15 min per agent; B: the mean rewards at both fidelities."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.4))
@@ -167,8 +179,12 @@ def sim2real(df: pd.DataFrame, title: str) -> plt.Figure:
         a.bar(i, r["drop_mean"], 0.7, color=c, gid=gid("sim2real_drop", panel="drop", algo=algo))
         if np.isfinite(r["drop_sem"]):
             a.errorbar(i, r["drop_mean"], yerr=r["drop_sem"], color="black", capsize=3, lw=1)
-        a.annotate(f"{r['drop_mean']:.1f} %", (i, r["drop_mean"]), xytext=(0, 3),
-                   textcoords="offset points", ha="center", va="bottom", fontsize=8)
+        # The value sits beyond the bar's end and its error bar, so neither hides it.
+        reach = r["drop_sem"] if np.isfinite(r["drop_sem"]) else 0.0
+        up = r["drop_mean"] >= 0
+        a.annotate(f"{r['drop_mean']:.1f} %", (i, r["drop_mean"] + (reach if up else -reach)),
+                   xytext=(0, 3 if up else -3), textcoords="offset points", ha="center",
+                   va="bottom" if up else "top", fontsize=8)
         for k, (fid, hatch) in enumerate((("1h", None), ("15min", "//"))):
             m, e = r[f"reward_{fid}_mean"], r[f"reward_{fid}_sem"]
             xi = i - 0.2 + 0.4 * k
@@ -177,9 +193,10 @@ def sim2real(df: pd.DataFrame, title: str) -> plt.Figure:
             if np.isfinite(e):
                 b.errorbar(xi, m, yerr=e, color="black", capsize=2, lw=1)
     for ax in (a, b):
-        ax.set_xticks(x, [algo_label(al) for al in algos])
+        _algo_ticks(ax, x, algos)
         ax.axhline(0, color="black", lw=0.8)
         ax.grid(axis="y", alpha=0.3)
+    a.margins(y=0.12)  # room for the values written beyond the bars
     a.set_ylabel("Reward drop 1 h → 15 min (% of |1 h reward|)")
     a.set_title("A. Relative drop (lower is better; ± SEM)", fontsize=10, loc="left")
     b.set_ylabel(REWARD_LABEL)
@@ -219,7 +236,7 @@ def us120_improvement(per: pd.DataFrame, summary: pd.DataFrame, reference: str,
                     xytext=(0, -4), textcoords="offset points", ha="center", va="top",
                     fontsize=8)
     ax.axhline(0, color="black", lw=0.8, ls="--")
-    ax.set_xticks(range(len(baselines)), [algo_label(b) for b in baselines])
+    _algo_ticks(ax, range(len(baselines)), baselines)
     ax.set_xlabel("Baseline")
     ax.set_ylabel(f"Improvement of {algo_label(reference)} over the baseline (%)")
     lo, hi = ax.get_ylim()
