@@ -69,14 +69,19 @@ zoo:
 #     at 1 h both are the same episode);
 #  2. the same with the original's stochastic actions (trained runs only: the RBC and random
 #     controllers act the same in both modes, the report takes theirs from step 1);
-#  3. US-120 at 1 h, eval seed 0, every agent;
-#  4. US-120 with each station's real EPW at 1 h, eval seed 0: vanilla, ActivePLR, ActiveRL,
+#  3. the runs' untrained policies (RUN/initial) on phi0 at 1 h, eval seeds 0 1 2,
+#     deterministic: the report's learning proof (the final policies and the baselines
+#     played the same episodes in step 1);
+#  4. US-120 at 1 h, eval seed 0, every agent;
+#  5. US-120 with each station's real EPW at 1 h, eval seed 0: vanilla, ActivePLR, ActiveRL,
 #     RBC and random (the OU surrogate against real weather).
 ZOO_RESULTS ?= results/zoo
 ZOO_REPORT ?= reports/out/zoo
 # Empty: full years. (A leftover `EVAL_DAYS ?= 14` of the first zoo once preceded this line
 # and, `?=` keeping the first value, made every step 14-day episodes; a test pins it now.)
 EVAL_DAYS ?=
+# The runs' untrained policies (saved by training as RUN/initial).
+INITIAL_RUNS = $(patsubst %/run.json,%,$(wildcard $(addsuffix /initial/run.json,$(ZOO_RUNS))))
 # The real-weather set is the issue's three algorithms only: `activerl-s%`, not `activerl-%`,
 # so the labelled gamma ablation (`activerl-gamma0.005-s*`, 360 more annual episodes) is left out.
 REAL_WEATHER_RUNS = $(filter $(ZOO_OUT)/vanilla-s% $(ZOO_OUT)/activeplr-s% $(ZOO_OUT)/activerl-s%,$(ZOO_RUNS))
@@ -93,6 +98,7 @@ evaluate-zoo:
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(if $(INITIAL_RUNS),$(ZOO_EVAL) --agents $(INITIAL_RUNS) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(NEXT_STEP_ON_FAILED),@echo "make evaluate-zoo: no RUN/initial under ZOO_OUT=$(ZOO_OUT): the report will have no learning proof")
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real $(NEXT_STEP_ON_FAILED)
 	$(PY) -m evaluation summary $(ZOO_RESULTS) --check

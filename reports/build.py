@@ -13,7 +13,7 @@ from tqdm import tqdm
 from reports import figures, scopes, sections, setup_section
 from reports.document import Document, Paragraph
 from reports.html import render_html
-from reports.inputs import ReportInputError, Results, load_results
+from reports.inputs import ReportInputError, load_results, split_initial_policies
 from reports.markdown import render_markdown
 from reports.style import UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
@@ -152,7 +152,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         Bad results, or ``out_dir`` is a file or holds files that are not a report of ours.
     """
     _check_out(Path(out_dir), force)  # before the (long) load and computation
-    res: Results = load_results(results_dir)
+    res, initial = split_initial_policies(load_results(results_dir))
     if res.ok.empty:
         raise ReportInputError(f"{results_dir}: every episode failed; nothing to report. See the "
                                "error column of episodes.parquet.")
@@ -180,6 +180,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             ("headline", lambda: sections.headline(ok, w, ctx)),
             ("setup", lambda: setup_section.section(res, ref, note, w.table)),
             ("training curves", lambda: sections.training(ok, ctx, w)),
+            ("learning proof", lambda: sections.learning_proof(res.ok, initial, w)),
             ("ascent", lambda: sections.ascent(ok, ctx, w)),
             ("per environment", lambda: sections.per_scenario(ok, ctx, w)),
             ("sim2real", lambda: sections.sim2real(ok, ctx, w)),

@@ -13,10 +13,10 @@ from typing import Any
 import pandas as pd
 
 from evaluation.schema import FIDELITIES, SchemaError, validate_episodes
-from weatherfit.provenance import RunFileError, RunRecord, read_run, run_json_path
+from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path
 
 __all__ = ["FIDELITIES", "ReportInputError", "Results", "RunInfo", "load_episodes", "load_results",
-           "load_run", "manifest_agents"]
+           "load_run", "manifest_agents", "split_initial_policies"]
 
 class ReportInputError(ValueError):
     """A results folder or file that cannot be turned into a report (the message says why)."""
@@ -274,3 +274,28 @@ def load_results(path: str | Path) -> Results:
         raw = entry.get("path") or entry.get("run_dir")
         runs[agent] = load_run(agent, raw, path, entry.get("run_json_sha256"))
     return Results(path, episodes, manifest, problem, runs)
+
+
+def split_initial_policies(res: Results) -> tuple[Results, pd.DataFrame]:
+    """Set the runs' untrained policies (``RUN/initial``, algo ``<algo>-initial``) apart.
+
+    They are evaluated only for the learning proof; every other section compares the
+    trained agents and the baselines.
+
+    Parameters
+    ----------
+    res : Results
+        As loaded (:func:`load_results`).
+
+    Returns
+    -------
+    (Results, DataFrame)
+        The results without the untrained policies' episodes and run folders, and those
+        episodes (every status).
+    """
+    initial = res.episodes["algo"].astype(str).str.endswith(INITIAL_SUFFIX)
+    rest = res.episodes[~initial]
+    initial_agents = set(res.episodes.loc[initial, "agent"])
+    runs = {a: r for a, r in res.runs.items() if a not in initial_agents
+            and not str(r.run_json.get("algo", "")).endswith(INITIAL_SUFFIX)}
+    return Results(res.path, rest, res.manifest, res.manifest_problem, runs), res.episodes[initial]

@@ -30,7 +30,7 @@ from evaluation.schema import PAIR_COLUMNS
 from reports.figures import save
 from reports.stats import _t_interval
 from weatherfit import atomic
-from weatherfit.provenance import read_run, run_json_path
+from weatherfit.provenance import INITIAL_SUFFIX, read_run, run_json_path
 
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")
@@ -85,7 +85,7 @@ def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") 
         per_run = []
         for run in runs:
             mine = _episode_means(df, run, metric)
-            other_name = f"{run}-initial" if comparison == "initial" else comparison
+            other_name = f"{run}{INITIAL_SUFFIX}" if comparison == "initial" else comparison
             other = _episode_means(df, other_name, metric)
             common = mine.index.intersection(other.index)
             if len(common) == 0:

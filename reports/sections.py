@@ -13,7 +13,7 @@ import pandas as pd
 from reports import claims, figures, scopes, tables, titles
 from reports.document import Figure, Heading, Paragraph, Table
 from reports.inputs import RunInfo
-from reports.style import algo_label, scenario_label
+from reports.style import algo_label, algo_order, scenario_label
 
 
 @dataclass
@@ -137,6 +137,81 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
     blocks.append(Table(_fmt_table(shown), "Reward at each milestone: the last evaluation at or "
                         "before it on the seeds' common curve (mean ± SEM over seeds); 'not yet' "
                         "when the curves stop short of it.", csv_m))
+    return blocks
+
+
+#: The learning proof's episodes: the training curve's own setting (the base weather, the
+#: training fidelity, the policy mean), so the untrained policy is compared like for like.
+PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "actions": "deterministic", "weather": "ou"}
+
+
+def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
+    keep = df["status"] == "ok"
+    for col, value in PROOF_SCOPE.items():
+        keep &= df[col].astype(str) == value
+    return df[keep & df["episode_days"].isna()]
+
+
+def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
+    """Each algorithm's final policies against their untrained ones, the RBC and random.
+
+    ``episodes``: the trained agents' and baselines' episodes (every action mode);
+    ``initial``: the untrained policies' (``RUN/initial``). Per algorithm,
+    :func:`reports.learning.proof_table` over its training seeds on full-year φ0 episodes at
+    1 h with deterministic actions.
+    """
+    from reports.learning import LearningInputError, proof_table
+    from weatherfit.provenance import INITIAL_SUFFIX
+
+    blocks: list = [Heading("Learning proof")]
+    init = _proof_scope(initial)
+    if init.empty:
+        return blocks + [Paragraph(
+            "Not available: no episodes of the runs' untrained policies (RUN/initial, agents "
+            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h with deterministic actions; evaluate them with "
+            "`python -m evaluation run --agents RUN/initial ... --scenarios phi0 --fidelity 1h` "
+            "(a step of `make evaluate-zoo`).")]
+    df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
+    have = set(init["agent"])
+    trained = df[df["train_seed"].notna() & ~df["algo"].astype(str).str.endswith(INITIAL_SUFFIX)]
+    tables_, missing = [], []
+    for algo in algo_order(trained["algo"].unique()):
+        runs = sorted(a for a in trained.loc[trained["algo"] == algo, "agent"].unique()
+                      if f"{a}{INITIAL_SUFFIX}" in have)
+        if not runs:
+            missing.append(algo_label(algo))
+            continue
+        try:
+            t = proof_table(df, runs)
+        except LearningInputError as exc:
+            return blocks + [Paragraph(f"Not available: {exc}.")]
+        t.insert(0, "algo", algo)
+        tables_.append(t)
+    if not tables_:
+        return blocks + [Paragraph("Not available: no trained agent's untrained policy was evaluated.")]
+    table = pd.concat(tables_, ignore_index=True)
+    csv = w.table("learning_proof", table)
+    means = table[table["run"] == "mean"].copy()
+    shown = pd.DataFrame({
+        "algo": means["algo"], "comparison": means["comparison"],
+        "trained": means["value"], "other": means["other"], "difference": means["difference"],
+        "95 % interval": [f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(means["ci_low"], means["ci_high"],
+                                                                   strict=True)],
+        "excludes 0": means["excludes_zero"].map({True: "yes", False: "no"}),
+        "seeds": means["n_seeds"].astype(int)})
+    learned = [algo for algo, g in means.groupby("algo", sort=False)
+               if bool((g["excludes_zero"] & (g["difference"] > 0)).all())]
+    verdict = (f"Learned (beats its untrained policy, the RBC and random, each 95 % interval above 0): "
+               f"{', '.join(algo_label(a) for a in learned) or 'none'}"
+               + (f"; not: {', '.join(algo_label(a) for a in algo_order(means['algo']) if a not in learned)}"
+                  if len(learned) < means["algo"].nunique() else "")
+               + (f"; untrained policy not evaluated: {', '.join(missing)}" if missing else "") + ".")
+    blocks.append(Paragraph(verdict))
+    blocks.append(Table(_fmt_table(shown), "Final policy against its own untrained policy (saved "
+                        "before the first update), the RBC and the random controller: reward per "
+                        "hour on full-year φ0 episodes at 1 h, deterministic actions, the same "
+                        "episodes (evaluation seeds) for both; difference averaged per training "
+                        "seed, 95 % t interval over training seeds.", csv))
     return blocks
 
 

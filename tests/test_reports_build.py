@@ -387,3 +387,30 @@ def test_a_labelled_variant_is_shown_as_its_algorithm_with_the_label():
     assert algo_label("vanilla-lr5e-4") == "Vanilla RL (lr5e-4)"
     # Names that are not a variant of one of the paper's algorithms stay as they are.
     assert algo_label("mystery-x") == "mystery-x" and algo_label("rbc2") == "rbc2"
+
+
+def test_the_synthetic_report_says_the_learning_proof_needs_the_untrained_policies(full_report):
+    md = (full_report.out_dir / "report.md").read_text()
+    section = md.split("## Learning proof", 1)[1].split("\n## ", 1)[0]
+    assert "Not available: no episodes of the runs' untrained policies" in section
+    assert not (full_report.out_dir / "tables" / "learning_proof.csv").exists()
+
+
+def test_the_learning_proof_section_matches_the_committed_proof_and_stays_in_its_section(tmp_path):
+    """results/learning holds RUN/initial episodes: the report's proof is the proof CLI's, and
+    the untrained policies appear in no other table."""
+    repo = Path(__file__).resolve().parents[1]
+    rep = build_report(repo / "results" / "learning", tmp_path / "out", quiet=True)
+    proof = pd.read_csv(rep.out_dir / "tables" / "learning_proof.csv")
+    committed = pd.read_csv(repo / "runs" / "learning" / "learning_proof.csv")
+    assert set(proof["algo"]) == {"vanilla"}
+    cols = ["comparison", "run", "value", "other", "difference", "ci_low", "ci_high"]
+    got = proof[cols].sort_values(["comparison", "run"]).reset_index(drop=True)
+    want = committed[cols].sort_values(["comparison", "run"]).reset_index(drop=True)
+    pd.testing.assert_frame_equal(got, want, check_dtype=False)
+    assert proof.loc[proof["run"] == "mean", "excludes_zero"].all()
+    md = (rep.out_dir / "report.md").read_text()
+    assert "Learned (beats its untrained policy, the RBC and random, each 95 % interval above 0): Vanilla RL." in md
+    for table in (rep.out_dir / "tables").glob("*.csv"):
+        if table.name != "learning_proof.csv":
+            assert "-initial" not in table.read_text(), table.name

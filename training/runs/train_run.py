@@ -62,7 +62,7 @@ from training.learning.curriculum_ppo import CurriculumPPO, ExplicitLevelReset, 
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
-from weatherfit.provenance import git_commit, package_versions, read_run, sha256_file, write_run
+from weatherfit.provenance import INITIAL_SUFFIX, git_commit, package_versions, read_run, sha256_file, write_run
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
 
 #: A variant label (``TrainConfig.label``): one name part, no '-' (run names split on it).
@@ -438,7 +438,7 @@ def _save_initial(out: Path, model: CurriculumPPO) -> None:
     folder.mkdir(exist_ok=True)
     _save_model(model, folder / rf.MODEL_ZIP)
     write_run(folder, {
-        **info, "name": f"{info['name']}-initial", "algo": f"{info['algo']}-initial",
+        **info, "name": f"{info['name']}{INITIAL_SUFFIX}", "algo": f"{info['algo']}{INITIAL_SUFFIX}",
         "status": "complete", "num_timesteps": 0, "episodes": 0,
         "initial_of": info["name"], "model_file": rf.MODEL_ZIP})
 
