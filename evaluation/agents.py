@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from weatherfit.provenance import RunFileError, read_run, run_json_path
+from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, read_run, run_json_path
 
 #: Baseline controllers built by ``training.env.controllers.make_controller``.
 BASELINES = ("rbc", "random")
@@ -57,6 +57,20 @@ class AgentSpec:
     def is_baseline(self) -> bool:
         """True for the rule-based and random controllers (no run folder)."""
         return self.path is None
+
+
+def _algo_name(algo: str, label: str | None) -> str:
+    """The algorithm an agent is reported as.
+
+    A labelled variant (training's ``--label``, e.g. an ablation) is its own algorithm
+    (``activerl`` + ``gamma0.005`` -> ``activerl-gamma0.005``); its untrained policy keeps the
+    suffix last, like every other (``activerl-initial`` -> ``activerl-gamma0.005-initial``).
+    """
+    if not label:
+        return algo
+    if algo.endswith(INITIAL_SUFFIX):
+        return f"{algo[:-len(INITIAL_SUFFIX)]}-{label}{INITIAL_SUFFIX}"
+    return f"{algo}-{label}"
 
 
 def resolve_agent(spec: str) -> AgentSpec:
@@ -120,8 +134,7 @@ def resolve_agent(spec: str) -> AgentSpec:
                       f"evaluating {source}", stacklevel=2)
     return AgentSpec(
         name=str(meta.get("name") or path.resolve().name),
-        # A labelled variant (training's --label, e.g. an ablation) is its own algorithm here.
-        algo=str(meta["algo"]) + (f"-{label}" if (label := (meta.get("config") or {}).get("label")) else ""),
+        algo=_algo_name(str(meta["algo"]), (meta.get("config") or {}).get("label")),
         train_seed=seed,
         path=str(path.resolve()),
         run_json_sha256=record.sha256,

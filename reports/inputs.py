@@ -293,7 +293,10 @@ def split_initial_policies(res: Results) -> tuple[Results, pd.DataFrame]:
         The results without the untrained policies' episodes and run folders, and those
         episodes (every status).
     """
-    initial = res.episodes["algo"].astype(str).str.endswith(INITIAL_SUFFIX)
+    # By name as well: a labelled run's untrained policy was once reported as algo
+    # ``<algo>-initial-<label>`` (activerl-initial-gamma0.005); its name always ends so.
+    initial = (res.episodes["algo"].astype(str).str.endswith(INITIAL_SUFFIX)
+               | res.episodes["agent"].astype(str).str.endswith(INITIAL_SUFFIX))
     rest = res.episodes[~initial]
     initial_agents = set(res.episodes.loc[initial, "agent"])
     runs = {a: r for a, r in res.runs.items() if a not in initial_agents

@@ -173,7 +173,7 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
             "(a step of `make evaluate-zoo`).")]
     df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
     have = set(init["agent"])
-    trained = df[df["train_seed"].notna() & ~df["algo"].astype(str).str.endswith(INITIAL_SUFFIX)]
+    trained = df[df["train_seed"].notna() & ~df["agent"].isin(have)]
     tables_, missing = [], []
     for algo in algo_order(trained["algo"].unique()):
         runs = sorted(a for a in trained.loc[trained["algo"] == algo, "agent"].unique()

@@ -414,3 +414,17 @@ def test_the_learning_proof_section_matches_the_committed_proof_and_stays_in_its
     for table in (rep.out_dir / "tables").glob("*.csv"):
         if table.name != "learning_proof.csv":
             assert "-initial" not in table.read_text(), table.name
+
+
+def test_untrained_policies_are_set_apart_by_name_whatever_their_algo():
+    """A labelled run's untrained policy was once reported as algo <algo>-initial-<label>."""
+    from reports.inputs import load_results, split_initial_policies
+
+    res = load_results(Path(__file__).resolve().parents[1] / "results" / "learning")
+    old = res.episodes["agent"] == "vanilla-s0-initial"
+    assert old.sum() == 3
+    res.episodes.loc[old, "algo"] = "vanilla-initial-probe"
+    rest, initial = split_initial_policies(res)
+    assert sorted(initial["agent"].unique()) == [f"vanilla-s{s}-initial" for s in range(3)]
+    assert not rest.episodes["agent"].str.endswith("-initial").any()
+    assert set(rest.runs) == {"vanilla-s0", "vanilla-s1", "vanilla-s2"}

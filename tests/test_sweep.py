@@ -39,6 +39,9 @@ def test_labelled_run_records_its_label_and_evaluates_as_its_own_algorithm(tmp_p
     assert (info["algo"], info["config"]["label"], info["name"]) == ("vanilla", "probe", "vanilla-probe-s0")
     spec = resolve_agent(str(out / "vanilla-probe-s0"))
     assert (spec.name, spec.algo) == ("vanilla-probe-s0", "vanilla-probe")
+    # Its untrained policy is the variant's, suffix last like every other untrained policy.
+    init = resolve_agent(str(out / "vanilla-probe-s0" / "initial"))
+    assert (init.name, init.algo) == ("vanilla-probe-s0-initial", "vanilla-probe-initial")
     from training.runs.sweep import sweep_status
 
     st = sweep_status(out).set_index("run").loc["vanilla-probe-s0"]
