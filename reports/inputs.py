@@ -13,7 +13,7 @@ from typing import Any
 import pandas as pd
 
 from evaluation.schema import FIDELITIES, SchemaError, validate_episodes
-from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path
+from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path, sha256_file
 
 __all__ = ["FIDELITIES", "ReportInputError", "Results", "RunInfo", "load_episodes", "load_results",
            "load_run", "manifest_agents", "split_initial_policies"]
@@ -140,11 +140,9 @@ def _resolve_run_dir(raw: str, results_dir: Path, sha256: str | None = None) -> 
         tails = [Path(*parts[k:]) for k in range(len(parts))]
     else:
         tails = [p]
+    named = _runs_named(p.name, bases) if sha256 else []
     if sha256:
-        candidates = [base / tail for tail in tails for base in bases]
-        candidates += [rj.parent for base in bases for pattern in (f"runs/{p.name}", f"runs/*/{p.name}")
-                       for rj in sorted(base.glob(f"{pattern}/run.json"))]
-        for c in [*candidates, p]:
+        for c in [*(base / tail for tail in tails for base in bases), *named, p]:
             if _run_json_sha256(c) == sha256:
                 return c.resolve()
     if p.is_absolute() and p.is_dir():
@@ -154,20 +152,23 @@ def _resolve_run_dir(raw: str, results_dir: Path, sha256: str | None = None) -> 
             c = base / tail
             if c.is_dir() and (tail is p or run_json_path(c).is_file()):
                 return c.resolve()
-    if sha256:  # moved and changed since (trained on): the one folder of that name, if one
-        named = {rj.parent.resolve() for base in bases
-                 for pattern in (f"runs/{p.name}", f"runs/*/{p.name}")
-                 for rj in base.glob(f"{pattern}/run.json")}
-        if len(named) == 1:
-            return named.pop()
-    return None
+    # Moved and changed since (trained on): the one folder of that name, if there is one.
+    unique = {c.resolve() for c in named}
+    return unique.pop() if len(unique) == 1 else None
+
+
+def _runs_named(name: str, bases: list[Path]) -> list[Path]:
+    """Run folders ``BASE/runs/NAME`` and ``BASE/runs/*/NAME`` (with a run.json), in order."""
+    return [rj.parent for base in bases for pattern in (f"runs/{name}", f"runs/*/{name}")
+            for rj in sorted(base.glob(f"{pattern}/run.json"))]
 
 
 def _run_json_sha256(folder: Path) -> str | None:
-    """sha256 of a folder's run.json (None when it has none or it cannot be read)."""
+    """sha256 of a folder's run.json bytes (None when it has none or it cannot be read)."""
+    rj = run_json_path(folder)
     try:
-        return read_run(folder).sha256 if run_json_path(folder).is_file() else None
-    except (OSError, RunFileError):
+        return sha256_file(rj) if rj.is_file() else None
+    except OSError:
         return None
 
 
