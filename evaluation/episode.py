@@ -261,8 +261,10 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         played = rollout(policy.act, env, seed=int(task.eval_seed), options=options, after_reset=policy.reset,
                          keep_actions=task.traces)
         metrics = episode_metrics(played.rewards, played.infos)
+        # An ok episode's err_excerpt holds the EnergyPlus messages its run tolerated, if any.
+        warnings = played.infos[-1].get("energyplus_warnings") if played.infos else None
         row = {**task.describe(), **metrics, "status": "ok", "wall_time_s": time.perf_counter() - t0,
-               "finished_at": _now()}
+               "err_excerpt": None if warnings is None else str(warnings)[:ERROR_CHARS], "finished_at": _now()}
         traces = episode_traces(row, played.rewards, played.infos, played.actions) if task.traces else None
         return EpisodeResult(row=row, traces=traces)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a recorded row

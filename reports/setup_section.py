@@ -230,6 +230,17 @@ def failures_table(res: Results) -> pd.DataFrame:
     return f[[c for c in cols if c in f.columns]].reset_index(drop=True)
 
 
+def warnings_table(res: Results) -> pd.DataFrame:
+    """Finished episodes whose EnergyPlus run had tolerated Severe messages (``err_excerpt``)."""
+    ep = res.episodes
+    if "err_excerpt" not in ep.columns:
+        return pd.DataFrame(columns=["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather",
+                                     "err_excerpt"])
+    w = ep[ep["err_excerpt"].notna()]
+    cols = ["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather", "err_excerpt"]
+    return w[[c for c in cols if c in w.columns]].reset_index(drop=True)
+
+
 def section(res: Results, reference: str, reference_note: str | None,
             write_table) -> list:
     """Blocks of the setup section; ``write_table(name, df)`` stores CSVs and returns the path."""
@@ -293,20 +304,34 @@ def section(res: Results, reference: str, reference_note: str | None,
     return blocks
 
 
-def failures_section(res: Results, write_table) -> list:
-    """Blocks listing failed episodes (empty when none failed)."""
-    f = failures_table(res)
-    if f.empty:
-        return []
-    shown = f.copy()
+def _excerpted(df: pd.DataFrame) -> pd.DataFrame:
+    shown = df.copy()
     for col in ("error", "err_excerpt"):
         if col in shown.columns:
             shown[col] = shown[col].map(
                 lambda e: "" if e is None or pd.isna(e) else (
                     str(e)[:ERROR_EXCERPT_CHARS]
                     + ("…" if len(str(e)) > ERROR_EXCERPT_CHARS else "")))
-    return [Heading("Failed episodes"),
-            Paragraph(f"{len(f)} episode(s) failed and are left out of every statistic; pairs "
-                      "that lose a member are dropped. Rerun them with the same "
-                      "python -m evaluation run command plus --retry-failed."),
-            Table(shown, "", write_table("failures", f), max_rows=50)]
+    return shown
+
+
+def failures_section(res: Results, write_table) -> list:
+    """Blocks listing failed episodes and finished ones with EnergyPlus warnings (empty when neither)."""
+    blocks: list = []
+    f = failures_table(res)
+    if not f.empty:
+        blocks += [Heading("Failed episodes"),
+                   Paragraph(f"{len(f)} episode(s) failed and are left out of every statistic; pairs "
+                             "that lose a member are dropped. Rerun them with the same "
+                             "python -m evaluation run command plus --retry-failed."),
+                   Table(_excerpted(f), "", write_table("failures", f), max_rows=50)]
+    w = warnings_table(res)
+    if not w.empty:
+        blocks += [Heading("Episodes with EnergyPlus warnings"),
+                   Paragraph(f"{len(w)} finished episode(s) on {w['scenario'].nunique()} environment(s) "
+                             "ran with Severe messages that do not fail a run "
+                             "(training.env.simulation.TOLERATED_SEVERE: the warm-up reached its cap "
+                             "with every zone temperature converged, a load peak still changing); "
+                             "they count in every statistic like the others."),
+                   Table(_excerpted(w), "", write_table("energyplus_warnings", w), max_rows=50)]
+    return blocks

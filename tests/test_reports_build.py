@@ -231,6 +231,23 @@ def test_partial_results_build_with_not_measurable_sections(tmp_path):
         "per_scenario_rewards", "energy_comfort", "violation_days", "violation_time"}
 
 
+def test_episodes_with_tolerated_energyplus_messages_are_listed_and_counted(tmp_path):
+    res = make_synthetic_results(tmp_path, n_stations=4, n_failed=0, fidelities=("1h",), algos=("vanilla", "rbc"))
+    df = pd.read_parquet(res / "episodes.parquet")
+    station = sorted(df.loc[df["scenario_set"] == "us120", "scenario"].unique())[0]
+    hit = df["scenario"] == station
+    df["err_excerpt"] = df["err_excerpt"].astype(object)
+    df.loc[hit, "err_excerpt"] = "   ** Severe  ** CheckWarmupConvergence: Loads Initialization, Zone=\"SPACE1-1\""
+    df.to_parquet(res / "episodes.parquet", index=False)
+    rep = build_report(res, tmp_path / "out", quiet=True)
+    warned = pd.read_csv(rep.out_dir / "tables" / "energyplus_warnings.csv")
+    assert len(warned) == hit.sum() > 0 and set(warned["scenario"]) == {station}
+    html = (rep.out_dir / "index.html").read_text()
+    assert f"{hit.sum()} finished episode(s) on 1 environment(s) ran with Severe messages" in html
+    assert "Failed episodes" not in html
+    assert station in set(pd.read_csv(rep.out_dir / "tables" / "us120_improvement.csv")["scenario"])
+
+
 def test_reference_may_be_one_agent(tmp_path):
     res = make_synthetic_results(tmp_path, n_stations=4, n_failed=0, fidelities=("1h",),
                                  algos=("vanilla", "activeplr", "rbc"))

@@ -65,7 +65,9 @@ steps per hour the hourly reward is the mean of the sub-step rewards
 ``occupants`` (count), ``energy_term``, ``comfort_term`` (reward = their sum),
 ``comfort_violation`` (the hour carries a comfort penalty: occupied and PPD > 20),
 ``month``, ``day``, ``hour``, ``day_of_week``, ``heating_setpoint``,
-``cooling_setpoint`` (applied, degC), ``zone_temp``, ``outdoor_temp`` (degC), ``step``.
+``cooling_setpoint`` (applied, degC), ``zone_temp``, ``outdoor_temp`` (degC), ``step``;
+at the last hour also ``energyplus_warnings`` (excerpt of the Severe messages the run
+tolerated, :data:`training.env.simulation.TOLERATED_SEVERE`, or None).
 ``ppd``/``occupants``/terms are those of the reward, aggregated like it. ``reset`` info
 keys: ``level`` (phi used or implied), ``config`` ((5, 3) array), ``seed`` (episode
 seed), ``start_day``, ``episode_days``, ``weather_path``, ``run_dir``, ``power_source``,
@@ -546,6 +548,8 @@ class BuildingEnv(gym.Env):
         }
         truncated = self._sim.done
         if truncated:
+            # Tolerated EnergyPlus messages (a warm-up that hit its cap with settled temperatures).
+            info["energyplus_warnings"] = self._sim.warnings
             self._end_episode()
         return obs, energy_term + comfort_term, False, truncated, info
 

@@ -179,33 +179,80 @@ _SEVERE = re.compile(r"^\s*\*\*\s*(Severe|Fatal)\s*\*\*", re.IGNORECASE)
 _CONTINUED = re.compile(r"^\s*\*\*\s*~~~\s*\*\*")
 
 
-def err_problems(err_path: str | os.PathLike) -> tuple[int, str]:
-    """Count Severe/Fatal messages in an ``eplusout.err`` and return (count, excerpt).
+#: Severe messages that do not fail a run, each with the continuation lines that must all
+#: pass for it to be tolerated. EnergyPlus goes on after its warm-up cap (the run "Completed
+#: Successfully"), and Sinergym, which the paper ran, never reads the .err file at all. A cold
+#: station's January day can keep its near-zero cooling peak changing by more than the 4 %
+#: loads tolerance every warm-up day (seen: still so after 100 days, cap 25), while every
+#: zone temperature has converged: the starting state is settled, so the year is valid.
+TOLERATED_SEVERE: dict[str, re.Pattern[str]] = {
+    "CheckWarmupConvergence:": re.compile(r"Temp Comparison.*Pass Convergence"),
+}
+_TEMP_COMPARISON = re.compile(r"Temp Comparison")
 
-    The excerpt holds each Severe/Fatal line with its ``~~~`` continuation lines (up to
-    :data:`ERR_EXCERPT_LINES` lines) and the closing summary line.
-    """
-    path = Path(err_path)
-    if not path.is_file():
-        return 0, f"(no {path.name} in {path.parent})"
-    lines = path.read_text(errors="replace").splitlines()
-    count, keep, inside = 0, [], False
+
+def _severe_messages(lines: list[str]) -> list[list[str]]:
+    """Each Severe/Fatal line of an .err file with its ``~~~`` continuation lines."""
+    messages: list[list[str]] = []
+    inside = False
     for line in lines:
         if _SEVERE.match(line):
-            count += 1
+            messages.append([line.rstrip()])
             inside = True
-            keep.append(line.rstrip())
         elif inside and _CONTINUED.match(line):
-            keep.append(line.rstrip())
+            messages[-1].append(line.rstrip())
         else:
             inside = False
+    return messages
+
+
+def _tolerated(message: list[str]) -> bool:
+    """Whether a Severe message is one of :data:`TOLERATED_SEVERE` with its checks passed.
+
+    Its continuation lines must hold at least one "Temp Comparison", and every one passed.
+    """
+    head = _SEVERE.sub("", message[0]).strip()
+    for prefix, passed in TOLERATED_SEVERE.items():
+        if head.startswith(prefix):
+            checks = [ln for ln in message[1:] if _TEMP_COMPARISON.search(ln)]
+            return bool(checks) and all(passed.search(ln) for ln in checks)
+    return False
+
+
+def _excerpt(messages: list[list[str]], lines: list[str]) -> str:
+    keep = [ln for m in messages for ln in m]
     excerpt = keep[:ERR_EXCERPT_LINES]
     if len(keep) > ERR_EXCERPT_LINES:
         excerpt.append(f"   ... ({len(keep) - ERR_EXCERPT_LINES} more lines)")
     summary = [ln.strip() for ln in lines if "EnergyPlus Completed" in ln or "EnergyPlus Terminated" in ln]
     if summary:
         excerpt.append(summary[-1])
-    return count, "\n".join(excerpt)
+    return "\n".join(excerpt)
+
+
+def err_problems(err_path: str | os.PathLike) -> tuple[int, str]:
+    """Count the Severe/Fatal messages of an ``eplusout.err`` that fail a run: (count, excerpt).
+
+    Messages of :data:`TOLERATED_SEVERE` whose checks passed are not counted (see
+    :func:`err_warnings`). The excerpt holds every Severe/Fatal line with its ``~~~``
+    continuation lines (up to :data:`ERR_EXCERPT_LINES` lines) and the closing summary line.
+    """
+    path = Path(err_path)
+    if not path.is_file():
+        return 0, f"(no {path.name} in {path.parent})"
+    lines = path.read_text(errors="replace").splitlines()
+    messages = _severe_messages(lines)
+    return sum(not _tolerated(m) for m in messages), _excerpt(messages, lines)
+
+
+def err_warnings(err_path: str | os.PathLike) -> str | None:
+    """Excerpt of the tolerated Severe messages of an ``eplusout.err`` (None when there are none)."""
+    path = Path(err_path)
+    if not path.is_file():
+        return None
+    lines = path.read_text(errors="replace").splitlines()
+    tolerated = [m for m in _severe_messages(lines) if _tolerated(m)]
+    return _excerpt(tolerated, lines) if tolerated else None
 
 
 class Simulation:
@@ -251,6 +298,9 @@ class Simulation:
         #: Completed hand-off intervals (agent steps) so far.
         self.steps_done = 0
         self.done = False
+        #: Excerpt of the tolerated Severe messages (:data:`TOLERATED_SEVERE`) once the run
+        #: has ended well; None when there were none.
+        self.warnings: str | None = None
         self._started = False
         self.return_code: int | None = None
         self._buf = np.zeros((self.steps_per_handoff, len(self.sensors)))
@@ -467,6 +517,7 @@ class Simulation:
         count, excerpt = err_problems(self.out_dir / "eplusout.err")
         if count:
             self._raise_failure(f"EnergyPlus reported {count} Severe/Fatal error(s)")
+        self.warnings = err_warnings(self.out_dir / "eplusout.err")
         if self.steps_done != self.n_handoffs:
             self._raise_failure(f"EnergyPlus ended after {self.steps_done} of {self.n_handoffs} agent steps")
         self.done = True
