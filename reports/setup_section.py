@@ -232,10 +232,7 @@ def failures_table(res: Results) -> pd.DataFrame:
 
 def warnings_table(res: Results) -> pd.DataFrame:
     """Finished episodes whose EnergyPlus run had tolerated Severe messages (``err_excerpt``)."""
-    ep = res.episodes
-    if "err_excerpt" not in ep.columns:
-        return pd.DataFrame(columns=["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather",
-                                     "err_excerpt"])
+    ep = res.episodes  # every schema column is there (evaluation.load_results completes them)
     w = ep[ep["err_excerpt"].notna()]
     cols = ["agent", "scenario_set", "scenario", "fidelity", "eval_seed", "weather", "err_excerpt"]
     return w[[c for c in cols if c in w.columns]].reset_index(drop=True)

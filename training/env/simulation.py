@@ -230,6 +230,22 @@ def _excerpt(messages: list[list[str]], lines: list[str]) -> str:
     return "\n".join(excerpt)
 
 
+def check_err(err_path: str | os.PathLike) -> tuple[int, str, str | None]:
+    """Read an ``eplusout.err`` once: (failing count, excerpt, tolerated excerpt or None).
+
+    The failing count and excerpt are :func:`err_problems`'; the tolerated excerpt is
+    :func:`err_warnings`'.
+    """
+    path = Path(err_path)
+    if not path.is_file():
+        return 0, f"(no {path.name} in {path.parent})", None
+    lines = path.read_text(errors="replace").splitlines()
+    messages = _severe_messages(lines)
+    tolerated = [m for m in messages if _tolerated(m)]
+    return (len(messages) - len(tolerated), _excerpt(messages, lines),
+            _excerpt(tolerated, lines) if tolerated else None)
+
+
 def err_problems(err_path: str | os.PathLike) -> tuple[int, str]:
     """Count the Severe/Fatal messages of an ``eplusout.err`` that fail a run: (count, excerpt).
 
@@ -237,22 +253,12 @@ def err_problems(err_path: str | os.PathLike) -> tuple[int, str]:
     :func:`err_warnings`). The excerpt holds every Severe/Fatal line with its ``~~~``
     continuation lines (up to :data:`ERR_EXCERPT_LINES` lines) and the closing summary line.
     """
-    path = Path(err_path)
-    if not path.is_file():
-        return 0, f"(no {path.name} in {path.parent})"
-    lines = path.read_text(errors="replace").splitlines()
-    messages = _severe_messages(lines)
-    return sum(not _tolerated(m) for m in messages), _excerpt(messages, lines)
+    return check_err(err_path)[:2]
 
 
 def err_warnings(err_path: str | os.PathLike) -> str | None:
     """Excerpt of the tolerated Severe messages of an ``eplusout.err`` (None when there are none)."""
-    path = Path(err_path)
-    if not path.is_file():
-        return None
-    lines = path.read_text(errors="replace").splitlines()
-    tolerated = [m for m in _severe_messages(lines) if _tolerated(m)]
-    return _excerpt(tolerated, lines) if tolerated else None
+    return check_err(err_path)[2]
 
 
 class Simulation:
@@ -514,10 +520,10 @@ class Simulation:
         self._release_state()
         if self._error is not None or self.return_code != 0:
             self._raise_failure("EnergyPlus failed")
-        count, excerpt = err_problems(self.out_dir / "eplusout.err")
+        count, _, warnings = check_err(self.out_dir / "eplusout.err")
         if count:
             self._raise_failure(f"EnergyPlus reported {count} Severe/Fatal error(s)")
-        self.warnings = err_warnings(self.out_dir / "eplusout.err")
+        self.warnings = warnings
         if self.steps_done != self.n_handoffs:
             self._raise_failure(f"EnergyPlus ended after {self.steps_done} of {self.n_handoffs} agent steps")
         self.done = True
