@@ -396,20 +396,50 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
     for col in ("mean_reward_ou", "mean_reward_real"):
         if col in ranking:
             ranking[col.replace("mean_reward", "rank")] = ranking[col].rank(ascending=False)
-    best = "the same" if stat("same_best_agent") == 1 else "a different"
+    learned = [a for a in per_algo["algo"] if a not in ("all", "rbc", "random")]
+    r_learned = [stat("pearson_over_stations", a) for a in learned]
+    spread = {a: stat("std_over_stations_real", a) / stat("std_over_stations_ou", a)
+              for a in ranking["algo"]}
+    shift = {a: 100 * stat("mean_difference_real_minus_ou", a) / abs(stat("mean_reward_ou", a))
+             for a in ranking["algo"]}
+    if len(ranking):
+        best_ou = ranking.loc[ranking["mean_reward_ou"].idxmax(), "algo"]
+        best_real = ranking.loc[ranking["mean_reward_real"].idxmax(), "algo"]
+        best = (f"{algo_label(best_ou)} is best under both" if best_ou == best_real else
+                f"the best agent differs: {algo_label(best_ou)} under OU, {algo_label(best_real)} "
+                f"under the real weather")
+    else:
+        best = "no agent has both"
+    extremes = tables.ou_vs_real_extremes(both)
+    csv_e = w.table("ou_vs_real_extremes", extremes)
+
+    def span(values: list[float], fmt: str) -> str:
+        v = [x for x in values if np.isfinite(x)]
+        if not v:
+            return "n/a"
+        lo, hi = (format(x, fmt).replace("-", "−") for x in (min(v), max(v)))
+        return lo if lo == hi else f"{lo} to {hi}"
+
+    text = (f"Is the OU surrogate (Tucson weather perturbed with a station's fitted OU "
+            f"parameters) a fair stand-in for the station's real weather? On "
+            f"{both['scenario'].nunique()} stations evaluated under both at 1 h, per agent the "
+            f"correlation over stations of its reward under the two is Pearson r = "
+            f"{span(r_learned, '.2f')} for the learned agents, "
+            f"{stat('pearson_over_stations', 'rbc'):.2f} for the RBC and "
+            f"{stat('pearson_over_stations', 'random'):.2f} for random (all agents' points "
+            f"pooled: r = {stat('pearson_over_stations'):.2f}, Spearman ρ = "
+            f"{stat('spearman_over_stations'):.2f}, most of it the agents' different levels). "
+            f"The surrogate keeps less of the climates' differences than the real weather shows: "
+            f"the spread of reward over stations under the real EPW is "
+            f"{span(list(spread.values()), '.1f')} times that under OU, and the mean reward "
+            f"changes by {span(list(shift.values()), '+.0f')} % under the real weather. The "
+            f"ranking of the {len(ranking)} agents by mean reward agrees with Spearman ρ = "
+            f"{stat('ranking_spearman'):.2f} and Kendall τ = {stat('ranking_kendall'):.2f}; "
+            f"{best}. Per station, the same agent is best under both on {same:.0f} % of "
+            f"stations (median per-station Spearman "
+            f"{np.nanmedian(agree['spearman']) if len(agree) else float('nan'):.2f}).")
     return [Heading("OU surrogate against real weather"),
-            Paragraph(f"Is the OU surrogate (Tucson weather perturbed with a station's fitted OU "
-                      f"parameters) a fair stand-in for the station's real weather? On "
-                      f"{both['scenario'].nunique()} stations evaluated under both at 1 h: Pearson "
-                      f"r of per-station rewards over stations (all agents pooled) = "
-                      f"{stat('pearson_over_stations'):.2f}, Spearman ρ = "
-                      f"{stat('spearman_over_stations'):.2f}. The ranking of the "
-                      f"{len(ranking)} agents by mean reward "
-                      f"agrees with Spearman ρ = {stat('ranking_spearman'):.2f} and Kendall τ = "
-                      f"{stat('ranking_kendall'):.2f}; {best} agent is best under both. Per "
-                      f"station, the same agent is best under both on {same:.0f} % of stations "
-                      f"(median per-station Spearman "
-                      f"{np.nanmedian(agree['spearman']) if len(agree) else float('nan'):.2f})."),
+            Paragraph(text),
             Figure(png, "Reward under OU against real weather",
                    "One point per agent and station (mean over seeds); the dashed line is "
                    "equality.", [csv, csv_a, csv_s]),
@@ -421,4 +451,9 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
             Table(_fmt_table(ranking.rename(columns={
                 "mean_reward_ou": "mean reward (OU)", "mean_reward_real": "mean reward (real)",
                 "rank_ou": "rank (OU)", "rank_real": "rank (real)"})),
-                "The agents ranked by mean reward over the stations evaluated under both.", csv_s)]
+                "The agents ranked by mean reward over the stations evaluated under both.", csv_s),
+            Table(_fmt_table(extremes.rename(columns={
+                "reward_ou": "mean reward (OU)", "reward_real": "mean reward (real)",
+                "difference": "real − OU", "side": "side"})),
+                "The stations where the surrogate is furthest from the real weather, each side "
+                "(reward per hour, means over the agents evaluated under both).", csv_e)]

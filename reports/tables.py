@@ -371,6 +371,35 @@ def ou_vs_real(ok: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
         agree, columns=["scenario", "spearman", "same_best", "n_algos"])
 
 
+def ou_vs_real_extremes(both: pd.DataFrame, n: int = 5) -> pd.DataFrame:
+    """The stations where the OU surrogate is furthest from the real weather, on each side.
+
+    Parameters
+    ----------
+    both : DataFrame
+        :func:`ou_vs_real`'s per algorithm and station table.
+    n : int
+        Stations per side.
+
+    Returns
+    -------
+    DataFrame
+        ``scenario``, ``reward_ou``, ``reward_real`` (means over the agents evaluated under both
+        on that station), ``difference`` (real − OU), ``side`` (``lowest`` for the ``n`` most
+        negative differences, ``highest`` for the ``n`` most positive), most negative first.
+    """
+    cols = ["scenario", "reward_ou", "reward_real", "difference", "side"]
+    if both.empty:
+        return pd.DataFrame(columns=cols)
+    per = both.groupby("scenario")[["reward_ou", "reward_real"]].mean()
+    per["difference"] = per["reward_real"] - per["reward_ou"]
+    per = per.sort_values("difference").reset_index()
+    k = min(n, len(per) // 2)
+    low = per.head(k).assign(side="lowest")
+    high = per.tail(k).assign(side="highest")
+    return pd.concat([low, high], ignore_index=True)[cols]
+
+
 def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
     """How far the OU surrogate stands in for real weather, as tidy statistics.
 
@@ -390,7 +419,12 @@ def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
         - ``ranking_spearman`` / ``ranking_kendall``: agreement of the agents' ranking by mean
           reward over the stations evaluated under both; n = agents;
         - ``same_best_agent``: 1 when the same agent is best under both, else 0;
-        - ``mean_reward_ou`` / ``mean_reward_real``: each agent's mean over those stations.
+        - ``mean_reward_ou`` / ``mean_reward_real``: each agent's mean over those stations;
+        - ``std_over_stations_ou`` / ``std_over_stations_real``: per agent, the spread of its
+          reward over stations under each weather (how much of the climates' differences the
+          surrogate keeps); n = stations;
+        - ``mean_difference_real_minus_ou``: per agent, the mean over stations of reward under
+          the real EPW minus reward under OU (reward per hour, dimensionless); n = stations.
     """
     from scipy import stats as sps
 
@@ -406,6 +440,13 @@ def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
         rows.append({"statistic": "spearman_over_stations", "algo": algo, "n": n,
                      "value": float(sps.spearmanr(g["reward_ou"], g["reward_real"])[0]) if ok
                      else np.nan})
+        if algo == "all":
+            return  # a spread or shift pooled over agents mixes the agents' levels
+        for weather in ("ou", "real"):
+            rows.append({"statistic": f"std_over_stations_{weather}", "algo": algo, "n": n,
+                         "value": float(g[f"reward_{weather}"].std(ddof=1)) if n > 1 else np.nan})
+        rows.append({"statistic": "mean_difference_real_minus_ou", "algo": algo, "n": n,
+                     "value": float((g["reward_real"] - g["reward_ou"]).mean())})
 
     for algo in algo_order(both["algo"].unique()):
         corr(both[both["algo"] == algo], algo)

@@ -35,7 +35,7 @@ def test_folder_layout(full_report):
     assert {"claims", "agents", "scenarios", "failures", "training_curves",
             "per_scenario_rewards", "sim2real_drop", "us120_improvement", "us120_summary",
             "energy_comfort", "violation_days", "violation_time", "ou_vs_real",
-            "ou_vs_real_summary", "training_milestones", "ascent_diagnostics",
+            "ou_vs_real_summary", "ou_vs_real_extremes", "training_milestones", "ascent_diagnostics",
             "hyperparameters_differing", "hyperparameters_shared", "training_curves_per_run"} <= csvs
     assert not list(out.parent.glob(".report.tmp-*")), "staging folder left behind"
     for link in full_report.document.links():
