@@ -155,7 +155,8 @@ def write_manifest(
     m["python"] = sys.version.split()[0]
     m["settings"] = settings
     invs = [i for i in m.get("invocations", []) if i.get("id") != invocation.get("id")]
-    invs.append({**invocation, "settings": settings})
+    # Per invocation: a folder resumed over several commits keeps which code ran each part.
+    invs.append({**invocation, "settings": settings, "code_version": m["code_version"]})
     m["invocations"] = invs
     m["start_time"] = invs[0]["start_time"]
     m["end_time"] = invocation.get("end_time")

@@ -178,7 +178,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
             ("headline", lambda: sections.headline(ok, w, ctx)),
-            ("setup", lambda: setup_section.section(res, ref, note, w.table)),
+            ("setup", lambda: setup_section.section(res, ref, note, w.table, n_initial=len(initial))),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("learning proof", lambda: sections.learning_proof(res.ok, initial, w)),
             ("ascent", lambda: sections.ascent(ok, ctx, w)),

@@ -238,9 +238,85 @@ def warnings_table(res: Results) -> pd.DataFrame:
     return w[[c for c in cols if c in w.columns]].reset_index(drop=True)
 
 
+def _argv_values(argv: list, flag: str) -> str:
+    """The values given to ``flag`` in an invocation's argv, space-joined ('' when absent)."""
+    if flag not in argv:
+        return ""
+    out = []
+    for a in argv[argv.index(flag) + 1:]:
+        if a.startswith("--"):
+            break
+        out.append(a)
+    return " ".join(out)
+
+
+def invocations_table(invs: list) -> pd.DataFrame:
+    """One row per evaluation invocation (the manifest's), in order.
+
+    Parameters
+    ----------
+    invs : list of dict
+        The manifest's ``invocations``.
+
+    Returns
+    -------
+    DataFrame
+        ``start_time``, ``wall_time_h`` (empty when stopped before its end), ``to_run``,
+        ``ran``, ``ok``, ``failed``, ``scenarios``, ``fidelities``, ``seeds``, ``weather``,
+        ``reward_aggregation``, ``actions``, ``episode_days``, ``code_version`` (git describe),
+        ``agents`` (the agents given).
+    """
+    rows = []
+    for inv in invs:
+        if not isinstance(inv, dict):
+            continue
+        st = inv.get("settings") or {}
+        argv = [str(a) for a in inv.get("argv") or []]
+        wall = inv.get("wall_time_s")
+        cv = inv.get("code_version")
+        rows.append({
+            "start_time": inv.get("start_time"),
+            "wall_time_h": round(float(wall) / 3600, 3) if wall and inv.get("end_time") else None,
+            "to_run": inv.get("to_run"), "ran": inv.get("ran"), "ok": inv.get("ok"),
+            "failed": inv.get("failed"),
+            "scenarios": _argv_values(argv, "--scenarios"),
+            "fidelities": " ".join(st.get("fidelities") or []),
+            "seeds": " ".join(str(x) for x in st.get("seeds") or []),
+            "weather": st.get("weather", "ou"),
+            "reward_aggregation": st.get("reward_aggregation", "mean"),
+            "actions": st.get("actions", "deterministic"),
+            "episode_days": st.get("episode_days"),
+            "code_version": cv.get("describe") if isinstance(cv, dict) else None,
+            "agents": _argv_values(argv, "--agents")})
+    out = pd.DataFrame(rows, columns=[
+        "start_time", "wall_time_h", "to_run", "ran", "ok", "failed", "scenarios", "fidelities",
+        "seeds", "weather", "reward_aggregation", "actions", "episode_days", "code_version",
+        "agents"])
+    for col in ("to_run", "ran", "ok", "failed"):  # counts, empty for a stopped invocation
+        out[col] = pd.to_numeric(out[col]).astype("Int64")
+    return out
+
+
+def _invocation_versions(invs: list) -> str:
+    """The code versions the invocations ran (recorded per invocation since manifests carry it)."""
+    seen: list[str] = []
+    for inv in invs:
+        v = inv.get("code_version") if isinstance(inv, dict) else None
+        if isinstance(v, dict) and v.get("describe") and v["describe"] not in seen:
+            seen.append(str(v["describe"]))
+    missing = sum(1 for inv in invs if not (isinstance(inv, dict) and inv.get("code_version")))
+    if not seen:
+        return ""
+    text = f"; the invocations ran {', '.join(seen)}"
+    return text + (f" ({missing} earlier invocation(s) did not record theirs)" if missing else "")
+
+
 def section(res: Results, reference: str, reference_note: str | None,
-            write_table) -> list:
-    """Blocks of the setup section; ``write_table(name, df)`` stores CSVs and returns the path."""
+            write_table, n_initial: int = 0) -> list:
+    """Blocks of the setup section; ``write_table(name, df)`` stores CSVs and returns the path.
+
+    ``n_initial`` episodes of untrained policies were set apart for the learning proof.
+    """
     man = res.manifest
     ep = res.episodes
     blocks: list = [Heading("Setup")]
@@ -251,17 +327,23 @@ def section(res: Results, reference: str, reference_note: str | None,
     wall = float(np.nansum(ep["wall_time_s"])) / 3600
     man_wall = man.get("wall_time_s")
     invs = man.get("invocations") if isinstance(man.get("invocations"), list) else []
+    # A killed invocation (a session's end) never writes its end time or wall time.
+    stopped = sum(1 for i in invs if isinstance(i, dict) and not i.get("end_time"))
     facts = [
         f"Results folder: {res.path}",
         f"Episodes: {len(ep)} ({int((ep['status'] == 'ok').sum())} finished, "
-        f"{len(res.failed)} failed); agents: {ep['agent'].nunique()}; "
+        f"{len(res.failed)} failed)"
+        + (f", plus {n_initial} of untrained policies (the learning proof)" if n_initial else "")
+        + f"; agents: {ep['agent'].nunique()}; "
         f"algorithms: {', '.join(algo_label(a) for a in algo_order(ep['algo'].unique()))}",
         f"Reference agent for the US-120 figures: {algo_label(reference)}"
         + (f" ({reference_note})" if reference_note else ""),
-        f"Code version: {code_s}",
+        f"Code version (the last invocation's): {code_s}{_invocation_versions(invs)}",
         f"Evaluation started {start or 'n/a'}, ended {end or 'n/a'}"
         + (f" (elapsed {dur})" if dur else "")
-        + (f"; wall time of the {len(invs)} invocation(s) {float(man_wall) / 3600:.2f} h"
+        + (f"; wall time of the {len(invs) - stopped} invocation(s) that ended "
+           f"{float(man_wall) / 3600:.2f} h"
+           + (f"; {stopped} more were stopped before their end and recorded none" if stopped else "")
            if isinstance(man_wall, (int, float)) else "")
         + f"; summed episode wall time {wall:.2f} h (over parallel workers)",
     ]
@@ -291,11 +373,20 @@ def section(res: Results, reference: str, reference_note: str | None,
     blocks.append(Heading("Scenarios, fidelities and episodes", 3))
     scen = scenarios_table(res)
     blocks.append(Table(scen, "", write_table("scenarios", scen)))
-    settings = man.get("settings")
-    if isinstance(settings, dict) and settings:
-        blocks.append(Paragraph("Evaluation settings (manifest): " + "; ".join(
-            f"{k}={json.dumps(v) if not isinstance(v, str) else v}"
-            for k, v in settings.items())))
+    inv_df = invocations_table(invs)
+    if len(inv_df):
+        shown = inv_df[inv_df["to_run"].fillna(0) > 0].drop(columns=["agents"])
+        blocks.append(Table(shown, "The evaluation's invocations that had episodes to run, in "
+                            "order, with their settings (ran/ok/failed are empty for one stopped "
+                            "before its end; it resumed in a later one). The CSV also has the "
+                            "invocations that found everything done and each one's agents.",
+                            write_table("invocations", inv_df), max_rows=80))
+    else:
+        settings = man.get("settings")
+        if isinstance(settings, dict) and settings:
+            blocks.append(Paragraph("Evaluation settings (manifest): " + "; ".join(
+                f"{k}={json.dumps(v) if not isinstance(v, str) else v}"
+                for k, v in settings.items())))
     blocks.append(Heading("Dataset provenance", 3))
     blocks.append(Bullets(provenance(res)))
     return blocks

@@ -121,6 +121,7 @@ def test_run_resume_failures_retry_and_manifest(tmp_path, scen, pool):
     assert "data/scenarios/extreme.json" in m["scenario_files"]
     assert len(m["code_version"]["commit"] or "") == 40
     assert len(m["invocations"]) == 3 and m["invocations"][2]["ran"] == 8
+    assert all(i["code_version"] == m["code_version"] for i in m["invocations"])
     assert m["settings"]["episode_days"] == 1 and m["settings"]["retry_failed"] is True
     assert m["end_time"] >= m["start_time"] and m["wall_time_s"] > 0
     # Compacted file is current and complete.

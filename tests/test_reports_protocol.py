@@ -10,7 +10,7 @@ from scipy import stats as sps
 
 from reports import claims, scopes, stats, tables
 from reports.inputs import Results, RunInfo
-from reports.setup_section import hyperparameter_tables
+from reports.setup_section import _invocation_versions, hyperparameter_tables, invocations_table
 from test_reports_stats import episodes
 
 
@@ -204,6 +204,29 @@ def test_ou_vs_real_correlations_and_ranking_agreement():
     assert s[("ranking_kendall", "all")] == pytest.approx(1.0)
     assert s[("same_best_agent", "all")] == 1.0
     assert agree["same_best"].all()
+    # the real weather spreads the stations 1.3 times as far and shifts them by -0.05 + 0.3 site
+    sites = both[both["algo"] == "vanilla"].set_index("scenario")["reward_ou"] + 1.0
+    assert s[("std_over_stations_real", "rbc")] / s[("std_over_stations_ou", "rbc")] == \
+        pytest.approx(1.3)
+    assert s[("mean_difference_real_minus_ou", "random")] == pytest.approx(
+        -0.05 + 0.3 * sites.mean())
+    assert ("std_over_stations_ou", "all") not in s.index  # pooled levels would mix agents
+
+
+def test_ou_vs_real_extremes_name_the_stations_furthest_off():
+    recs = []
+    for i, gap in enumerate([-0.3, -0.1, 0.0, 0.05, 0.2]):
+        for algo in ("vanilla", "rbc"):
+            for weather, r in (("ou", -1.0), ("real", -1.0 + gap)):
+                recs.append({"algo": algo, "train_seed": 0 if algo == "vanilla" else None,
+                             "scenario_set": "us120", "scenario": f"st{i}", "weather": weather,
+                             "reward_mean": r})
+    both, _ = tables.ou_vs_real(episodes(recs))
+    ext = tables.ou_vs_real_extremes(both, n=2)
+    assert list(ext["scenario"]) == ["st0", "st1", "st3", "st4"]
+    assert list(ext["side"]) == ["lowest", "lowest", "highest", "highest"]
+    assert ext["difference"].tolist() == pytest.approx([-0.3, -0.1, 0.05, 0.2])
+    assert tables.ou_vs_real_extremes(both.iloc[:0]).empty
 
 
 def test_ou_vs_real_ranking_that_disagrees():
@@ -223,6 +246,35 @@ def test_ou_vs_real_ranking_that_disagrees():
     assert s[("ranking_kendall", "all")] == pytest.approx(sps.kendalltau([1, 2, 3, 4],
                                                                          [3, 2, 1, 4])[0])
     assert s[("same_best_agent", "all")] == 0.0
+
+
+def test_setup_names_the_code_versions_of_a_folder_resumed_over_commits():
+    invs = [{"id": "a"}, {"id": "b", "code_version": {"describe": "abc1234"}},
+            {"id": "c", "code_version": {"describe": "abc1234"}},
+            {"id": "d", "code_version": {"describe": "def5678-dirty"}}]
+    assert _invocation_versions(invs) == ("; the invocations ran abc1234, def5678-dirty (1 earlier "
+                                          "invocation(s) did not record theirs)")
+    assert _invocation_versions(invs[:1]) == ""
+
+
+def test_invocations_table_keeps_each_invocations_settings():
+    invs = [{"id": "a", "start_time": "t0", "end_time": None, "wall_time_s": None, "to_run": 720,
+             "argv": ["run", "--out", "r", "--agents", "runs/a", "rbc", "--scenarios", "phi0",
+                      "extreme", "--fidelity", "1h"],
+             "settings": {"fidelities": ["1h"], "seeds": [0, 1], "weather": "ou",
+                          "reward_aggregation": "mean", "actions": "deterministic"}},
+            {"id": "b", "start_time": "t1", "end_time": "t2", "wall_time_s": 7200.0, "to_run": 720,
+             "ran": 720, "ok": 719, "failed": 1, "argv": ["run", "--scenarios", "us120"],
+             "settings": {"fidelities": ["1h"], "seeds": [0], "weather": "real",
+                          "actions": "stochastic"},
+             "code_version": {"describe": "abc1234"}}]
+    t = invocations_table(invs)
+    assert t["scenarios"].tolist() == ["phi0 extreme", "us120"]
+    assert t["agents"].tolist() == ["runs/a rbc", ""]
+    assert t["wall_time_h"].isna().iloc[0] and t["wall_time_h"].iloc[1] == pytest.approx(2.0)
+    assert t["ran"].isna().iloc[0] and t["failed"].iloc[1] == 1
+    assert t["weather"].tolist() == ["ou", "real"] and t["seeds"].tolist() == ["0 1", "0"]
+    assert t["code_version"].tolist()[1] == "abc1234"
 
 
 # -- training milestones, ascent diagnostics, hyperparameters ------------------------------
