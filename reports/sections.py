@@ -378,7 +378,7 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
     csv = w.table("ou_vs_real", both)
     csv_a = w.table("ou_vs_real_agreement", agree)
     csv_s = w.table("ou_vs_real_summary", summ)
-    png = w.figure("ou_vs_real", figures.ou_vs_real(both, titles.ou_vs_real(agree)))
+    png = w.figure("ou_vs_real", figures.ou_vs_real(both, titles.ou_vs_real(both)))
 
     def stat(name: str, algo: str = "all") -> float:
         v = summ[(summ["statistic"] == name) & (summ["algo"] == algo)]["value"]

@@ -126,9 +126,18 @@ def violation_days(df: pd.DataFrame) -> str:
     return "Comfort-violation days per environment (no agent clearly has the fewest)"
 
 
-def ou_vs_real(agree: pd.DataFrame) -> str:
-    """Title for the OU-vs-real comparison (states the measured rank agreement)."""
-    if agree.empty or not np.isfinite(agree["spearman"]).any():
+def ou_vs_real(both: pd.DataFrame) -> str:
+    """Title for the OU-vs-real comparison: how closely and how widely the surrogate tracks.
+
+    States the median over agents of the Pearson r over stations and of the ratio of the
+    spreads over stations (real EPW / OU surrogate).
+    """
+    rs, spreads = [], []
+    for _, g in both.groupby("algo"):
+        if len(g) >= 3 and g["reward_ou"].std() > 0 and g["reward_real"].std() > 0:
+            rs.append(g["reward_ou"].corr(g["reward_real"]))
+            spreads.append(g["reward_real"].std() / g["reward_ou"].std())
+    if not rs:
         return "Reward under the OU surrogate against the real weather"
-    return (f"OU vs real weather: median rank agreement ρ = "
-            f"{np.nanmedian(agree['spearman']):.2f} ({len(agree)} stations)")
+    return (f"OU vs real weather: median r over stations {np.median(rs):.2f}, real spread "
+            f"{np.median(spreads):.1f}× the surrogate's ({both['scenario'].nunique()} stations)")

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from reports import claims, scopes, stats, tables
+from reports import claims, scopes, stats, tables, titles
 from reports.inputs import Results, RunInfo
 from reports.setup_section import _invocation_versions, hyperparameter_tables, invocations_table
 from test_reports_stats import episodes
@@ -211,6 +211,15 @@ def test_ou_vs_real_correlations_and_ranking_agreement():
     assert s[("mean_difference_real_minus_ou", "random")] == pytest.approx(
         -0.05 + 0.3 * sites.mean())
     assert ("std_over_stations_ou", "all") not in s.index  # pooled levels would mix agents
+
+
+def test_ou_vs_real_title_states_the_tracking_and_the_spread():
+    both = pd.DataFrame({"algo": ["a"] * 4 + ["b"] * 4, "scenario": [f"s{i}" for i in range(4)] * 2,
+                         "reward_ou": [-1.0, -1.1, -1.2, -1.3] * 2,
+                         "reward_real": [-1.0, -1.2, -1.4, -1.6] * 2})
+    assert titles.ou_vs_real(both) == ("OU vs real weather: median r over stations 1.00, real "
+                                       "spread 2.0× the surrogate's (4 stations)")
+    assert "OU surrogate" in titles.ou_vs_real(both.iloc[:0])
 
 
 def test_ou_vs_real_extremes_name_the_stations_furthest_off():
