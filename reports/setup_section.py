@@ -26,6 +26,21 @@ def _compact(d) -> str:
     return "; ".join(f"{k}={v}" for k, v in d.items())
 
 
+def _code_text(code: dict) -> str:
+    """A manifest's code version in words: git's describe, and which code files had changed.
+
+    ``describe`` says ``-dirty`` also when only outputs (results, runs, reports) differ from
+    the commit; ``changed_code`` (recorded since it exists) tells code changes apart.
+    """
+    shown = {k: v for k, v in code.items() if k != "changed_code"}
+    text = _compact(shown)
+    changed = code.get("changed_code")
+    if isinstance(changed, list):
+        text += ("; code files changed from the commit: " + ", ".join(changed) if changed else
+                 "; no code file changed from the commit (only outputs, if dirty)")
+    return text
+
+
 def _duration(start, end) -> str | None:
     try:
         t0, t1 = datetime.fromisoformat(str(start)), datetime.fromisoformat(str(end))
@@ -264,7 +279,8 @@ def invocations_table(invs: list) -> pd.DataFrame:
         ``start_time``, ``wall_time_h`` (empty when stopped before its end), ``to_run``,
         ``ran``, ``ok``, ``failed``, ``scenarios``, ``fidelities``, ``seeds``, ``weather``,
         ``reward_aggregation``, ``actions``, ``episode_days``, ``code_version`` (git describe),
-        ``agents`` (the agents given).
+        ``changed_code`` (code files changed from that commit, space-separated; empty when none,
+        missing when not recorded), ``agents`` (the agents given).
     """
     rows = []
     for inv in invs:
@@ -287,11 +303,13 @@ def invocations_table(invs: list) -> pd.DataFrame:
             "actions": st.get("actions", "deterministic"),
             "episode_days": st.get("episode_days"),
             "code_version": cv.get("describe") if isinstance(cv, dict) else None,
+            "changed_code": (" ".join(cv["changed_code"]) if isinstance(cv, dict)
+                             and isinstance(cv.get("changed_code"), list) else None),
             "agents": _argv_values(argv, "--agents")})
     out = pd.DataFrame(rows, columns=[
         "start_time", "wall_time_h", "to_run", "ran", "ok", "failed", "scenarios", "fidelities",
         "seeds", "weather", "reward_aggregation", "actions", "episode_days", "code_version",
-        "agents"])
+        "changed_code", "agents"])
     for col in ("to_run", "ran", "ok", "failed"):  # counts, empty for a stopped invocation
         out[col] = pd.to_numeric(out[col]).astype("Int64")
     return out
@@ -321,7 +339,8 @@ def section(res: Results, reference: str, reference_note: str | None,
     ep = res.episodes
     blocks: list = [Heading("Setup")]
     code = man.get("code_version")
-    code_s = _compact(code) if isinstance(code, dict) else (str(code) if code else "not recorded")
+    code_s = _code_text(code) if isinstance(code, dict) else (str(code) if code else
+                                                               "not recorded")
     start, end = man.get("start_time"), man.get("end_time")
     dur = _duration(start, end)
     wall = float(np.nansum(ep["wall_time_s"])) / 3600

@@ -10,7 +10,8 @@ from scipy import stats as sps
 
 from reports import claims, scopes, stats, tables, titles
 from reports.inputs import Results, RunInfo
-from reports.setup_section import _invocation_versions, hyperparameter_tables, invocations_table
+from reports.setup_section import (_code_text, _invocation_versions, hyperparameter_tables,
+                                   invocations_table)
 from test_reports_stats import episodes
 
 
@@ -266,6 +267,14 @@ def test_setup_names_the_code_versions_of_a_folder_resumed_over_commits():
     assert _invocation_versions(invs[:1]) == ""
 
 
+def test_code_text_tells_changed_code_from_changed_outputs():
+    base = {"version": "0.1.0", "describe": "abc1234-dirty", "commit": "abc1234" + "0" * 33}
+    assert _code_text(base).endswith(f"commit={base['commit']}")  # not recorded: nothing said
+    assert "no code file changed" in _code_text({**base, "changed_code": []})
+    assert _code_text({**base, "changed_code": ["a.py", "b.py"]}).endswith(
+        "code files changed from the commit: a.py, b.py")
+
+
 def test_invocations_table_keeps_each_invocations_settings():
     invs = [{"id": "a", "start_time": "t0", "end_time": None, "wall_time_s": None, "to_run": 720,
              "argv": ["run", "--out", "r", "--agents", "runs/a", "rbc", "--scenarios", "phi0",
@@ -284,6 +293,7 @@ def test_invocations_table_keeps_each_invocations_settings():
     assert t["ran"].isna().iloc[0] and t["failed"].iloc[1] == 1
     assert t["weather"].tolist() == ["ou", "real"] and t["seeds"].tolist() == ["0 1", "0"]
     assert t["code_version"].tolist()[1] == "abc1234"
+    assert t["changed_code"].isna().all()  # neither invocation recorded it
 
 
 # -- training milestones, ascent diagnostics, hyperparameters ------------------------------

@@ -144,8 +144,39 @@ def git_commit(repo: Path = REPO_ROOT) -> str | None:
     return head + ("+dirty" if dirty else "")
 
 
-def code_version(repo: Path = REPO_ROOT) -> dict[str, str | None]:
-    """Package version and, in a git checkout, ``git describe`` and the commit.
+#: Folders of the checkout that hold what the code produces (runs, results, reports), not
+#: code: a checkout whose only changes lie there still runs its commit's code.
+OUTPUT_DIRS: tuple[str, ...] = ("results", "runs", "reports/out")
+
+#: At most this many changed code files are named in a code version.
+MAX_CHANGED_LISTED = 20
+
+
+def changed_code_files(repo: Path = REPO_ROOT) -> list[str] | None:
+    """Tracked files outside :data:`OUTPUT_DIRS` that differ from HEAD (staged or not).
+
+    Parameters
+    ----------
+    repo : Path
+        A folder inside the git checkout (default: this package's).
+
+    Returns
+    -------
+    list of str or None
+        Paths relative to the checkout's top, sorted; None outside a git checkout.
+    """
+    top = _git(["rev-parse", "--show-toplevel"], repo)
+    if top is None:
+        return None
+    out = _git(["diff", "--name-only", "HEAD", "--", ".",
+                *(f":(exclude){d}" for d in OUTPUT_DIRS)], Path(top))
+    if out is None:
+        return None
+    return sorted(line for line in out.splitlines() if line.strip())
+
+
+def code_version(repo: Path = REPO_ROOT) -> dict[str, Any]:
+    """Package version and, in a git checkout, ``git describe``, the commit and changed code.
 
     Parameters
     ----------
@@ -155,11 +186,16 @@ def code_version(repo: Path = REPO_ROOT) -> dict[str, str | None]:
     Returns
     -------
     dict
-        ``version``, ``describe`` (e.g. ``9d91e49-dirty``), ``commit`` (40 hex); None when unknown.
+        ``version``, ``describe`` (e.g. ``9d91e49-dirty``: git's own, which counts changed
+        outputs too), ``commit`` (40 hex), ``changed_code`` (the tracked files outside
+        :data:`OUTPUT_DIRS` that differ from the commit, at most :data:`MAX_CHANGED_LISTED`:
+        empty when the commit's code ran); None when unknown.
     """
+    changed = changed_code_files(repo)
     return {"version": package_versions(["weatherfit"], python=False)["weatherfit"],
             "describe": _git(["describe", "--always", "--dirty", "--tags"], repo),
-            "commit": _git(["rev-parse", "HEAD"], repo)}
+            "commit": _git(["rev-parse", "HEAD"], repo),
+            "changed_code": None if changed is None else changed[:MAX_CHANGED_LISTED]}
 
 
 # -- run.json ----------------------------------------------------------------------------
