@@ -13,7 +13,7 @@ import pandas as pd
 from reports import claims, figures, scopes, tables, titles
 from reports.document import Figure, Heading, Paragraph, Table
 from reports.inputs import RunInfo
-from reports.style import algo_label, algo_order, scenario_label
+from reports.style import UNTRAINED, algo_label, algo_order, scenario_label
 
 
 @dataclass
@@ -378,7 +378,8 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
     csv = w.table("ou_vs_real", both)
     csv_a = w.table("ou_vs_real_agreement", agree)
     csv_s = w.table("ou_vs_real_summary", summ)
-    png = w.figure("ou_vs_real", figures.ou_vs_real(both, titles.ou_vs_real(both)))
+    png = w.figure("ou_vs_real", figures.ou_vs_real(
+        both, titles.ou_vs_real(summ, both["scenario"].nunique())))
 
     def stat(name: str, algo: str = "all") -> float:
         v = summ[(summ["statistic"] == name) & (summ["algo"] == algo)]["value"]
@@ -396,7 +397,7 @@ def ou_vs_real(ok: pd.DataFrame, ctx: Context, w) -> list:
     for col in ("mean_reward_ou", "mean_reward_real"):
         if col in ranking:
             ranking[col.replace("mean_reward", "rank")] = ranking[col].rank(ascending=False)
-    learned = [a for a in per_algo["algo"] if a not in ("all", "rbc", "random")]
+    learned = [a for a in per_algo["algo"] if a != "all" and a not in UNTRAINED]
     r_learned = [stat("pearson_over_stations", a) for a in learned]
     spread = {a: stat("std_over_stations_real", a) / stat("std_over_stations_ou", a)
               for a in ranking["algo"]}

@@ -315,14 +315,13 @@ def invocations_table(invs: list) -> pd.DataFrame:
     return out
 
 
-def _invocation_versions(invs: list) -> str:
-    """The code versions the invocations ran (recorded per invocation since manifests carry it)."""
-    seen: list[str] = []
-    for inv in invs:
-        v = inv.get("code_version") if isinstance(inv, dict) else None
-        if isinstance(v, dict) and v.get("describe") and v["describe"] not in seen:
-            seen.append(str(v["describe"]))
-    missing = sum(1 for inv in invs if not (isinstance(inv, dict) and inv.get("code_version")))
+def _invocation_versions(inv_df: pd.DataFrame) -> str:
+    """The code versions the invocations ran ('' when none recorded one).
+
+    Read from :func:`invocations_table` (recorded per invocation since manifests carry it).
+    """
+    seen = list(dict.fromkeys(inv_df["code_version"].dropna().astype(str)))
+    missing = int(inv_df["code_version"].isna().sum())
     if not seen:
         return ""
     text = f"; the invocations ran {', '.join(seen)}"
@@ -348,6 +347,7 @@ def section(res: Results, reference: str, reference_note: str | None,
     invs = man.get("invocations") if isinstance(man.get("invocations"), list) else []
     # A killed invocation (a session's end) never writes its end time or wall time.
     stopped = sum(1 for i in invs if isinstance(i, dict) and not i.get("end_time"))
+    inv_df = invocations_table(invs)
     facts = [
         f"Results folder: {res.path}",
         f"Episodes: {len(ep)} ({int((ep['status'] == 'ok').sum())} finished, "
@@ -357,7 +357,7 @@ def section(res: Results, reference: str, reference_note: str | None,
         f"algorithms: {', '.join(algo_label(a) for a in algo_order(ep['algo'].unique()))}",
         f"Reference agent for the US-120 figures: {algo_label(reference)}"
         + (f" ({reference_note})" if reference_note else ""),
-        f"Code version (the last invocation's): {code_s}{_invocation_versions(invs)}",
+        f"Code version (the last invocation's): {code_s}{_invocation_versions(inv_df)}",
         f"Evaluation started {start or 'n/a'}, ended {end or 'n/a'}"
         + (f" (elapsed {dur})" if dur else "")
         + (f"; wall time of the {len(invs) - stopped} invocation(s) that ended "
@@ -392,7 +392,6 @@ def section(res: Results, reference: str, reference_note: str | None,
     blocks.append(Heading("Scenarios, fidelities and episodes", 3))
     scen = scenarios_table(res)
     blocks.append(Table(scen, "", write_table("scenarios", scen)))
-    inv_df = invocations_table(invs)
     if len(inv_df):
         shown = inv_df[inv_df["to_run"].fillna(0) > 0].drop(columns=["agents"])
         blocks.append(Table(shown, "The evaluation's invocations that had episodes to run, in "

@@ -126,18 +126,22 @@ def violation_days(df: pd.DataFrame) -> str:
     return "Comfort-violation days per environment (no agent clearly has the fewest)"
 
 
-def ou_vs_real(both: pd.DataFrame) -> str:
+def ou_vs_real(summary: pd.DataFrame, n_stations: int) -> str:
     """Title for the OU-vs-real comparison: how closely and how widely the surrogate tracks.
 
     States the median over agents of the Pearson r over stations and of the ratio of the
-    spreads over stations (real EPW / OU surrogate).
+    spreads over stations (real EPW / OU surrogate), read from
+    :func:`reports.tables.ou_vs_real_summary`'s table.
     """
-    rs, spreads = [], []
-    for _, g in both.groupby("algo"):
-        if len(g) >= 3 and g["reward_ou"].std() > 0 and g["reward_real"].std() > 0:
-            rs.append(g["reward_ou"].corr(g["reward_real"]))
-            spreads.append(g["reward_real"].std() / g["reward_ou"].std())
-    if not rs:
+    per = summary[summary["algo"] != "all"].pivot_table(index="algo", columns="statistic",
+                                                          values="value")
+    need = {"pearson_over_stations", "std_over_stations_ou", "std_over_stations_real"}
+    if per.empty or not need <= set(per.columns):
         return "Reward under the OU surrogate against the real weather"
-    return (f"OU vs real weather: median r over stations {np.median(rs):.2f}, real spread "
-            f"{np.median(spreads):.1f}× the surrogate's ({both['scenario'].nunique()} stations)")
+    per = per[np.isfinite(per["pearson_over_stations"])]
+    if per.empty:
+        return "Reward under the OU surrogate against the real weather"
+    spread = per["std_over_stations_real"] / per["std_over_stations_ou"]
+    return (f"OU vs real weather: median r over stations "
+            f"{per['pearson_over_stations'].median():.2f}, real spread "
+            f"{spread.median():.1f}× the surrogate's ({n_stations} stations)")

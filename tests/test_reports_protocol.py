@@ -218,9 +218,10 @@ def test_ou_vs_real_title_states_the_tracking_and_the_spread():
     both = pd.DataFrame({"algo": ["a"] * 4 + ["b"] * 4, "scenario": [f"s{i}" for i in range(4)] * 2,
                          "reward_ou": [-1.0, -1.1, -1.2, -1.3] * 2,
                          "reward_real": [-1.0, -1.2, -1.4, -1.6] * 2})
-    assert titles.ou_vs_real(both) == ("OU vs real weather: median r over stations 1.00, real "
-                                       "spread 2.0× the surrogate's (4 stations)")
-    assert "OU surrogate" in titles.ou_vs_real(both.iloc[:0])
+    assert titles.ou_vs_real(tables.ou_vs_real_summary(both), 4) == (
+        "OU vs real weather: median r over stations 1.00, real spread 2.0× the surrogate's "
+        "(4 stations)")
+    assert "OU surrogate" in titles.ou_vs_real(tables.ou_vs_real_summary(both.iloc[:0]), 0)
 
 
 def test_ou_vs_real_extremes_name_the_stations_furthest_off():
@@ -262,9 +263,9 @@ def test_setup_names_the_code_versions_of_a_folder_resumed_over_commits():
     invs = [{"id": "a"}, {"id": "b", "code_version": {"describe": "abc1234"}},
             {"id": "c", "code_version": {"describe": "abc1234"}},
             {"id": "d", "code_version": {"describe": "def5678-dirty"}}]
-    assert _invocation_versions(invs) == ("; the invocations ran abc1234, def5678-dirty (1 earlier "
+    assert _invocation_versions(invocations_table(invs)) == ("; the invocations ran abc1234, def5678-dirty (1 earlier "
                                           "invocation(s) did not record theirs)")
-    assert _invocation_versions(invs[:1]) == ""
+    assert _invocation_versions(invocations_table(invs[:1])) == ""
 
 
 def test_code_text_tells_changed_code_from_changed_outputs():
