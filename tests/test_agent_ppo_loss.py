@@ -131,10 +131,11 @@ def test_resume_restores_the_adapted_kl_coefficient(tmp_path):
 
 def test_legacy_run_json_reads_back_as_sb3s_loss():
     old = TrainConfig(algo="vanilla", timesteps=24).to_dict()
+    old.pop("arithmetic")
     for key in ("update", "vf_loss_clip", "kl_coef", "kl_target", "adam_eps"):
         old["ppo"].pop(key)
     cfg = TrainConfig.from_dict(old)
-    assert (cfg.ppo.update, cfg.ppo.kl_coef, cfg.ppo.vf_loss_clip) == ("sb3", 0.0, None)
+    assert (cfg.ppo.update, cfg.ppo.kl_coef, cfg.ppo.vf_loss_clip, cfg.arithmetic) == ("sb3", 0.0, None, "sb3")
     with pytest.raises(ValueError, match="--ppo-update sb3"):
         PPOConfig(update="sb3")
 

@@ -48,6 +48,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from training.runs.callbacks import fire_round_end, fire_update_end
 from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
 from training.env.normalization import ObservationNormalizer
+from training.learning.lean_ppo import lean_update
 from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
 
@@ -58,6 +59,9 @@ START_DAY_STREAM = 0xDA7
 LEVEL_ATOL = 1e-9
 #: Consecutive failed rounds after which training gives up.
 MAX_CONSECUTIVE_FAILURES = 10
+#: How a run computes: "lean" (:mod:`training.learning.lean_ppo` and the lean rollout
+#: loop, new runs) or "sb3" (SB3's machinery, the runs made before; bit for bit as then).
+ARITHMETICS: tuple[str, ...] = ("lean", "sb3")
 
 
 def _is_energyplus_error(exc: BaseException) -> bool:
@@ -392,9 +396,14 @@ class CurriculumPPO(PPO):
 
     def __init__(self, *args: Any, driver: RoundDriver | None = None, update: str = "rllib",
                  vf_loss_clip: float | None = 10.0, kl_coef: float = 0.2, kl_target: float = 0.01,
-                 **kwargs: Any) -> None:
+                 arithmetic: str = "sb3", **kwargs: Any) -> None:
+        if arithmetic not in ARITHMETICS:
+            raise ValueError(f"arithmetic must be one of {ARITHMETICS}, got {arithmetic!r}")
+        if arithmetic == "lean" and update != "rllib":
+            raise ValueError("the lean arithmetic computes the rllib loss; SB3's loss runs with arithmetic='sb3'")
         self.driver = driver
         self.update = update
+        self.arithmetic = arithmetic
         self.vf_loss_clip = None if vf_loss_clip is None else float(vf_loss_clip)
         self.kl_coef_init = float(kl_coef)
         self.kl_coef = float(kl_coef)
@@ -459,7 +468,12 @@ class CurriculumPPO(PPO):
                 for g in groups:
                     g["foreach"] = True
             try:
-                super().train() if self.update == "sb3" else self._rllib_update()
+                if self.update == "sb3":
+                    super().train()
+                elif self.arithmetic == "lean":
+                    lean_update(self)
+                else:
+                    self._rllib_update()
             finally:
                 for g, f in zip(groups, saved, strict=True):
                     g["foreach"] = f

@@ -16,6 +16,7 @@ from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, no
                                  positive_float, positive_int, seed_int)
 from training.learning.plr import SCORE_FUNCTIONS
 from training.runs.eval_curve import CURVE_SETS
+from training.learning.curriculum_ppo import ARITHMETICS
 from training.runs.train_run import PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
 
 
@@ -68,6 +69,10 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--checkpoint-every", type=nonnegative_int, default=10, help="checkpoint every K episodes")
     p.add_argument("--torch-threads", type=int_range(1, 256), default=TrainConfig.torch_threads,
                    help="torch threads of the PPO update (default 1: a second one is far slower on a busy machine)")
+    p.add_argument("--arithmetic", choices=ARITHMETICS, default=TrainConfig.arithmetic,
+                   help="lean: the hand-written PPO update and rollout loop (default; equivalent in "
+                        "learning to sb3, not bit for bit); sb3: SB3's machinery, as runs made before "
+                        "(a resumed run keeps what its run.json says)")
     p.add_argument("--label", default="",
                    help="variant label, e.g. gamma0.005 for an ablation; evaluation reports the run as "
                         "<algo>-<label> (default: none)")
@@ -124,7 +129,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         n_envs=args.n_envs, building=args.building, eval_every=args.eval_every,
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
-        torch_threads=args.torch_threads, label=args.label,
+        torch_threads=args.torch_threads, label=args.label, arithmetic=args.arithmetic,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
                       ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,

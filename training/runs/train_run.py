@@ -58,7 +58,7 @@ from training.runs.checkpoint import latest_checkpoint, load_checkpoint
 from training.learning.curricula import ALGORITHMS, CurriculumConfig, make_sampler
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
-from training.learning.curriculum_ppo import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
@@ -189,6 +189,12 @@ class TrainConfig:
     label : names a variant of ``algo`` (e.g. ``"gamma0.005"`` for an ablation of the
         ascent's γ): evaluation reports the run as algorithm ``<algo>-<label>``, apart
         from ``algo``'s own runs; empty (default) for the algorithm as specified.
+    arithmetic : how the run computes (``training.learning.curriculum_ppo.ARITHMETICS``):
+        "lean" (default for new runs): the hand-written PPO update of
+        :mod:`training.learning.lean_ppo` and the lean rollout loop, equivalent in
+        learning to "sb3", not bit for bit; "sb3": SB3's machinery, as every run made
+        before "lean" existed (their run.json lacks the field and reads back as "sb3", so
+        they resume bit for bit). SB3's loss (``ppo.update="sb3"``) has only "sb3".
     torch_threads : torch intra-op threads of the PPO update (fixed so results are
         reproducible). Default 1: on this shared 2-core machine a second thread made one
         epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
@@ -210,6 +216,7 @@ class TrainConfig:
     checkpoint_every: int = 10
     torch_threads: int = 1
     label: str = ""
+    arithmetic: str = "lean"
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -232,6 +239,11 @@ class TrainConfig:
                              f"and algorithm names), got {self.label!r}")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
+        if self.arithmetic not in ARITHMETICS:
+            raise ValueError(f"--arithmetic must be one of {ARITHMETICS}, got {self.arithmetic!r}")
+        if self.arithmetic == "lean" and self.ppo.update != "rllib":
+            raise ValueError(f"--arithmetic lean computes the rllib loss; --ppo-update {self.ppo.update} "
+                             "needs --arithmetic sb3")
         self.curriculum = self.curriculum.resolved(self.algo)
         self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
         self.eval_sets = tuple(self.eval_sets)
@@ -257,6 +269,8 @@ class TrainConfig:
         d = dict(d)
         # Runs recorded before the building option ran the small office.
         d.setdefault("building", "small_office")
+        # Runs recorded before the lean arithmetic ran SB3's machinery (resumed as they ran).
+        d.setdefault("arithmetic", "sb3")
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
@@ -360,8 +374,8 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
         "normalize_advantage": model.normalize_advantage, "ent_coef": model.ent_coef,
         "vf_coef": model.vf_coef, "max_grad_norm": model.max_grad_norm, "use_sde": model.use_sde,
         "sde_sample_freq": model.sde_sample_freq, "target_kl": model.target_kl,
-        "update": model.update, "vf_loss_clip": model.vf_loss_clip, "kl_coef": model.kl_coef_init,
-        "kl_target": model.kl_target,
+        "update": model.update, "arithmetic": model.arithmetic, "vf_loss_clip": model.vf_loss_clip,
+        "kl_coef": model.kl_coef_init, "kl_target": model.kl_target,
         "stats_window_size": model._stats_window_size, "device": str(model.device),
         # Under the path every committed run.json records (the policy's module moved since).
         "policy_class": f"{public_module_name(type(pol).__module__)}.{type(pol).__name__}",
@@ -413,7 +427,7 @@ def _new_model(cfg: TrainConfig, env: VecEnv, p: PPOConfig, n_steps: int,
         normalize_advantage=p.normalize_advantage, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
         max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=policy_kwargs,
         update=p.update, vf_loss_clip=p.vf_loss_clip, kl_coef=p.kl_coef, kl_target=p.kl_target,
-        seed=cfg.seed, device="cpu", verbose=0)
+        arithmetic=cfg.arithmetic, seed=cfg.seed, device="cpu", verbose=0)
 
 
 def _save_model(model: CurriculumPPO, path: Path) -> None:
