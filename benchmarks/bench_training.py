@@ -17,8 +17,15 @@ environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO u
    constant action and a plain EnergyPlus run of the same prepared model
    (``bench_env.episode`` / ``bench_env.plain``): EnergyPlus vs the environment's own
    overhead; and ActiveRL level generation (N = 91, C = 10) with the default network.
+4. **The update's floor and an A/B of the two arithmetics** (``--ab-epochs`` epochs of the
+   default schedule's 205 minibatches of 128 on a synthetic rollout of 26,280 samples):
+   the bare forward + backward + Adam step of the same network (torch modules, dropout on,
+   autograd, a trivial loss: the sum of the heads' outputs) on the same minibatches, the
+   lean update and the sb3 arithmetic's, interleaved in rounds so the machine's load hits
+   all three alike; wall and thread CPU time per minibatch.
 
-Prints the breakdown table, then as its last line
+The one run uses ``--arithmetic`` (default: lean, the training default). Prints the
+breakdown table with the ratios to the goals, then as its last line
 ``training: N env steps/s (...)`` (N: the one-run rate over its update cycles).
 The machine's load average is printed before and after: the numbers are wall times on a
 shared 2-core machine.
@@ -81,18 +88,20 @@ class Timers:
         self._undo.clear()
 
 
-def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy") -> dict[str, float]:
+def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
+            arithmetic: str = "lean") -> dict[str, float]:
     """Train ``updates`` default-schedule updates of a vanilla run, instrumented.
 
     ``vec_env``: how its 3 envs run (``make_vec_env``: the default in-process, or subproc).
     """
     cfg = TrainConfig(algo="vanilla", timesteps=updates * 3 * YEAR, seed=0, eval_every=0,
-                      checkpoint_every=0, torch_threads=threads)
+                      checkpoint_every=0, torch_threads=threads, arithmetic=arithmetic)
     timers = Timers()
     timers.wrap(CurriculumPPO, "collect_rollouts", "rollout")
     timers.wrap(CurriculumPPO, "train", "update")
     timers.wrap(RoundDriver, "begin_round", "reset")
     timers.wrap(MCDropoutPolicy, "forward", "inference")
+    timers.wrap(MCDropoutPolicy, "act_batch", "inference")
     marks: list[float] = []
     t0 = time.perf_counter()
     try:
@@ -106,8 +115,8 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy") -> d
     cycles = timers.total["rollout"] + timers.total["update"]
     return {"steps": steps, "wall_s": wall, "cycle_s": cycles, "setup_s": wall - cycles,
             "rollout_s": timers.total["rollout"], "update_s": timers.total["update"],
-            "reset_s": timers.total["reset"], "inference_s": timers.total["inference"],
-            "inference_calls": timers.calls["inference"], "updates": len(marks),
+            "reset_s": timers.total["reset"], "inference_s": timers.total.get("inference", 0.0),
+            "inference_calls": timers.calls.get("inference", 0), "updates": len(marks),
             "steps_per_s": steps / cycles, "steps_per_s_wall": steps / wall}
 
 
@@ -169,42 +178,115 @@ def level_generation(repeats: int = 3) -> float:
     return statistics.median(times)
 
 
-def adam_step_ab(steps: int = 300) -> dict[str, float]:
-    """Mean ms per Adam step on the default network: per-tensor loop vs foreach.
+def synthetic_model(arithmetic: str, epochs: int):
+    """A default-schedule CurriculumPPO (3 x 8,760 samples, minibatch 128) on a synthetic rollout.
 
-    The same random gradients feed both; the final parameters are compared bit for bit
-    (the update runs the foreach kernels, see ``CurriculumPPO.optimizer_foreach``).
+    Observations uniform in [0, 1]; actions, values and log-probs the policy's own;
+    returns the values plus unit noise; advantages their difference.
     """
     import gymnasium as gym
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    class Box(gym.Env):
+        observation_space = gym.spaces.Box(0.0, 1.0, (20,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(20, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(20, np.float32), 0.0, False, False, {}
+
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+        model = CurriculumPPO(MCDropoutPolicy, DummyVecEnv([Box] * 3), n_steps=YEAR, batch_size=128, n_epochs=epochs,
+                              learning_rate=5e-5, gamma=0.8, gae_lambda=1.0, clip_range=0.3, vf_coef=1.0,
+                              max_grad_norm=None, arithmetic=arithmetic, seed=0, device="cpu",
+                              policy_kwargs={"optimizer_kwargs": {"eps": 1e-8, "fused": True}})
+    model.set_logger(Logger(None, []))
+    buf = model.rollout_buffer
+    g = np.random.default_rng(0)
+    buf.observations[:] = g.random(buf.observations.shape, dtype=np.float32)
+    with torch.no_grad():
+        a, v, lp = model.policy(torch.as_tensor(buf.observations.reshape(-1, 20)))
+    buf.actions[:] = a.numpy().reshape(buf.actions.shape)
+    buf.values[:] = v.numpy().reshape(buf.values.shape)
+    buf.log_probs[:] = lp.numpy().reshape(buf.log_probs.shape)
+    buf.returns[:] = buf.values + g.normal(0, 1, buf.values.shape).astype(np.float32)
+    buf.advantages[:] = buf.returns - buf.values
+    buf.full = True
+    return model
+
+
+def floor_pass(model, epochs: int) -> int:
+    """The floor: forward + backward + Adam step of the model's network on its minibatches; returns minibatches.
+
+    The network as torch modules in train mode (both dropouts draw their masks), both heads,
+    a trivial loss (the sum of the means and values) and its autograd backward, then the
+    policy's fused Adam step: what any PPO update of this network does at least, per minibatch.
+    """
+    pol = model.policy
+    obs = torch.as_tensor(model.rollout_buffer.observations.reshape(-1, 20))
+    n, bs = obs.shape[0], model.batch_size
+    pol.set_training_mode(True)
+    count = 0
+    for _ in range(epochs):
+        shuffled = obs[torch.randperm(n)]
+        for k in range(n // bs):
+            latent_pi, latent_vf = pol.mlp_extractor(shuffled[k * bs:(k + 1) * bs])
+            loss = pol.action_net(latent_pi).sum() + pol.value_net(latent_vf).sum()
+            pol.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            pol.optimizer.step()
+            count += 1
+    return count
+
+
+def update_ab(epochs: int, rounds: int = 2) -> dict[str, float]:
+    """ms per minibatch (wall and thread CPU) of the floor, the lean update and the sb3 update.
+
+    ``rounds`` rounds of ``epochs`` epochs each, the three interleaved in every round.
+    """
+    from training.learning.lean_ppo import lean_update
 
     torch.set_num_threads(1)
-    pol = MCDropoutPolicy(gym.spaces.Box(0.0, 1.0, (20,), np.float32),
-                          gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 5e-5)
-    start = [p.detach().clone() for p in pol.parameters()]
-    out: dict[str, float] = {}
-    final = {}
-    for foreach in (False, True):
-        params = [p.clone().requires_grad_(True) for p in start]
-        opt = torch.optim.Adam(params, lr=5e-5, eps=1e-5, foreach=foreach)
-        gen = torch.Generator().manual_seed(0)
-        total = 0.0
-        for _ in range(steps):
-            for p in params:
-                p.grad = torch.randn(p.shape, generator=gen)
-            t0 = time.perf_counter()
-            opt.step()
-            total += time.perf_counter() - t0
-        out["foreach_ms" if foreach else "loop_ms"] = 1e3 * total / steps
-        final[foreach] = params
-    out["identical"] = float(all(torch.equal(a, b) for a, b in zip(final[False], final[True], strict=True)))
+    models = {name: synthetic_model("sb3" if name == "sb3" else "lean", epochs) for name in ("floor", "lean", "sb3")}
+    runs = {"floor": lambda m: floor_pass(m, epochs), "lean": lambda m: lean_update(m),
+            "sb3": lambda m: m._rllib_update()}
+    wall = dict.fromkeys(runs, 0.0)
+    cpu = dict.fromkeys(runs, 0.0)
+    count = dict.fromkeys(runs, 0)
+    for _ in range(rounds):
+        for name, fn in runs.items():
+            m = models[name]
+            t0, c0 = time.perf_counter(), time.thread_time()
+            fn(m)
+            wall[name] += time.perf_counter() - t0
+            cpu[name] += time.thread_time() - c0
+            count[name] += epochs * (len(m.rollout_buffer.observations.reshape(-1, 20)) // m.batch_size)
+    out = {}
+    for name in runs:
+        out[f"{name}_ms"] = 1e3 * wall[name] / count[name]
+        out[f"{name}_cpu_ms"] = 1e3 * cpu[name] / count[name]
     return out
 
 
-def main() -> int:
+def _ratio(x: float, y: float) -> float:
+    return x / y if y > 0 else float("nan")
+
+
+def main() -> int:  # noqa: C901 - one report, printed in order
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=2, help="PPO updates per run (26,280 steps each)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads of the one-run update (default: the training default)")
+    parser.add_argument("--arithmetic", choices=("lean", "sb3"), default="lean",
+                        help="the one run's arithmetic (default lean, the training default)")
+    parser.add_argument("--ab-epochs", type=int, default=2,
+                        help="epochs per round of the floor / lean / sb3 update A/B (2 rounds)")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-subproc", action="store_true",
                         help="skip the one run with SubprocVecEnv (the A/B against the in-process default)")
@@ -215,13 +297,19 @@ def main() -> int:
     print(f"cores {os.cpu_count()}, load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
     root = Path(tempfile.mkdtemp(prefix="bench-training-")) if args.keep is None else args.keep
     root.mkdir(parents=True, exist_ok=True)
+    loads = {}
     try:
         ref = {} if args.skip_references else references(root)
+        loads["references"] = os.getloadavg()[0]
         level_s = level_generation()
-        adam = adam_step_ab()
-        one = one_run(args.updates, root, args.threads)
-        sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc")
+        ab = update_ab(args.ab_epochs)
+        loads["update A/B"] = os.getloadavg()[0]
+        one = one_run(args.updates, root, args.threads, arithmetic=args.arithmetic)
+        loads["one run"] = os.getloadavg()[0]
+        sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc", args.arithmetic)
         two = None if args.skip_sweep else sweep_two(args.updates, root)
+        if two is not None:
+            loads["sweep"] = os.getloadavg()[0]
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)
@@ -230,34 +318,47 @@ def main() -> int:
     n_up = one["updates"]
     per_update = {k: one[k] / n_up for k in ("rollout_s", "inference_s", "reset_s", "update_s")}
     steps_up = 3 * YEAR
-    print(f"\none run: {n_up} updates x {steps_up:,} steps (3 envs x full year stepped in turn in the run's "
-          f"process, 40 epochs of 128, update on {args.threads} torch threads)")
+    minibatches = 40 * (steps_up // 128)
+    print(f"\none run ({args.arithmetic} arithmetic): {n_up} updates x {steps_up:,} steps (3 envs x full year stepped "
+          f"in turn in the run's process, 40 epochs of 128, update on {args.threads} torch threads)")
     rows: list[tuple[str, float, str]] = []
+    alone = None
     if ref:
         eplus = 3 * ref["plain_s"]  # three years, one after the other on the run's CPU
         overhead = 3 * max(ref["env_episode_s"] - ref["plain_s"], 0.0)
+        alone = 3 * (ref["env_episode_s"] - ref["env_reset_s"])
         rows += [("EnergyPlus (plain run of the model, 3 years on one core)", eplus, "reference"),
-                 ("env overhead (env episode - plain, 3 years on one core)", overhead, "reference")]
-    other = per_update["rollout_s"] - per_update["inference_s"] - per_update["reset_s"]
+                 ("env overhead (env episode - plain, 3 years on one core)", overhead, "reference"),
+                 ("the 3 envs' episodes run alone (constant action, resets excluded)", alone, "reference")]
+    stepping = per_update["rollout_s"] - per_update["reset_s"]
+    floor_update = ab["floor_ms"] * minibatches / 1e3
     rows += [("rollout wall (measured)", per_update["rollout_s"], "measured"),
              ("  of which policy inference (main process)", per_update["inference_s"], "measured"),
              ("  of which resets / level hand-over", per_update["reset_s"], "measured"),
-             ("  of which stepping the envs (EnergyPlus + env), SB3 buffer", other, "measured"),
-             ("PPO update (40 epochs x 205 minibatches)", per_update["update_s"], "measured"),
+             ("  of which stepping: envs + inference + buffer (rollout - resets)", stepping, "measured"),
+             (f"PPO update (40 epochs x {minibatches // 40} minibatches)", per_update["update_s"], "measured"),
+             ("  floor: bare forward+backward+Adam, same network and minibatches", floor_update, "measured"),
              ("level generation (ActiveRL/ActivePLR, 3 levels; 0 for vanilla)", 3 * level_s, "measured"),
              ("per update, vanilla (rollout + update)", per_update["rollout_s"] + per_update["update_s"], "measured")]
-    print(f"{'component':68s} {'s/update':>9s} {'ms/step':>8s}")
+    print(f"{'component':70s} {'s/update':>9s} {'ms/step':>8s}")
     for name, sec, kind in rows:
-        print(f"{name:68s} {sec:9.2f} {1e3 * sec / steps_up:8.3f}  ({kind})")
-    minibatches = 40 * (steps_up // 128)
-    print(f"Adam step, default network: per-tensor loop {adam['loop_ms']:.2f} ms, foreach {adam['foreach_ms']:.2f} ms "
-          f"({adam['loop_ms'] / adam['foreach_ms']:.2f}x; the update uses foreach; bit-identical: "
-          f"{bool(adam['identical'])}) -> {minibatches * (adam['loop_ms'] - adam['foreach_ms']) / 1e3:.1f} s "
-          f"saved per update of {minibatches:,} minibatches")
+        print(f"{name:70s} {sec:9.2f} {1e3 * sec / steps_up:8.3f}  ({kind})")
+    print(f"update A/B, ms per minibatch of 128 (wall / thread CPU), {2 * args.ab_epochs} epochs each, interleaved: "
+          f"floor {ab['floor_ms']:.2f} / {ab['floor_cpu_ms']:.2f}, lean {ab['lean_ms']:.2f} / {ab['lean_cpu_ms']:.2f}, "
+          f"sb3 {ab['sb3_ms']:.2f} / {ab['sb3_cpu_ms']:.2f} -> lean/floor {_ratio(ab['lean_ms'], ab['floor_ms']):.2f} "
+          f"(CPU {_ratio(ab['lean_cpu_ms'], ab['floor_cpu_ms']):.2f}), "
+          f"sb3/lean {_ratio(ab['sb3_ms'], ab['lean_ms']):.2f} (CPU {_ratio(ab['sb3_cpu_ms'], ab['lean_cpu_ms']):.2f})")
+    print("goals (ratios within this run):")
+    print(f"  PPO update / floor: {_ratio(per_update['update_s'], floor_update):.2f} (goal <= 1.5; "
+          f"{1e3 * per_update['update_s'] / minibatches:.2f} ms against {ab['floor_ms']:.2f} ms per minibatch)")
+    if ref:
+        print(f"  rollout stepping / the envs' episodes alone: {_ratio(stepping, alone):.2f} (goal <= 1.2)")
+        print(f"  env episode / plain EnergyPlus: {_ratio(ref['env_episode_s'], ref['plain_s']):.2f} (goal <= 1.3); "
+              f"reset {ref['env_reset_s']:.2f} s (goal < 0.3)")
     print(f"bound: the PPO update alone takes {per_update['update_s']:.1f} s per {steps_up:,} steps, so even with "
           f"free rollouts one run cannot exceed {steps_up / per_update['update_s']:.0f} steps/s on this schedule "
-          f"({args.threads} torch thread(s)), nor a two-run sweep with one core per run "
-          f"{2 * steps_up / per_update['update_s']:.0f} in aggregate")
+          f"({args.threads} torch thread(s)); the rollout alone bounds it at "
+          f"{steps_up / per_update['rollout_s']:.0f}")
     if ref:
         print(f"reference episode: reset {ref['env_reset_s']:.2f} s, annual episode {ref['env_episode_s']:.2f} s, "
               f"plain EnergyPlus {ref['plain_s']:.2f} s ({ref['env_episode_s'] / ref['plain_s']:.2f}x)")
@@ -272,10 +373,11 @@ def main() -> int:
               f"{one['steps_per_s']:.0f}")
     if two is not None:
         print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
-              f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate")
+              f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate (goal >= 1,600)")
+    print("load average (1 min) after each part: " + ", ".join(f"{k} {v:.1f}" for k, v in loads.items()))
     print(f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     sweep_text = "" if two is None else f"; two-run sweep {two['steps_per_s']:.0f} in aggregate"
-    print(f"training: {one['steps_per_s']:.0f} env steps/s (one run, default schedule, "
+    print(f"training: {one['steps_per_s']:.0f} env steps/s (one run, default schedule, {args.arithmetic}, "
           f"{n_up} updates of 26,280{sweep_text}; load {load0[0]:.1f}->{load1[0]:.1f})")
     return 0
 

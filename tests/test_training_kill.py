@@ -1,6 +1,7 @@
 """SIGKILL ``python -m training train`` between checkpoints, resume, and get the uninterrupted
 run's files byte for byte (real EnergyPlus, ActivePLR with a 2-level PLR buffer so that replays
-happen on both sides of the kill)."""
+happen on both sides of the kill), under the lean arithmetic (the default) and the sb3 one (the
+runs made before it)."""
 from __future__ import annotations
 
 import csv
@@ -41,10 +42,12 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def test_sigkill_between_checkpoints_then_resume_is_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("arithmetic", ["lean", "sb3"])
+def test_sigkill_between_checkpoints_then_resume_is_bit_for_bit(tmp_path, arithmetic):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    ref = _train(whole)  # the uninterrupted run, alongside
-    proc = _train(killed)
+    extra = [] if arithmetic == "lean" else ["--arithmetic", arithmetic]  # lean: the default
+    ref = _train(whole, *extra)  # the uninterrupted run, alongside
+    proc = _train(killed, *extra)
     deadline = time.monotonic() + 600
     while proc.poll() is None and time.monotonic() < deadline:
         if len(_rows(killed / "levels.csv")) >= KILL_AT_ROWS:
@@ -75,6 +78,8 @@ def test_sigkill_between_checkpoints_then_resume_is_bit_for_bit(tmp_path):
         assert (killed / name).read_bytes() == (whole / name).read_bytes(), name
     info = read_json(killed / "run.json")
     assert info["status"] == "complete" and info["episodes"] == 6
+    # the resume read the arithmetic from run.json (no flag was passed to it)
+    assert info["config"]["arithmetic"] == info["hyperparameters"]["arithmetic"] == arithmetic
     levels = _rows(whole / "levels.csv")
     assert [int(r["episode"]) for r in levels] == list(range(6))
     # replays on both sides of the kill, and the curve at every evaluation point

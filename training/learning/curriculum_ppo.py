@@ -48,6 +48,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from training.runs.callbacks import fire_round_end, fire_update_end
 from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
 from training.env.normalization import ObservationNormalizer
+from training.learning import lean_rollout
 from training.learning.lean_ppo import lean_update
 from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
@@ -448,7 +449,10 @@ class CurriculumPPO(PPO):
         self._threads(1 if self.update_threads is not None else None)
         self._round_callback = callback
         self.driver.begin_round(self, env)
-        ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        if self.arithmetic == "lean" and lean_rollout.supported(self, env, rollout_buffer):
+            ok = lean_rollout.collect_rollout(self, env, callback, rollout_buffer, n_rollout_steps)
+        else:
+            ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:
             fire_round_end(callback, self.driver.end_round(self, env))
         return ok

@@ -175,11 +175,16 @@ class MCDropoutPolicy(ActorCriticPolicy):
         if not isinstance(self.action_dist, DiagGaussianDistribution):
             return super().forward(obs, deterministic)
         features = self.extract_features(obs)
-        mlp = self.mlp_extractor
         if not self.share_features_extractor:
             pi_features, vf_features = features
         else:
             pi_features = vf_features = features
+        return self._gaussian_forward(pi_features, vf_features, deterministic)
+
+    def _gaussian_forward(self, pi_features: torch.Tensor, vf_features: torch.Tensor, deterministic: bool
+                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` after the features extractor (diagonal Gaussian)."""
+        mlp = self.mlp_extractor
         latent_pi = _apply(mlp.policy_net, pi_features)
         latent_vf = latent_pi if mlp.shared_trunk and vf_features is pi_features else _apply(mlp.value_net, vf_features)
         values = F.linear(latent_vf, self.value_net.weight, self.value_net.bias)
@@ -192,6 +197,24 @@ class MCDropoutPolicy(ActorCriticPolicy):
             actions = loc + eps * scale
         log_prob = (-((actions - loc) ** 2) / (2 * scale ** 2) - scale.log() - _LOG_SQRT_2PI).sum(dim=1)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    def act_batch(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``forward(obs_as_tensor(observation))`` as numpy arrays (actions, values, log-probs), bit for bit.
+
+        The rollout's per-step call (:mod:`training.learning.lean_rollout`): a float32
+        (n_envs, obs_dim) batch needs no preprocessing (``obs.float()`` is the identity) and
+        the flatten extractor returns it as it is, so the features are the observation
+        tensor itself and the module dispatch of both is skipped. Anything else goes
+        through :meth:`forward`. Call under ``torch.no_grad()``.
+        """
+        obs = torch.as_tensor(observation)
+        if (obs.dim() == 2 and obs.dtype == torch.float32 and isinstance(self.action_dist, DiagGaussianDistribution)
+                and isinstance(self.features_extractor, FlattenExtractor)
+                and (self.share_features_extractor or isinstance(self.vf_features_extractor, FlattenExtractor))):
+            actions, values, log_prob = self._gaussian_forward(obs, obs, False)
+        else:
+            actions, values, log_prob = self.forward(obs)
+        return actions.numpy(), values.numpy(), log_prob.numpy()
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Action for ``observation``; the deterministic Gaussian one without a distribution object.
