@@ -206,3 +206,27 @@ def test_epoch_draws_are_fixed_by_their_seed_and_torch_seeds_them():
         runs.append(torch.cat([p.detach().flatten() for p in m.policy.parameters()]))
     assert torch.equal(runs[0], runs[1])
 
+
+
+def test_the_direct_fused_adam_step_is_optimizer_step_bit_for_bit(monkeypatch):
+    from training.learning import lean_ppo
+
+    out = {}
+    for direct in (False, True):
+        monkeypatch.setattr(lean_ppo, "DIRECT_ADAM", direct)
+        m = model("lean")
+        plan = draws(m)
+        calls = []
+        step = m.policy.optimizer.step
+        monkeypatch.setattr(m.policy.optimizer, "step",
+                            lambda *a, calls=calls, step=step, **k: calls.append(1) or step(*a, **k))
+        lean_update(m, draws=iter(plan))  # a fresh optimiser: its first step initialises the state
+        lean_update(m, draws=iter(draws(m, seed=8)))
+        out[direct] = (m.policy.state_dict(), m.policy.optimizer.state_dict())
+        # the direct path calls optimizer.step only for the step that creates the state
+        assert len(calls) == (1 if direct else 2 * EPOCHS * (N_STEPS * N_ENVS // BATCH))
+    (pa, oa), (pb, ob) = out[False], out[True]
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    for k in oa["state"]:
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(oa["state"][k][name], ob["state"][k][name]), (k, name)

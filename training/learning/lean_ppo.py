@@ -121,7 +121,7 @@ def trunk_forward(branch: Branch, x: th.Tensor, masks: list[th.Tensor] | None
     h = x
     for i, lin in enumerate(branch.layers):
         z = th.addmm(lin.bias, h, lin.weight.t())
-        a = th.tanh(z) if branch.tanh else th.relu(z)
+        a = z.tanh_() if branch.tanh else z.relu_()  # in place: z is not needed again
         m = None if masks is None else masks[i]
         cache.append((h, a, m))
         h = a if m is None else a * m
@@ -302,6 +302,60 @@ def heads_forward(policy: Any, branch_list: list[Branch], x: th.Tensor,
     return outs[0], outs[1][:, 0], caches
 
 
+class FusedAdamStep:
+    """``optimizer.step()`` of a fused torch Adam with its kernel called directly, bit for bit.
+
+    ``Optimizer.step`` spends more time in Python (hooks, profiler records, gathering the
+    state lists, grouping by device and dtype) than its fused kernel takes for this
+    network. When the optimiser is a plain fused Adam (one parameter group, no amsgrad,
+    weight decay, maximize or hooks) and every parameter has its state, this calls what
+    that path calls -- ``_foreach_add_`` on the steps, then ``_fused_adam_`` -- with the
+    same arguments; otherwise (the first step of a fresh optimiser included) it calls
+    ``optimizer.step()``.
+    """
+
+    def __init__(self, optimizer: th.optim.Optimizer) -> None:
+        self.optimizer = optimizer
+        self._lists: tuple[list[th.Tensor], ...] | None = None
+
+    def _direct(self) -> bool:
+        from torch.optim import optimizer as opt_module
+
+        opt = self.optimizer
+        if type(opt) is not th.optim.Adam or len(opt.param_groups) != 1:
+            return False
+        g = opt.param_groups[0]
+        if not g.get("fused") or g["amsgrad"] or g["maximize"] or g["weight_decay"] or g.get("capturable") \
+                or g.get("differentiable") or g.get("decoupled_weight_decay") or isinstance(g["lr"], th.Tensor):
+            return False
+        if opt._optimizer_step_pre_hooks or opt._optimizer_step_post_hooks \
+                or opt_module._global_optimizer_pre_hooks or opt_module._global_optimizer_post_hooks:
+            return False
+        return all(p in opt.state and "step" in opt.state[p] for p in g["params"])
+
+    def __call__(self) -> None:
+        """One Adam step on the parameters' current ``.grad``."""
+        if self._lists is None:
+            if not self._direct():
+                self.optimizer.step()
+                return
+            g = self.optimizer.param_groups[0]
+            st = self.optimizer.state
+            params = list(g["params"])
+            self._lists = (params, [st[p]["exp_avg"] for p in params], [st[p]["exp_avg_sq"] for p in params],
+                           [st[p]["step"] for p in params])
+        params, exp_avgs, exp_avg_sqs, steps = self._lists
+        g = self.optimizer.param_groups[0]
+        beta1, beta2 = g["betas"]
+        th._foreach_add_(steps, 1)
+        th._fused_adam_(params, [p.grad for p in params], exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
+                        lr=g["lr"], beta1=float(beta1), beta2=float(beta2), weight_decay=g["weight_decay"],
+                        eps=g["eps"], maximize=False, grad_scale=None, found_inf=None)
+
+
+#: Step the fused Adam kernel directly (:class:`FusedAdamStep`); False: ``optimizer.step()``.
+DIRECT_ADAM = True
+
 #: Called after each minibatch's gradients are computed, before the optimiser step, with
 #: (epoch, minibatch index, stats (6,), {parameter name: gradient}) (tests, instrumentation).
 MinibatchHook = Callable[[int, int, th.Tensor, dict[str, th.Tensor]], None]
@@ -343,6 +397,8 @@ def lean_update(model: CurriculumPPO, draws: Iterator[EpochDraw] | None = None,
         sums = th.zeros(len(STAT_NAMES))
         count, last, stop = 0, None, False
         names = dict((p, k) for k, p in pol.named_parameters()) if on_minibatch is not None else {}
+        adam_step = FusedAdamStep(pol.optimizer) if DIRECT_ADAM else pol.optimizer.step
+        settings = LossSettings(clip, model.vf_coef, model.ent_coef, model.kl_coef, model.vf_loss_clip, clip_vf)
         for epoch in range(model.n_epochs):
             perm, masks = next(draws)
             # one gather per epoch; a minibatch is then a slice (a view)
@@ -354,8 +410,6 @@ def lean_update(model: CurriculumPPO, draws: Iterator[EpochDraw] | None = None,
                 actions, omean = mb[:, 4:4 + n_act], mb[:, 4 + n_act:]
                 branch_list = branches(pol)
                 mean, values, caches = heads_forward(pol, branch_list, obs, None if masks is None else masks[k])
-                settings = LossSettings(clip, model.vf_coef, model.ent_coef, model.kl_coef,
-                                        model.vf_loss_clip, clip_vf)
                 g_mean, g_log_std, g_values, stats = loss_and_grads(
                     mean, pol.log_std, values, actions, old_logp, omean, old_log_std, adv, ret, old_v, settings)
                 sums += stats
@@ -378,7 +432,7 @@ def lean_update(model: CurriculumPPO, draws: Iterator[EpochDraw] | None = None,
                     th.nn.utils.clip_grad_norm_(params, model.max_grad_norm)
                 if on_minibatch is not None:
                     on_minibatch(epoch, k, stats.clone(), {names[p]: p.grad.clone() for p in params})
-                pol.optimizer.step()
+                adam_step()
             model._n_updates += 1
             if stop:
                 break
