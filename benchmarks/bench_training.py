@@ -61,10 +61,16 @@ YEAR = HOURS_PER_DAY * DAYS_PER_YEAR
 
 
 class Timers:
-    """Wall-clock totals of wrapped methods (class-level wrappers; this process only)."""
+    """Wall-clock and CPU totals of wrapped methods (class-level wrappers; this process only).
+
+    ``cpu[key]``: CPU seconds of the whole process (all threads: the EnergyPlus ones too)
+    during the calls; on a shared machine these are far less disturbed by the load than
+    wall times.
+    """
 
     def __init__(self) -> None:
         self.total: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self.calls: dict[str, int] = {}
         self._undo: list[tuple[type, str, object]] = []
 
@@ -72,11 +78,12 @@ class Timers:
         original = getattr(cls, name)
 
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 return original(*args, **kwargs)
             finally:
                 self.total[key] = self.total.get(key, 0.0) + time.perf_counter() - t0
+                self.cpu[key] = self.cpu.get(key, 0.0) + time.process_time() - c0
                 self.calls[key] = self.calls.get(key, 0) + 1
 
         setattr(cls, name, timed)
@@ -115,6 +122,8 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
     cycles = timers.total["rollout"] + timers.total["update"]
     return {"steps": steps, "wall_s": wall, "cycle_s": cycles, "setup_s": wall - cycles,
             "rollout_s": timers.total["rollout"], "update_s": timers.total["update"],
+            "rollout_cpu_s": timers.cpu["rollout"], "update_cpu_s": timers.cpu["update"],
+            "reset_cpu_s": timers.cpu["reset"],
             "reset_s": timers.total["reset"], "inference_s": timers.total.get("inference", 0.0),
             "inference_calls": timers.calls.get("inference", 0), "updates": len(marks),
             "steps_per_s": steps / cycles, "steps_per_s_wall": steps / wall}
@@ -145,10 +154,11 @@ def references(root: Path) -> dict[str, float]:
         from training.runs.train_run import TrainConfig as _T
 
         kwargs["building"] = getattr(_T, "building", None) or "5zone"
-    reset_s, episode_s, _cpu, run_dir = bench_env.episode(1, root / "ref", 0, **kwargs)
+    reset_s, episode_s, episode_cpu, run_dir = bench_env.episode(1, root / "ref", 0, **kwargs)
     model = bench_env.constant_setpoint_model(run_dir)
-    plain_s, _ = bench_env.plain(run_dir, model, "plain")
-    return {"env_reset_s": reset_s, "env_episode_s": episode_s, "plain_s": plain_s}
+    plain_s, plain_cpu = bench_env.plain(run_dir, model, "plain")
+    return {"env_reset_s": reset_s, "env_episode_s": episode_s, "plain_s": plain_s,
+            "env_episode_cpu_s": episode_cpu, "plain_cpu_s": plain_cpu}
 
 
 def level_generation(repeats: int = 3) -> float:
@@ -348,12 +358,20 @@ def main() -> int:  # noqa: C901 - one report, printed in order
           f"sb3 {ab['sb3_ms']:.2f} / {ab['sb3_cpu_ms']:.2f} -> lean/floor {_ratio(ab['lean_ms'], ab['floor_ms']):.2f} "
           f"(CPU {_ratio(ab['lean_cpu_ms'], ab['floor_cpu_ms']):.2f}), "
           f"sb3/lean {_ratio(ab['sb3_ms'], ab['lean_ms']):.2f} (CPU {_ratio(ab['sb3_cpu_ms'], ab['lean_cpu_ms']):.2f})")
-    print("goals (ratios within this run):")
-    print(f"  PPO update / floor: {_ratio(per_update['update_s'], floor_update):.2f} (goal <= 1.5; "
-          f"{1e3 * per_update['update_s'] / minibatches:.2f} ms against {ab['floor_ms']:.2f} ms per minibatch)")
+    up_cpu_ms = 1e3 * one["update_cpu_s"] / n_up / minibatches
+    print("goals (ratios within this run; wall, then CPU time, which a shared machine disturbs less):")
+    print(f"  PPO update / floor: {_ratio(per_update['update_s'], floor_update):.2f}, CPU "
+          f"{_ratio(up_cpu_ms, ab['floor_cpu_ms']):.2f} (goal <= 1.5; {1e3 * per_update['update_s'] / minibatches:.2f} "
+          f"ms against {ab['floor_ms']:.2f} ms per minibatch, CPU {up_cpu_ms:.2f} against {ab['floor_cpu_ms']:.2f}; "
+          f"interleaved A/B: lean/floor {_ratio(ab['lean_ms'], ab['floor_ms']):.2f}, "
+          f"CPU {_ratio(ab['lean_cpu_ms'], ab['floor_cpu_ms']):.2f})")
     if ref:
-        print(f"  rollout stepping / the envs' episodes alone: {_ratio(stepping, alone):.2f} (goal <= 1.2)")
-        print(f"  env episode / plain EnergyPlus: {_ratio(ref['env_episode_s'], ref['plain_s']):.2f} (goal <= 1.3); "
+        roll_cpu = one["rollout_cpu_s"] / n_up
+        print(f"  rollout stepping / the envs' episodes alone: {_ratio(stepping, alone):.2f}, CPU "
+              f"{_ratio(roll_cpu, 3 * ref['env_episode_cpu_s']):.2f} (goal <= 1.2; CPU: all threads, "
+              f"resets included on both sides: {roll_cpu:.1f} s against 3 x {ref['env_episode_cpu_s']:.1f} s)")
+        print(f"  env episode / plain EnergyPlus: {_ratio(ref['env_episode_s'], ref['plain_s']):.2f}, CPU "
+              f"{_ratio(ref['env_episode_cpu_s'], ref['plain_cpu_s']):.2f} (goal <= 1.3); "
               f"reset {ref['env_reset_s']:.2f} s (goal < 0.3)")
     print(f"bound: the PPO update alone takes {per_update['update_s']:.1f} s per {steps_up:,} steps, so even with "
           f"free rollouts one run cannot exceed {steps_up / per_update['update_s']:.0f} steps/s on this schedule "
