@@ -16,7 +16,7 @@ BUFFER_FIELDS = ("observations", "actions", "rewards", "episode_starts", "values
 
 
 def _run(tmp, name, *, lean_loop: bool, monkeypatch, env=fake.FakeBuildingEnv, episodes=4, n_envs=2,
-         algo="vanilla"):
+         algo="vanilla", vec_env="dummy"):
     seen = []
 
     def hook(model, rec):
@@ -32,7 +32,7 @@ def _run(tmp, name, *, lean_loop: bool, monkeypatch, env=fake.FakeBuildingEnv, e
         m.setattr(lean_rollout, "collect_rollout", lambda *a, **k: calls.append(1) or original(*a, **k))
         cfg = TrainConfig(algo=algo, timesteps=24 * episodes, seed=5, episode_days=1, n_envs=n_envs,
                           eval_every=0, checkpoint_every=1, ppo=PPOConfig(n_epochs=2, batch_size=16))
-        out = train(cfg, tmp / name, env_factory=env, vec_env="dummy", quiet=True,
+        out = train(cfg, tmp / name, env_factory=env, vec_env=vec_env, quiet=True,
                     base_level_fn=lambda day: np.full(5, 0.3), round_hook=hook)
     assert bool(calls) == lean_loop
     return out, seen
@@ -69,6 +69,14 @@ def test_a_failed_episode_is_handled_as_sb3s_loop_does(tmp_path, monkeypatch):
     b, _ = _run(tmp_path, "lean-loop", lean_loop=True, **kw)
     ra, rb = _rows(a / "levels.csv"), _rows(b / "levels.csv")
     assert ra == rb and {r["status"] for r in ra} >= {"failed"}
+
+
+def test_the_lean_loop_through_subprocess_envs_gives_the_same_run(tmp_path, monkeypatch):
+    """Any VecEnv goes through its own ``step``: SubprocVecEnv gives the in-process run's files."""
+    a, _ = _run(tmp_path, "dummy", lean_loop=True, monkeypatch=monkeypatch)
+    b, _ = _run(tmp_path, "subproc", lean_loop=True, monkeypatch=monkeypatch, vec_env="subproc")
+    for name in ("levels.csv", "checkpoints/latest/policy.pt", "checkpoints/latest/optimizer.pt"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
 def test_act_batch_is_forward_bit_for_bit():
