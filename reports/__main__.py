@@ -1,5 +1,8 @@
 """``python -m reports build results/NAME [--reference-agent activeplr] --out reports/out/NAME``.
 
+``python -m reports reference --from MIRROR``: the original code's offline results as
+``data/reference/original_results.csv`` (:mod:`reports.reference`).
+
 ``python -m reports learning results/learning --runs runs/learning/vanilla-s0 ... --out
 runs/learning``: the learning proof (:mod:`reports.learning`).
 """
@@ -34,9 +37,19 @@ def main(argv: list[str] | None = None) -> int:
     lp.add_argument("--runs", nargs="+", required=True, help="the trained run folders")
     lp.add_argument("--out", required=True, help="folder for learning_proof.{csv,md} and learning_curve.{csv,png}")
     lp.add_argument("--quiet", action="store_true", help="print nothing")
+    rp = sub.add_parser("reference", help="the original code's offline results as a tidy CSV")
+    rp.add_argument("--from", dest="mirror", required=True,
+                    help="the original repository Demosthen/ActiveRL: its bare git mirror or a "
+                         "checkout (read at HEAD through git)")
+    rp.add_argument("--out", default=None,
+                    help="CSV to write (default: data/reference/original_results.csv); the "
+                         "provenance JSON is written beside it")
+    rp.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
     if args.command == "learning":
         return _learning(args)
+    if args.command == "reference":
+        return _reference(args)
     from reports.build import build_report  # heavy imports only when building
 
     try:
@@ -64,6 +77,20 @@ def _learning(args) -> int:
         for _, r in means.iterrows():
             print(f"{r['comparison']:>10}: {r['difference']:+.4f} reward/h, 95 % [{r['ci_low']:+.4f}, "
                   f"{r['ci_high']:+.4f}] over {int(r['n_seeds'])} seeds")
+    return 0
+
+
+def _reference(args) -> int:
+    from reports.reference import REFERENCE_CSV, ReferenceInputError, write_reference
+
+    out = args.out or REFERENCE_CSV
+    try:
+        df = write_reference(args.mirror, out)
+    except ReferenceInputError as exc:
+        return refuse("python -m reports reference", exc)
+    if not args.quiet:
+        print(f"{len(df):,} rows from {df['source_file'].nunique()} result files of commit "
+              f"{df['commit'].iloc[0][:12]} written to {out}")
     return 0
 
 
