@@ -15,6 +15,7 @@ from reports.document import Document, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, load_results, split_initial_policies
 from reports.markdown import render_markdown
+from reports.reference import REFERENCE_CSV, load_reference
 from reports.style import UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
 from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
@@ -121,7 +122,8 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
 
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
                  quiet: bool = False, force: bool = False,
-                 actions: str = scopes.ORIGINAL_ACTIONS) -> BuildResult:
+                 actions: str = scopes.ORIGINAL_ACTIONS,
+                 reference_csv: str | Path = REFERENCE_CSV) -> BuildResult:
     """Build the report for ``results_dir`` into ``out_dir``.
 
     Parameters
@@ -141,6 +143,10 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         evaluated (else the other; :func:`reports.scopes.protocol_view`). Default: the
         original's sampled actions. At 15 min the original's last-sub-step convention is used
         (the mean convention is shown beside it in the claims table).
+    reference_csv : str or Path
+        The original code's offline results (``python -m reports reference``); the claims
+        table computes each claim on them too. Default: the committed
+        ``data/reference/original_results.csv``; a missing file is said so in the table.
 
     Returns
     -------
@@ -166,7 +172,8 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     ctx = sections.Context(
         reference=ref, baselines=baselines, runs=res.runs,
         agent_algo=dict(zip(res.episodes["agent"], res.episodes["algo"], strict=True)),
-        energy_unit=_energy_unit(ok), protocol=protocol, mean_view=mean_view, all_ok=res.ok)
+        energy_unit=_energy_unit(ok), protocol=protocol, mean_view=mean_view, all_ok=res.ok,
+        original_results=load_reference(reference_csv))
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))

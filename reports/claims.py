@@ -12,6 +12,12 @@ Each claim is measured two ways (:data:`MEASURES`): the paper's, a ratio of mean
 environments as the original's ``writeup/utils.py`` computes it, which decides the verdict; and
 today's mean of paired per-episode ratios, shown beside it with its own verdict.
 
+Beside the paper's value the table shows the original code's own offline result for each
+claim (:mod:`reports.original_claims`: the paper's measure on the original repository's
+committed offline evaluation, ``data/reference/original_results.csv``) and a second verdict:
+the same rule with the original's value in place of the paper's. The US-120 claims are also
+computed the original's way on this run (one median run against one median run).
+
 "Beats every baseline on all 120 configurations" is a count: it ``holds`` when all 120 were
 measured against every baseline and won, ``does not hold`` after one loss (or tie), and is
 ``inconclusive`` when every measured configuration was won but fewer than 120 (or not all
@@ -24,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from reports import scopes, stats
+from reports import original_claims, scopes, stats
 from reports.style import algo_label
 
 HOLDS = "holds"
@@ -308,15 +314,77 @@ def _one(ok: pd.DataFrame, c: Claim, measure: str) -> dict:
     return {**out, "value": est.value, "sem": est.sem, "ci_low": est.ci_low, "ci_high": est.ci_high,
             "n_units": est.n_units, "unit_kind": est.unit_kind, "n_pairs": est.n_pairs,
             "method": est.method, "measured": _measured_text(c, est), "verdict": v,
-            "explanation": why + _coverage_note(rows, c)}
+            "explanation": why + _coverage_note(rows, c), "_est": est}
 
 
 #: Numeric columns of each measurement in the claims table.
 _NUMBERS = ("value", "sem", "ci_low", "ci_high")
 
 
+def _signed(c: Claim) -> bool:
+    return c.kind in ("improvement", "median_improvement", "drop_gap")
+
+
+def _original_columns(c: Claim, main: dict, orig: dict | None) -> dict:
+    """The original's offline result for one claim and this run's verdict against it."""
+    if orig is None:
+        return {"original": "", "original_verdict": "", "original_explanation": "",
+                "original_value": np.nan, "original_ci_low": np.nan, "original_ci_high": np.nan,
+                "original_source": ""}
+    est = orig.get("estimate")
+    src = orig.get("source", "")
+    base = {"original_value": orig.get("value", np.nan), "original_ci_low": np.nan,
+            "original_ci_high": np.nan, "original_source": src}
+    if c.kind == "wins_all":
+        if not np.isfinite(orig.get("value", np.nan)):
+            return {**base, "original": "n/a: " + orig["why"], "original_verdict": NOT_MEASURABLE,
+                    "original_explanation": orig["why"]}
+        # The claim is a count of all 120: against the original's count, this run's verdict is
+        # the count's own rule; the explanation says what the original measured.
+        return {**base, "original": f"{orig['text']} ({src})",
+                "original_verdict": main["verdict"],
+                "original_explanation": orig["why"] + " This run: " + main["explanation"]}
+    if est is None:
+        return {**base, "original": "n/a: " + orig["why"], "original_verdict": NOT_MEASURABLE,
+                "original_explanation": orig["why"]}
+    base.update(original_ci_low=est.ci_low, original_ci_high=est.ci_high)
+    text = f"{_measured_text(c, est).replace(est.unit_kind, 'original ' + est.unit_kind)} ({src})"
+    ours = main.get("_est")
+    v, why = verdict(est.value, ours, c.unit, _signed(c))
+    why = why.replace("the paper's", "the original's")
+    return {**base, "original": text, "original_verdict": v, "original_explanation": why}
+
+
+def _median_run_columns(ok: pd.DataFrame, c: Claim) -> dict:
+    """US-120 the original's way on this run: median run against median run."""
+    empty = {"median_runs": "", "median_runs_verdict": "", "median_runs_value": np.nan}
+    if c.scope != "us120":
+        return empty
+    us = scopes.us120(ok)
+    modes = ", ".join(sorted(set(us["actions"]))) if "actions" in us else ""
+    note = "" if modes in ("", scopes.ORIGINAL_ACTIONS) else \
+        f" ({modes} actions; the original sampled them)"
+    if c.kind == "wins_all":
+        w = original_claims.median_run_wins(ok, c.a, c.baselines)
+        if not np.isfinite(w["value"]):
+            return {**empty, "median_runs": "n/a", "median_runs_verdict": NOT_MEASURABLE}
+        n = w["n"]
+        v = DOES_NOT_HOLD if w["value"] < n else (
+            HOLDS if n == US120_SIZE and not w["absent"] else INCONCLUSIVE)
+        return {"median_runs": f"{w['text']}{note}", "median_runs_verdict": v,
+                "median_runs_value": w["value"]}
+    est = original_claims.median_run_estimate(ok, c.a, c.b)
+    if est is None:
+        return {**empty, "median_runs": "n/a", "median_runs_verdict": NOT_MEASURABLE}
+    v, _ = verdict(c.paper_value, est, c.unit, _signed(c))
+    return {"median_runs": f"{_fmt(est.value, c.unit)} [{est.ci_low:.1f}, {est.ci_high:.1f}] "
+                           f"({est.method.split(';')[0]}{note})",
+            "median_runs_verdict": v, "median_runs_value": est.value}
+
+
 def evaluate_claims(ok: pd.DataFrame, claims: tuple[Claim, ...] = PAPER_CLAIMS,
-                    mean_convention: pd.DataFrame | None = None) -> pd.DataFrame:
+                    mean_convention: pd.DataFrame | None = None,
+                    reference: pd.DataFrame | None | bool = False) -> pd.DataFrame:
     """Measure each claim on the finished episodes, the paper's way and today's.
 
     Parameters
@@ -330,30 +398,43 @@ def evaluate_claims(ok: pd.DataFrame, claims: tuple[Claim, ...] = PAPER_CLAIMS,
     mean_convention : DataFrame, optional
         The same episodes under the 15 min mean convention; the Sim2Real claims are measured
         on it too (the paper's way) and shown beside.
+    reference : DataFrame, None or False
+        The original code's offline results (:func:`reports.reference.load_reference`): each
+        claim is computed on them too and this run is judged against that value. None: the
+        reference file is absent (the columns say so); False (default): no such columns' content.
 
     Returns
     -------
     DataFrame
-        One row per claim: ``key``, ``claim``, ``paper``, ``measured`` (the paper's ratio of
-        means, text), ``verdict`` (decided by it), ``explanation``, ``paired`` and
-        ``paired_verdict`` (today's mean of paired per-episode ratios), ``mean_convention`` and
+        One row per claim: ``key``, ``claim``, ``paper``, ``original`` (the original code's
+        offline result, text, or why it cannot be computed), ``measured`` (the paper's ratio of
+        means, text), ``verdict`` (decided by it), ``original_verdict`` (the same measurement
+        against the original's value) and ``original_explanation``, ``explanation``,
+        ``paired`` and ``paired_verdict`` (today's mean of paired per-episode ratios),
+        ``median_runs`` and ``median_runs_verdict`` (US-120 claims: the original's statistic,
+        one median run against one median run, on this run), ``mean_convention`` and
         ``mean_convention_verdict`` (Sim2Real claims under the 15 min mean convention, else
-        empty), and the numbers ``paper_value``, ``value``, ``sem``, ``ci_low``, ``ci_high``,
+        empty), and the numbers ``paper_value``, ``original_value``, ``original_ci_low``,
+        ``original_ci_high``, ``original_source``, ``value``, ``sem``, ``ci_low``, ``ci_high``,
         ``n_units``, ``unit_kind``, ``n_pairs``, ``method``, ``paired_value``, ``paired_sem``,
-        ``paired_ci_low``, ``paired_ci_high``, ``paired_method``, ``mean_convention_value``,
-        ``mean_convention_ci_low``, ``mean_convention_ci_high``.
+        ``paired_ci_low``, ``paired_ci_high``, ``paired_method``, ``median_runs_value``,
+        ``mean_convention_value``, ``mean_convention_ci_low``, ``mean_convention_ci_high``.
     """
+    orig = (original_claims.measure_on_reference(reference, claims, _measure_paper)
+            if reference is not False else {})
     out = []
     for c in claims:
         paper = ("≈ " if c.approx else "") + (
             f"{c.paper_value:.0f} of {US120_SIZE}" if c.kind == "wins_all"
-            else _fmt(c.paper_value, c.unit,
-                      signed=c.kind in ("improvement", "median_improvement", "drop_gap")))
+            else _fmt(c.paper_value, c.unit, signed=_signed(c)))
         main = _one(ok, c, "paper")
         paired = _one(ok, c, "paired")
         row = {"key": c.key, "claim": c.text, "paper": paper, "paper_value": c.paper_value,
-               **main, "paired": paired["measured"], "paired_verdict": paired["verdict"],
-               **{f"paired_{k}": paired[k] for k in (*_NUMBERS, "method")}}
+               **_original_columns(c, main, orig.get(c.key) if orig else None),
+               **{k: v for k, v in main.items() if k != "_est"},
+               "paired": paired["measured"], "paired_verdict": paired["verdict"],
+               **{f"paired_{k}": paired[k] for k in (*_NUMBERS, "method")},
+               **_median_run_columns(ok, c)}
         if c.kind in ("drop", "drop_gap") and mean_convention is not None:
             alt = _one(mean_convention, c, "paper")
             row.update(mean_convention=alt["measured"], mean_convention_verdict=alt["verdict"],
@@ -364,9 +445,12 @@ def evaluate_claims(ok: pd.DataFrame, claims: tuple[Claim, ...] = PAPER_CLAIMS,
                        mean_convention_value=np.nan, mean_convention_ci_low=np.nan,
                        mean_convention_ci_high=np.nan)
         out.append(row)
-    cols = ["key", "claim", "paper", "measured", "verdict", "explanation", "paired",
-            "paired_verdict", "mean_convention", "mean_convention_verdict", "paper_value",
+    cols = ["key", "claim", "paper", "original", "measured", "verdict", "original_verdict",
+            "explanation", "original_explanation", "paired", "paired_verdict", "median_runs",
+            "median_runs_verdict", "mean_convention", "mean_convention_verdict", "paper_value",
+            "original_value", "original_ci_low", "original_ci_high", "original_source",
             "value", "sem", "ci_low", "ci_high", "n_units", "unit_kind", "n_pairs", "method",
             "paired_value", "paired_sem", "paired_ci_low", "paired_ci_high", "paired_method",
-            "mean_convention_value", "mean_convention_ci_low", "mean_convention_ci_high"]
+            "median_runs_value", "mean_convention_value", "mean_convention_ci_low",
+            "mean_convention_ci_high"]
     return pd.DataFrame(out, columns=cols)

@@ -61,8 +61,15 @@ class Table:
     df: pd.DataFrame
     caption: str = ""
     csv: str | None = None
-    verdict_column: str | None = None
+    verdict_column: str | tuple[str, ...] | None = None
     max_rows: int | None = None
+
+    @property
+    def verdict_columns(self) -> tuple[str, ...]:
+        """The columns whose cells are verdicts (coloured / marked)."""
+        if self.verdict_column is None:
+            return ()
+        return (self.verdict_column,) if isinstance(self.verdict_column, str) else self.verdict_column
 
 
 @dataclass

@@ -45,7 +45,7 @@ def _table(t: Table) -> str:
         cells = []
         for c in df.columns:
             v = "" if pd.isna(row[c]) else str(row[c])
-            cls = VERDICT_CLASSES.get(v, "") if c == t.verdict_column else ""
+            cls = VERDICT_CLASSES.get(v, "") if c in t.verdict_columns else ""
             attr = f' class="{cls}"' if cls else ""
             cells.append(f"<td{attr}>{escape(v).replace(chr(10), '<br>')}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")

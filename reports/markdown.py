@@ -33,7 +33,7 @@ def _table(t: Table) -> list[str]:
         cells = []
         for c in df.columns:
             v = _cell(row[c])
-            cells.append(VERDICT_MARKS.get(v, v) if c == t.verdict_column else v)
+            cells.append(VERDICT_MARKS.get(v, v) if c in t.verdict_columns else v)
         lines.append("| " + " | ".join(cells) + " |")
     notes = []
     if t.max_rows is not None and len(t.df) > t.max_rows:

@@ -28,6 +28,9 @@ class Context:
     protocol: dict | None = None
     mean_view: pd.DataFrame | None = None
     all_ok: pd.DataFrame | None = None
+    #: The original code's offline results (reports.reference); None: the file is absent;
+    #: False: not asked for.
+    original_results: pd.DataFrame | None | bool = False
 
 
 def _fmt_table(df: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
@@ -57,21 +60,54 @@ def protocol_text(protocol: dict | None) -> str:
             f"and random controllers act the same in both); 15 min convention: {conv}.")
 
 
+#: What the claims table's columns about the original code's own results mean.
+ORIGINAL_TEXT = (
+    "The original code's offline result is each claim computed from the original repository's "
+    "committed offline evaluation (Demosthen/ActiveRL checkpoints/comparisons/*.pkl, read into "
+    "data/reference/original_results.csv by python -m reports reference; "
+    "docs/reference-results.md names each file) with the paper's measure: φ0 and the "
+    "extremes from extreme_1_117_results.pkl (1 h) and extreme_4_117_results.pkl (15 min), "
+    "5 training runs per agent × 3 repeats, interval over those runs; US-120 from the "
+    "1_117_active_vs_*.pkl files, one median ActiveRL run against one median run of each "
+    "baseline, the interval bootstrapping the configurations. The paper's φ0 percentages "
+    "come from the RLlib evaluation during training instead. 'Verdict against the original's "
+    "offline result' applies the verdict rule to this run's measurement (the paper's way) with "
+    "the original's value in place of the paper's. 'US-120 the original's way' computes the "
+    "original's statistic on this run: the median training run of each algorithm (by its "
+    "mean US-120 reward) against the baseline's median run, per configuration "
+    "100 (R_A − R_B) / |R_B|, the median over configurations.")
+
+
 def headline(ok: pd.DataFrame, w, ctx: Context | None = None) -> list:
     """Section 8 (shown first): the paper's claims against this run's measurements."""
     mean_view = ctx.mean_view if ctx is not None else None
-    t = claims.evaluate_claims(ok, mean_convention=mean_view)
+    original = ctx.original_results if ctx is not None else False
+    t = claims.evaluate_claims(ok, mean_convention=mean_view, reference=original)
     path = w.table("claims", t)
     counts = t["verdict"].value_counts()
     summary = ", ".join(f"{counts[v]} {v}" for v in claims.VERDICTS if v in counts)
-    cols = {"claim": "paper's claim", "paper": "paper value",
-            "measured": "this run, the paper's way (ratio of means)", "verdict": "verdict",
-            "paired": "this run, paired per-episode ratio", "paired_verdict": "paired verdict"}
+    with_original = original is not False
+    cols = {"claim": "paper's claim", "paper": "paper value"}
+    if with_original:
+        cols["original"] = "the original code's offline result"
+    cols.update({"measured": "this run, the paper's way (ratio of means)",
+                 "verdict": "verdict (against the paper's value)"})
+    if with_original:
+        cols["original_verdict"] = "verdict against the original's offline result"
+    cols.update(paired="this run, paired per-episode ratio", paired_verdict="paired verdict")
+    if (t["median_runs"] != "").any():
+        cols.update(median_runs="US-120 the original's way: median run vs median run (this run)",
+                    median_runs_verdict="verdict (median runs)")
     if mean_view is not None and (t["mean_convention"] != "").any():
         cols.update(mean_convention="15 min mean convention (paper's way)",
                     mean_convention_verdict="verdict (mean convention)")
     cols["explanation"] = "explanation (paper's way)"
+    if with_original:
+        cols["original_explanation"] = "explanation (against the original's result)"
     shown = t[list(cols)].rename(columns=cols)
+    verdict_cols = tuple(cols[k] for k in ("verdict", "original_verdict", "paired_verdict",
+                                           "median_runs_verdict", "mean_convention_verdict")
+                         if k in cols)
     return [Heading("Headline: the paper's claims"),
             Paragraph(f"Each quantitative claim of the paper beside the value measured in this "
                       f"run, with its uncertainty. Verdicts: {summary}. A claim holds when the "
@@ -95,7 +131,8 @@ def headline(ok: pd.DataFrame, w, ctx: Context | None = None) -> list:
             Paragraph(protocol_text(ctx.protocol if ctx is not None else None)
                       + (" The Sim2Real claims are also measured under the 15 min mean "
                          "convention, beside." if mean_view is not None else "")),
-            Table(shown, "", path, verdict_column="verdict")]
+            *([Paragraph(ORIGINAL_TEXT)] if with_original else []),
+            Table(shown, "", path, verdict_column=verdict_cols)]
 
 
 def training(ok: pd.DataFrame, ctx: Context, w) -> list:
