@@ -348,7 +348,11 @@ def _original_columns(c: Claim, main: dict, orig: dict | None) -> dict:
         return {**base, "original": "n/a: " + orig["why"], "original_verdict": NOT_MEASURABLE,
                 "original_explanation": orig["why"]}
     base.update(original_ci_low=est.ci_low, original_ci_high=est.ci_high)
-    text = f"{_measured_text(c, est).replace(est.unit_kind, 'original ' + est.unit_kind)} ({src})"
+    text = f"{_measured_text(c, est).replace('training seed', 'original training run')} ({src})"
+    alt = orig.get("alternate")
+    if alt is not None:
+        text += (f"; with the later DR and RPLR runs ({original_claims.ALTERNATE_1H}): "
+                 f"{_fmt(alt.value, c.unit, _signed(c))}")
     ours = main.get("_est")
     v, why = verdict(est.value, ours, c.unit, _signed(c))
     why = why.replace("the paper's", "the original's")

@@ -38,6 +38,11 @@ PRIMARY_FILES: dict[str, str] = {
     "us120/rbc": "1_117_active_vs_rbc_actrepeat_experiment.pkl",
     "us120/random": "1_117_active_vs_random_actrepeat_experiment.pkl",
 }
+#: The same 1 h design re-evaluated later (``_actrepeat_experiment``): identical rows for every
+#: agent but DR and RPLR, whose runs are others. Claims on DR or RPLR show its value too.
+ALTERNATE_1H = "extreme_1_117_results_actrepeat_experiment.pkl"
+#: Agents whose runs differ between :data:`PRIMARY_FILES` and :data:`ALTERNATE_1H`.
+ALTERNATE_AGENTS = frozenset({"dr", "rplr"})
 #: Why a claim kind cannot be computed from the original's offline results.
 NOT_IN_REFERENCE: dict[str, str] = {
     "reduction": "The original's offline pickles hold the mean reward only (columns rew, x, y, "
@@ -136,7 +141,8 @@ def measure_on_reference(ref: pd.DataFrame | None, claims, measure_paper) -> dic
     -------
     dict
         Claim key → ``estimate`` (Estimate or None), ``value`` (the count for ``wins_all``),
-        ``text`` (a count's text), ``why`` (why it is missing, or a note), ``source``.
+        ``text`` (a count's text), ``why`` (why it is missing, or a note), ``source``, and
+        ``alternate`` (the estimate on :data:`ALTERNATE_1H` for DR / RPLR claims, or None).
     """
     out: dict[str, dict] = {}
     for c in claims:
@@ -163,8 +169,21 @@ def measure_on_reference(ref: pd.DataFrame | None, claims, measure_paper) -> dic
         est = measure_paper(c, rows)
         out[c.key] = {"estimate": est, "value": est.value if est else np.nan,
                       "why": "" if est else "Nothing to compare in the original's files.",
-                      "source": ", ".join(files)}
+                      "source": ", ".join(files), "alternate": _alternate(ref, c, measure_paper)}
     return out
+
+
+def _alternate(ref: pd.DataFrame, claim, measure_paper):
+    """The claim on :data:`ALTERNATE_1H` when it involves DR or RPLR at 1 h, else None."""
+    if claim.scope == "us120" or claim.kind in ("drop", "drop_gap"):
+        return None
+    if not ({claim.a, claim.b} & ALTERNATE_AGENTS):
+        return None
+    rows = _scope(as_episodes(ref, [ALTERNATE_1H]), claim)
+    need = [claim.a] + ([claim.b] if claim.b else [])
+    if any(not stats.has(rows, x) for x in need):
+        return None
+    return measure_paper(claim, rows)
 
 
 # -- US-120 the original's way on this run -----------------------------------------------

@@ -267,6 +267,19 @@ def test_original_verdict_holds_when_this_run_matches_the_original():
     assert row["original_verdict"] == claims.HOLDS
 
 
+def test_dr_and_rplr_claims_also_show_the_later_runs():
+    f, alt = original_claims.PRIMARY_FILES["handcrafted/1h"], original_claims.ALTERNATE_1H
+    ref = pd.DataFrame(_ref_rows("vanilla", f, {0: -0.40, 1: -0.40})
+                       + _ref_rows("dr", f, {0: -0.38, 1: -0.38})
+                       + _ref_rows("vanilla", alt, {0: -0.40, 1: -0.40})
+                       + _ref_rows("dr", alt, {0: -0.44, 1: -0.44}))
+    ours = _ours({0: -0.40, 1: -0.41}, {0: -0.44, 1: -0.43}, "vanilla", "dr")
+    row = claims.evaluate_claims(ours, claims=(_claim("vanilla_vs_dr_phi0"),),
+                                 reference=ref).iloc[0]
+    assert row["original_value"] == pytest.approx(100 * (-0.40 + 0.38) / 0.38)
+    assert f"later DR and RPLR runs ({alt}): +9.1 %" in row["original"]
+
+
 def test_original_column_says_why_when_it_cannot_be_computed():
     ours = _ours({0: -0.39, 1: -0.38}, {0: -0.4, 1: -0.4})
     f = original_claims.PRIMARY_FILES["handcrafted/1h"]
