@@ -341,7 +341,9 @@ def _original_columns(c: Claim, main: dict, orig: dict | None) -> dict:
                     "original_explanation": orig["why"]}
         # The claim is a count of all 120: against the original's count, this run's verdict is
         # the count's own rule; the explanation says what the original measured.
-        return {**base, "original": f"{orig['text']} ({src})",
+        n_files = len([f for f in src.split(", ") if f])
+        return {**base, "original": f"{orig['text']} (1_117_active_vs_*.pkl, {n_files} baselines' "
+                                    "median runs)",
                 "original_verdict": main["verdict"],
                 "original_explanation": orig["why"] + " This run: " + main["explanation"]}
     if est is None:

@@ -76,6 +76,7 @@ CASES = [
     ("evaluation", "run --agents rbc --fidelity 30min --out OUT", ["--fidelity", "'30min'"]),
     ("evaluation", "summary NOPE", ["NOPE"]),
     ("reports", "build NOPE --out OUT", ["NOPE", "not found"]),
+    ("reports", "reference --from NOPE --out OUT", ["NOPE", "no such directory"]),
 ]
 
 

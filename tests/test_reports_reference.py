@@ -313,3 +313,25 @@ def test_us120_the_originals_way_takes_the_median_runs():
     row = claims.evaluate_claims(ok, claims=(_claim("us120_activerl_vs_rbc"),)).iloc[0]
     assert row["median_runs_value"] == pytest.approx(est.value)
     assert "activerl_s1" in row["median_runs"] and row["median_runs_verdict"] in claims.VERDICTS
+
+
+def test_wins_all_counts_the_originals_median_runs_and_names_missing_baselines():
+    rows = []
+    for b, base in (("vanilla", -0.35), ("rbc", -0.44)):
+        f = original_claims.PRIMARY_FILES[f"us120/{b}"]
+        for i in range(120):
+            a = -0.33 if i != 7 or b != "rbc" else -0.45  # one loss against the RBC
+            for agent, r in (("activerl", a), (b, base)):
+                rows.append({"variant": "us120-median-runs", "source_file": f,
+                             "original_tag": f"median_{agent}", "agent": agent,
+                             "scenario_set": "us120", "environment": i,
+                             "scenario": f"us120_{i:03d}", "fidelity": "1h",
+                             "checkpoint_step": 117, "block": 0, "seed": 0, "run_id": "",
+                             "repeat": 0, "reward": r, "commit": "c" * 40})
+    ref = pd.DataFrame(rows)
+    ours = _ours({0: -0.39}, {0: -0.4}, "activerl", "vanilla")
+    row = claims.evaluate_claims(ours, claims=(_claim("us120_activerl_wins_all"),),
+                                 reference=ref).iloc[0]
+    assert row["original_value"] == 119
+    assert row["original"].startswith("119 of 120")
+    assert "without DR, RPLR, Random" in row["original_explanation"]
