@@ -172,6 +172,8 @@ class RoundDriver:
     calendar_fn : start day -> (month, day, hour, day_of_week) of the window's first
         observation, written into s0's calendar entries (None: keep base_obs').
     score_function : PLR score kind.
+    anchor_level_fn : start day -> φ0 the ascent starts from, when it is not the base
+        level (``TrainConfig.anchor="first-observation"``); None: ``base_level_fn``.
 
     :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
     the ``on_round_end`` of its round callbacks (:mod:`training.runs.callbacks`).
@@ -181,8 +183,10 @@ class RoundDriver:
                  base_obs: np.ndarray, base_config: np.ndarray, episode_days: int | None,
                  base_level_fn: Callable[[int], np.ndarray],
                  calendar_fn: Callable[[int], tuple[float, ...]] | None = None,
-                 score_function: str = "value_loss") -> None:
+                 score_function: str = "value_loss",
+                 anchor_level_fn: Callable[[int], np.ndarray] | None = None) -> None:
         self.curriculum, self.normalizer, self.seed = curriculum, normalizer, int(seed)
+        self.anchor_level_fn = anchor_level_fn
         self.base_obs = np.asarray(base_obs, np.float32)
         self.base_config = np.asarray(base_config, float)
         self.episode_days = episode_days
@@ -199,7 +203,8 @@ class RoundDriver:
         """Normalised s0 = [φ0, s̄0] of the episode's window."""
         day = self.start_day(episode)
         s0 = self.base_obs.copy()
-        s0[list(self.normalizer.weather_index)] = np.asarray(self.base_level_fn(day), np.float32)
+        phi0 = (self.anchor_level_fn or self.base_level_fn)(day)
+        s0[list(self.normalizer.weather_index)] = np.asarray(phi0, np.float32)
         if self.calendar_fn is not None and self.episode_days is not None:
             names = self.normalizer.names
             for name, value in zip(("month", "day", "hour", "day_of_week"), self.calendar_fn(day), strict=False):

@@ -340,6 +340,9 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--label", default="",
                    help="a variant (e.g. gamma0.005 with -- --ascent-gamma 0.005): runs OUT/<algo>-<label>-s<seed>, "
                         "reported as algorithm <algo>-<label>")
+    p.add_argument("--anchor", choices=("base", "first-observation"), default="base",
+                   help="where the ascent starts (`training train --anchor`); first-observation, the "
+                        "original code's, is an ablation: without --label the runs are labelled firstobs")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("train_args", nargs="*", help="extra arguments for `python -m training train` (after --)")
@@ -352,10 +355,22 @@ def _cmd_sweep(args) -> int:
         extra += ["--episode-days", str(args.episode_days)]
     if args.stop_after_episodes:
         extra += ["--stop-after-episodes", str(args.stop_after_episodes)]
+    label = args.label
+    if args.anchor != "base":
+        from training.runs.train_run import ANCHOR_LABEL, ASCENT_ALGOS
+        from weatherfit.cli_args import refuse
+
+        other = [a for a in args.algos if a not in ASCENT_ALGOS]
+        if other:
+            return refuse("python -m training sweep", f"--anchor {args.anchor} changes only where the "
+                          f"uncertainty ascent starts ({', '.join(ASCENT_ALGOS)}); drop {', '.join(other)} "
+                          "from --algos")
+        extra += ["--anchor", args.anchor]
+        label = label or ANCHOR_LABEL  # the run folders carry the label the runs get
     t0 = time.perf_counter()
     table = sweep(args.algos, args.seeds, args.timesteps, args.out, train_args=extra, executor=args.executor,
                   workers=args.workers, address=args.address, quiet=args.quiet,
-                  run_timeout=args.run_timeout, label=args.label)
+                  run_timeout=args.run_timeout, label=label)
     print(table.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     print(f"sweep wall time {time.perf_counter() - t0:.0f} s; logs in {args.out}/<run>/{LOG_NAME}")
     failed = table[(table["rc"] != 0) | (table["status"] == "failed") | table["note"].str.startswith("timeout")]

@@ -16,7 +16,7 @@ from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, no
                                  positive_float, positive_int, seed_int)
 from training.learning.plr import SCORE_FUNCTIONS
 from training.runs.eval_curve import CURVE_SETS
-from training.runs.train_run import PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
+from training.runs.train_run import ANCHOR_LABEL, ANCHORS, PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
 
 
 def _optional_float(text: str) -> float | None:
@@ -71,6 +71,11 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--label", default="",
                    help="variant label, e.g. gamma0.005 for an ablation; evaluation reports the run as "
                         "<algo>-<label> (default: none)")
+    p.add_argument("--anchor", choices=ANCHORS, default=TrainConfig.anchor,
+                   help="where the uncertainty ascent starts (activerl, activeplr): base, the clean base "
+                        "weather (default), or first-observation, the original code's: the weather of a "
+                        "real first observation, noise included (an ablation; labelled "
+                        f"{ANCHOR_LABEL} unless --label is given)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.runs.train_run.PPOConfig)")
     d = PPOConfig()
@@ -124,7 +129,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         n_envs=args.n_envs, building=args.building, eval_every=args.eval_every,
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
-        torch_threads=args.torch_threads, label=args.label,
+        torch_threads=args.torch_threads, label=args.label, anchor=args.anchor,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
                       ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,

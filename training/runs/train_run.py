@@ -74,6 +74,19 @@ INITIAL_DIR = "initial"
 #: is the end of the warm-up, before the noise matters).
 BASE_RESET_SEED = 0
 BASE_RESET_TRIES = 5
+#: Where the uncertainty ascent starts (``TrainConfig.anchor``): ``base``, the clean base
+#: weather at the window's first hour (μ = 0 until the ascent moves); ``first-observation``,
+#: the original code's: the weather of a real first observation of the base environment
+#: (after the warm-up, with that episode's OU noise), so an ascent that does not move still
+#: trains on a per-run offset μ (docs/environment.md, "Curriculum behaviours of the original").
+ANCHORS: tuple[str, ...] = ("base", "first-observation")
+#: The label a ``first-observation`` run gets when none is given (it is an ablation).
+ANCHOR_LABEL = "firstobs"
+#: SeedSequence stream of the base episode's reset seed under ``anchor="first-observation"``
+#: (one noise draw per run seed, as each run of the original drew its own).
+ANCHOR_SEED_STREAM = 0xA4C0
+#: The algorithms whose levels start from the anchor (the others never run the ascent).
+ASCENT_ALGOS: tuple[str, ...] = ("activerl", "activeplr")
 
 __all__ = ["LEGACY_LEVEL_COLUMNS", "LEVEL_COLUMNS", "PPOConfig", "PolicyConfig", "TrainConfig", "train"]
 
@@ -189,6 +202,10 @@ class TrainConfig:
     label : names a variant of ``algo`` (e.g. ``"gamma0.005"`` for an ablation of the
         ascent's γ): evaluation reports the run as algorithm ``<algo>-<label>``, apart
         from ``algo``'s own runs; empty (default) for the algorithm as specified.
+    anchor : the ascent's starting point s0 (:data:`ANCHORS`): ``"base"`` (default, and
+        every run.json without the field) or ``"first-observation"`` (the original code's;
+        ActiveRL and ActivePLR only; an ablation: without a label the run is labelled
+        :data:`ANCHOR_LABEL`).
     torch_threads : torch intra-op threads of the PPO update (fixed so results are
         reproducible). Default 1: on this shared 2-core machine a second thread made one
         epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
@@ -210,6 +227,7 @@ class TrainConfig:
     checkpoint_every: int = 10
     torch_threads: int = 1
     label: str = ""
+    anchor: str = "base"
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -232,6 +250,13 @@ class TrainConfig:
                              f"and algorithm names), got {self.label!r}")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError("--eval-every and --checkpoint-every must be >= 0")
+        if self.anchor not in ANCHORS:
+            raise ValueError(f"--anchor must be one of {ANCHORS}, got {self.anchor!r}")
+        if self.anchor != "base":
+            if self.algo not in ASCENT_ALGOS:
+                raise ValueError(f"--anchor {self.anchor} changes only where the uncertainty ascent "
+                                 f"starts ({', '.join(ASCENT_ALGOS)}); {self.algo} runs no ascent")
+            self.label = self.label or ANCHOR_LABEL
         self.curriculum = self.curriculum.resolved(self.algo)
         self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
         self.eval_sets = tuple(self.eval_sets)
@@ -334,14 +359,47 @@ def _calendar_fn(base_day_of_week: float) -> Callable[[int], tuple[float, ...]]:
     return fn
 
 
-def _base_reset(env: gym.Env) -> tuple[np.ndarray, dict[str, Any]]:
+def base_reset_seed(cfg: TrainConfig) -> int:
+    """Reset seed of the base episode whose first observation gives s0.
+
+    ``anchor="base"``: :data:`BASE_RESET_SEED` for every run (its weather is replaced by the
+    clean base weather, so the noise does not matter). ``"first-observation"``: one seed per
+    run seed, so each run starts its ascents from its own noisy first observation, as each
+    run of the original did.
+    """
+    if cfg.anchor == "base":
+        return BASE_RESET_SEED
+    ss = np.random.SeedSequence([int(cfg.seed), ANCHOR_SEED_STREAM])
+    return int(ss.generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def _anchor_level_fn(anchor: str, base: BaseEpisode, normalizer: ObservationNormalizer,
+                     base_level_fn: Callable[[int], np.ndarray]) -> Callable[[int], np.ndarray] | None:
+    """Start day -> the ascent's φ0 under ``anchor`` (None for "base": the base level itself).
+
+    "first-observation": the weather of the base episode's real first observation (Jan 1),
+    i.e. the base level of day 1 plus that observation's offset from it; a window starting on
+    another day gets the same offset on its own base level (for full years, exactly the
+    observation's weather).
+    """
+    if anchor == "base":
+        return None
+    offset = normalizer.phi(base.obs).astype(float) - np.asarray(base_level_fn(1), float)
+
+    def fn(day: int) -> np.ndarray:
+        return np.clip(np.asarray(base_level_fn(day), float) + offset, 0.0, 1.0)
+
+    return fn
+
+
+def _base_reset(env: gym.Env, seed: int = BASE_RESET_SEED) -> tuple[np.ndarray, dict[str, Any]]:
     """The base environment's first observation (Jan 1); retried on EnergyPlus failures."""
     from training.env.simulation import EnergyPlusError
 
     errors = []
     for k in range(BASE_RESET_TRIES):
         try:
-            return env.reset(seed=BASE_RESET_SEED + k, options={"start_day": 1})
+            return env.reset(seed=seed + k, options={"start_day": 1})
         except EnergyPlusError as exc:
             errors.append(str(exc).splitlines()[0])
     raise RuntimeError(f"the base environment failed to start {BASE_RESET_TRIES} times: {errors}")
@@ -481,7 +539,8 @@ class BaseEpisode:
     day_of_week: float
 
 
-def _base_episode(eval_env: NormalizeObservation, run_json: Path | None) -> BaseEpisode:
+def _base_episode(eval_env: NormalizeObservation, run_json: Path | None,
+                  reset_seed: int = BASE_RESET_SEED) -> BaseEpisode:
     """Play the base episode's warm-up in ``eval_env``, or read it back from ``run_json`` (resume)."""
     normalizer: ObservationNormalizer = eval_env.normalizer
     if run_json is not None:
@@ -491,7 +550,7 @@ def _base_episode(eval_env: NormalizeObservation, run_json: Path | None) -> Base
         base_level = np.asarray(info_run["base_level"], float)
         weather_path = Path(info_run["weather"]["path"])
     else:
-        base_obs, base_info = _base_reset(eval_env)
+        base_obs, base_info = _base_reset(eval_env, reset_seed)
         eval_env.close()  # its warm-up is all the base episode needs
         base_config = np.asarray(base_info["config"], float)
         base_level = np.asarray(base_info["level"], float)
@@ -535,13 +594,17 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
                             "eval_seed": cfg.eval_seed,
                             "eval_start_day": cfg.eval_start_day,
                             "checkpoint_every": cfg.checkpoint_every,
-                            "torch_threads": cfg.torch_threads}),
+                            "torch_threads": cfg.torch_threads, "anchor": cfg.anchor}),
         "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
                           for k, v in _policy_kwargs(cfg).items()},
         "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
         "action_space": {"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
         "normalizer": normalizer.to_dict(), "base_observation": base.obs.tolist(),
         "base_config": base.config.tolist(), "base_level": base.level.tolist(),
+        # The ascent's φ0 on day 1 and the base episode's reset seed that produced it.
+        "anchor": {"mode": cfg.anchor, "base_reset_seed": base_reset_seed(cfg),
+                   "phi0": (normalizer.phi(base.obs).astype(float) if cfg.anchor != "base"
+                            else np.clip(base.level, 0.0, 1.0)).tolist()},
         "weather": {"path": str(base.weather_path),
                     "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
         "scenarios": [sc.name for sc in scenarios],
@@ -588,7 +651,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     # The evaluation env (main process) also plays the base episode that gives s0.
     eval_env = NormalizeObservation(factory(**kwargs))
     ckpt = latest_checkpoint(out) if resume else None
-    base = _base_episode(eval_env, run_json if ckpt is not None else None)
+    base = _base_episode(eval_env, run_json if ckpt is not None else None, base_reset_seed(cfg))
     if scenarios is None:
         scenarios = curve_scenarios(cfg.eval_sets) if cfg.eval_every else []
 
@@ -598,7 +661,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         base_level_fn = (_window_level_fn(base.config, base.weather_path) if cfg.episode_days
                          else (lambda day: base.level))
     driver = RoundDriver(curriculum, eval_env.normalizer, cfg.seed, base.obs, base.config, cfg.episode_days,
-                         base_level_fn, _calendar_fn(base.day_of_week), cfg.curriculum.score_function)
+                         base_level_fn, _calendar_fn(base.day_of_week), cfg.curriculum.score_function,
+                         anchor_level_fn=_anchor_level_fn(cfg.anchor, base, eval_env.normalizer, base_level_fn))
     model = _build_model(cfg, env, driver)
     model.update_threads = cfg.torch_threads  # the update only; acting uses one thread
     run_state, csv_rows = _restore(model, curriculum, ckpt) if resume else (dict(FRESH_RUN_STATE), None)
