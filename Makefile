@@ -70,8 +70,9 @@ zoo:
 #  2. the same with the original's stochastic actions (trained runs only: the RBC and random
 #     controllers act the same in both modes, the report takes theirs from step 1);
 #  3. the runs' untrained policies (RUN/initial) on phi0 at 1 h, eval seeds 0 1 2,
-#     deterministic: the report's learning proof (the final policies and the baselines
-#     played the same episodes in step 1);
+#     deterministic (the policy mean: a fixed thermostat), then with sampled actions (as the
+#     original's untrained agent acted): the report's learning proof in both action modes
+#     (the final policies and the baselines played the same episodes in steps 1 and 2);
 #  4. US-120 at 1 h, eval seed 0, every agent;
 #  5. US-120 with each station's real EPW at 1 h, eval seed 0: vanilla, ActivePLR, ActiveRL,
 #     RBC and random (the OU surrogate against real weather).
@@ -99,6 +100,7 @@ evaluate-zoo:
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
 	$(if $(INITIAL_RUNS),$(ZOO_EVAL) --agents $(INITIAL_RUNS) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(NEXT_STEP_ON_FAILED),@echo "make evaluate-zoo: no RUN/initial under ZOO_OUT=$(ZOO_OUT): the report will have no learning proof")
+	$(if $(INITIAL_RUNS),$(ZOO_EVAL) --agents $(INITIAL_RUNS) --scenarios phi0 --fidelity 1h --seeds 0 1 2 --actions stochastic $(NEXT_STEP_ON_FAILED),)
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real $(NEXT_STEP_ON_FAILED)
 	$(PY) -m evaluation summary $(ZOO_RESULTS) --check

@@ -5,11 +5,15 @@ runs/learning`` reads the evaluation results of the trained runs, their untraine
 (``RUN/initial``, evaluated as agents ``<name>-initial``) and the RBC / random controllers on
 the same episodes, and writes into ``--out``:
 
-- ``learning_proof.csv``: one row per (comparison, training seed) — the run's reward per hour
-  averaged over the paired episodes (scenario x fidelity x evaluation seed), the other agent's
-  on the same episodes, and their difference — plus one ``mean`` row per comparison with the
-  mean difference over training seeds, its SEM and the 95 % t interval (n - 1 degrees of
-  freedom) and whether that interval excludes 0;
+- ``learning_proof.csv``: one row per (action mode, comparison, training seed) — the run's
+  reward per hour averaged over the paired episodes (scenario x fidelity x evaluation seed),
+  the other agent's on the same episodes, and their difference — plus one ``mean`` row per
+  comparison with the mean difference over training seeds, its SEM and the 95 % t interval
+  (n - 1 degrees of freedom) and whether that interval excludes 0. Each action mode in which
+  the untrained policies were evaluated gets its rows: ``deterministic`` (the policy mean: an
+  untrained policy is then a fixed thermostat) and ``stochastic`` (sampled actions, as the
+  original's untrained agent acted); the trained run is compared in the same mode, the RBC and
+  random (which act the same in both) on the same episodes;
 - ``learning_curve.csv`` / ``learning_curve.png``: the runs' own training curves
   (``eval_curve.csv``: reward per hour on the curve's scenarios against timesteps) with the
   baselines' evaluated rewards as horizontal lines;
@@ -34,6 +38,8 @@ from weatherfit.provenance import INITIAL_SUFFIX, read_run, run_json_path
 
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")
+#: Action modes of the proof, in the order shown (evaluation.schema ``actions``).
+PROOF_ACTION_MODES: tuple[str, ...] = ("deterministic", "stochastic")
 PROOF_CSV = "learning_proof.csv"
 CURVE_CSV = "learning_curve.csv"
 CURVE_PNG = "learning_curve.png"
@@ -59,7 +65,53 @@ def _episode_means(df: pd.DataFrame, agent: str, metric: str) -> pd.Series:
     return rows.set_index(list(PAIR_COLUMNS))[metric]
 
 
-def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") -> pd.DataFrame:
+def _actions(df: pd.DataFrame) -> pd.Series:
+    """The episodes' action mode (results from before the column: deterministic)."""
+    if "actions" not in df.columns:
+        return pd.Series("deterministic", index=df.index)
+    return df["actions"].fillna("deterministic").astype(str)
+
+
+def in_action_mode(df: pd.DataFrame, actions: str) -> pd.DataFrame:
+    """The episodes of one action mode: the policies' in ``actions``, the baselines' in any.
+
+    The RBC and random controllers act the same in both modes, so their episodes (the mode's
+    own where evaluated, else the other's) are relabelled ``actions`` to pair with the
+    policies'.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Evaluation results.
+    actions : {"deterministic", "stochastic"}
+        The mode.
+
+    Returns
+    -------
+    DataFrame
+        The selected episodes, ``actions`` set to the mode.
+    """
+    if actions not in PROOF_ACTION_MODES:
+        raise ValueError(f"actions must be one of {PROOF_ACTION_MODES}, got {actions!r}")
+    mode = _actions(df)
+    baseline = df["agent"].isin(BASELINES)
+    own = df[~baseline & (mode == actions)]
+    base = df[baseline].assign(_other=(mode[baseline] != actions).astype(int))
+    key = ["agent", *(c for c in PAIR_COLUMNS if c in df.columns and c != "actions")]
+    base = base.sort_values("_other", kind="stable").drop_duplicates(key).drop(columns="_other")
+    return pd.concat([own, base]).assign(actions=actions)
+
+
+def proof_modes(df: pd.DataFrame, runs: list[str]) -> list[str]:
+    """The action modes in which every run's untrained policy has an episode (proof order)."""
+    mode = _actions(df)
+    initial = {f"{r}{INITIAL_SUFFIX}" for r in runs}
+    return [m for m in PROOF_ACTION_MODES
+            if initial <= set(df.loc[(mode == m) & (df["status"] == "ok"), "agent"])]
+
+
+def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean",
+                actions: str | None = None) -> pd.DataFrame:
     """Paired differences of each trained run against its initial policy and the baselines.
 
     Parameters
@@ -71,14 +123,21 @@ def proof_table(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") 
         the agents ``<name>-initial``.
     metric : str
         Column compared (higher is better), reward per hour by default.
+    actions : {"deterministic", "stochastic"}, optional
+        Compare in this action mode only (:func:`in_action_mode`); the rows then carry an
+        ``actions`` column. None: the episodes as given (pairs never mix modes).
 
     Returns
     -------
     DataFrame
-        Tidy rows: comparison, run (or ``mean``), train_seed, n_episodes, value (the run's
-        mean), other (the compared agent's mean over the same episodes), difference, and for
-        the ``mean`` rows sem, ci_low, ci_high, excludes_zero, n_seeds.
+        Tidy rows: [actions,] comparison, run (or ``mean``), train_seed, n_episodes, value (the
+        run's mean), other (the compared agent's mean over the same episodes), difference, and
+        for the ``mean`` rows sem, ci_low, ci_high, excludes_zero, n_seeds.
     """
+    if actions is not None:
+        out = proof_table(in_action_mode(df, actions), runs, metric)
+        out.insert(0, "actions", actions)
+        return out
     rows = []
     seeds = df.drop_duplicates("agent").set_index("agent")["train_seed"]
     for comparison in ("initial", *BASELINES):
@@ -141,21 +200,49 @@ def curve_figure(curves: pd.DataFrame, baselines: dict[str, float], metric_label
     return fig
 
 
+def proof_tables(df: pd.DataFrame, runs: list[str], metric: str = "reward_mean") -> pd.DataFrame:
+    """:func:`proof_table` in every action mode the untrained policies were evaluated in.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Evaluation results.
+    runs : list of str
+        Agent names of the trained runs.
+    metric : str
+        Column compared (higher is better).
+
+    Returns
+    -------
+    DataFrame
+        The modes' tables one after the other (``actions`` first: deterministic, stochastic).
+    """
+    modes = proof_modes(df, runs)
+    if not modes:
+        raise LearningInputError(
+            f"the untrained policies ({', '.join(f'{r}{INITIAL_SUFFIX}' for r in runs)}) have no "
+            "successful episodes in one action mode for all runs: evaluate RUN/initial with "
+            "`python -m evaluation run --agents RUN/initial ...` (and `--actions stochastic`)")
+    return pd.concat([proof_table(df, runs, metric, actions=m) for m in modes], ignore_index=True)
+
+
 def _markdown(table: pd.DataFrame, curves: pd.DataFrame) -> str:
     means = table[table["run"] == "mean"]
-    lines = ["| comparison | trained (mean) | other (mean) | difference ± SEM | 95 % interval | excludes 0 |",
-             "| --- | ---: | ---: | ---: | --- | --- |"]
+    lines = ["Actions: deterministic = the policy mean (an untrained policy is a fixed thermostat); "
+             "stochastic = sampled, as the original's untrained agent acted.", "",
+             "| actions | comparison | trained (mean) | other (mean) | difference ± SEM | 95 % interval | excludes 0 |",
+             "| --- | --- | ---: | ---: | ---: | --- | --- |"]
     for _, r in means.iterrows():
-        lines.append(f"| {r['comparison']} | {r['value']:.4f} | {r['other']:.4f} | "
+        lines.append(f"| {r['actions']} | {r['comparison']} | {r['value']:.4f} | {r['other']:.4f} | "
                      f"{r['difference']:+.4f} ± {r['sem']:.4f} | [{r['ci_low']:+.4f}, {r['ci_high']:+.4f}] | "
                      f"{'yes' if r['excludes_zero'] else 'no'} |")
     per = table[table["run"] != "mean"]
     lines += ["", "Per training seed (reward per hour; difference = trained − other):", "",
-              "| comparison | run | episodes | trained | other | difference |",
-              "| --- | --- | ---: | ---: | ---: | ---: |"]
+              "| actions | comparison | run | episodes | trained | other | difference |",
+              "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
     for _, r in per.iterrows():
-        lines.append(f"| {r['comparison']} | {r['run']} | {int(r['n_episodes'])} | {r['value']:.4f} | "
-                     f"{r['other']:.4f} | {r['difference']:+.4f} |")
+        lines.append(f"| {r['actions']} | {r['comparison']} | {r['run']} | {int(r['n_episodes'])} | "
+                     f"{r['value']:.4f} | {r['other']:.4f} | {r['difference']:+.4f} |")
     last = curves.sort_values("timesteps").groupby("run").tail(1)
     first = curves.sort_values("timesteps").groupby("run").head(1)
     lines += ["", "Training curve (`eval_curve.csv`, reward per hour, eval seed of the run):", "",
@@ -191,7 +278,7 @@ def write_learning_proof(results: str | os.PathLike, run_dirs: list[str | os.Pat
     dirs = [Path(r) for r in run_dirs]
     names = [_run_name(d) for d in dirs]
     df = load_results(results)
-    table = proof_table(df, names, metric)
+    table = proof_tables(df, names, metric)
     curves = curve_table(dirs)
     baselines = {b: float(_episode_means(df, b, metric).mean()) for b in BASELINES}
     out = Path(out)

@@ -141,8 +141,10 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
 
 
 #: The learning proof's episodes: the training curve's own setting (the base weather, the
-#: training fidelity, the policy mean), so the untrained policy is compared like for like.
-PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "actions": "deterministic", "weather": "ou"}
+#: training fidelity), so the untrained policy is compared like for like; in each action mode
+#: the untrained policies were evaluated in (``reports.learning.PROOF_ACTION_MODES``: the
+#: policy mean, and sampled actions as the original's untrained agent acted).
+PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "weather": "ou"}
 
 
 def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
@@ -152,15 +154,34 @@ def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
     return df[keep & df["episode_days"].isna()]
 
 
+def _learned_sentence(means: pd.DataFrame, missing: list[str]) -> str:
+    """The proof's verdict, one sentence per action mode (in the table's order)."""
+    heads = {"deterministic": "Learned (beats its untrained policy, the RBC and random, each 95 % "
+                              "interval above 0)",
+             "stochastic": "With sampled actions (as the original's untrained agent acted), learned"}
+    sentences = []
+    for actions, g in means.groupby("actions", sort=False):
+        learned = [algo for algo, a in g.groupby("algo", sort=False)
+                   if bool((a["excludes_zero"] & (a["difference"] > 0)).all())]
+        rest = [algo_label(a) for a in algo_order(g["algo"].unique()) if a not in learned]
+        sentences.append(f"{heads.get(str(actions), f'With {actions} actions, learned')}: "
+                         f"{', '.join(algo_label(a) for a in learned) or 'none'}"
+                         + (f"; not: {', '.join(rest)}" if rest else "")
+                         + (f"; untrained policy not evaluated: {', '.join(missing)}"
+                            if missing and not sentences else "") + ".")
+    return " ".join(sentences)
+
+
 def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     """Each algorithm's final policies against their untrained ones, the RBC and random.
 
     ``episodes``: the trained agents' and baselines' episodes (every action mode);
-    ``initial``: the untrained policies' (``RUN/initial``). Per algorithm,
-    :func:`reports.learning.proof_table` over its training seeds on full-year φ0 episodes at
-    1 h with deterministic actions.
+    ``initial``: the untrained policies' (``RUN/initial``). Per algorithm and per action mode
+    its untrained policies were evaluated in, :func:`reports.learning.proof_table` over its
+    training seeds on full-year φ0 episodes at 1 h (deterministic: the policy mean; stochastic:
+    sampled actions, the trained run's sampled episodes against the untrained policy's).
     """
-    from reports.learning import LearningInputError, proof_table
+    from reports.learning import LearningInputError, proof_modes, proof_table
     from weatherfit.provenance import INITIAL_SUFFIX
 
     blocks: list = [Heading("Learning proof")]
@@ -168,9 +189,9 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     if init.empty:
         return blocks + [Paragraph(
             "Not available: no episodes of the runs' untrained policies (RUN/initial, agents "
-            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h with deterministic actions; evaluate them with "
+            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h; evaluate them with "
             "`python -m evaluation run --agents RUN/initial ... --scenarios phi0 --fidelity 1h` "
-            "(a step of `make evaluate-zoo`).")]
+            "and again with `--actions stochastic` (steps of `make evaluate-zoo`).")]
     df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
     have = set(init["agent"])
     trained = df[df["train_seed"].notna() & ~df["agent"].isin(have)]
@@ -182,36 +203,35 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
             missing.append(algo_label(algo))
             continue
         try:
-            t = proof_table(df, runs)
-        except LearningInputError as exc:
+            t = pd.concat([proof_table(df, runs, actions=m) for m in proof_modes(df, runs)])
+        except (LearningInputError, ValueError) as exc:  # ValueError: no mode at all
             return blocks + [Paragraph(f"Not available: {exc}.")]
         t.insert(0, "algo", algo)
         tables_.append(t)
     if not tables_:
         return blocks + [Paragraph("Not available: no trained agent's untrained policy was evaluated.")]
     table = pd.concat(tables_, ignore_index=True)
+    # One action mode after the other (deterministic first), algorithms in their order.
+    table = table.sort_values("actions", key=lambda a: a.map({"deterministic": 0}).fillna(1),
+                              kind="stable").reset_index(drop=True)
     csv = w.table("learning_proof", table)
     means = table[table["run"] == "mean"].copy()
     shown = pd.DataFrame({
-        "algo": means["algo"], "comparison": means["comparison"],
+        "actions": means["actions"], "algo": means["algo"], "comparison": means["comparison"],
         "trained": means["value"], "other": means["other"], "difference": means["difference"],
         "95 % interval": [f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(means["ci_low"], means["ci_high"],
                                                                    strict=True)],
         "excludes 0": means["excludes_zero"].map({True: "yes", False: "no"}),
         "seeds": means["n_seeds"].astype(int)})
-    learned = [algo for algo, g in means.groupby("algo", sort=False)
-               if bool((g["excludes_zero"] & (g["difference"] > 0)).all())]
-    verdict = (f"Learned (beats its untrained policy, the RBC and random, each 95 % interval above 0): "
-               f"{', '.join(algo_label(a) for a in learned) or 'none'}"
-               + (f"; not: {', '.join(algo_label(a) for a in algo_order(means['algo']) if a not in learned)}"
-                  if len(learned) < means["algo"].nunique() else "")
-               + (f"; untrained policy not evaluated: {', '.join(missing)}" if missing else "") + ".")
-    blocks.append(Paragraph(verdict))
+    blocks.append(Paragraph(_learned_sentence(means, missing)))
     blocks.append(Table(_fmt_table(shown), "Final policy against its own untrained policy (saved "
                         "before the first update), the RBC and the random controller: reward per "
-                        "hour on full-year φ0 episodes at 1 h, deterministic actions, the same "
-                        "episodes (evaluation seeds) for both; difference averaged per training "
-                        "seed, 95 % t interval over training seeds.", csv))
+                        "hour on full-year φ0 episodes at 1 h, the same episodes (evaluation seeds) "
+                        "for both, in each action mode the untrained policies were evaluated in "
+                        "(deterministic: the policy mean, so the untrained policy is a fixed "
+                        "thermostat; stochastic: sampled actions, as the original's untrained agent "
+                        "acted; the RBC and random act the same in both); difference averaged per "
+                        "training seed, 95 % t interval over training seeds.", csv))
     return blocks
 
 

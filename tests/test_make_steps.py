@@ -56,11 +56,11 @@ def _make(target, fake_py, tmp_path, *make_vars, **rc):
 
 def test_evaluate_zoo_goes_on_past_failed_episodes_and_ends_failed(fake_py, tmp_path):
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path)
-    assert rc == 0 and len(calls) == 8 and calls[-1].endswith("--check")
-    assert sum("evaluation run" in c for c in calls) == 7
-    # every step ends 1 (some episodes failed): all seven still run, the check decides
+    assert rc == 0 and len(calls) == 9 and calls[-1].endswith("--check")
+    assert sum("evaluation run" in c for c in calls) == 8
+    # every step ends 1 (some episodes failed): all eight still run, the check decides
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=1, FAKE_RC_SUMMARY=1)
-    assert rc != 0 and len(calls) == 8 and "--weather real" in calls[6]
+    assert rc != 0 and len(calls) == 9 and "--weather real" in calls[7]
     # bad input (2) stops at the first step
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path, FAKE_RC_RUN=2)
     assert rc != 0 and len(calls) == 1
@@ -73,7 +73,7 @@ def test_evaluate_zoo_and_milestone_play_full_years_unless_eval_days_is_given(fa
         assert rc == 0 and runs and not any("--episode-days" in c for c in runs), (target, runs)
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path, "EVAL_DAYS=1")
     runs = [c for c in calls if "evaluation run" in c]
-    assert rc == 0 and len(runs) == 7 and all(" --episode-days 1 " in f"{c} " for c in runs)
+    assert rc == 0 and len(runs) == 8 and all(" --episode-days 1 " in f"{c} " for c in runs)
 
 
 def _agents(call):
@@ -108,10 +108,12 @@ def test_evaluate_zoo_plays_the_untrained_policies_on_phi0_for_the_learning_proo
     script, runs = fake_py
     rc, calls = _make("evaluate-zoo", fake_py, tmp_path)
     initial = [c for c in calls if "/initial" in c]
-    assert rc == 0 and len(initial) == 1
-    agents = initial[0].split("--agents", 1)[1].split(" --")[0].split()
-    assert sorted(agents) == sorted([str(runs / "dr-s0" / "initial"), str(runs / "vanilla-s0" / "initial")])
-    assert " --scenarios phi0 --fidelity 1h --seeds 0 1 2" in initial[0] and "--actions" not in initial[0]
+    assert rc == 0 and len(initial) == 2  # the policy mean, then sampled actions (the original's)
+    for call in initial:
+        agents = call.split("--agents", 1)[1].split(" --")[0].split()
+        assert sorted(agents) == sorted([str(runs / "dr-s0" / "initial"), str(runs / "vanilla-s0" / "initial")])
+        assert " --scenarios phi0 --fidelity 1h --seeds 0 1 2" in call
+    assert "--actions" not in initial[0] and initial[1].rstrip().endswith("--actions stochastic")
     # no RUN/initial at all: the step says so and the others run
     for name in ("vanilla-s0", "dr-s0"):
         (runs / name / "initial" / "run.json").unlink()

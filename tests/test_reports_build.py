@@ -445,3 +445,42 @@ def test_untrained_policies_are_set_apart_by_name_whatever_their_algo():
     assert sorted(initial["agent"].unique()) == [f"vanilla-s{s}-initial" for s in range(3)]
     assert not rest.episodes["agent"].str.endswith("-initial").any()
     assert set(rest.runs) == {"vanilla-s0", "vanilla-s1", "vanilla-s2"}
+
+
+def test_the_learning_proof_shows_the_untrained_policies_sampled_actions_too(tmp_path):
+    """With RUN/initial also evaluated with --actions stochastic (make evaluate-zoo, step 3) the
+    proof has a row block per action mode; the RBC and random pair from their one mode."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    from evaluation.schema import rows_to_table
+    from evaluation.store import episode_key
+
+    repo = Path(__file__).resolve().parents[1]
+    results = tmp_path / "learning"
+    shutil.copytree(repo / "results" / "learning", results)
+    rows = pq.read_table(results / "episodes.parquet").to_pylist()
+    sampled = []
+    for row in rows:
+        if row["train_seed"] is None or row["status"] != "ok":
+            continue
+        # The sampled untrained policy far below its mean (the original's Fig. 3 starts near -0.47).
+        row = {**row, "actions": "stochastic",
+               "reward_mean": row["reward_mean"] - (0.25 if row["agent"].endswith("-initial") else 0.01)}
+        sampled.append({**row, "key": episode_key(row)})
+    pq.write_table(rows_to_table(rows + sampled), results / "episodes.parquet")
+    rep = build_report(results, tmp_path / "out", quiet=True)
+    proof = pd.read_csv(rep.out_dir / "tables" / "learning_proof.csv")
+    assert list(dict.fromkeys(proof["actions"])) == ["deterministic", "stochastic"]
+    means = proof[proof["run"] == "mean"].set_index(["actions", "comparison"])
+    det, sto = means.loc[("deterministic", "vs initial")], means.loc[("stochastic", "vs initial")]
+    assert sto["other"] == pytest.approx(det["other"] - 0.25, abs=1e-9)
+    assert sto["difference"] == pytest.approx(det["difference"] + 0.24, abs=1e-9)
+    # The baselines' (deterministic) episodes pair with the sampled ones.
+    rbc = means.xs("vs rbc", level="comparison")["other"]
+    assert rbc["stochastic"] == pytest.approx(rbc["deterministic"])
+    md = (rep.out_dir / "report.md").read_text().split("## Learning proof", 1)[1].split("\n## ", 1)[0]
+    assert "Learned (beats its untrained policy, the RBC and random, each 95 % interval above 0): Vanilla RL." in md
+    assert "With sampled actions (as the original's untrained agent acted), learned: Vanilla RL." in md
+    assert "stochastic" in md and "deterministic" in md

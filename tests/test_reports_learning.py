@@ -109,3 +109,68 @@ def test_write_learning_proof_returns_the_table(tmp_path):
     path, runs = _results(tmp_path)
     table = write_learning_proof(path, runs, tmp_path / "o")
     assert set(table["comparison"]) == {"vs initial", "vs rbc", "vs random"}
+
+
+#: Sampled actions: the trained runs a little worse than their mean, the untrained policies
+#: much worse (the original's untrained agent sampled its actions).
+TRAINED_STOCH = {0: (-0.17, -0.18, -0.19), 1: (-0.16, -0.17, -0.18), 2: (-0.18, -0.19, -0.20)}
+INITIAL_STOCH = {0: (-0.46, -0.47, -0.48), 1: (-0.45, -0.47, -0.49), 2: (-0.47, -0.47, -0.47)}
+
+
+def _results_both_modes(tmp_path):
+    """The deterministic results plus sampled-action episodes of the runs and their untrained
+    policies; the RBC and random only deterministic (they act the same either way)."""
+    path, runs = _results(tmp_path)
+    rows = pq.read_table(path).to_pylist()
+    for seed in TRAINED:
+        for e in range(3):
+            for agent, algo, value in ((f"vanilla-s{seed}", "vanilla", TRAINED_STOCH[seed][e]),
+                                       (f"vanilla-s{seed}-initial", "vanilla-initial", INITIAL_STOCH[seed][e])):
+                row = _row(agent, algo, seed, e, value)
+                row.update(actions="stochastic", key=f"{agent}-{e}-stochastic")
+                rows.append(row)
+    pq.write_table(rows_to_table(rows), path)
+    return path, runs
+
+
+def test_the_proof_shows_both_action_modes_paired_within_each(tmp_path):
+    import pandas as pd
+
+    from reports.learning import proof_tables
+
+    path, runs = _results_both_modes(tmp_path)
+    table = proof_tables(pd.read_parquet(path), [f"vanilla-s{s}" for s in TRAINED])
+    assert list(dict.fromkeys(table["actions"])) == ["deterministic", "stochastic"]
+    for actions, trained, initial in (("deterministic", TRAINED, INITIAL),
+                                      ("stochastic", TRAINED_STOCH, INITIAL_STOCH)):
+        mode = table[table["actions"] == actions]
+        expected = {"vs initial": [np.mean(trained[s]) - np.mean(initial[s]) for s in TRAINED],
+                    "vs rbc": [np.mean(trained[s]) - np.mean(RBC) for s in TRAINED],
+                    "vs random": [np.mean(trained[s]) - np.mean(RANDOM) for s in TRAINED]}
+        for comparison, diffs in expected.items():
+            per = mode[(mode["comparison"] == comparison) & (mode["run"] != "mean")]
+            np.testing.assert_allclose(per["difference"], diffs, atol=1e-12)
+            assert per["n_episodes"].tolist() == [3, 3, 3]  # the baselines' deterministic episodes
+    # The untrained policy's sampled actions: about -0.47 per hour, as in the original's Fig. 3.
+    stoch_init = table[(table["actions"] == "stochastic") & (table["comparison"] == "vs initial")
+                       & (table["run"] == "mean")].iloc[0]
+    assert stoch_init["other"] == pytest.approx(np.mean([np.mean(v) for v in INITIAL_STOCH.values()]), abs=1e-12)
+    out = tmp_path / "o"
+    write_learning_proof(path, runs, out)
+    md = (out / "learning_proof.md").read_text()
+    assert "| stochastic | vs initial |" in md and "| deterministic | vs initial |" in md
+
+
+def test_a_mode_in_which_not_every_untrained_policy_was_evaluated_is_left_out(tmp_path):
+    import pandas as pd
+
+    from reports.learning import proof_modes, proof_tables
+
+    path, _ = _results_both_modes(tmp_path)
+    df = pd.read_parquet(path)
+    df = df[~((df["agent"] == "vanilla-s2-initial") & (df["actions"] == "stochastic"))]
+    runs = [f"vanilla-s{s}" for s in TRAINED]
+    assert proof_modes(df, runs) == ["deterministic"]
+    assert set(proof_tables(df, runs)["actions"]) == {"deterministic"}
+    with pytest.raises(LearningInputError, match="no successful episodes in one action mode"):
+        proof_tables(df[~df["agent"].str.endswith("-initial")], runs)
