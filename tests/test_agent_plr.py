@@ -61,7 +61,7 @@ def test_trajectory_scores():
 
 
 def test_rplr_flow_new_then_replay_and_robust_flags():
-    s = make_sampler("rplr", seed=0, config=CurriculumConfig(n_plr=2))
+    s = make_sampler("rplr", seed=0, config=CurriculumConfig(n_plr=2, plr_rescore=True))
     first = s.next_levels(1, CTX)
     assert first[0].source == "uniform" and not first[0].update and first[0].episode == 0
     assert not s.round_updates(first)

@@ -79,7 +79,8 @@ def test_each_episode_plays_the_chosen_level_and_gets_its_own_return(tmp_path):
 
 
 def test_plr_scores_go_to_the_level_that_earned_them(tmp_path):
-    out = run(tmp_path, "rplr", 8, seed=1, curriculum=CurriculumConfig(n_plr=3), checkpoint_every=1)
+    out = run(tmp_path, "rplr", 8, seed=1, curriculum=CurriculumConfig(n_plr=3, plr_rescore=True),
+              checkpoint_every=1)
     rows = read_csv(out / "levels.csv")
     state = json.loads((out / "checkpoints/latest/state.json").read_text())["curriculum"]["buffer"]
     assert len(state["levels"]) == 3

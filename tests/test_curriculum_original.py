@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 import fake_building_env as fake
 from training.learning.curricula import CurriculumConfig
@@ -165,3 +166,91 @@ def test_on_the_real_building_the_first_observation_anchor_gives_per_run_offsets
             assert abs(m[v] - mean) < 4 * sd, (v, m)
         offsets.append(m)
     assert offsets[0] != offsets[1]
+
+
+# -- PLR bookkeeping and the variance ---------------------------------------------------
+
+CTX = None  # RPLR's new levels are uniform: no ascent, no context needed
+
+
+def _filled_rplr(**options):
+    from training.learning.curricula import make_sampler
+
+    s = make_sampler("rplr", seed=0, config=CurriculumConfig(n_plr=2, **options))
+    while len(s.buffer) < 2:
+        choice = s.next_levels(1, CTX)
+        s.record(choice, [5.0 + len(s.buffer)])  # 5.0 then 6.0
+    return s
+
+
+def test_without_rescoring_a_replay_keeps_its_levels_first_score():
+    s = _filled_rplr()  # the default: the original's (and Algorithm 1's) bookkeeping
+    assert s.config.plr_rescore is False
+    for _ in range(5):
+        (c,) = s.next_levels(1, CTX)
+        assert c.replayed
+        s.record([c], [100.0 + c.episode])
+        assert s.buffer.scores == [5.0, 6.0]  # unchanged by replays
+        assert s.buffer.last_played[c.buffer_index] == c.episode  # staleness still restarts
+    s = _filled_rplr(plr_rescore=True)
+    (c,) = s.next_levels(1, CTX)
+    s.record([c], [100.0])
+    assert s.buffer.scores[c.buffer_index] == 100.0
+
+
+def test_buffer_index_staleness_is_the_originals_slip():
+    from training.learning.plr import PLRBuffer
+
+    fixed, slip = PLRBuffer(0.5, 0.1, 10), PLRBuffer(0.5, 0.1, 10, staleness="buffer-index")
+    for buf in (fixed, slip):
+        buf.add(np.zeros(5), 1.0, episode=0)
+        buf.add(np.ones(5), 1.0, episode=40)  # entered at episode 40 as the buffer's second level
+    assert fixed.last_played == [0, 40] and slip.last_played == [0, 1]
+    # At episode 41 the level just played is fresh (staleness 1) -- or, the original's way, 40
+    # episodes stale, so the staleness term all but ignores which level was played long ago.
+    np.testing.assert_allclose(fixed.staleness_probabilities(41), [41 / 42, 1 / 42])
+    np.testing.assert_allclose(slip.staleness_probabilities(41), [41 / 81, 40 / 81])
+    with pytest.raises(ValueError, match="staleness must be one of"):
+        PLRBuffer(0.5, 0.1, 10, staleness="iteration")
+
+
+def test_the_ascent_variance_is_unbiased_by_default_and_old_runs_keep_ddof_0():
+    from training.learning.curricula import _ascent_level, LevelContext, with_ddof
+
+    torch.manual_seed(0)
+    values = torch.randn(10, 3)
+    pop = lambda obs, n: values[:n].var(dim=0, unbiased=False)  # noqa: E731
+    np.testing.assert_allclose(with_ddof(pop, 1)(None, 10), values.var(dim=0, unbiased=True), rtol=1e-6)
+    assert with_ddof(pop, 0) is pop
+    with pytest.raises(ValueError, match="variance_ddof"):
+        with_ddof(pop, 2)
+    assert CurriculumConfig().variance_ddof == 1
+    d = TrainConfig(algo="activeplr", timesteps=24).to_dict()
+    for key in ("variance_ddof", "plr_rescore", "plr_staleness"):
+        d["curriculum"].pop(key)
+    old = TrainConfig.from_dict(d).curriculum
+    assert (old.variance_ddof, old.plr_rescore, old.plr_staleness) == (0, True, "episode")
+    new = TrainConfig.from_dict(TrainConfig(algo="activeplr", timesteps=24).to_dict()).curriculum
+    assert (new.variance_ddof, new.plr_rescore, new.plr_staleness) == (1, False, "episode")
+    # The ascent sees L × C/(C-1): its first uncertainty is 10/9 of the population one.
+    s0 = np.full((1, 20), 0.5, np.float32)
+    fn = lambda obs, n: (obs[:, :5] ** 2).sum(dim=1)  # noqa: E731
+    ctx = LevelContext(s0=s0, phi_index=(0, 1, 2, 3, 4), uncertainty_fn=fn)
+    u = {ddof: _ascent_level(CurriculumConfig(ascent_steps=0, variance_ddof=ddof), ctx, 0).uncertainty_start
+         for ddof in (0, 1)}
+    assert u[1] == pytest.approx(u[0] * 10 / 9, rel=1e-6)
+
+
+def test_cli_sets_the_plr_and_variance_options():
+    import argparse
+
+    from training.runs.train_command import add_train_parser, config_from_args
+
+    p = argparse.ArgumentParser()
+    parser = add_train_parser(p.add_subparsers())
+    base = ["--algo", "activeplr", "--timesteps", "24", "--out", "x"]
+    c = config_from_args(parser.parse_args(base)).curriculum
+    assert (c.plr_rescore, c.plr_staleness, c.variance_ddof) == (False, "episode", 1)
+    c = config_from_args(parser.parse_args(
+        [*base, "--plr-rescore", "--plr-staleness", "buffer-index", "--variance-ddof", "0"])).curriculum
+    assert (c.plr_rescore, c.plr_staleness, c.variance_ddof) == (True, "buffer-index", 0)

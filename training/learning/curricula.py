@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from training.learning import ascent as asc
-from training.learning.plr import SCORE_FUNCTIONS, PLRBuffer
+from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES, PLRBuffer
 
 ALGORITHMS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 N_LEVEL_DIMS: int = 5
@@ -101,6 +101,19 @@ class CurriculumConfig:
 
     ``rho``, ``beta``, ``n_plr`` left as None take the algorithm's default
     (RPLR 0.045 / 0.0015 / 10, ActivePLR 0.1 / 0.1 / 100).
+
+    Behaviours of the original code (docs/environment.md, "Curriculum behaviours of the
+    original"; a run.json without them means :data:`LEGACY_CURRICULUM`):
+
+    * ``plr_rescore``: a replay replaces its level's score by the new trajectory's (True,
+      as PLR's reference implementation) or the level keeps the score it entered with (False,
+      the default: the original code and the paper's Algorithm 1 never rescore);
+    * ``plr_staleness``: a new level's staleness counts from the episode that played it
+      ("episode", the default: C_i = c in Algorithm 1) or from its buffer index
+      ("buffer-index": the original code's slip);
+    * ``variance_ddof``: the MC-dropout variance of the ascent divides by C - ddof; 1 (the
+      default: the original's ``torch.var``, unbiased) or 0 (the population variance
+      mean(f²) - mean(f)²).
     """
 
     rho: float | None = None
@@ -114,6 +127,9 @@ class CurriculumConfig:
     ascent_method: str = "cooper"
     project: bool = True
     dual_lr: float | None = None
+    plr_rescore: bool = False
+    plr_staleness: str = "episode"
+    variance_ddof: int = 1
 
     def resolved(self, algo: str) -> CurriculumConfig:
         """A copy with the algorithm's PLR defaults filled in."""
@@ -124,6 +140,12 @@ class CurriculumConfig:
                 d[key] = value
         return CurriculumConfig(**d)
 
+
+#: What a run.json recorded before these options existed meant (those runs rescored replays
+#: and took the population variance).
+LEGACY_CURRICULUM: dict[str, Any] = {"plr_rescore": True, "plr_staleness": "episode", "variance_ddof": 0}
+#: ``variance_ddof`` values.
+VARIANCE_DDOFS: tuple[int, ...] = (0, 1)
 
 PLR_DEFAULTS: dict[str, dict[str, float]] = {
     "rplr": {"rho": 0.045, "beta": 0.0015, "n_plr": 10},
@@ -200,11 +222,31 @@ class DomainRandomizationSampler(LevelSampler):
                 for _ in range(n)]
 
 
+def with_ddof(uncertainty_fn: Callable[[torch.Tensor, int], torch.Tensor],
+              ddof: int) -> Callable[[torch.Tensor, int], torch.Tensor]:
+    """``uncertainty_fn`` (a population variance, ddof 0) as the variance with ``ddof``.
+
+    The unbiased variance of C passes is the population one times C / (C - 1): the same
+    masks, the same gradient direction for L alone, but L weighs C / (C - 1) more against
+    the ascent's regulariser γ‖φ − φ0‖ (10/9 at the paper's C = 10).
+    """
+    if ddof not in VARIANCE_DDOFS:
+        raise ValueError(f"variance_ddof must be one of {VARIANCE_DDOFS}, got {ddof!r}")
+    if ddof == 0:
+        return uncertainty_fn
+
+    def fn(obs: torch.Tensor, n_passes: int) -> torch.Tensor:
+        return uncertainty_fn(obs, n_passes) * (n_passes / (n_passes - ddof))
+
+    return fn
+
+
 def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) -> asc.AscentResult:
     if context.uncertainty_fn is None:
         raise ValueError("uncertainty ascent needs context.uncertainty_fn (the policy)")
     result = asc.generate_level(
-        context.uncertainty_fn, context.s0[slot], context.phi_index, gamma=config.ascent_gamma,
+        with_ddof(context.uncertainty_fn, config.variance_ddof), context.s0[slot], context.phi_index,
+        gamma=config.ascent_gamma,
         eta=config.eta, n_steps=config.ascent_steps, n_passes=config.n_passes,
         method=config.ascent_method, project=config.project, dual_lr=config.dual_lr,
         module=context.module)
@@ -251,8 +293,11 @@ class PLRSampler(LevelSampler):
                              f"got {self.config.score_function!r}")
         if new_levels not in ("uniform", "ascent"):
             raise ValueError(f"new_levels must be 'uniform' or 'ascent', got {new_levels!r}")
+        if self.config.plr_staleness not in STALENESS_MODES:
+            raise ValueError(f"plr_staleness must be one of {STALENESS_MODES}, got {self.config.plr_staleness!r}")
         self.new_levels, self.robust = new_levels, robust
-        self.buffer = PLRBuffer(self.config.rho, self.config.beta, self.config.n_plr)
+        self.buffer = PLRBuffer(self.config.rho, self.config.beta, self.config.n_plr,
+                                staleness=self.config.plr_staleness)
 
     def _new(self, context: LevelContext, slot: int) -> LevelChoice:
         if self.new_levels == "uniform":
@@ -282,8 +327,9 @@ class PLRSampler(LevelSampler):
     def record(self, choices: list[LevelChoice], scores: list[float]) -> None:
         """Record the round's scores in the buffer.
 
-        Replays: replace the level's score. New levels: enter the buffer, scored, with
-        the start day they were played from (their anchor).
+        Replays: replace the level's score (only with ``plr_rescore``; else the level keeps
+        the score it entered with, as in the original). New levels: enter the buffer, scored,
+        with the start day they were played from (their anchor).
 
         A level replayed in several environments of one round gets the mean score.
         """
@@ -297,8 +343,9 @@ class PLRSampler(LevelSampler):
             else:
                 choice.buffer_index = self.buffer.add(choice.phi, score, choice.episode,
                                                       anchor=choice.start_day)
-        for index, values in replay_scores.items():
-            self.buffer.set_score(index, float(np.mean(values)))
+        if self.config.plr_rescore:
+            for index, values in replay_scores.items():
+                self.buffer.set_score(index, float(np.mean(values)))
 
     def state_dict(self) -> dict[str, Any]:
         """The sampler's state with the level buffer's."""

@@ -18,6 +18,13 @@ hour has the same OU means μ (the same weather, up to the noise draws).
 A level enters the buffer when its first score arrives (so an unscored level is never
 replayed); it then counts towards |Λ_seen|. Since d = 1 surely once |Λ_seen| >= N_PLR,
 the buffer holds at most N_PLR levels plus those in flight when it filled.
+
+Two bookkeeping choices of the original code (Demosthen/ActiveRL ``core/callbacks.py``) are
+options (docs/environment.md, "Curriculum behaviours of the original"): whether a replay
+replaces its level's score (the curricula's ``plr_rescore``; the original and the paper's
+Algorithm 1 keep the first score) and where a new level's staleness counts from
+(``staleness``: the episode it was played, C_i = c as in Algorithm 1, or its buffer index,
+as the original's ``EnvBufferEntry(..., len(self.env_buffer))`` did).
 """
 from __future__ import annotations
 
@@ -26,6 +33,9 @@ from typing import Any
 import numpy as np
 
 SCORE_FUNCTIONS: tuple[str, ...] = ("value_loss", "value_l1", "positive_value_loss")
+#: Where a new level's last-played counter starts: the episode that played it (C_i = c,
+#: Algorithm 1) or its buffer index (the original code's).
+STALENESS_MODES: tuple[str, ...] = ("episode", "buffer-index")
 
 
 def trajectory_score(returns: np.ndarray, values: np.ndarray, kind: str = "value_loss") -> float:
@@ -61,9 +71,15 @@ class PLRBuffer:
     rho : staleness weight ρ in [0, 1].
     beta : rank temperature β > 0.
     n_plr : N_PLR, the denominator of the replay probability.
+    staleness : :data:`STALENESS_MODES`: a new level's last-played counter is the episode
+        that played it ("episode", default) or its buffer index ("buffer-index", the original
+        code's, which makes a level inserted late look stale at once).
     """
 
-    def __init__(self, rho: float, beta: float, n_plr: int) -> None:
+    def __init__(self, rho: float, beta: float, n_plr: int, staleness: str = "episode") -> None:
+        if staleness not in STALENESS_MODES:
+            raise ValueError(f"staleness must be one of {STALENESS_MODES}, got {staleness!r}")
+        self.staleness = staleness
         if not 0.0 <= rho <= 1.0:
             raise ValueError(f"rho must be in [0, 1], got {rho}")
         if not beta > 0.0:
@@ -128,7 +144,9 @@ class PLRBuffer:
         self.levels.append(np.asarray(phi, float).copy())
         self.anchors.append(None if anchor is None else int(anchor))
         self.scores.append(float(score))
-        self.last_played.append(int(episode))
+        # The original's EnvBufferEntry(|vf_loss|, params, len(env_buffer)): its last_seen
+        # argument got the buffer index.
+        self.last_played.append(len(self.levels) - 1 if self.staleness == "buffer-index" else int(episode))
         return len(self) - 1
 
     def set_score(self, index: int, score: float) -> None:

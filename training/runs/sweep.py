@@ -340,7 +340,9 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--label", default="",
                    help="a variant (e.g. gamma0.005 with -- --ascent-gamma 0.005): runs OUT/<algo>-<label>-s<seed>, "
                         "reported as algorithm <algo>-<label>")
-    p.add_argument("--anchor", choices=("base", "first-observation"), default="base",
+    from training.runs.train_run import ANCHORS  # train's own choices (train_command imports it too)
+
+    p.add_argument("--anchor", choices=ANCHORS, default="base",
                    help="where the ascent starts (`training train --anchor`); first-observation, the "
                         "original code's, is an ablation: without --label the runs are labelled firstobs")
     p.add_argument("--out", type=Path, required=True)

@@ -11,10 +11,10 @@ import argparse
 from pathlib import Path
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING
-from training.learning.curricula import ALGORITHMS, CurriculumConfig
+from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
-from training.learning.plr import SCORE_FUNCTIONS
+from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES
 from training.runs.eval_curve import CURVE_SETS
 from training.runs.train_run import ANCHOR_LABEL, ANCHORS, PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
 
@@ -115,6 +115,15 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     g.add_argument("--n-passes", type=positive_int, default=cd.n_passes, help="dropout passes C")
     g.add_argument("--ascent-method", choices=("cooper", "adam"), default=cd.ascent_method)
     g.add_argument("--no-project", action="store_true", help="cooper: bounds by multipliers only")
+    g.add_argument("--plr-rescore", action=argparse.BooleanOptionalAction, default=cd.plr_rescore,
+                   help="a replay replaces its level's score (PLR's reference); default off: the level "
+                        "keeps the score it entered with, as the original code and the paper's Algorithm 1")
+    g.add_argument("--plr-staleness", choices=STALENESS_MODES, default=cd.plr_staleness,
+                   help="a new level's staleness counts from the episode that played it (default, "
+                        "Algorithm 1) or from its buffer index (the original code's slip)")
+    g.add_argument("--variance-ddof", type=int, choices=VARIANCE_DDOFS, default=cd.variance_ddof,
+                   help="ddof of the ascent's MC-dropout variance: 1, unbiased, the original's "
+                        "torch.var (default), or 0, the population variance")
     p.set_defaults(func=cmd_train)
     return p
 
@@ -142,7 +151,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
                                     score_function=args.score_function, ascent_gamma=args.ascent_gamma,
                                     eta=args.eta, ascent_steps=args.ascent_steps, n_passes=args.n_passes,
-                                    ascent_method=args.ascent_method, project=not args.no_project))
+                                    ascent_method=args.ascent_method, project=not args.no_project,
+                                    plr_rescore=args.plr_rescore, plr_staleness=args.plr_staleness,
+                                    variance_ddof=args.variance_ddof))
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -55,7 +55,7 @@ from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveE
                                      EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
                                      RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
 from training.runs.checkpoint import latest_checkpoint, load_checkpoint
-from training.learning.curricula import ALGORITHMS, CurriculumConfig, make_sampler
+from training.learning.curricula import ALGORITHMS, LEGACY_CURRICULUM, CurriculumConfig, make_sampler
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
 from training.learning.curriculum_ppo import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
@@ -288,6 +288,8 @@ class TrainConfig:
             given = {k: v for k, v in d.get(key, {}).items() if k in names}
             if key == "ppo" and "update" not in given:
                 given = {**LEGACY_PPO, **given}  # a run made with SB3's loss stays one
+            if key == "curriculum":
+                given = {**LEGACY_CURRICULUM, **given}  # rescoring, population variance
             d[key] = klass(**given)
         return cls(**d)
 
