@@ -202,9 +202,13 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
         if not runs:
             missing.append(algo_label(algo))
             continue
+        modes = proof_modes(df, runs)
+        if not modes:  # the runs' untrained policies share no action mode
+            missing.append(algo_label(algo))
+            continue
         try:
-            t = pd.concat([proof_table(df, runs, actions=m) for m in proof_modes(df, runs)])
-        except (LearningInputError, ValueError) as exc:  # ValueError: no mode at all
+            t = pd.concat([proof_table(df, runs, actions=m) for m in modes])
+        except LearningInputError as exc:
             return blocks + [Paragraph(f"Not available: {exc}.")]
         t.insert(0, "algo", algo)
         tables_.append(t)
