@@ -254,3 +254,23 @@ def test_cli_sets_the_plr_and_variance_options():
     c = config_from_args(parser.parse_args(
         [*base, "--plr-rescore", "--plr-staleness", "buffer-index", "--variance-ddof", "0"])).curriculum
     assert (c.plr_rescore, c.plr_staleness, c.variance_ddof) == (True, "buffer-index", 0)
+
+
+def test_a_first_observation_run_resumes_on_the_same_anchor(tmp_path):
+    """The anchor comes back from run.json on --resume: the resumed run plays what the
+    uninterrupted one plays."""
+    def cfg():
+        c = TrainConfig(algo="activeplr", timesteps=24 * 4, seed=3, episode_days=1, n_envs=1, eval_every=0,
+                        checkpoint_every=1, anchor="first-observation",
+                        curriculum=CurriculumConfig(ascent_steps=2, n_plr=2))
+        c.ppo.n_epochs = 1
+        return c
+
+    kw = dict(env_factory=WarmupFakeEnv, vec_env="dummy", quiet=True, base_level_fn=clean_level)
+    whole = train(cfg(), tmp_path / "whole", **kw)
+    train(cfg(), tmp_path / "split", stop_after_episodes=2, **kw)
+    split = train(cfg(), tmp_path / "split", resume=True, **kw)
+    cols = ["episode", "source", *[f"phi_{v}" for v in VARIABLE_NAMES], *MU]
+    a, b = read_csv(whole / "levels.csv"), read_csv(split / "levels.csv")
+    assert [[r[c] for c in cols] for r in a] == [[r[c] for c in cols] for r in b]
+    assert {r["source"] for r in a} >= {"ascent", "replay"}
