@@ -274,3 +274,31 @@ def test_a_first_observation_run_resumes_on_the_same_anchor(tmp_path):
     a, b = read_csv(whole / "levels.csv"), read_csv(split / "levels.csv")
     assert [[r[c] for c in cols] for r in a] == [[r[c] for c in cols] for r in b]
     assert {r["source"] for r in a} >= {"ascent", "replay"}
+
+
+def test_without_rescoring_the_zoos_activeplr_replays_would_pile_onto_one_level():
+    """docs/environment.md's measurement: fed with runs/zoo/activeplr-s0's new-level scores (in
+    order), the sampler without rescoring sends about 90 % of its replays to one level; the zoo,
+    trained with rescoring, sent at most 12 % to any one."""
+    import pandas as pd
+
+    from training.learning.curricula import LevelContext, make_sampler
+
+    repo = __import__("pathlib").Path(__file__).resolve().parents[1]
+    lv = pd.read_csv(repo / "runs" / "zoo" / "activeplr-s0" / "levels.csv")
+    lv = lv[lv["status"] == "ok"]
+    replays = lv[lv["source"] == "replay"]["buffer_index"]
+    assert replays.value_counts().iloc[0] / len(replays) < 0.15  # the zoo: rescoring
+    new_scores = list(lv[lv["source"] != "replay"]["score"])
+    ctx = LevelContext(s0=np.full((3, 20), 0.5, np.float32), phi_index=(0, 1, 2, 3, 4),
+                       uncertainty_fn=lambda obs, n: (obs[:, :5] ** 2).sum(dim=1))
+    shares = []
+    for sim_seed in range(5):
+        s = make_sampler("activeplr", seed=sim_seed, config=CurriculumConfig(ascent_steps=0))
+        scores, played = iter(new_scores * 3), []
+        while s.episode < 120:
+            round_ = s.next_levels(3, ctx)
+            s.record(round_, [0.0 if c.replayed else next(scores) for c in round_])
+            played += [c.buffer_index for c in round_ if c.replayed]
+        shares.append(pd.Series(played).value_counts().iloc[0] / len(played))
+    assert min(shares) > 0.8, shares
