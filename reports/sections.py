@@ -28,6 +28,9 @@ class Context:
     protocol: dict | None = None
     mean_view: pd.DataFrame | None = None
     all_ok: pd.DataFrame | None = None
+    #: The original code's offline results (reports.reference); None: the file is absent;
+    #: False: not asked for.
+    original_results: pd.DataFrame | None | bool = False
 
 
 def _fmt_table(df: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
@@ -57,21 +60,54 @@ def protocol_text(protocol: dict | None) -> str:
             f"and random controllers act the same in both); 15 min convention: {conv}.")
 
 
+#: What the claims table's columns about the original code's own results mean.
+ORIGINAL_TEXT = (
+    "The original code's offline result is each claim computed from the original repository's "
+    "committed offline evaluation (Demosthen/ActiveRL checkpoints/comparisons/*.pkl, read into "
+    "data/reference/original_results.csv by python -m reports reference; "
+    "docs/reference-results.md names each file) with the paper's measure: φ0 and the "
+    "extremes from extreme_1_117_results.pkl (1 h) and extreme_4_117_results.pkl (15 min), "
+    "5 training runs per agent × 3 repeats, interval over those runs; US-120 from the "
+    "1_117_active_vs_*.pkl files, one median ActiveRL run against one median run of each "
+    "baseline, the interval bootstrapping the configurations. The paper's φ0 percentages "
+    "come from the RLlib evaluation during training instead. 'Verdict against the original's "
+    "offline result' applies the verdict rule to this run's measurement (the paper's way) with "
+    "the original's value in place of the paper's. 'US-120 the original's way' computes the "
+    "original's statistic on this run: the median training run of each algorithm (by its "
+    "mean US-120 reward) against the baseline's median run, per configuration "
+    "100 (R_A − R_B) / |R_B|, the median over configurations.")
+
+
 def headline(ok: pd.DataFrame, w, ctx: Context | None = None) -> list:
     """Section 8 (shown first): the paper's claims against this run's measurements."""
     mean_view = ctx.mean_view if ctx is not None else None
-    t = claims.evaluate_claims(ok, mean_convention=mean_view)
+    original = ctx.original_results if ctx is not None else False
+    t = claims.evaluate_claims(ok, mean_convention=mean_view, reference=original)
     path = w.table("claims", t)
     counts = t["verdict"].value_counts()
     summary = ", ".join(f"{counts[v]} {v}" for v in claims.VERDICTS if v in counts)
-    cols = {"claim": "paper's claim", "paper": "paper value",
-            "measured": "this run, the paper's way (ratio of means)", "verdict": "verdict",
-            "paired": "this run, paired per-episode ratio", "paired_verdict": "paired verdict"}
+    with_original = original is not False
+    cols = {"claim": "paper's claim", "paper": "paper value"}
+    if with_original:
+        cols["original"] = "the original code's offline result"
+    cols.update({"measured": "this run, the paper's way (ratio of means)",
+                 "verdict": "verdict (against the paper's value)"})
+    if with_original:
+        cols["original_verdict"] = "verdict against the original's offline result"
+    cols.update(paired="this run, paired per-episode ratio", paired_verdict="paired verdict")
+    if (t["median_runs"] != "").any():
+        cols.update(median_runs="US-120 the original's way: median run vs median run (this run)",
+                    median_runs_verdict="verdict (median runs)")
     if mean_view is not None and (t["mean_convention"] != "").any():
         cols.update(mean_convention="15 min mean convention (paper's way)",
                     mean_convention_verdict="verdict (mean convention)")
     cols["explanation"] = "explanation (paper's way)"
+    if with_original:
+        cols["original_explanation"] = "explanation (against the original's result)"
     shown = t[list(cols)].rename(columns=cols)
+    verdict_cols = tuple(cols[k] for k in ("verdict", "original_verdict", "paired_verdict",
+                                           "median_runs_verdict", "mean_convention_verdict")
+                         if k in cols)
     return [Heading("Headline: the paper's claims"),
             Paragraph(f"Each quantitative claim of the paper beside the value measured in this "
                       f"run, with its uncertainty. Verdicts: {summary}. A claim holds when the "
@@ -95,7 +131,8 @@ def headline(ok: pd.DataFrame, w, ctx: Context | None = None) -> list:
             Paragraph(protocol_text(ctx.protocol if ctx is not None else None)
                       + (" The Sim2Real claims are also measured under the 15 min mean "
                          "convention, beside." if mean_view is not None else "")),
-            Table(shown, "", path, verdict_column="verdict")]
+            *([Paragraph(ORIGINAL_TEXT)] if with_original else []),
+            Table(shown, "", path, verdict_column=verdict_cols)]
 
 
 def training(ok: pd.DataFrame, ctx: Context, w) -> list:
@@ -141,8 +178,10 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
 
 
 #: The learning proof's episodes: the training curve's own setting (the base weather, the
-#: training fidelity, the policy mean), so the untrained policy is compared like for like.
-PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "actions": "deterministic", "weather": "ou"}
+#: training fidelity), so the untrained policy is compared like for like; in each action mode
+#: the untrained policies were evaluated in (``reports.learning.PROOF_ACTION_MODES``: the
+#: policy mean, and sampled actions as the original's untrained agent acted).
+PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "weather": "ou"}
 
 
 def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
@@ -152,15 +191,34 @@ def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
     return df[keep & df["episode_days"].isna()]
 
 
+def _learned_sentence(means: pd.DataFrame, missing: list[str]) -> str:
+    """The proof's verdict, one sentence per action mode (in the table's order)."""
+    heads = {"deterministic": "Learned (beats its untrained policy, the RBC and random, each 95 % "
+                              "interval above 0)",
+             "stochastic": "With sampled actions (as the original's untrained agent acted), learned"}
+    sentences = []
+    for actions, g in means.groupby("actions", sort=False):
+        learned = [algo for algo, a in g.groupby("algo", sort=False)
+                   if bool((a["excludes_zero"] & (a["difference"] > 0)).all())]
+        rest = [algo_label(a) for a in algo_order(g["algo"].unique()) if a not in learned]
+        sentences.append(f"{heads.get(str(actions), f'With {actions} actions, learned')}: "
+                         f"{', '.join(algo_label(a) for a in learned) or 'none'}"
+                         + (f"; not: {', '.join(rest)}" if rest else "")
+                         + (f"; untrained policy not evaluated: {', '.join(missing)}"
+                            if missing and not sentences else "") + ".")
+    return " ".join(sentences)
+
+
 def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     """Each algorithm's final policies against their untrained ones, the RBC and random.
 
     ``episodes``: the trained agents' and baselines' episodes (every action mode);
-    ``initial``: the untrained policies' (``RUN/initial``). Per algorithm,
-    :func:`reports.learning.proof_table` over its training seeds on full-year φ0 episodes at
-    1 h with deterministic actions.
+    ``initial``: the untrained policies' (``RUN/initial``). Per algorithm and per action mode
+    its untrained policies were evaluated in, :func:`reports.learning.proof_table` over its
+    training seeds on full-year φ0 episodes at 1 h (deterministic: the policy mean; stochastic:
+    sampled actions, the trained run's sampled episodes against the untrained policy's).
     """
-    from reports.learning import LearningInputError, proof_table
+    from reports.learning import LearningInputError, proof_modes, proof_table
     from weatherfit.provenance import INITIAL_SUFFIX
 
     blocks: list = [Heading("Learning proof")]
@@ -168,9 +226,9 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     if init.empty:
         return blocks + [Paragraph(
             "Not available: no episodes of the runs' untrained policies (RUN/initial, agents "
-            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h with deterministic actions; evaluate them with "
+            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h; evaluate them with "
             "`python -m evaluation run --agents RUN/initial ... --scenarios phi0 --fidelity 1h` "
-            "(a step of `make evaluate-zoo`).")]
+            "and again with `--actions stochastic` (steps of `make evaluate-zoo`).")]
     df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
     have = set(init["agent"])
     trained = df[df["train_seed"].notna() & ~df["agent"].isin(have)]
@@ -181,8 +239,12 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
         if not runs:
             missing.append(algo_label(algo))
             continue
+        modes = proof_modes(df, runs)
+        if not modes:  # the runs' untrained policies share no action mode
+            missing.append(algo_label(algo))
+            continue
         try:
-            t = proof_table(df, runs)
+            t = pd.concat([proof_table(df, runs, actions=m) for m in modes])
         except LearningInputError as exc:
             return blocks + [Paragraph(f"Not available: {exc}.")]
         t.insert(0, "algo", algo)
@@ -190,28 +252,27 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     if not tables_:
         return blocks + [Paragraph("Not available: no trained agent's untrained policy was evaluated.")]
     table = pd.concat(tables_, ignore_index=True)
+    # One action mode after the other (deterministic first), algorithms in their order.
+    table = table.sort_values("actions", key=lambda a: a.map({"deterministic": 0}).fillna(1),
+                              kind="stable").reset_index(drop=True)
     csv = w.table("learning_proof", table)
     means = table[table["run"] == "mean"].copy()
     shown = pd.DataFrame({
-        "algo": means["algo"], "comparison": means["comparison"],
+        "actions": means["actions"], "algo": means["algo"], "comparison": means["comparison"],
         "trained": means["value"], "other": means["other"], "difference": means["difference"],
         "95 % interval": [f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(means["ci_low"], means["ci_high"],
                                                                    strict=True)],
         "excludes 0": means["excludes_zero"].map({True: "yes", False: "no"}),
         "seeds": means["n_seeds"].astype(int)})
-    learned = [algo for algo, g in means.groupby("algo", sort=False)
-               if bool((g["excludes_zero"] & (g["difference"] > 0)).all())]
-    verdict = (f"Learned (beats its untrained policy, the RBC and random, each 95 % interval above 0): "
-               f"{', '.join(algo_label(a) for a in learned) or 'none'}"
-               + (f"; not: {', '.join(algo_label(a) for a in algo_order(means['algo']) if a not in learned)}"
-                  if len(learned) < means["algo"].nunique() else "")
-               + (f"; untrained policy not evaluated: {', '.join(missing)}" if missing else "") + ".")
-    blocks.append(Paragraph(verdict))
+    blocks.append(Paragraph(_learned_sentence(means, missing)))
     blocks.append(Table(_fmt_table(shown), "Final policy against its own untrained policy (saved "
                         "before the first update), the RBC and the random controller: reward per "
-                        "hour on full-year φ0 episodes at 1 h, deterministic actions, the same "
-                        "episodes (evaluation seeds) for both; difference averaged per training "
-                        "seed, 95 % t interval over training seeds.", csv))
+                        "hour on full-year φ0 episodes at 1 h, the same episodes (evaluation seeds) "
+                        "for both, in each action mode the untrained policies were evaluated in "
+                        "(deterministic: the policy mean, so the untrained policy is a fixed "
+                        "thermostat; stochastic: sampled actions, as the original's untrained agent "
+                        "acted; the RBC and random act the same in both); difference averaged per "
+                        "training seed, 95 % t interval over training seeds.", csv))
     return blocks
 
 
