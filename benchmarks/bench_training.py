@@ -72,6 +72,8 @@ class Timers:
         self.total: dict[str, float] = {}
         self.cpu: dict[str, float] = {}
         self.calls: dict[str, int] = {}
+        #: (wall, CPU) seconds of each key's first call
+        self.first: dict[str, tuple[float, float]] = {}
         self._undo: list[tuple[type, str, object]] = []
 
     def wrap(self, cls: type, name: str, key: str) -> None:
@@ -82,9 +84,11 @@ class Timers:
             try:
                 return original(*args, **kwargs)
             finally:
-                self.total[key] = self.total.get(key, 0.0) + time.perf_counter() - t0
-                self.cpu[key] = self.cpu.get(key, 0.0) + time.process_time() - c0
+                dt, dc = time.perf_counter() - t0, time.process_time() - c0
+                self.total[key] = self.total.get(key, 0.0) + dt
+                self.cpu[key] = self.cpu.get(key, 0.0) + dc
                 self.calls[key] = self.calls.get(key, 0) + 1
+                self.first.setdefault(key, (dt, dc))
 
         setattr(cls, name, timed)
         self._undo.append((cls, name, original))
@@ -110,10 +114,12 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
     timers.wrap(MCDropoutPolicy, "forward", "inference")
     timers.wrap(MCDropoutPolicy, "act_batch", "inference")
     marks: list[float] = []
+    played: list[dict] = []
     t0 = time.perf_counter()
     try:
         train(cfg, root / f"one-run-{vec_env}", quiet=True, vec_env=vec_env,
-              round_hook=lambda m, rec: marks.append(time.perf_counter()))
+              round_hook=lambda m, rec: (marks.append(time.perf_counter()),
+                                         played.append(_played(m, rec)) if not played else None))
     finally:
         timers.restore()
     wall = time.perf_counter() - t0
@@ -124,9 +130,47 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
             "rollout_s": timers.total["rollout"], "update_s": timers.total["update"],
             "rollout_cpu_s": timers.cpu["rollout"], "update_cpu_s": timers.cpu["update"],
             "reset_cpu_s": timers.cpu["reset"],
+            "first_rollout_s": timers.first["rollout"][0], "first_rollout_cpu_s": timers.first["rollout"][1],
+            "first_reset_s": timers.first["reset"][0], "first_reset_cpu_s": timers.first["reset"][1],
             "reset_s": timers.total["reset"], "inference_s": timers.total.get("inference", 0.0),
             "inference_calls": timers.calls.get("inference", 0), "updates": len(marks),
-            "steps_per_s": steps / cycles, "steps_per_s_wall": steps / wall}
+            "steps_per_s": steps / cycles, "steps_per_s_wall": steps / wall,
+            "played": played[0] if played else None}
+
+
+def _played(model, rec) -> dict:
+    """What the first round's envs played: reset seeds and configurations, the clipped actions."""
+    low, high = model.action_space.low, model.action_space.high
+    return {"seeds": [int(i["seed"]) for i in rec.reset_infos],
+            "configs": [np.asarray(i["config"], float) for i in rec.reset_infos],
+            "actions": np.clip(model.rollout_buffer.actions.copy(), low, high)}
+
+
+def replay_alone(played: dict, root: Path) -> dict[str, float]:
+    """The first round's episodes again, each alone in a fresh env, with the actions the policy took.
+
+    The reference of the rollout's stepping: the same EnergyPlus work (the same levels,
+    seeds and setpoints hour by hour) without the policy, the buffer or the other envs.
+    Wall and process CPU seconds of the three episodes' steps and of their resets.
+    """
+    from training.env.building_env import BuildingEnv
+
+    out = {"steps_s": 0.0, "steps_cpu_s": 0.0, "reset_s": 0.0}
+    env = BuildingEnv(run_root=root / "replay")
+    try:
+        env.reset(seed=12345)  # the one-time loading of model and weather, as in a run
+        for j, seed in enumerate(played["seeds"]):
+            t0 = time.perf_counter()
+            env.reset(seed=seed, options={"config": played["configs"][j]})
+            t1, c1 = time.perf_counter(), time.process_time()
+            for action in played["actions"][:, j]:
+                env.step(action)
+            out["steps_s"] += time.perf_counter() - t1
+            out["steps_cpu_s"] += time.process_time() - c1
+            out["reset_s"] += t1 - t0
+    finally:
+        env.close()
+    return out
 
 
 def sweep_two(updates: int, root: Path) -> dict[str, float]:
@@ -316,6 +360,9 @@ def main() -> int:  # noqa: C901 - one report, printed in order
         loads["update A/B"] = os.getloadavg()[0]
         one = one_run(args.updates, root, args.threads, arithmetic=args.arithmetic)
         loads["one run"] = os.getloadavg()[0]
+        alone_run = None if args.skip_references or one["played"] is None else replay_alone(one["played"], root)
+        if alone_run is not None:
+            loads["replay"] = os.getloadavg()[0]
         sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc", args.arithmetic)
         two = None if args.skip_sweep else sweep_two(args.updates, root)
         if two is not None:
@@ -367,9 +414,16 @@ def main() -> int:  # noqa: C901 - one report, printed in order
           f"CPU {_ratio(ab['lean_cpu_ms'], ab['floor_cpu_ms']):.2f})")
     if ref:
         roll_cpu = one["rollout_cpu_s"] / n_up
-        print(f"  rollout stepping / the envs' episodes alone: {_ratio(stepping, alone):.2f}, CPU "
-              f"{_ratio(roll_cpu, 3 * ref['env_episode_cpu_s']):.2f} (goal <= 1.2; CPU: all threads, "
-              f"resets included on both sides: {roll_cpu:.1f} s against 3 x {ref['env_episode_cpu_s']:.1f} s)")
+        print(f"  rollout / the constant-action episodes alone: {_ratio(stepping, alone):.2f}, CPU "
+              f"{_ratio(roll_cpu, 3 * ref['env_episode_cpu_s']):.2f} (CPU: all threads, resets included on "
+              f"both sides: {roll_cpu:.1f} s against 3 x {ref['env_episode_cpu_s']:.1f} s)")
+    if alone_run is not None:
+        first_cpu = one["first_rollout_cpu_s"] - one["first_reset_cpu_s"]
+        first_wall = one["first_rollout_s"] - one["first_reset_s"]
+        print(f"  rollout stepping / the same episodes replayed alone (the policy's actions, resets excluded; "
+              f"first round): {_ratio(first_wall, alone_run['steps_s']):.2f}, CPU "
+              f"{_ratio(first_cpu, alone_run['steps_cpu_s']):.2f} (goal <= 1.2; {first_wall:.1f} s against "
+              f"{alone_run['steps_s']:.1f} s, CPU {first_cpu:.1f} against {alone_run['steps_cpu_s']:.1f})")
         print(f"  env episode / plain EnergyPlus: {_ratio(ref['env_episode_s'], ref['plain_s']):.2f}, CPU "
               f"{_ratio(ref['env_episode_cpu_s'], ref['plain_cpu_s']):.2f} (goal <= 1.3); "
               f"reset {ref['env_reset_s']:.2f} s (goal < 0.3)")
