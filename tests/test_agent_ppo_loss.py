@@ -194,3 +194,18 @@ def test_the_multi_tensor_adam_update_is_bit_identical_and_leaves_the_saved_opti
     # Adam's moments agree bit for bit and the saved options (foreach: None) are unchanged.
     assert repr(oa) == repr(ob)
     assert ob["param_groups"][0]["foreach"] is None
+
+
+def test_new_runs_compute_lean_and_record_it_sb3s_loss_needs_the_sb3_arithmetic(tmp_path):
+    out = _train(tmp_path, "lean", PPOConfig(n_epochs=1, batch_size=8), episodes=1)
+    import json
+
+    info = json.loads((out / "run.json").read_text())
+    assert info["config"]["arithmetic"] == info["hyperparameters"]["arithmetic"] == "lean"
+    assert TrainConfig.from_dict(info["config"]).arithmetic == "lean"  # resumes as it was made
+    sb3_loss = dict(update="sb3", kl_coef=0.0, vf_loss_clip=None)
+    with pytest.raises(ValueError, match="--arithmetic sb3"):
+        TrainConfig(algo="vanilla", timesteps=24, ppo=PPOConfig(**sb3_loss))
+    assert TrainConfig(algo="vanilla", timesteps=24, arithmetic="sb3", ppo=PPOConfig(**sb3_loss)).arithmetic == "sb3"
+    with pytest.raises(ValueError, match="--arithmetic must be one of"):
+        TrainConfig(algo="vanilla", timesteps=24, arithmetic="fast")
