@@ -17,7 +17,7 @@ import numpy as np
 from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, read_run, run_json_path
 
 #: Baseline controllers built by ``training.env.controllers.make_controller``.
-BASELINES = ("rbc", "random")
+BASELINES = ("rbc", "random", "rbc-sinergym2.1.3")
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,10 @@ class AgentSpec:
     run_json_sha256 : str or None
         Hash of ``run.json`` (recorded in the manifest; a changed agent is detected).
     building : str or None
-        Building the run was trained on (``run.json`` config ``building``; runs made before
-        the option ran ``small_office``); None for the baselines (they run on any building).
+        Building the run was trained on (``run.json`` config ``building`` and ``model_sha256``,
+        read by ``training.env.building.building_of_record``: runs made before the option ran
+        ``small_office``, runs without a model hash on ``5zone`` ran ``5zone-sinergym3.5.1``);
+        None for the baselines (they run on any building).
     model_source : str or None
         Where the weights come from (``training.runs.trained_agent.model_source``): ``model.zip``, or a
         stopped run's latest checkpoint with its timesteps; None for the baselines.
@@ -123,8 +125,13 @@ def resolve_agent(spec: str) -> AgentSpec:
             check_hidden_sizes((meta["policy_kwargs"] or {}).get("hidden_sizes"), int(shape[0]), n_act, run_json)
         except (TypeError, AttributeError) as exc:
             raise ValueError(f"{run_json}: malformed policy_kwargs/observation_space ({exc})") from None
+    from training.env.building import building_of_record
     from training.runs.trained_agent import model_source
 
+    try:
+        building = building_of_record(record.building if "building" in record.config else None, record.model_sha256)
+    except ValueError as exc:
+        raise ValueError(f"{run_json}: {exc}") from None
     try:
         source = model_source(path)
     except FileNotFoundError:  # loading fails in the worker, recorded as a failed episode
@@ -138,7 +145,7 @@ def resolve_agent(spec: str) -> AgentSpec:
         train_seed=seed,
         path=str(path.resolve()),
         run_json_sha256=record.sha256,
-        building=record.building,
+        building=building,
         model_source=source,
     )
 

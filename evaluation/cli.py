@@ -12,8 +12,10 @@ Examples
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import pandas as pd
 
@@ -89,8 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--actions", choices=list(ACTION_MODES), default="deterministic",
                    help="trained agents act with the policy mean (default) or a sample from it "
                         "(stochastic: exploration on, as the original evaluated); baselines act the same")
-    r.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
-                   help="building model (default 5zone, the paper's); one building per --out folder")
+    r.add_argument("--building", choices=sorted(BUILDINGS), default=None,
+                   help="building model (default: the one the trained agents' run.json record, else the --out "
+                        f"folder's, else {DEFAULT_BUILDING}, the paper's); one building per --out folder")
     r.add_argument("--episode-timeout", type=positive_float, default=None, metavar="SECONDS",
                    help="wall-clock limit of every episode; past it the episode is recorded as failed "
                         "(timeout) and its worker replaced (default: 10x an upper estimate of the "
@@ -118,6 +121,30 @@ def _print_table(df: pd.DataFrame) -> None:
         print(table.to_string(index=False))
 
 
+def default_building(agents: Sequence, out: str | os.PathLike) -> str:
+    """The building of an evaluation without ``--building``.
+
+    The trained agents' (their run.json: an old run of ``5zone`` without a model hash is the
+    Sinergym 3.5.1 model), else the results folder's (its manifest), else the default.
+
+    Raises
+    ------
+    ValueError
+        The trained agents were trained on different buildings.
+    """
+    trained = sorted({a.building for a in agents if a.building is not None})
+    if len(trained) > 1:
+        raise ValueError(f"the agents were trained on different buildings ({', '.join(trained)}); evaluate each "
+                         "building's agents into their own --out folder with --building")
+    if trained:
+        return trained[0]
+    from evaluation.manifest import manifest_building, read_manifest
+    from evaluation.store import ResultStore
+
+    manifest = read_manifest(ResultStore(out)) if Path(out).is_dir() else None
+    return manifest_building(manifest) if manifest else DEFAULT_BUILDING
+
+
 def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """Run ``python -m evaluation run`` from the parsed flags; returns the exit code."""
     from evaluation.agents import resolve_agents
@@ -128,6 +155,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.start_day is not None and args.episode_days is None:
         raise ValueError("--start-day needs --episode-days (a full-year episode starts on 1 January)")
     agents = resolve_agents(args.agents)
+    building = args.building or default_building(agents, args.out)
     scenarios = select_scenarios(args.scenarios, weather=args.weather)
     executor = make_executor(args.executor, workers=args.workers, address=args.address,
                              tasks_per_worker=args.tasks_per_worker or DEFAULT_TASKS_PER_WORKER)
@@ -135,7 +163,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         args.out, agents, scenarios, args.fidelity, args.seeds,
         settings=EpisodeSettings(episode_days=args.episode_days, start_day=args.start_day, weather=args.weather,
                                  reward_aggregation=args.reward_aggregation, actions=args.actions,
-                                 traces=args.traces, building=args.building),
+                                 traces=args.traces, building=building),
         retry_failed=args.retry_failed, executor=executor, quiet=args.quiet, argv=argv,
         episode_timeout=args.episode_timeout,
     )

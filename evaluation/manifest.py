@@ -77,8 +77,16 @@ def read_manifest(store: ResultStore) -> dict[str, Any] | None:
 
 
 def manifest_building(manifest: dict[str, Any]) -> str:
-    """The building a results folder's episodes ran on (folders made before the option: the small office)."""
-    return str((manifest.get("settings") or {}).get("building", "small_office"))
+    """The building a results folder's episodes ran on.
+
+    Folders made before the option ran the small office; folders whose settings record
+    ``5zone`` without a ``model_sha256`` ran the Sinergym 3.5.1 model
+    (``training.env.building.building_of_record``).
+    """
+    from training.env.building import building_of_record
+
+    settings = manifest.get("settings") or {}
+    return building_of_record(settings.get("building"), settings.get("model_sha256"))
 
 
 def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec], scenarios: Iterable[Any],

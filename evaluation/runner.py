@@ -202,6 +202,12 @@ def _exclusive(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def _model_sha256(building: str) -> str:
+    from training.env.building import get_building
+
+    return get_building(building).model_sha256()
+
+
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor, quiet,
                 episode_fn, argv, episode_timeout=None) -> RunSummary:
     from tqdm.auto import tqdm
@@ -218,7 +224,7 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry
                 "episode_days": settings.episode_days, "start_day": settings.start_day,
                 "weather": settings.weather, "reward_aggregation": settings.reward_aggregation,
                 "actions": settings.actions, "traces": settings.traces, "retry_failed": retry_failed,
-                "building": settings.building}
+                "building": settings.building, "model_sha256": _model_sha256(settings.building)}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

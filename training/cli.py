@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.weather import CLIPPINGS
 from weatherfit.cli_args import OneLineParser, day_of_year, refuse, seed_int
 
 
@@ -64,7 +65,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     config, weather = scenario_setup(args.scenario, args.weather)
     env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
                       episode_days=args.days, start_day=args.start_day, keep_run_dir=args.keep_run_dir,
-                      building=args.building, reward_aggregation=args.reward_aggregation)
+                      building=args.building, reward_aggregation=args.reward_aggregation,
+                      weather_clipping=args.weather_clipping)
     controller = make_controller(args.controller, seed=args.seed)
     print(building_header(env))
     t0 = time.perf_counter()
@@ -90,7 +92,7 @@ def building_header(env) -> str:
     """``building: 5ZoneAutoDXVAV (...)``: which model runs, how it is observed and controlled."""
     b = env.building
     return (f"building: {b.label} ({b.key}; {b.description}; power {env.power_source}, comfort {env.comfort}, "
-            f"{env.timesteps_per_hour} step(s)/h)")
+            f"{env.timesteps_per_hour} step(s)/h, weather clipping {env.weather_clipping})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,7 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="python -m training", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a baseline controller and print a per-day summary")
-    sim.add_argument("--controller", choices=("rbc", "random"), default="rbc")
+    sim.add_argument("--controller", choices=("rbc", "random", "rbc-sinergym2.1.3"), default="rbc",
+                     help="rbc (the paper's: HVAC off while SPACE1-1 is empty), random, or rbc-sinergym2.1.3 "
+                          "(the original's RBC through Sinergym 2.1.3's action transform: 18.75 degC heating at night)")
     sim.add_argument("--scenario", default="phi0",
                      help="scenario name: phi0 (default), an extreme one (drought, cold_snap, ...) or a us120 stem")
     sim.add_argument("--weather", choices=("ou", "real"), default="ou",
@@ -110,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
     sim.add_argument("--reward-aggregation", choices=("mean", "last"), default="mean",
                      help="at 4 steps/h: hour reward = mean of the sub-steps, or the last one (the original's)")
+    sim.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,
+                     help="clipping of the perturbed weather (default: the building's; see docs/environment.md)")
     sim.add_argument("--seed", type=seed_int, default=0, help="episode seed (weather noise) and controller seed")
     sim.add_argument("--keep-run-dir", action="store_true", help="keep the EnergyPlus run folder")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -309,8 +309,17 @@ class RunRecord:
 
     @property
     def building(self) -> str:
-        """Building trained on (``config.building``; runs from before the option: small_office)."""
+        """Building key as recorded (``config.building``; runs from before the option: small_office).
+
+        A key recorded without :attr:`model_sha256` means what it meant then
+        (``training.env.building.building_of_record``: ``5zone`` was the Sinergym 3.5.1 model).
+        """
         return str(self.config.get("building", "small_office"))
+
+    @property
+    def model_sha256(self) -> str | None:
+        """sha256 of the building's model file (``config.model_sha256``; None for older runs)."""
+        return self.config.get("model_sha256")
 
 
 def run_json_path(run: str | os.PathLike) -> Path:

@@ -97,7 +97,8 @@ from training.env.building import (DEFAULT_BUILDING, Building, day_of_year_to_da
                                    write_model)
 from training.env.reward import POWER_SOURCES, Reward
 from training.env.simulation import Actuator, EnergyPlusError, Sensor, Simulation
-from training.env.weather import EpisodeWeatherWriter, base_at, config_to_level, level_to_config, perturb
+from training.env.weather import (CLIPPINGS, EpisodeWeatherWriter, base_at, config_to_level, level_to_config,
+                                  perturb)
 from weatherfit.epw import read_epw
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
@@ -234,6 +235,9 @@ class BuildingEnv(gym.Env):
         (:data:`training.env.building.BUILDINGS`).
     comfort : ``"zone"`` (the observed zones' PPD and occupants, the paper's) or
         ``"building"`` (occupant-weighted PPD of every conditioned zone).
+    weather_clipping : clipping of the perturbed weather (``training.env.weather.CLIPPINGS``);
+        ``None`` = the building's (2.1.3 5Zone: ``"epw-ranges"``; the 3.5.1 5Zone and the small
+        office: ``"bounds-table"``, as every run made on them).
     """
 
     metadata = {"render_modes": []}
@@ -246,9 +250,13 @@ class BuildingEnv(gym.Env):
                  keep_run_dir: bool = False, run_root: str | os.PathLike | None = None, *,
                  reward: Reward | None = None, power_source: str | None = None,
                  raw_setpoints: bool = False, base_weather_path: str | os.PathLike | None = None,
-                 building: str | Building = DEFAULT_BUILDING, comfort: str = "zone"):
+                 building: str | Building = DEFAULT_BUILDING, comfort: str = "zone",
+                 weather_clipping: str | None = None):
         super().__init__()
         self.building = get_building(building)
+        self.weather_clipping = weather_clipping or self.building.weather_clipping
+        if self.weather_clipping not in CLIPPINGS:
+            raise ValueError(f"weather_clipping must be one of {CLIPPINGS}, got {weather_clipping!r}")
         if power_source is None:
             power_source = self.building.power_source
         if comfort not in COMFORT_SCOPES:
@@ -460,7 +468,8 @@ class BuildingEnv(gym.Env):
             if weather_path not in self._writers:
                 self._writers[weather_path] = EpisodeWeatherWriter(weather_df, weather_meta)
             episode_weather = self._writers[weather_path].write(
-                perturb(weather_df, config, episode_seed, start_hour), run_dir / "weather.epw")
+                perturb(weather_df, config, episode_seed, start_hour, clipping=self.weather_clipping),
+                run_dir / "weather.epw")
             model_path = write_model(self._episode_model(start_day, days), run_dir / "model.epJSON")
             self.episode_steps = days * HOURS_PER_DAY
             self._sim = Simulation(model_path, episode_weather, run_dir / "eplus", self._sensors,
@@ -481,7 +490,8 @@ class BuildingEnv(gym.Env):
         obs[0], obs[1], obs[2], obs[3] = month, day, 23, (self._sim.calendar[3] - 2) % 7 + 1
         info = {"level": level, "config": config, "seed": episode_seed, "start_day": start_day,
                 "episode_days": days, "weather_path": str(weather_path), "run_dir": str(run_dir),
-                "power_source": self.power_source, "building": self.building.key}
+                "power_source": self.power_source, "building": self.building.key,
+                "weather_clipping": self.weather_clipping}
         return obs, info
 
     def _setpoints(self, action: Sequence[float] | np.ndarray) -> tuple[float, float]:

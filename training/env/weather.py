@@ -7,17 +7,27 @@ function of the episode seed (common random numbers: same seed, same draws, what
 the configuration).
 
 EnergyPlus takes out-of-range weather silently (RH 130 % is used as-is; negative RH is
-replaced by the previous hour), so the perturbed values are clipped: RH to [0, 100] %,
-wind direction mod 360, and, as the paper's modified Sinergym clipped the perturbed
-series to the bounds of its weather table, dry-bulb to [-31.05, 60.7] degC, wind speed
-to [0, 23.1] m/s and direct normal radiation to [0, 1033] W/m2 -- and never above the
-hour's extraterrestrial normal radiation (so 0 at night; the base noise, sigma ~340
-W/m2, would otherwise put 1600 W/m2 beams through the atmosphere).
+replaced by the previous hour), so the perturbed values are clipped (:data:`CLIPPINGS`,
+chosen per episode by ``clipping``):
 
-The dew point is kept consistent: the file's dew point is shifted by the change of the
-Magnus dew point (over water, Alduchov & Eskridge 1996) that the perturbed dry-bulb and
-RH imply, and capped at the dry-bulb (hours the noise leaves alone keep their value).
-Other fields (sky infrared, global and diffuse radiation, pressure) stay the file's.
+* ``"epw-ranges"`` (the 2.1.3 building's default): dry-bulb, RH, wind speed and direct
+  normal radiation to the ranges the original code clipped to -- its ``epw_data``
+  minimum and maximum over the US TMY3 set (:data:`ORIGINAL_RANGES`) -- with three
+  physical fixes kept: wind direction wraps mod 360 (a circular variable; clipping it
+  piles the noise up at north), the beam never exceeds the hour's extraterrestrial
+  normal radiation (so 0 at night; the base noise, sigma ~340 W/m2, would otherwise put
+  1600 W/m2 beams through the atmosphere), and the dew point follows (below).
+* ``"bounds-table"`` (the project's before, kept by the Sinergym 3.5.1 building and every
+  run made on it): the same fixes with the paper's bounds table as the ranges (dry-bulb
+  [-31.05, 60.7] degC, wind speed [0, 23.1] m/s, beam [0, 1033] W/m2) and RH [0, 100] %.
+* ``"original"``: the original's as it ran -- all five variables (direction too) clipped
+  to :data:`ORIGINAL_RANGES`, no extraterrestrial cap, the dew point left as the file has it.
+
+The dew point is kept consistent (all but ``"original"``): the file's dew point is shifted
+by the change of the Magnus dew point (over water, Alduchov & Eskridge 1996) that the
+perturbed dry-bulb and RH imply, and capped at the dry-bulb (hours the noise leaves alone
+keep their value). Other fields (sky infrared, global and diffuse radiation, pressure)
+stay the file's.
 
 A *level* phi in [0, 1]^5 (ActivePLR's environment parameter) sets the OU means:
 ``mu_v = lo_v + phi_v (hi_v - lo_v) - w_v`` with the paper's bounds ``lo, hi`` and
@@ -49,6 +59,15 @@ CLIP_TEMP_AIR = (VARIABLES[0].lower, VARIABLES[0].upper)
 CLIP_WIND_SPEED = (0.0, VARIABLES[4].upper)
 CLIP_RELATIVE_HUMIDITY = (0.0, 100.0)
 CLIP_DNI = (0.0, VARIABLES[3].upper)
+#: The original code's clip ranges: ``weather_min``/``weather_max`` of its ``epw_data``
+#: (Demosthen/ActiveRL ``sinergym_wrappers/epw_scraper/US_epw_OU_data.pkl``, loaded in
+#: ``sinergym_wrappers/config.py`` line 24, passed as ``weather_bounds`` in
+#: ``sinergym_wrappers/sinergym_wrapper.py`` lines 107-108 and 122), read with a restricted
+#: unpickler under pandas 1.5.3. VARIABLES order: dry-bulb, RH, direction, beam, wind speed.
+ORIGINAL_RANGES: tuple[tuple[float, float], ...] = (
+    (-54.9, 65.3), (0.0, 100.0), (0.0, 360.0), (0.0, 1417.0), (0.0, 78.2))
+#: Clipping rules of :func:`perturb` (see the module docstring).
+CLIPPINGS: tuple[str, ...] = ("epw-ranges", "bounds-table", "original")
 #: Magnus coefficients over water (Alduchov & Eskridge 1996).
 MAGNUS_A, MAGNUS_B = 17.625, 243.04
 #: RH floor used only for the dew-point formula (log of 0), %.
@@ -97,7 +116,7 @@ def config_to_level(config: np.ndarray, first_hour_weather: np.ndarray) -> np.nd
 
 
 def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float]], seed: int,
-            start_hour: int = 0, *, dt: float = HOUR_IN_YEARS) -> pd.DataFrame:
+            start_hour: int = 0, *, dt: float = HOUR_IN_YEARS, clipping: str = "bounds-table") -> pd.DataFrame:
     """The base weather with OU noise added, clipped to physical ranges (a new frame).
 
     Parameters
@@ -108,11 +127,13 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     start_hour : row index of the episode's first hour; the noise starts there at 0 and
         wraps past the year's end.
     dt : OU time step in years (one hour).
+    clipping : one of :data:`CLIPPINGS` (default ``"bounds-table"``, the project's before the
+        2.1.3 building; the env passes its building's).
 
     Returns
     -------
     Frame with the 35 EPW fields; temp_air, relative_humidity, wind_direction, dni,
-    wind_speed perturbed and temp_dew recomputed.
+    wind_speed perturbed and temp_dew recomputed (kept with ``clipping="original"``).
     """
     n = len(base)
     if n != HOURS_PER_YEAR:
@@ -121,18 +142,30 @@ def perturb(base: pd.DataFrame, config: np.ndarray | Mapping[str, Sequence[float
     x = np.roll(x, start_hour % n, axis=0)  # x[start_hour] = 0: the noise starts with the episode
     out = base.copy()
     values = {col: base[col].to_numpy(dtype=float) + x[:, k] for k, col in enumerate(EPW_COLUMNS)}
-    values["temp_air"] = np.clip(values["temp_air"], *CLIP_TEMP_AIR)
-    values["relative_humidity"] = np.clip(values["relative_humidity"], *CLIP_RELATIVE_HUMIDITY)
-    values["wind_speed"] = np.clip(values["wind_speed"], *CLIP_WIND_SPEED)
-    values["wind_direction"] = np.mod(values["wind_direction"], 360.0)
-    # Beam radiation: at most the bounds table's 1033 W/m2 and the hour's extraterrestrial
-    # normal radiation (0 at night).
-    values["dni"] = np.clip(values["dni"], 0.0, np.minimum(CLIP_DNI[1], base["etrn"].to_numpy(dtype=float)))
+    if clipping not in CLIPPINGS:
+        raise ValueError(f"clipping must be one of {CLIPPINGS}, got {clipping!r}")
+    if clipping == "bounds-table":
+        values["temp_air"] = np.clip(values["temp_air"], *CLIP_TEMP_AIR)
+        values["relative_humidity"] = np.clip(values["relative_humidity"], *CLIP_RELATIVE_HUMIDITY)
+        values["wind_speed"] = np.clip(values["wind_speed"], *CLIP_WIND_SPEED)
+        dni_hi = CLIP_DNI[1]
+    else:
+        for col, (lo, hi) in zip(EPW_COLUMNS, ORIGINAL_RANGES, strict=True):
+            if col != "wind_direction" or clipping == "original":
+                values[col] = np.clip(values[col], lo, hi)
+        dni_hi = ORIGINAL_RANGES[EPW_COLUMNS.index("dni")][1]
+    if clipping != "original":
+        values["wind_direction"] = np.mod(values["wind_direction"], 360.0)
+        # Beam radiation: at most the range's top and the hour's extraterrestrial normal
+        # radiation (0 at night).
+        values["dni"] = np.clip(values["dni"], 0.0, np.minimum(dni_hi, base["etrn"].to_numpy(dtype=float)))
     # EPW precision: one decimal for temperatures and wind, integers for RH, direction, radiation.
     rounding = {"temp_air": 1, "relative_humidity": 0, "wind_speed": 1, "wind_direction": 0, "dni": 0}
     for col, digits in rounding.items():
         v = np.round(values[col], digits)
         out[col] = v.astype(np.int64) if digits == 0 else v
+    if clipping == "original":
+        return out  # the file's dew point, as the original left it
     out["wind_direction"] = np.mod(out["wind_direction"].to_numpy(), 360)
     # Shift the file's own dew point by the change the perturbation implies, so hours the
     # noise leaves alone keep their recorded value; never above the dry-bulb.

@@ -242,8 +242,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
                         columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s", "note"])
 
 
-STATUS_COLUMNS = ("run", "algo", "label", "seed", "status", "episodes", "timesteps", "target_timesteps",
-                  "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
+STATUS_COLUMNS = ("run", "algo", "label", "seed", "building", "status", "episodes", "timesteps",
+                  "target_timesteps", "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
 
 
 def sweep_status(out: str | Path) -> pd.DataFrame:
@@ -255,11 +255,14 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
 
     Returns
     -------
-    One row per run folder, :data:`STATUS_COLUMNS`: training status, episodes and
+    One row per run folder, :data:`STATUS_COLUMNS`: the building it trains on (as its
+    run.json records it: ``training.env.building.building_of_record``), training status, episodes and
     environment steps done, the target, the summed wall time of its processes (s), and
     the training curve's φ0 reward per hour at its first and latest evaluation (with the
     episode of the latest; NaN before any).
     """
+    from training.env.building import building_of_record
+
     rows = []
     for run_json in sorted(Path(out).glob("*/run.json")):
         run = run_json.parent
@@ -273,8 +276,12 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
             if len(c):
                 first, last, last_ep = (float(c["reward_mean"].iloc[0]), float(c["reward_mean"].iloc[-1]),
                                         float(c["episode"].iloc[-1]))
+        try:
+            building = building_of_record(cfg.get("building"), cfg.get("model_sha256"))
+        except ValueError:
+            building = f"{cfg.get('building')} (unknown model)"
         rows.append({"run": run.name, "algo": info.get("algo"), "label": cfg.get("label", ""),
-                     "seed": info.get("seed"), "status": info.get("status"),
+                     "seed": info.get("seed"), "building": building, "status": info.get("status"),
                      "episodes": info.get("episodes", 0), "timesteps": info.get("num_timesteps", 0),
                      "target_timesteps": info.get("timesteps"), "wall_time_s": info.get("wall_time_s", 0.0),
                      "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})

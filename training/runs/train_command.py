@@ -11,6 +11,8 @@ import argparse
 from pathlib import Path
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.normalization import NORMALIZATIONS
+from training.env.weather import CLIPPINGS
 from training.learning.curricula import ALGORITHMS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
@@ -51,7 +53,11 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
                    help="environments, one episode each per PPO update ("
                         "default 3: 3 full years = 26,280 transitions per update)")
     p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
-                   help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
+                   help=f"building model (default {DEFAULT_BUILDING}, the paper's: Sinergym 2.1.3)")
+    p.add_argument("--normalization", choices=sorted(NORMALIZATIONS), default=None,
+                   help="observation normalisation (default: the building's; 5zone: sinergym-2.1.3)")
+    p.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,
+                   help="clipping of the perturbed weather (default: the building's; 5zone: epw-ranges)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
                    help="how the envs run: dummy in this process, stepped in turn on one CPU "
@@ -121,7 +127,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                                 "--algo and --timesteps are required (unless --resume of an existing run)"))
     return TrainConfig(
         algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
-        n_envs=args.n_envs, building=args.building, eval_every=args.eval_every,
+        n_envs=args.n_envs, building=args.building, normalization=args.normalization,
+        weather_clipping=args.weather_clipping, eval_every=args.eval_every,
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
         torch_threads=args.torch_threads, label=args.label,

@@ -143,6 +143,9 @@ class PPOConfig:
 
 #: PPO update rules: the original's RLlib loss, or SB3's PPO.train unchanged.
 PPO_UPDATES: tuple[str, ...] = ("rllib", "sb3")
+#: What a run.json written before the model hash meant by its normalisation and clipping.
+LEGACY_NORMALIZATION = "weatherfit"
+LEGACY_CLIPPING = "bounds-table"
 #: What a run.json written before the RLlib loss existed meant (SB3's loss and defaults).
 LEGACY_PPO = {"update": "sb3", "vf_loss_clip": None, "kl_coef": 0.0, "adam_eps": 1e-5,
               "max_grad_norm": 0.5}
@@ -179,7 +182,13 @@ class TrainConfig:
     n_envs : environments; > 1 runs them in subprocesses (default 3: with full years,
         3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
-    building : ``training.env.building.BUILDINGS`` key (``5zone``, the paper's, or ``small_office``).
+    building : ``training.env.building.BUILDINGS`` key (``5zone``, the paper's 2.1.3 model,
+        ``5zone-sinergym3.5.1`` or ``small_office``).
+    model_sha256 : sha256 of the building's model file (None: the building's, filled in).
+    normalization : observation normalisation (``training.env.normalization.NORMALIZATIONS``;
+        None: the building's). Runs whose config lacks it used ``"weatherfit"``.
+    weather_clipping : clipping of the perturbed weather (``training.env.weather.CLIPPINGS``;
+        None: the building's). Runs whose config lacks it used ``"bounds-table"``.
     eval_every : training-curve evaluation every this many episodes (0 = never).
     eval_sets : scenario sets of the training curve ("phi0", "extreme"; default both, the
         paper's Fig. 3); ("phi0",) makes each evaluation one episode instead of six.
@@ -203,6 +212,9 @@ class TrainConfig:
     n_envs: int = 3
     timesteps_per_hour: int = 1
     building: str = DEFAULT_BUILDING
+    model_sha256: str | None = None
+    normalization: str | None = None
+    weather_clipping: str | None = None
     eval_every: int = 10
     eval_sets: tuple[str, ...] = CURVE_SETS
     eval_seed: int = 0
@@ -223,10 +235,7 @@ class TrainConfig:
             raise ValueError(f"--episode-days must be 1..365, got {self.episode_days}")
         if self.n_envs < 1:
             raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
-        from training.env.building import BUILDINGS
-
-        if self.building not in BUILDINGS:
-            raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
+        self._resolve_environment()
         if self.label and not LABEL_PATTERN.fullmatch(self.label):
             raise ValueError(f"--label must be letters, digits, '.' or '_' (it becomes part of run "
                              f"and algorithm names), got {self.label!r}")
@@ -238,6 +247,27 @@ class TrainConfig:
         unknown = [s for s in self.eval_sets if s not in CURVE_SETS]
         if unknown or not self.eval_sets:
             raise ValueError(f"--eval-scenarios must be some of {CURVE_SETS}, got {list(self.eval_sets)}")
+
+    def _resolve_environment(self) -> None:
+        """Check the building and fill in its model hash, normalisation and clipping."""
+        from training.env.building import BUILDINGS
+        from training.env.normalization import NORMALIZATIONS
+        from training.env.weather import CLIPPINGS
+
+        if self.building not in BUILDINGS:
+            raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
+        b = BUILDINGS[self.building]
+        if self.model_sha256 is None:
+            self.model_sha256 = b.model_sha256()
+        elif self.model_sha256 != b.model_sha256():
+            raise ValueError(f"building {self.building!r}: model sha256 {self.model_sha256} is not this code's "
+                             f"{b.model_sha256()} ({b.model_origin()})")
+        self.normalization = self.normalization or b.normalization
+        if self.normalization not in NORMALIZATIONS:
+            raise ValueError(f"--normalization must be one of {sorted(NORMALIZATIONS)}, got {self.normalization!r}")
+        self.weather_clipping = self.weather_clipping or b.weather_clipping
+        if self.weather_clipping not in CLIPPINGS:
+            raise ValueError(f"--weather-clipping must be one of {CLIPPINGS}, got {self.weather_clipping!r}")
 
     @property
     def episode_steps(self) -> int:
@@ -255,8 +285,14 @@ class TrainConfig:
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
-        # Runs recorded before the building option ran the small office.
-        d.setdefault("building", "small_office")
+        from training.env.building import building_of_record
+
+        # Runs recorded before the building option ran the small office; before the model
+        # hash, "5zone" was the Sinergym 3.5.1 model, normalised and clipped as it was then.
+        d["building"] = building_of_record(d.get("building"), d.get("model_sha256"))
+        if d.get("model_sha256") is None:
+            d.setdefault("normalization", LEGACY_NORMALIZATION)
+            d.setdefault("weather_clipping", LEGACY_CLIPPING)
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
@@ -276,14 +312,15 @@ def default_env_factory(**kwargs: Any) -> gym.Env:
     return BuildingEnv(**kwargs)
 
 
-def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]) -> gym.Env:
+def _training_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any],
+                  normalizer: ObservationNormalizer | None = None) -> gym.Env:
     # Monitor outermost so SB3 sees episode returns; ExplicitLevelReset inside it so
     # the VecEnv's automatic reset becomes a no-op (see training.learning.curriculum_ppo).
-    return Monitor(ExplicitLevelReset(NormalizeObservation(env_factory(**env_kwargs))))
+    return Monitor(ExplicitLevelReset(NormalizeObservation(env_factory(**env_kwargs), normalizer)))
 
 
 def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any], n_envs: int,
-                 vec_env: str = "dummy") -> VecEnv:
+                 vec_env: str = "dummy", normalizer: ObservationNormalizer | None = None) -> VecEnv:
     """The training VecEnv: the envs stepped in turn in this process, or in subprocesses.
 
     "dummy" (default) gives SB3's ``DummyVecEnv``: every env's EnergyPlus run lives in
@@ -292,11 +329,11 @@ def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]
     37.9 s with ``SubprocVecEnv``, the same transitions bit for bit; see
     ``benchmarks/bench_training.py``), and a run keeps to one core, which leaves the other
     to a second run of a sweep. "subproc" gives ``SubprocVecEnv`` (forkserver): one
-    process per env.
+    process per env. ``normalizer``: the run's (None: each env's building default).
     """
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
-    fns = [functools.partial(_training_env, env_factory, dict(env_kwargs)) for _ in range(n_envs)]
+    fns = [functools.partial(_training_env, env_factory, dict(env_kwargs), normalizer) for _ in range(n_envs)]
     if vec_env == "dummy":
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
@@ -584,15 +621,20 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
 
     factory = env_factory or default_env_factory
     kwargs = {"episode_days": cfg.episode_days, "timesteps_per_hour": cfg.timesteps_per_hour,
-              "building": cfg.building, "run_root": str(out / "tmp"), **(env_kwargs or {})}
-    # The evaluation env (main process) also plays the base episode that gives s0.
-    eval_env = NormalizeObservation(factory(**kwargs))
+              "building": cfg.building, "weather_clipping": cfg.weather_clipping, "run_root": str(out / "tmp"),
+              **(env_kwargs or {})}
+    # The evaluation env (main process) also plays the base episode that gives s0. A resumed
+    # run keeps the normaliser its run.json records.
+    recorded = read_run(run_json).data.get("normalizer") if resume and run_json.exists() else None
+    eval_env = NormalizeObservation(factory(**kwargs),
+                                    ObservationNormalizer.from_dict(recorded) if recorded else None,
+                                    normalization=cfg.normalization)
     ckpt = latest_checkpoint(out) if resume else None
     base = _base_episode(eval_env, run_json if ckpt is not None else None)
     if scenarios is None:
         scenarios = curve_scenarios(cfg.eval_sets) if cfg.eval_every else []
 
-    env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env)
+    env = make_vec_env(factory, kwargs, cfg.n_envs, vec_env, normalizer=eval_env.normalizer)
     curriculum = make_sampler(cfg.algo, cfg.seed, cfg.curriculum)
     if base_level_fn is None:
         base_level_fn = (_window_level_fn(base.config, base.weather_path) if cfg.episode_days
