@@ -27,6 +27,7 @@ from evaluation.executors import LocalExecutor
 from evaluation.manifest import ManifestMismatch
 from evaluation.episode import EpisodeSettings
 from evaluation.runner import plan_tasks, run_evaluation
+from training.env.building import SINERGYM_213_MODEL
 from weatherfit.scenarios import load_scenarios
 
 REPO = Path(__file__).resolve().parents[1]
@@ -215,12 +216,13 @@ def test_agent_specs(tmp_path):
 def test_changed_agent_is_refused(tmp_path, scen, pool):
     run = tmp_path / "runs" / "ppo_s0"
     run.mkdir(parents=True)
-    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": {"building": "5zone"}}))
+    config = {"building": "5zone", "model_sha256": SINERGYM_213_MODEL.sha256}  # a run on the 2.1.3 model
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": config}))
     kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
     run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
-    assert json.loads((tmp_path / "res" / "manifest.json").read_text())["settings"]["building"] == "5zone"
-    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True,
-                                              "config": {"building": "5zone"}}))
+    settings = json.loads((tmp_path / "res" / "manifest.json").read_text())["settings"]
+    assert (settings["building"], settings["model_sha256"]) == ("5zone", SINERGYM_213_MODEL.sha256)
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True, "config": config}))
     with pytest.raises(ManifestMismatch, match="agent 'ppo_s0' changed"):
         run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
 

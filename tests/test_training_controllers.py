@@ -101,3 +101,20 @@ def test_subproc_vec_env_runs_episodes_in_parallel_processes():
         assert obs.shape == (2, 20) and (obs[:, 2] == 1).all()  # well into the second episodes
     finally:
         venv.close()
+
+
+def test_the_originals_rbc_goes_through_sinergym_213s_action_transform():
+    from training.env.controllers import sinergym_213_setpoints
+
+    rbc = make_controller("rbc-sinergym2.1.3")
+    assert rbc.name == "rbc-sinergym2.1.3" and rbc.unoccupied == "sinergym-2.1.3"
+    # at night the (0, 50) band: 0 lies in [-1, 1] and is read as a normalised action
+    assert rbc.act(obs(1, 15, 0)) == Setpoints(18.75, 50.0)
+    assert rbc.act(obs(7, 15, 0)) == (18.75, 50.0)
+    # occupied setpoints lie outside [-1, 1]: sent as they are, as by the default RBC
+    assert rbc.act(obs(7, 15, 10)) == (26.0, 29.0) and rbc.act(obs(1, 15, 10)) == (20.0, 23.5)
+    assert sinergym_213_setpoints(-1.0, 1.0) == (15.0, 30.0)
+    assert sinergym_213_setpoints(0.5, -0.5) == (20.625, 24.375)
+    assert sinergym_213_setpoints(1.01, -1.01) == (1.01, -1.01)
+    with pytest.raises(ValueError, match="unoccupied"):
+        RuleBasedController(unoccupied="on")

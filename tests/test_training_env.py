@@ -391,7 +391,8 @@ def test_the_rbc_sends_raw_setpoints_that_reach_energyplus_unclamped(tmp_path):
         assert (read_h, read_c) == pytest.approx((heating, cooling), abs=1e-4)
 
 
-def test_rbc_off_leaves_only_the_air_system_running(tmp_path):
+@pytest.mark.parametrize("building", ["5zone-sinergym3.5.1", "5zone"])
+def test_rbc_off_leaves_only_the_air_system_running(tmp_path, building):
     # (0, 50) degC: the zones ask for neither heating nor cooling, so the zone reheat coils stay
     # off; the supply fan is always available and the main coils still temper the outdoor air
     # to the supply setpoint, so the HVAC demand is the fan plus those (measured in January:
@@ -406,7 +407,9 @@ def test_rbc_off_leaves_only_the_air_system_running(tmp_path):
             sensors, actuators = super()._probes()
             return sensors[:-1] + main + reheat + sensors[-1:], actuators  # the power stays last
 
-    env = Probed(run_root=tmp_path, episode_days=2, start_day=20)
+    # 20-21 January for the 3.5.1 model (the weather file's Friday, Saturday); 21-22 for the 2.1.3
+    # model (a Monday and Tuesday of 1991, its calendar)
+    env = Probed(run_root=tmp_path, episode_days=2, start_day=20 if building != "5zone" else 21, building=building)
     rows = []
     for action in (Setpoints(0.0, 50.0), Setpoints(23.0, 23.5)):
         env.reset(seed=3)
@@ -425,13 +428,21 @@ def test_rbc_off_leaves_only_the_air_system_running(tmp_path):
     off, on = df[df["off"]], df[~df["off"]]
     assert (off["reheat"] == 0).all() and (on["reheat"] > 100).any()
     np.testing.assert_allclose(df["power"], df["main"] + df["reheat"], rtol=1e-6)  # P = fan + coils
-    assert (off["power"] == off["fan"]).mean() > 1 / 3
-    assert off["power"].sum() < 0.15 * on["power"].sum()
+    fan_only, share = (off["power"] == off["fan"]).mean(), off["power"].sum() / on["power"].sum()
+    print(f"{building}: fan alone in {fan_only:.0%} of the off hours, off/band demand {share:.1%}")
+    if building == "5zone":
+        # the 2.1.3 outdoor air (1.0 on weekdays) is tempered by the main coils while "off":
+        # measured 22 % of the band's demand on 21-22 January
+        assert off["power"].sum() < 0.3 * on["power"].sum()
+    else:
+        assert (off["power"] == off["fan"]).mean() > 1 / 3
+        assert off["power"].sum() < 0.15 * on["power"].sum()
 
 
 def test_comfort_scopes_zone_and_building(tmp_path):
-    zone = make_env(tmp_path)
-    building = make_env(tmp_path, comfort="building")
+    # 22 January: a weekday on 1991's calendar (the 2.1.3 model's) and the weather file's
+    zone = make_env(tmp_path, start_day=22)
+    building = make_env(tmp_path, comfort="building", start_day=22)
     _, z, _ = run(zone, setpoints_to_action(17, 28), seed=1)
     zone.close()
     _, b, _ = run(building, setpoints_to_action(17, 28), seed=1)

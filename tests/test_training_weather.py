@@ -124,3 +124,34 @@ def test_the_episode_writer_writes_what_write_epw_writes(base, tmp_path):
     assert fast == write_epw(hot, meta, tmp_path / "s.epw").read_bytes()
     with pytest.raises(ValueError, match="rows"):
         writer.write(df.iloc[:100], tmp_path / "short.epw")
+
+
+WILD = np.array([[30.0, 80.0, 0.001], [200.0, 0.0, 0.001], [900.0, 500.0, 0.001],
+                 [2000.0, -600.0, 0.001], [40.0, 30.0, 0.001]])
+
+
+def test_epw_range_clipping_uses_the_originals_ranges_with_the_physical_fixes(base):
+    from training.env.weather import ORIGINAL_RANGES
+
+    df, _ = base
+    out = perturb(df, WILD, seed=0, clipping="epw-ranges")
+    (t_lo, t_hi), _, _, (_, b_hi), (_, w_hi) = ORIGINAL_RANGES
+    assert out["temp_air"].between(t_lo, t_hi).all() and (out["temp_air"] == t_hi).any()
+    assert out["temp_air"].max() > 60.7  # beyond the bounds table: the original's wider range
+    assert out["wind_speed"].between(0, w_hi).all() and out["wind_speed"].max() > 23.1
+    assert (out["dni"] <= df["etrn"]).all() and (out["dni"] <= b_hi).all()  # the beam fix kept
+    assert out["wind_direction"].between(0, 359).all()  # wrapped, not clipped
+    assert (out["temp_dew"] <= out["temp_air"] + 1e-9).all()  # the dew point follows
+
+
+def test_the_originals_clipping_clips_direction_caps_nothing_else_and_keeps_the_dew_point(base):
+    df, _ = base
+    out = perturb(df, WILD, seed=0, clipping="original")
+    assert np.array_equal(out["temp_dew"].to_numpy(), df["temp_dew"].to_numpy())  # left as the file has it
+    assert (out["wind_direction"] == 360).any() and out["wind_direction"].between(0, 360).all()
+    assert (out["dni"] > df["etrn"]).any() and out["dni"].max() <= 1417  # no extraterrestrial cap
+    assert (out["temp_dew"] > out["temp_air"]).any()  # what the dew-point fix prevents
+    same = perturb(df, WILD, seed=0)  # the default is the project's earlier bounds table
+    assert same["temp_air"].max() == 60.7 and same["wind_speed"].max() == 23.1
+    with pytest.raises(ValueError, match="clipping must be one of"):
+        perturb(df, WILD, seed=0, clipping="none")

@@ -127,7 +127,7 @@ if not any(isinstance(f, _MovedModuleFinder) for f in sys.meta_path):
 #: Gymnasium id of the environment with its default building.
 ENV_ID = "weatherfit/Building-v0"
 #: Building keys with an id of their own (``training.env.building.BUILDINGS``; a test checks they agree).
-REGISTERED_BUILDINGS: tuple[str, ...] = ("5zone", "small_office")
+REGISTERED_BUILDINGS: tuple[str, ...] = ("5zone", "5zone-sinergym3.5.1", "small_office")
 
 
 def env_id(building: str | None = None) -> str:
