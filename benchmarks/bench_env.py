@@ -91,7 +91,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2, help="episodes per fidelity (best is reported)")
     parser.add_argument("--timesteps", type=int, nargs="+", default=[1, 4], choices=(1, 4))
-    parser.add_argument("--building", choices=("5zone", "small_office"), default="5zone")
+    parser.add_argument("--building", choices=("5zone", "5zone-sinergym3.5.1", "small_office"), default="5zone")
     args = parser.parse_args()
     print(f"building {args.building}; load average {tuple(round(x, 2) for x in os.getloadavg())} "
           f"on {os.cpu_count()} cores")

@@ -26,9 +26,10 @@ def run_year(env, controller, **reset):
 
 #: Full-year HVAC electricity of the RBC on the base weather, kWh, per building key, from
 #: measured runs with a +-25 % band: the Small Office (511 m2 in Tucson: 15,377 kWh at 1 h and
-#: 15,945 kWh at 15 min) and the 5Zone (463.6 m2: ~14,600 kWh at 1 h). A new building needs its
-#: own measured entry.
-RBC_YEAR_KWH = {"small_office": (11_500, 19_500), "5zone": (10_950, 18_250)}
+#: 15,945 kWh at 15 min), the 2.1.3 5Zone (463.6 m2: 48,742 kWh at 1 h, 49,799 kWh at 15 min) and
+#: the 3.5.1 5Zone (its outdoor air cut: ~14,600 kWh at 1 h). A new building needs its own entry.
+RBC_YEAR_KWH = {"small_office": (11_500, 19_500), "5zone": (36_550, 60_950),
+                "5zone-sinergym3.5.1": (10_950, 18_250)}
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +59,10 @@ def test_full_year_with_the_rbc(rbc_years, tph):
 
 
 #: Largest relative change of the RBC's violation hours between 1 h and 15 min, per building:
-#: measured 2.6 % on the small office and 19.4 % on the 5Zone (1,147 h at 1 h, 1,370 h at 15
-#: min: SPACE1-1 sits near the PPD threshold all summer under the RBC's 26/29 degC band).
-FIDELITY_VIOLATION_TOLERANCE = {"small_office": 0.15, "5zone": 0.30}
+#: measured 2.6 % on the small office, 11.6 % on the 2.1.3 5Zone (1,012 h at 1 h, 1,129 h at 15
+#: min) and 19.4 % on the 3.5.1 5Zone (1,147 h, 1,370 h: SPACE1-1 sits near the PPD threshold all
+#: summer under the RBC's 26/29 degC band).
+FIDELITY_VIOLATION_TOLERANCE = {"small_office": 0.15, "5zone": 0.30, "5zone-sinergym3.5.1": 0.30}
 
 
 def test_the_two_fidelities_agree_on_a_year(rbc_years):

@@ -1,7 +1,8 @@
 """``BuildingEnv``: a Gymnasium environment on the real EnergyPlus engine.
 
 The building is one of :data:`training.env.building.BUILDINGS` (default ``"5zone"``,
-Sinergym's 5ZoneAutoDXVAV, the paper's; ``"small_office"`` the DOE small office), sized
+Sinergym 2.1.3's 5ZoneAutoDXVAV, the paper's; ``"5zone-sinergym3.5.1"`` Sinergym 3.5.1's, with
+its outdoor air cut; ``"small_office"`` the DOE small office), sized
 for the base weather (Tucson); each episode runs EnergyPlus on the base EPW (or
 ``weather_path``) plus OU noise drawn from the reset seed (:mod:`training.env.weather`).
 
@@ -18,8 +19,9 @@ idx   name                unit       source
 0     month               1-12       calendar of the hour just simulated
 1     day                 1-31
 2     hour                0-23       hour of day (0 = 00:00-01:00)
-3     day_of_week         1-7        1 = Sunday (follows the weather file; in
-                                     place of Sinergym's year, constant in TMY)
+3     day_of_week         1-7        1 = Sunday (the weather file's, or 1991's
+                                     for the 2.1.3 5Zone; in place of Sinergym's
+                                     year, constant in TMY)
 4     outdoor_temp        degC       Site Outdoor Air Drybulb Temperature
 5     outdoor_rh          %          Site Outdoor Air Relative Humidity
 6     wind_speed          m/s        Site Wind Speed
