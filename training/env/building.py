@@ -312,8 +312,8 @@ def sinergym_model_path(model: SdistModel = SINERGYM_351_MODEL, *, allow_downloa
 def transitioned_idf(model: SdistModel = SINERGYM_213_MODEL, cache: str | os.PathLike | None = None) -> Path:
     """The model's 9.5 IDF edited to 25.2's format (:func:`training.env.model_transition.transition_idf`), cached.
 
-    Named by the source file's hash, so a changed transition table writes a new file only
-    when the source changes: the file is rewritten whenever its content would differ.
+    Named by the source file's hash and rewritten whenever its content would change (a new
+    transition table); :func:`convert_idf` caches the epJSON by that content's hash.
     """
     from training.env.idf import read_idf, write_idf
     from training.env.model_transition import transition_idf
