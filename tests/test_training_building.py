@@ -193,3 +193,20 @@ def test_a_record_selects_its_building_by_key_and_model_hash():
         building_of_record("5zone", "0" * 64)
     with pytest.raises(ValueError, match="unknown building"):
         building_of_record("tower", None)
+
+
+def test_the_213_idf_comes_from_the_mirror_pinned_and_is_cached(tmp_path, monkeypatch):
+    good = sinergym_model_path(SINERGYM_213_MODEL).read_bytes()  # the cache, else the sdist on PyPI
+    monkeypatch.setenv("WEATHERFIT_CACHE", str(tmp_path / "cache"))
+    mirror = tmp_path / "mirror"
+    mirror.mkdir()
+    monkeypatch.setenv("WEATHERFIT_BUILDINGS", str(mirror))
+    with pytest.raises(FileNotFoundError, match="Sinergym 2.1.3 sdist"):
+        sinergym_model_path(SINERGYM_213_MODEL, allow_download=False)
+    altered = good.replace(b"1.0,        !- Field 3", b"0.005,      !- Field 3")  # the 3.5.1 outdoor air
+    (mirror / SINERGYM_213_MODEL.cache_name).write_bytes(altered)
+    with pytest.raises(ModelError, match=r"sha256 .*\(Sinergym 2\.1\.3\)"):
+        sinergym_model_path(SINERGYM_213_MODEL, allow_download=False)
+    (mirror / SINERGYM_213_MODEL.cache_name).write_bytes(good)
+    path = sinergym_model_path(SINERGYM_213_MODEL, allow_download=False)
+    assert path == tmp_path / "cache" / "buildings" / SINERGYM_213_MODEL.cache_name and path.read_bytes() == good
