@@ -255,3 +255,39 @@ def test_the_initial_policy_is_kept_as_an_agent_folder(tmp_path):
 
     specs = resolve_agents([str(out), str(out / "initial")])
     assert [s.name for s in specs] == ["v0", "v0-initial"]
+
+
+def test_a_run_recorded_before_the_model_hash_resumes_on_its_building_and_normaliser(tmp_path, monkeypatch):
+    from training.env.building import SINERGYM_351_BUILDING
+    from training.env.building_env import OBSERVATION_NAMES
+    from training.env.normalization import build_normalizer
+    from training.runs import train_run
+
+    out = run(tmp_path, "vanilla", 2, name="old", stop_after_episodes=1, checkpoint_every=1)
+    info = json.loads((out / "run.json").read_text())
+    assert info["config"]["normalization"] == "sinergym-2.1.3"  # a new run's default
+    # make it a run of the zoo's time: "5zone" without a model hash, the project's ranges
+    for key in ("model_sha256", "normalization", "weather_clipping"):
+        info["config"].pop(key)
+    info["config"]["building"] = "5zone"
+    old = build_normalizer(OBSERVATION_NAMES, normalization="weatherfit")
+    info["normalizer"] = old.to_dict()
+    (out / "run.json").write_text(json.dumps(info))
+    made, normalizers = [], []
+
+    def factory(**kwargs):
+        made.append(kwargs)
+        return fake.FakeBuildingEnv(**kwargs)
+
+    class Recording(train_run.NormalizeObservation):
+        def __init__(self, env, normalizer=None, normalization=None):
+            super().__init__(env, normalizer, normalization)
+            normalizers.append(self.normalizer)
+
+    monkeypatch.setattr(train_run, "NormalizeObservation", Recording)
+    cfg = TrainConfig.from_dict(info["config"])
+    train(cfg, out, resume=True, env_factory=factory, vec_env="dummy", quiet=True,
+          scenarios=scenarios(), base_level_fn=lambda day: np.full(5, 0.3))
+    assert {(k["building"], k["weather_clipping"]) for k in made} == {(SINERGYM_351_BUILDING, "bounds-table")}
+    assert normalizers and all(n.to_dict() == old.to_dict() for n in normalizers)
+    assert json.loads((out / "run.json").read_text())["config"]["building"] == "5zone"  # the record is left alone
