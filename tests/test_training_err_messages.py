@@ -86,7 +86,9 @@ def test_the_ogden_year_that_hit_the_warmup_cap_is_an_ok_episode_with_its_warnin
     from evaluation.episode import EpisodeTask, run_episode
     from weatherfit.scenarios import get_scenario
 
-    task = EpisodeTask(agent=resolve_agent("rbc"), scenario=get_scenario(OGDEN), fidelity="1h", eval_seed=0)
+    # On the zoo's building, the Sinergym 3.5.1 model (the 2.1.3 model's warm-up converges there).
+    task = EpisodeTask(agent=resolve_agent("rbc"), scenario=get_scenario(OGDEN), fidelity="1h", eval_seed=0,
+                       building="5zone-sinergym3.5.1")
     row = run_episode(task).row
     assert row["status"] == "ok", row.get("error")
     assert row["steps"] == 8760

@@ -4,6 +4,9 @@
   ``envs/``), its observation and action contract;
 * :mod:`~training.env.simulation` — one EnergyPlus run in a worker thread (``simulators/``);
 * :mod:`~training.env.building` — the building models and their preparation (``config/``);
+  :mod:`~training.env.model_transition` carries Sinergym 2.1.3's 9.5 IDF to EnergyPlus 25.2
+  and names how a prepared model may differ from it; :mod:`~training.env.idf` reads, writes and
+  compares IDF text;
 * :mod:`~training.env.weather` — the episode's weather: level φ ↔ configuration, OU noise;
 * :mod:`~training.env.reward` — the paper's reward;
 * :mod:`~training.env.controllers` — the baseline controllers (RBC, random);
