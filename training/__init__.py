@@ -19,9 +19,9 @@ Three subpackages, one per job:
 Names are imported lazily so that ``import training`` stays cheap (no EnergyPlus, no torch).
 The environment is registered with Gymnasium, as Sinergym registers its own:
 ``gymnasium.make("weatherfit/Building-v0")`` is ``training.env.BuildingEnv()`` (the
-paper's building), ``weatherfit/Building-<key>-v0`` the building of
-:data:`training.env.building.BUILDINGS` key ``<key>``; keyword arguments of ``make`` go to
-the constructor.
+paper's building); its variants (fidelity, episode length, normalised observations, each
+building, each extreme scenario) are listed in :mod:`training.env.registration`; keyword
+arguments of ``make`` go to the constructor.
 
 The modules' former flat paths (``training.policy``, ``training.rounds``, ...) still import:
 :data:`MOVED_MODULES` maps each to its home and :class:`_MovedModuleFinder` makes
@@ -38,7 +38,6 @@ from importlib import import_module
 from types import ModuleType
 from typing import Any
 
-import gymnasium
 
 #: Former module path -> its home since the split into subpackages. Committed artifacts name
 #: the first column: SB3 zips pickle ``training.policy.MCDropoutPolicy`` and every run.json
@@ -124,26 +123,11 @@ def public_module_name(module: str) -> str:
 if not any(isinstance(f, _MovedModuleFinder) for f in sys.meta_path):
     sys.meta_path.insert(0, _MovedModuleFinder())
 
-#: Gymnasium id of the environment with its default building.
-ENV_ID = "weatherfit/Building-v0"
-#: Building keys with an id of their own (``training.env.building.BUILDINGS``; a test checks they agree).
-REGISTERED_BUILDINGS: tuple[str, ...] = ("5zone", "small_office")
+# The Gymnasium ids (one home: training.env.registration); re-exported under their old names.
+from training.env.registration import (  # noqa: E402, F401 - public names of this package
+    ENV_ID, REGISTERED_BUILDINGS, env_id, register_envs)
 
-
-def env_id(building: str | None = None) -> str:
-    """The Gymnasium id of the environment on ``building`` (None: the default building)."""
-    return ENV_ID if building is None else f"weatherfit/Building-{building}-v0"
-
-
-def _register() -> None:
-    # Idempotent: a module reloaded (or imported twice under another name) must not warn.
-    ids = [(env_id(), {})] + [(env_id(key), {"building": key}) for key in REGISTERED_BUILDINGS]
-    for id_, kwargs in ids:
-        if id_ not in gymnasium.registry:
-            gymnasium.register(id=id_, entry_point="training.env.building_env:BuildingEnv", kwargs=kwargs)
-
-
-_register()
+register_envs()
 
 # Public name -> module; other packages of the project add their entries here.
 _EXPORTS = {

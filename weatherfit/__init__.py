@@ -4,6 +4,10 @@ EPW I/O (:func:`read_epw`, :func:`parse_epw` for bytes, :func:`write_epw`), the 
 model (:mod:`weatherfit.ou`), the 120x5x3 US configuration dataset
 (:func:`load_dataset`) and the scenario definitions shared by training and
 evaluation.
+
+Importing it registers the environment's Gymnasium ids (``weatherfit/Building-v0`` and its
+variants, :mod:`training.env.registration`) once Gymnasium is imported
+(:mod:`weatherfit.gym_ids`), so ``import weatherfit`` then ``gymnasium.make(...)`` works.
 """
 from __future__ import annotations
 
@@ -38,3 +42,8 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = sorted(_EXPORTS)
+
+# Gymnasium >= 1.0 finds no environments by itself: register ours when it is imported.
+from weatherfit import gym_ids as _gym_ids  # noqa: E402
+
+_gym_ids.install()
