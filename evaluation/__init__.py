@@ -1,7 +1,9 @@
 """weatherfit evaluation harness: every agent x every scenario x both fidelities.
 
-``python -m evaluation run ...`` runs episodes (local process pool or Ray) into a
-resumable results folder; :func:`load_results`, :func:`relative_improvement`,
+``python -m evaluation run ...`` (or :func:`evaluate` from Python) runs episodes (local
+process pool or Ray) into a resumable results folder, for the baselines, the project's run
+folders and your own agents (an SB3 model zip, or a ``module:factory`` returning a
+:class:`Policy`); :func:`load_results`, :func:`relative_improvement`,
 :func:`sim2real_drop` and :func:`summarize` analyse them as tidy DataFrames.
 """
 from __future__ import annotations
@@ -18,6 +20,9 @@ _EXPORTS = {
     "summarize": "evaluation.analysis",
     "ResultStore": "evaluation.store",
     "run_evaluation": "evaluation.runner",
+    "evaluate": "evaluation.api",
+    "Policy": "evaluation.policies",
+    "SB3Policy": "evaluation.policies",
 }
 
 

@@ -1,9 +1,17 @@
-"""Which agents to evaluate: the rule-based and random baselines, and trained run folders.
+"""Which agents to evaluate: the baselines, the project's run folders and your own agents.
 
-An agent is given on the command line either as a baseline name (``rbc``,
-``random``) or as a training run folder (``runs/A``: an SB3 zip plus ``run.json``
-with ``algo`` and ``seed``). The run's ``name`` in run.json (else the folder's name) is the
-agent's name.
+An agent is given on the command line (``--agents``) as
+
+* a baseline name (``rbc``, ``random``);
+* a training run folder (``runs/A``: an SB3 zip plus ``run.json`` with ``algo`` and
+  ``seed``); the run's ``name`` in run.json (else the folder's name) is the agent's name;
+* a stable-baselines3 model zip (``my_ppo.zip``) of any algorithm and policy class trained
+  on a registered id, with ``my_ppo_vecnormalize.pkl`` beside it when it was trained under
+  ``VecNormalize`` (:class:`evaluation.policies.SB3Policy`); named after the zip's stem;
+* a factory ``package.module:name`` returning a :class:`evaluation.policies.Policy`;
+  named ``name``.
+
+``NAME=SPEC`` names a zip or a factory agent (``--agents mine=pkg.policies:make``).
 """
 from __future__ import annotations
 
@@ -43,6 +51,15 @@ class AgentSpec:
     model_source : str or None
         Where the weights come from (``training.runs.trained_agent.model_source``): ``model.zip``, or a
         stopped run's latest checkpoint with its timesteps; None for the baselines.
+    kind : {"baseline", "run", "sb3", "factory"} or None
+        None: ``baseline`` without ``path``, ``run`` with it (specs made before the other kinds).
+    source : str or None
+        An ``sb3`` agent's absolute zip path, a ``factory`` agent's ``package.module:name``.
+    source_sha256 : str or None
+        Hash of the zip (and its VecNormalize statistics) or of the factory's module file
+        (recorded in the manifest; a changed agent is detected).
+    vecnormalize : str or None
+        An ``sb3`` agent's VecNormalize statistics (absolute path), if any.
     """
 
     name: str
@@ -52,11 +69,20 @@ class AgentSpec:
     run_json_sha256: str | None = None
     building: str | None = None
     model_source: str | None = None
+    kind: str | None = None
+    source: str | None = None
+    source_sha256: str | None = None
+    vecnormalize: str | None = None
+
+    @property
+    def agent_kind(self) -> str:
+        """``baseline``, ``run`` (a training run folder), ``sb3`` (a model zip) or ``factory``."""
+        return self.kind or ("baseline" if self.path is None else "run")
 
     @property
     def is_baseline(self) -> bool:
-        """True for the rule-based and random controllers (no run folder)."""
-        return self.path is None
+        """True for the rule-based and random controllers."""
+        return self.agent_kind == "baseline"
 
 
 def _algo_name(algo: str, label: str | None) -> str:
@@ -73,13 +99,45 @@ def _algo_name(algo: str, label: str | None) -> str:
     return f"{algo}-{label}"
 
 
+def _sb3_agent(spec: str, name: str | None) -> AgentSpec:
+    """A model zip: loaded here once (its spaces checked, one-line errors before any episode)."""
+    from evaluation.policies import SB3Policy, vecnormalize_path
+    from weatherfit.provenance import sha256_file
+
+    zip_path = Path(spec).resolve()
+    stats = vecnormalize_path(zip_path)
+    stats = stats if stats.is_file() else None
+    policy = SB3Policy(zip_path, stats, name=name)
+    digest = sha256_file(zip_path) + ("" if stats is None else "+" + sha256_file(stats))
+    seed = policy.seed if isinstance(policy.seed, int) and not isinstance(policy.seed, bool) else None
+    return AgentSpec(name=policy.name, algo=policy.name, train_seed=seed, kind="sb3", source=str(zip_path),
+                     source_sha256=digest, vecnormalize=None if stats is None else str(stats),
+                     model_source=zip_path.name)
+
+
+def _factory_agent(spec: str, name: str | None) -> AgentSpec:
+    """A ``package.module:name`` factory: imported and called once here to check what it returns."""
+    import sys
+
+    from evaluation.policies import load_factory, make_factory_policy
+    from weatherfit.provenance import sha256_file
+
+    load_factory(spec)
+    make_factory_policy(spec, 0)
+    module_file = getattr(sys.modules[spec.partition(":")[0]], "__file__", None)
+    digest = sha256_file(Path(module_file)) if module_file and Path(module_file).is_file() else None
+    label = name or spec.rpartition(":")[2].rpartition(".")[2]
+    return AgentSpec(name=label, algo=label, train_seed=None, kind="factory", source=spec, source_sha256=digest)
+
+
 def resolve_agent(spec: str) -> AgentSpec:
     """Turn a command-line agent spec into an :class:`AgentSpec`.
 
     Parameters
     ----------
     spec : str
-        ``rbc``, ``random`` or a run folder path.
+        ``rbc``, ``random``, a run folder path, an SB3 model zip, ``package.module:factory``,
+        or ``NAME=`` followed by a zip or a factory.
 
     Returns
     -------
@@ -88,16 +146,46 @@ def resolve_agent(spec: str) -> AgentSpec:
     Raises
     ------
     ValueError
-        When the spec is neither a baseline nor a readable run folder.
+        When the spec is none of these, or names a file or factory that cannot be used.
     """
     path = Path(spec)
     if spec in BASELINES and not path.is_dir():
         return AgentSpec(name=spec, algo=spec, train_seed=None)
+    own = _own_agent(spec)
+    if own is not None:
+        return own
     if not path.is_dir():
         raise ValueError(
-            f"agent {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor a run folder; "
-            "give a folder made by `python -m training train` (with run.json)"
+            f"agent {spec!r} is neither a baseline ({', '.join(BASELINES)}), a run folder (with run.json), "
+            "an SB3 model zip (.zip) nor a factory 'package.module:name'"
         )
+    return _run_folder_agent(path)
+
+
+def _own_agent(spec: str) -> AgentSpec | None:
+    """A model zip or a factory, named or not (``NAME=SPEC``); None for any other spec."""
+    from evaluation.policies import is_factory_spec
+
+    path = Path(spec)
+    name: str | None
+    name, sep, rest = spec.partition("=")
+    if sep and not path.exists() and name and (rest.endswith(".zip") or is_factory_spec(rest)):
+        if name in BASELINES:
+            raise ValueError(f"agent {spec!r}: {name!r} is a baseline's name; choose another")
+        spec, path = rest, Path(rest)
+    else:
+        name = None
+    if spec.endswith(".zip"):
+        if not path.is_file():
+            raise ValueError(f"agent {spec!r}: no such model zip")
+        return _sb3_agent(spec, name)
+    if not path.exists() and is_factory_spec(spec):
+        return _factory_agent(spec, name)
+    return None
+
+
+def _run_folder_agent(path: Path) -> AgentSpec:
+    """A training run folder (``run.json`` + model)."""
     run_json = run_json_path(path)
     if not run_json.is_file():
         raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
@@ -151,7 +239,7 @@ def resolve_agents(specs: list[str]) -> list[AgentSpec]:
         if a.name in seen:
             raise ValueError(
                 f"agents {seen[a.name]!r} and {spec!r} would both be called {a.name!r} in the results; "
-                "rename one run folder"
+                "rename one run folder, or name a zip or factory agent with NAME=SPEC"
             )
         seen[a.name] = spec
     return agents
@@ -184,13 +272,29 @@ class SampledActions:
     def reset(self) -> None:
         """Restart the noise stream (an episode is reproducible on its own)."""
         self.rng = np.random.default_rng(self.seed)
-        self.agent.reset()
+        if callable(getattr(self.agent, "reset", None)):
+            self.agent.reset()
+
+    def bind_env(self, env: object) -> None:
+        """Pass the evaluation's environment on to the agent (see :func:`bind_env`)."""
+        bind_env(self.agent, env)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Sample ``mean + std * N(0, 1)``, clipped to the action box [-1, 1] (as SB3 and RLlib clip)."""
         mean, std = self.agent.action_distribution(obs)
         sample = mean + std * self.rng.standard_normal(mean.shape)
         return np.clip(sample, -1.0, 1.0).astype(np.float32)
+
+
+def bind_env(policy: object, env: object) -> None:
+    """Give a policy that asks for it (``bind_env(env)``) the episode's environment before its reset.
+
+    An SB3 model trained on normalised observations takes the normaliser of the
+    environment's building from it; a user's :class:`evaluation.policies.Policy` needs no such method.
+    """
+    hook = getattr(policy, "bind_env", None)
+    if callable(hook):
+        hook(env)
 
 
 def noise_seed(eval_seed: int, scenario: str) -> list[int]:
@@ -200,12 +304,14 @@ def noise_seed(eval_seed: int, scenario: str) -> list[int]:
 
 def build_policy(agent: AgentSpec, eval_seed: int, actions: str = "deterministic",
                  scenario: str = "") -> object:
-    """Build the policy object (``act(obs)``, ``reset()``) for one episode.
+    """Build the policy object (``act(obs)``, maybe ``reset()``) for one episode.
 
     Baselines are built afresh with ``seed=eval_seed`` (the random controller's draws
     are then reproducible per evaluation seed) and act the same whatever ``actions``;
-    trained agents are loaded once per process with ``training.load_agent`` and, with
-    ``actions="stochastic"``, wrapped in :class:`SampledActions`.
+    trained agents are loaded once per process with ``training.load_agent`` (an SB3 zip:
+    :class:`evaluation.policies.SB3Policy`) and, with ``actions="stochastic"``, wrapped in
+    :class:`SampledActions`. A factory is called afresh per episode; with
+    ``actions="stochastic"`` its policy is sampled only if it has ``action_distribution``.
 
     Parameters
     ----------
@@ -217,16 +323,29 @@ def build_policy(agent: AgentSpec, eval_seed: int, actions: str = "deterministic
     """
     if actions not in ("deterministic", "stochastic"):
         raise ValueError(f"actions must be 'deterministic' or 'stochastic', got {actions!r}")
-    if agent.is_baseline:
+    kind = agent.agent_kind
+    if kind == "baseline":
         from training.env.controllers import make_controller
 
         return make_controller(agent.name, seed=eval_seed)
-    cache_key = (agent.path, agent.run_json_sha256)
-    if cache_key not in _LOADED:
-        from training import load_agent
+    if kind == "factory":
+        from evaluation.policies import make_factory_policy
 
+        policy = make_factory_policy(agent.source, eval_seed)
+        if actions == "stochastic" and callable(getattr(policy, "action_distribution", None)):
+            return SampledActions(policy, noise_seed(eval_seed, scenario))
+        return policy  # a policy of its own acts as it does in both modes
+    cache_key = (agent.path or agent.source, agent.run_json_sha256 or agent.source_sha256)
+    if cache_key not in _LOADED:
         _LOADED.clear()  # keep at most one trained policy in memory per worker
-        _LOADED[cache_key] = load_agent(agent.path)
+        if kind == "sb3":
+            from evaluation.policies import SB3Policy
+
+            _LOADED[cache_key] = SB3Policy(agent.source, agent.vecnormalize, name=agent.name)
+        else:
+            from training import load_agent
+
+            _LOADED[cache_key] = load_agent(agent.path)
     if actions == "stochastic":
         return SampledActions(_LOADED[cache_key], noise_seed(eval_seed, scenario))
     return _LOADED[cache_key]

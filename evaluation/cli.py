@@ -66,7 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="evaluate agents on scenarios (resumable)")
     r.add_argument("--agents", nargs="+", required=True,
-                   help="run folders (with run.json) and/or the baselines rbc, random")
+                   help="the baselines rbc, random; run folders (with run.json); SB3 model zips (with "
+                        "<stem>_vecnormalize.pkl beside them when trained under VecNormalize); factories "
+                        "package.module:name returning a policy with act(observation); NAME=SPEC names a zip "
+                        "or a factory (docs/own-agent.md)")
     r.add_argument("--scenarios", nargs="+", default=list(SCENARIO_SETS),
                    help="scenario sets (phi0 extreme us120) and/or scenario names; default all sets")
     r.add_argument("--fidelity", nargs="+", choices=list(FIDELITIES), default=list(FIDELITIES),

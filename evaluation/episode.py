@@ -15,7 +15,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any
 
-from evaluation.agents import AgentSpec, build_policy
+from evaluation.agents import AgentSpec, bind_env, build_policy
 from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from evaluation.store import episode_key
 from training.env.building import DEFAULT_BUILDING
@@ -257,9 +257,11 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         policy = build_policy(task.agent, task.eval_seed, task.actions, task.scenario.name)
         _limit_threads()  # loading a trained agent imports torch
         env = _env_for(task)
+        bind_env(policy, env)
         options = {"config": task.scenario.config, "weather_path": str(task.scenario.weather)}
-        played = rollout(policy.act, env, seed=int(task.eval_seed), options=options, after_reset=policy.reset,
-                         keep_actions=task.traces)
+        reset = getattr(policy, "reset", None)  # optional in the Policy protocol
+        played = rollout(policy.act, env, seed=int(task.eval_seed), options=options,
+                         after_reset=reset if callable(reset) else None, keep_actions=task.traces)
         metrics = episode_metrics(played.rewards, played.infos)
         # An ok episode's err_excerpt holds the EnergyPlus messages its run tolerated, if any.
         warnings = played.infos[-1].get("energyplus_warnings") if played.infos else None

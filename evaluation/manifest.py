@@ -61,9 +61,13 @@ def scenario_entry(scenario: Any) -> str:
 
 def agent_record(agent: AgentSpec) -> dict[str, Any]:
     """Identity of one agent for the manifest."""
-    return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
-            "run_json_sha256": agent.run_json_sha256, "building": agent.building,
-            "model_source": agent.model_source}
+    record = {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
+              "run_json_sha256": agent.run_json_sha256, "building": agent.building,
+              "model_source": agent.model_source}
+    if agent.kind in ("sb3", "factory"):  # the project's own kinds keep the record they always had
+        record.update(kind=agent.kind, source=agent.source, source_sha256=agent.source_sha256,
+                      vecnormalize=agent.vecnormalize)
+    return record
 
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
@@ -104,6 +108,12 @@ def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec
                 f"agent {a.name!r} changed since these results were made: run.json sha256 "
                 f"{old.get('run_json_sha256')} -> {a.run_json_sha256} ({a.path}). "
                 "Write to a new --out folder (or delete the folder) to evaluate the new agent."
+            )
+        if old is not None and old.get("source_sha256") != a.source_sha256:
+            raise ManifestMismatch(
+                f"agent {a.name!r} changed since these results were made: sha256 of {a.source} "
+                f"{old.get('source_sha256')} -> {a.source_sha256}. "
+                "Write to a new --out folder (or name the new agent differently with NAME=SPEC)."
             )
     old_scen = existing.get("scenarios", {})
     for s in scenarios:

@@ -23,6 +23,9 @@ from typing import Any
 
 
 def _register() -> None:
+    home = sys.modules.get("training.env.registration")
+    if home is not None and not hasattr(home, "register_envs"):
+        return  # Gymnasium is imported by that very module: `import training` registers once it is done
     try:
         from training.env.registration import register_envs
 
