@@ -291,3 +291,17 @@ def test_a_stock_ppo_and_a_function_policy_beside_the_rbc_from_the_cli_and_a_pla
     api = pd.read_csv(csv)
     assert sorted(api["agent"]) == ["hold", "my_ppo", "rbc"] and (api["status"] == "ok").all()
     assert not (tmp_path / "api" / "errors").exists() or not any((tmp_path / "api" / "errors").iterdir())
+
+
+def test_the_docs_policy_example_is_a_working_factory(tmp_path, monkeypatch):
+    text = (REPO / "docs/own-agent.md").read_text()
+    section = text[text.index("## The Policy protocol"):]
+    code = section[section.index("```python") + len("```python"):section.index("```", section.index("```python") + 9)]
+    (tmp_path / "docs_policy_example.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from training.env import setpoints_to_action
+
+    spec = resolve_agent("docs_policy_example:make_policy")
+    policy = build_policy(spec, 0)
+    assert isinstance(policy, Policy)
+    np.testing.assert_allclose(policy.act(_raw_obs()), setpoints_to_action(20.0, 24.0))
