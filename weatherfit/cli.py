@@ -28,7 +28,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         print("weatherfit dataset: interrupted; nothing was replaced", file=sys.stderr)
         return 130
     if not args.quiet:
-        print(f"wrote {out}")
+        print(f"dataset in {out}")  # written, or left as it was when it already held this one (logged)
     return 0
 
 
@@ -75,10 +75,10 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     worst = (df.groupby("station")["r2_heldout"].mean().sort_values().head(args.worst))
     print(f"\n{args.worst} worst-fitting stations (mean held-out R^2 over the five variables):")
     print(worst.round(3).to_string())
-    flagged = df[df["flags"].astype(bool)]
+    flagged = df[df["fit_flags"].astype(bool)]
     if len(flagged):
         print(f"\nflagged fits: {len(flagged)}")
-        print(flagged[["station", "variable", "flags"]].to_string(index=False))
+        print(flagged[["station", "variable", "fit_flags"]].to_string(index=False))
     return 0
 
 

@@ -21,7 +21,7 @@ import json
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from collections.abc import Callable
@@ -165,14 +165,90 @@ def fit_file(path: str | os.PathLike, base: BaseWeather, **fit_kwargs: Any) -> p
     return pd.DataFrame(_rows(fits, meta, file_stem(Path(path))), columns=PARAMETER_COLUMNS)
 
 
-def _display_path(path: str | os.PathLike) -> str:
-    """A path as recorded in provenance: relative to the checkout when beside it (portable)."""
+#: How provenance names a file in the weatherfit cache (its location differs between machines).
+CACHE_LABEL = "<weatherfit cache>"
+
+
+def _display_path(path: str | os.PathLike, root: str | os.PathLike | None = None) -> str:
+    """A path as recorded in provenance, portable where it can be.
+
+    Relative to ``root`` (the source folder, e.g. the mirror) when inside it; else relative
+    to the checkout when beside it (``../shared/...``); else inside the weatherfit cache as
+    ``<weatherfit cache>/...``; else absolute.
+    """
     path = Path(path).resolve()
-    try:
+    if root is not None:
+        with contextlib.suppress(ValueError):
+            return path.relative_to(Path(root).resolve()).as_posix()
+    with contextlib.suppress(ValueError):
         path.relative_to(REPO_ROOT.parent)
-    except ValueError:
-        return str(path)
-    return os.path.relpath(path, REPO_ROOT)
+        return os.path.relpath(path, REPO_ROOT)
+    from weatherfit.paths import cache_dir
+
+    with contextlib.suppress(ValueError):
+        return f"{CACHE_LABEL}/{path.relative_to(cache_dir().resolve()).as_posix()}"
+    return str(path)
+
+
+#: Relative and absolute tolerance under which a rebuilt dataset reproduces an existing one:
+#: fits of the same inputs differ by about 2e-13 (relative) between machines and library
+#: versions (floating-point round-off), far below any digit that means something.
+REPRODUCED_RTOL, REPRODUCED_ATOL = 1e-9, 1e-12
+
+
+def _same_table(path: Path, new: pd.DataFrame) -> bool:
+    try:
+        old = pd.read_csv(path, dtype={"wmo": str, "flags": str}, keep_default_na=False, na_values=[""])
+    except (OSError, ValueError):
+        return False
+    if list(old.columns) != list(new.columns) or len(old) != len(new):
+        return False
+    for col in new.columns:
+        a, b = old[col], new[col].reset_index(drop=True)
+        if pd.api.types.is_numeric_dtype(b) and pd.api.types.is_numeric_dtype(a):
+            if not np.allclose(a.to_numpy(float), b.to_numpy(float), rtol=REPRODUCED_RTOL,
+                               atol=REPRODUCED_ATOL, equal_nan=True):
+                return False
+        elif list(a.fillna("").astype(str)) != list(b.fillna("").astype(str)):
+            return False
+    return True
+
+
+def _reproduces(out: Path, params: pd.DataFrame, base_rows: pd.DataFrame, values: np.ndarray,
+                configurations: dict[str, Any], provenance: dict[str, Any]) -> bool:
+    """Whether ``out`` already holds this dataset: the same inputs, fits equal to round-off.
+
+    The same inputs: stations in the same order with the same sha256, the same base file,
+    seed, n, catalogue size, rejected stations and fit constants (where the files lay, the
+    package versions and the creation time aside). Then a rebuild leaves ``out`` byte for
+    byte as it is, with the provenance of the build that wrote it.
+    """
+    if not all((out / f).is_file() for f in DATASET_FILES):
+        return False
+    try:
+        old_cfg = json.loads((out / "configurations.json").read_text())
+        old_prov = json.loads((out / "provenance.json").read_text())
+        old_values = np.load(out / "configurations.npy", allow_pickle=False)
+    except (OSError, ValueError):
+        return False
+    same_inputs = (
+        [(i.get("station"), i.get("sha256")) for i in old_prov.get("inputs", [])]
+        == [(i["station"], i["sha256"]) for i in provenance["inputs"]]
+        and (old_prov.get("base") or {}).get("sha256") == provenance["base"]["sha256"]
+        and [r.get("station") for r in old_prov.get("rejected", [])] == [r["station"] for r in provenance["rejected"]]
+        and all(old_prov.get(k) == provenance[k] for k in ("seed", "n", "catalogue_size", "fit_constants"))
+    )
+    if not same_inputs:
+        return False
+    fixed = {k: v for k, v in configurations.items() if k != "base_configuration"}
+    if {k: v for k, v in old_cfg.items() if k != "base_configuration"} != fixed:
+        return False
+    close = {"rtol": REPRODUCED_RTOL, "atol": REPRODUCED_ATOL}
+    if (old_values.shape != values.shape or not np.allclose(old_values, values, **close)
+            or not np.allclose(np.asarray(old_cfg.get("base_configuration"), float),
+                               np.asarray(configurations["base_configuration"], float), **close)):
+        return False
+    return _same_table(out / "parameters.csv", params) and _same_table(out / "base_parameters.csv", base_rows)
 
 
 def _existing_size(out: Path) -> int:
@@ -214,7 +290,11 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
 
     Returns
     -------
-    The dataset folder.
+    The dataset folder. When it already holds the dataset these inputs give (the same
+    input files by sha256, seed, n and fit constants, and fits equal to round-off,
+    :data:`REPRODUCED_RTOL`), it is left byte for byte as it is, provenance included (the
+    creation time and package versions of the build that wrote it), so that a rebuild of the
+    committed dataset leaves the checkout clean.
 
     Raises
     ------
@@ -279,6 +359,8 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
             "Point the build at more: SOURCE=DIR (or --source DIR) with a folder of EPWs, "
             "WEATHERFIT_MIRROR=DIR, --source energyplus (the EnergyPlus website), or ask for fewer with "
             f"--n {len(catalogue)} and another --out")
+    # A local source's files are recorded relative to its folder (the mirror root).
+    root = getattr(src, "root", None)
     order = np.random.default_rng(seed).permutation(len(catalogue))
     good: list[pd.DataFrame] = []
     inputs: list[dict[str, Any]] = []
@@ -306,8 +388,8 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
                 continue
             good.append(rows)
             origin = catalogue.loc[catalogue["stem"] == stem, "origin"].iloc[0]
-            inputs.append({"station": stem, "path": _display_path(paths[stem]),
-                           "origin": origin if "://" in str(origin) else _display_path(origin),
+            inputs.append({"station": stem, "path": _display_path(paths[stem], root),
+                           "origin": origin if "://" in str(origin) else _display_path(origin, root),
                            "sha256": sha256_file(paths[stem])})
             final_url = getattr(src, "final_urls", {}).get(stem)
             if final_url:  # where the bytes came from, after any redirect
@@ -332,7 +414,8 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
         "base_configuration": base_config.tolist(),
     }
     provenance = {
-        "created": created, "seed": seed, "n": n, "source": src.describe().replace(str(REPO_ROOT.parent), ".."),
+        "created": created, "seed": seed, "n": n,
+        "source": src.describe() if root is None else src.describe().replace(str(root), _display_path(root)),
         "catalogue_size": int(len(catalogue)),
         "base": {"station": base_stem, "path": _display_path(base.path), "sha256": sha256_file(base.path)},
         "inputs": inputs, "rejected": rejected,
@@ -341,6 +424,10 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
                           "sampling": "numpy.random.default_rng(seed).permutation over the catalogue sorted by stem"},
         "versions": package_versions(DATASET_PACKAGES, python=False, missing="not installed"),
     }
+    if _reproduces(out, params, base_rows, values, configurations, provenance):
+        log(f"{out} already holds this dataset (the same inputs; the fits agree to {REPRODUCED_RTOL:g}): "
+            "left as it is")
+        return out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
     try:
@@ -361,19 +448,80 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
     return out
 
 
+#: Units of the tidy table's columns (``DataFrame.attrs["units"]``); ``sigma`` and ``mu`` are
+#: in each row's variable's unit, the ``unit`` column.
+COLUMN_UNITS: dict[str, str] = {
+    "latitude": "deg", "longitude": "deg", "elevation": "m",
+    "sigma": "unit column (the variable's unit)", "mu": "unit column (the variable's unit)",
+    "tau": "years (1 h = 1/8760)", "tau_hours": "h",
+    "r2": "1", "r2_heldout": "1", "n_pairs": "1",
+    "slope": "1 (standardised series)", "slope_se": "1", "intercept": "1 (standardised series)",
+    "intercept_se": "1",
+}
+#: Columns renamed in the table, old name -> new; the old one is still there (the same
+#: values) for one release. ``flags`` is shadowed by pandas' ``DataFrame.flags``.
+RENAMED_COLUMNS: dict[str, str] = {"flags": "fit_flags"}
+
+
 @dataclass
 class ConfigurationArray:
-    """The labelled (n, 5, 3) configuration array of a dataset."""
+    """The labelled (n, 5, 3) configuration array of a dataset; behaves as that numpy array.
+
+    ``np.asarray(arr)``, ``arr.shape``, ``arr.dtype``, ``arr[k]``, ``len(arr)`` and numpy
+    functions work on :attr:`values`; the labels say what each axis holds.
+
+    Attributes
+    ----------
+    values : ndarray
+        float64 (station, variable, parameter).
+    stations : list of str
+        Station (EPW file stem) of each row.
+    variables : list of str
+        ``drybulb``, ``relhum``, ``winddir``, ``dirnorrad``, ``windspd``.
+    parameters : list of str
+        ``sigma``, ``mu`` (the variable's unit) and ``tau`` (years).
+    base : ndarray
+        The (5, 3) base configuration.
+    units : dict
+        Unit of sigma and mu per variable (tau is in years).
+    """
 
     values: np.ndarray
     stations: list[str]
     variables: list[str]
     parameters: list[str]
     base: np.ndarray
+    units: dict[str, str] = field(default_factory=dict)
 
     def config(self, station: str) -> np.ndarray:
         """The (5, 3) configuration of one station."""
         return self.values[self.stations.index(station)]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """(stations, variables, parameters)."""
+        return self.values.shape
+
+    @property
+    def ndim(self) -> int:
+        """3."""
+        return self.values.ndim
+
+    @property
+    def dtype(self) -> np.dtype:
+        """float64."""
+        return self.values.dtype
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __getitem__(self, index: Any) -> Any:
+        return self.values[index]
+
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> np.ndarray:
+        if copy:
+            return np.array(self.values, dtype=dtype, copy=True)
+        return np.asarray(self.values, dtype=dtype)
 
 
 def load_dataset(path: str | Path | None = None, *, as_array: bool = False) -> pd.DataFrame | ConfigurationArray:
@@ -386,22 +534,31 @@ def load_dataset(path: str | Path | None = None, *, as_array: bool = False) -> p
 
     Returns
     -------
-    The tidy ``parameters.csv`` table (one row per station x variable), or a
-    :class:`ConfigurationArray`.
+    The tidy ``parameters.csv`` table (one row per station x variable) with a ``unit`` column
+    (the unit of that row's sigma and mu) and ``fit_flags`` (the fit's problems; empty when
+    sound; ``flags``, its former name, is kept for one release), units of every column in
+    ``DataFrame.attrs["units"]``; or a :class:`ConfigurationArray`.
     """
     path = Path(path) if path is not None else DEFAULT_DATASET_DIR
     cfg_file = path / "configurations.json"
     if not cfg_file.is_file():
         raise FileNotFoundError(f"{path} is not a dataset folder (no configurations.json); "
                                 "build one with `python -m weatherfit dataset --out DIR`")
+    units = {v.name: v.unit for v in VARIABLES}
     if not as_array:
-        return pd.read_csv(path / "parameters.csv", dtype={"wmo": str, "flags": str},
-                           keep_default_na=False, na_values=[""]).assign(
-            flags=lambda d: d["flags"].fillna(""))
+        df = pd.read_csv(path / "parameters.csv", dtype={"wmo": str, "flags": str},
+                         keep_default_na=False, na_values=[""])
+        df["flags"] = df["flags"].fillna("")
+        df.insert(df.columns.get_loc("variable") + 1, "unit", df["variable"].map(units))
+        df.insert(df.columns.get_loc("flags"), "fit_flags", df["flags"])
+        df.attrs = {"units": {**COLUMN_UNITS, "unit": "the unit of sigma and mu"},
+                    "renamed_columns": dict(RENAMED_COLUMNS), "dataset": str(path)}
+        return df
     info = json.loads(cfg_file.read_text())
     values = np.load(path / "configurations.npy", allow_pickle=False)
     if list(values.shape) != info["shape"]:
         raise ValueError(f"{path}: configurations.npy has shape {values.shape}, "
                          f"configurations.json says {info['shape']}")
     return ConfigurationArray(values, info["stations"], info["variables"], info["parameters"],
-                              np.asarray(info["base_configuration"], dtype=float))
+                              np.asarray(info["base_configuration"], dtype=float),
+                              {v: units.get(v, "") for v in info["variables"]})
