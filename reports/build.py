@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from reports import figures, scopes, sections, setup_section
+from reports import figures, leaderboard, scopes, sections, setup_section
 from reports.document import Document, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, load_results, split_initial_policies
@@ -177,6 +177,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         doc = Document(f"weatherfit report: {res.path.name}",
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
+            ("leaderboard", lambda: leaderboard.section(ok, w, sections.protocol_text(protocol))),
             ("headline", lambda: sections.headline(ok, w, ctx)),
             ("setup", lambda: setup_section.section(res, ref, note, w.table, n_initial=len(initial))),
             ("training curves", lambda: sections.training(ok, ctx, w)),

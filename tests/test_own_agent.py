@@ -279,6 +279,16 @@ def test_a_stock_ppo_and_a_function_policy_beside_the_rbc_from_the_cli_and_a_pla
     assert rows.set_index("agent").loc["my_ppo", "train_seed"] == 7
     # Three different controllers: three different outcomes on the same weather.
     assert rows["reward_mean"].nunique() == 3
+    # The report's leaderboard, its first section, lists all three on the same episode.
+    report = subprocess.run([sys.executable, "-m", "reports", "build", str(out), "--out", str(tmp_path / "report"),
+                             "--quiet"], capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+    assert report.returncode == 0, report.stderr[-3000:]
+    board = pd.read_csv(tmp_path / "report" / "tables" / "leaderboard.csv")
+    assert sorted(board["algo"]) == ["hold", "my_ppo", "rbc"] and (board["common_episodes"] == 1).all()
+    best = rows.sort_values("reward_mean", ascending=False)["algo"].tolist()
+    assert board.sort_values("rank")["algo"].tolist() == best
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert md.index("## Leaderboard") < md.index("## Headline")
 
     # The same from a plain script, no __main__ guard: the workers must not run it again.
     script = tmp_path / "evaluate_mine.py"
