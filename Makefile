@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow dataset evaluate benchmark report clean
+.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow docs dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -29,6 +29,11 @@ test: lint
 
 test-slow:
 	$(PY) -m pytest -q -m slow
+
+# The documentation site (MkDocs + mkdocstrings, mkdocs.yml): strict, every warning an error;
+# -> build/docs (open build/docs/index.html). tests/test_docs.py builds it too, so CI does.
+docs:
+	$(PY) -m mkdocs build --strict
 
 # The main job: the 120x5x3 configuration dataset (SOURCE=... to choose the EPWs).
 dataset:

@@ -1,0 +1,38 @@
+# The documentation site: `make docs` builds it strictly (every warning is an error) into build/docs.
+site_name: weatherfit
+site_description: Robust building control from real typical-year weather
+docs_dir: docs
+site_dir: build/docs
+strict: true
+theme:
+  name: mkdocs
+nav:
+  - Quickstart: index.md
+  - Your own agent: own-agent.md
+  - The environment: environment.md
+  - Architecture: architecture.md
+  - Guarantees: guarantees.md
+  - Scraping the weather sites: scraping.md
+  - Reference results: reference-results.md
+  - API reference: api.md
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            filters: ["!^_"]
+validation:
+  links:
+    not_found: warn
+    anchors: warn
