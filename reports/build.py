@@ -11,12 +11,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from reports import figures, leaderboard, scopes, sections, setup_section
-from reports.document import Document, Paragraph
+from reports.document import Document, Heading, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, load_results, split_initial_policies
 from reports.markdown import render_markdown
 from reports.reference import REFERENCE_CSV, load_reference
-from reports.style import UNTRAINED, algo_label, algo_order
+from reports.style import ALGO_ORDER, UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
 from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
 
@@ -120,6 +120,25 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
     swap_in(staging, out)
 
 
+#: The paper's learning algorithms: the claims compare them (with each other and the baselines).
+PAPER_ALGOS: tuple[str, ...] = tuple(a for a in ALGO_ORDER if a not in UNTRAINED)
+
+
+def _claims_section(ok: pd.DataFrame, w: Writer, ctx: sections.Context) -> list:
+    """The paper's claims when one of its algorithms was evaluated; else why they are not shown.
+
+    ``tables/claims.csv`` is written either way (every claim then not measurable).
+    """
+    blocks = sections.headline(ok, w, ctx)
+    if set(ok["algo"]) & set(PAPER_ALGOS):
+        return blocks
+    names = ", ".join(algo_label(a) for a in PAPER_ALGOS)
+    heading = next((b for b in blocks if isinstance(b, Heading)), Heading("The paper's claims"))
+    return [heading, Paragraph(f"Not shown: none of the paper's algorithms ({names}) is among these results' "
+                                 "agents, and every claim of the paper is about them; the table is in "
+                                 "tables/claims.csv, each claim not measurable.")]
+
+
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
                  quiet: bool = False, force: bool = False,
                  actions: str = scopes.ORIGINAL_ACTIONS,
@@ -185,7 +204,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
             ("leaderboard", lambda: leaderboard.section(ok, w, sections.protocol_text(protocol))),
-            ("headline", lambda: sections.headline(ok, w, ctx)),
+            ("headline", lambda: _claims_section(ok, w, ctx)),
             ("setup", lambda: setup_section.section(res, ref, note, w.table, n_initial=len(initial))),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("learning proof", lambda: sections.learning_proof(res.ok, initial, w)),

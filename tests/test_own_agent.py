@@ -289,6 +289,7 @@ def test_a_stock_ppo_and_a_function_policy_beside_the_rbc_from_the_cli_and_a_pla
     assert board.sort_values("rank")["algo"].tolist() == best
     md = (tmp_path / "report" / "report.md").read_text()
     assert md.index("## Leaderboard") < md.index("## Headline")
+    assert "Not shown: none of the paper's algorithms" in md  # its claims are all about them
 
     # The same from a plain script, no __main__ guard: the workers must not run it again.
     script = tmp_path / "evaluate_mine.py"
