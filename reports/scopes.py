@@ -70,7 +70,8 @@ def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,
         The selected episodes, ``actions`` and ``reward_aggregation`` relabelled as used.
     dict
         ``actions``: scenario set -> mode used; ``aggregation``: the convention used at 15 min
-        (None when there are no 15 min episodes).
+        (None when there are no 15 min episodes); ``baselines_only``: the sets with no agent
+        that has a training seed (there the mode means nothing: the others act the same in both).
     """
     if actions not in ACTION_MODES:
         raise ValueError(f"actions must be one of {ACTION_MODES}, got {actions!r}")
@@ -88,9 +89,12 @@ def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,
     df.loc[hourly, "reward_aggregation"] = used_agg
     untrained = df["train_seed"].isna()
     used: dict[str, str] = {}
+    baselines_only: list[str] = []
     parts = []
     for sset, g in df.groupby("scenario_set", sort=False):
         trained_modes = set(g.loc[g["train_seed"].notna(), "actions"])
+        if not trained_modes:
+            baselines_only.append(str(sset))
         mode = actions if actions in trained_modes or not trained_modes else "deterministic"
         if mode not in trained_modes and trained_modes:
             mode = sorted(trained_modes)[0]
@@ -109,4 +113,4 @@ def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,
     key = [c for c in ("agent", "scenario", "fidelity", "eval_seed", "episode_days", "start_day",
                        "weather", "reward_aggregation", "actions") if c in out.columns]
     out = out.drop_duplicates(key, keep="first").sort_index()
-    return out, {"actions": used, "aggregation": used_agg if have else None}
+    return out, {"actions": used, "aggregation": used_agg if have else None, "baselines_only": baselines_only}

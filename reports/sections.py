@@ -50,7 +50,9 @@ def protocol_text(protocol: dict | None) -> str:
     """One sentence naming the action mode per scenario set and the 15 min convention used."""
     if not protocol:
         return ""
-    modes = "; ".join(f"{k}: {v}" for k, v in protocol.get("actions", {}).items())
+    alike = set(protocol.get("baselines_only", ()))
+    same = "no agent with a training seed (the others act the same in both modes)"
+    modes = "; ".join(f"{k}: {same if k in alike else v}" for k, v in protocol.get("actions", {}).items())
     agg = protocol.get("aggregation")
     conv = {"last": "the original's last sub-step (Sinergym 2.x: the hour's reward and "
                     "observation are the fourth sub-step's)",

@@ -140,7 +140,7 @@ def _both_modes() -> pd.DataFrame:
 def test_protocol_view_picks_one_mode_per_set_and_one_convention():
     view, used = scopes.protocol_view(_both_modes(), "stochastic", "last")
     assert used == {"actions": {"phi0": "stochastic", "us120": "deterministic"},
-                    "aggregation": "last"}
+                    "aggregation": "last", "baselines_only": []}
     v = view[(view["scenario_set"] == "phi0") & (view["algo"] == "vanilla")]
     assert set(v["actions"]) == {"stochastic"}
     assert sorted(v["reward_mean"]) == pytest.approx([-1.25, -1.2])  # 15min last, 1h
@@ -340,3 +340,14 @@ def test_hyperparameter_tables_show_differences_once():
     assert row["Vanilla RL"] == "null" and row["RPLR"] == "0.045"
     assert row["ActivePLR"] == "differs per seed: 0.1 / 0.2"
     assert set(shared["parameter"]) == {"learning_rate", "gamma", "timesteps (target)"}
+
+
+def test_a_set_with_only_baselines_is_not_said_to_use_an_action_mode():
+    from reports.sections import protocol_text
+
+    recs = [{"algo": "rbc", "train_seed": None, "fidelity": "1h", "actions": "deterministic",
+             "reward_aggregation": "mean", "reward_mean": -1.3}]
+    _, used = scopes.protocol_view(episodes(recs), "stochastic", "last")
+    assert used["baselines_only"] == ["phi0"]
+    text = protocol_text(used)
+    assert "phi0: no agent with a training seed" in text and "phi0: stochastic" not in text
