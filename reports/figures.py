@@ -124,7 +124,8 @@ def _grouped_bars(ax, df: pd.DataFrame, groups: list[str], algos: list[str], fig
             labelled = True
             if np.isfinite(e):
                 ax.errorbar(xi, m, yerr=e, color="black", lw=1, capsize=2)
-    ax.set_xticks(x, [scenario_label(g) if g != MEAN_OF_SIX else "Mean of 6" for g in groups])
+    n_envs = sum(g != MEAN_OF_SIX for g in groups)  # the environments averaged, as many as there are
+    ax.set_xticks(x, [scenario_label(g) if g != MEAN_OF_SIX else f"Mean of {n_envs}" for g in groups])
     ax.axhline(0, color="black", lw=0.8)
     ax.grid(axis="y", alpha=0.3)
 

@@ -397,6 +397,11 @@ def energy_comfort(ok: pd.DataFrame, ctx: Context, w) -> list:
     return blocks
 
 
+def _mean_of(df: pd.DataFrame) -> str:
+    """The label of the bar averaging the environments: 'Mean of N', N counted in ``df``."""
+    return f"'Mean of {df.loc[df['scenario'] != tables.MEAN_OF_SIX, 'scenario'].nunique()}'"
+
+
 def violation_time(ok: pd.DataFrame, ctx: Context, w) -> list:
     """The paper's comfort violation time: % of occupied hours with PPD > 20 %."""
     blocks: list = [Heading("Comfort violation time")]
@@ -409,7 +414,7 @@ def violation_time(ok: pd.DataFrame, ctx: Context, w) -> list:
         ylabel="Comfort violation time (% of occupied hours)", figure="violation_time"))
     blocks.append(Figure(png, "Comfort violation time per agent and environment",
                          "Share of occupied hours with PPD > 20 % (the paper's comfort "
-                         "violation time), 1 h simulation, mean ± SEM over seeds; 'Mean of 6' "
+                         f"violation time), 1 h simulation, mean ± SEM over seeds; {_mean_of(df)} "
                          "averages the environments.", [csv]))
     return blocks
 
@@ -424,7 +429,7 @@ def violation_days(ok: pd.DataFrame, ctx: Context, w) -> list:
     png = w.figure("violation_days", figures.violation_days(df, titles.violation_days(df)))
     blocks.append(Figure(png, "Comfort-violation days per agent and environment",
                          "Days with ASHRAE thermal-comfort violations (occupied and PPD > 20 %),"
-                         " mean ± SEM over seeds; 'Mean of 6' averages the environments. The "
+                         f" mean ± SEM over seeds; {_mean_of(df)} averages the environments. The "
                          "paper's '15 % fewer violation days than vanilla RL' claim is checked "
                          "in the headline table.", [csv]))
     return blocks
