@@ -193,6 +193,23 @@ def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
     return df[keep & df["episode_days"].isna()]
 
 
+def _initial_found(initial: pd.DataFrame) -> str:
+    """What the untrained policies' finished episodes are instead, when they are outside the proof's scope."""
+    done = initial[initial["status"] == "ok"] if len(initial) else initial
+    if done.empty:
+        return ""
+    days = done["episode_days"]
+    parts = []
+    if days.notna().any():
+        lengths = ", ".join(str(int(d)) for d in sorted(days.dropna().unique()))
+        parts.append(f"{int(days.notna().sum())} of {len(done)} are {lengths}-day episodes")
+    for col, value in PROOF_SCOPE.items():
+        other = sorted(set(done[col].astype(str)) - {value})
+        if other:
+            parts.append(f"{col} {', '.join(other)}")
+    return f" (their {len(done)} finished episodes are outside it: {'; '.join(parts)})" if parts else ""
+
+
 def _learned_sentence(means: pd.DataFrame, missing: list[str]) -> str:
     """The proof's verdict, one sentence per action mode (in the table's order)."""
     heads = {"deterministic": "Learned (beats its untrained policy, the RBC and random, each 95 % "
@@ -227,10 +244,11 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     init = _proof_scope(initial)
     if init.empty:
         return blocks + [Paragraph(
-            "Not available: no episodes of the runs' untrained policies (RUN/initial, agents "
-            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h; evaluate them with "
-            "`python -m evaluation run --agents RUN/initial ... --scenarios phi0 --fidelity 1h` "
-            "and again with `--actions stochastic` (steps of `make evaluate-zoo`).")]
+            "Not available: no full-year episodes of the runs' untrained policies (RUN/initial, "
+            f"agents <run>{INITIAL_SUFFIX}) on φ0 at 1 h under the OU weather{_initial_found(initial)}; "
+            "evaluate them with `python -m evaluation run --agents RUN/initial ... --scenarios phi0 "
+            "--fidelity 1h` (no --episode-days) and again with `--actions stochastic` (steps of "
+            "`make evaluate-zoo`).")]
     df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
     have = set(init["agent"])
     trained = df[df["train_seed"].notna() & ~df["agent"].isin(have)]

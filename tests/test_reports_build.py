@@ -409,7 +409,7 @@ def test_a_labelled_variant_is_shown_as_its_algorithm_with_the_label():
 def test_the_synthetic_report_says_the_learning_proof_needs_the_untrained_policies(full_report):
     md = (full_report.out_dir / "report.md").read_text()
     section = md.split("## Learning proof", 1)[1].split("\n## ", 1)[0]
-    assert "Not available: no episodes of the runs' untrained policies" in section
+    assert "Not available: no full-year episodes of the runs' untrained policies" in section
     assert not (full_report.out_dir / "tables" / "learning_proof.csv").exists()
 
 
