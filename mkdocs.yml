@@ -9,6 +9,7 @@ theme:
 nav:
   - Quickstart: index.md
   - Your own agent: own-agent.md
+  - "How-to: analyse results with pandas": howto-analysis.md
   - The environment: environment.md
   - Architecture: architecture.md
   - Guarantees: guarantees.md

@@ -70,3 +70,14 @@ def test_the_quickstart_runs_as_written(tmp_path):
     board = pd.read_csv(tmp_path / "reports" / "out" / "quickstart" / "tables" / "leaderboard.csv")
     assert sorted(board["algo"]) == ["comfort_first", "my_ppo", "rbc"]
     assert board["interval_over"].eq("2 evaluation seeds").all()
+
+
+def test_the_analysis_how_to_runs_on_the_committed_zoo_results():
+    text = (REPO / "docs" / "howto-analysis.md").read_text()
+    (block,) = [b for lang, b in _blocks(text) if lang == "python"]
+    proc = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True, cwd=REPO, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = proc.stdout
+    for word in ("relative_improvement_pct", "drop_pct", "comfort_violation_days", "ci_low", "activeplr"):
+        assert word in out, word
