@@ -50,7 +50,9 @@ def protocol_text(protocol: dict | None) -> str:
     """One sentence naming the action mode per scenario set and the 15 min convention used."""
     if not protocol:
         return ""
-    modes = "; ".join(f"{k}: {v}" for k, v in protocol.get("actions", {}).items())
+    alike = set(protocol.get("baselines_only", ()))
+    same = "no agent with a training seed (the others act the same in both modes)"
+    modes = "; ".join(f"{k}: {same if k in alike else v}" for k, v in protocol.get("actions", {}).items())
     agg = protocol.get("aggregation")
     conv = {"last": "the original's last sub-step (Sinergym 2.x: the hour's reward and "
                     "observation are the fourth sub-step's)",
@@ -191,6 +193,23 @@ def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:
     return df[keep & df["episode_days"].isna()]
 
 
+def _initial_found(initial: pd.DataFrame) -> str:
+    """What the untrained policies' finished episodes are instead, when they are outside the proof's scope."""
+    done = initial[initial["status"] == "ok"] if len(initial) else initial
+    if done.empty:
+        return ""
+    days = done["episode_days"]
+    parts = []
+    if days.notna().any():
+        lengths = ", ".join(str(int(d)) for d in sorted(days.dropna().unique()))
+        parts.append(f"{int(days.notna().sum())} of {len(done)} are {lengths}-day episodes")
+    for col, value in PROOF_SCOPE.items():
+        other = sorted(set(done[col].astype(str)) - {value})
+        if other:
+            parts.append(f"{col} {', '.join(other)}")
+    return f" (their {len(done)} finished episodes are outside it: {'; '.join(parts)})" if parts else ""
+
+
 def _learned_sentence(means: pd.DataFrame, missing: list[str]) -> str:
     """The proof's verdict, one sentence per action mode (in the table's order)."""
     heads = {"deterministic": "Learned (beats its untrained policy, the RBC and random, each 95 % "
@@ -225,10 +244,11 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     init = _proof_scope(initial)
     if init.empty:
         return blocks + [Paragraph(
-            "Not available: no episodes of the runs' untrained policies (RUN/initial, agents "
-            f"<run>{INITIAL_SUFFIX}) on φ0 at 1 h; evaluate them with "
-            "`python -m evaluation run --agents RUN/initial ... --scenarios phi0 --fidelity 1h` "
-            "and again with `--actions stochastic` (steps of `make evaluate-zoo`).")]
+            "Not available: no full-year episodes of the runs' untrained policies (RUN/initial, "
+            f"agents <run>{INITIAL_SUFFIX}) on φ0 at 1 h under the OU weather{_initial_found(initial)}; "
+            "evaluate them with `python -m evaluation run --agents RUN/initial ... --scenarios phi0 "
+            "--fidelity 1h` (no --episode-days) and again with `--actions stochastic` (steps of "
+            "`make evaluate-zoo`).")]
     df = pd.concat([_proof_scope(episodes), init], ignore_index=True)
     have = set(init["agent"])
     trained = df[df["train_seed"].notna() & ~df["agent"].isin(have)]
@@ -395,6 +415,11 @@ def energy_comfort(ok: pd.DataFrame, ctx: Context, w) -> list:
     return blocks
 
 
+def _mean_of(df: pd.DataFrame) -> str:
+    """The label of the bar averaging the environments: 'Mean of N', N counted in ``df``."""
+    return f"'Mean of {df.loc[df['scenario'] != tables.MEAN_OF_SIX, 'scenario'].nunique()}'"
+
+
 def violation_time(ok: pd.DataFrame, ctx: Context, w) -> list:
     """The paper's comfort violation time: % of occupied hours with PPD > 20 %."""
     blocks: list = [Heading("Comfort violation time")]
@@ -407,7 +432,7 @@ def violation_time(ok: pd.DataFrame, ctx: Context, w) -> list:
         ylabel="Comfort violation time (% of occupied hours)", figure="violation_time"))
     blocks.append(Figure(png, "Comfort violation time per agent and environment",
                          "Share of occupied hours with PPD > 20 % (the paper's comfort "
-                         "violation time), 1 h simulation, mean ± SEM over seeds; 'Mean of 6' "
+                         f"violation time), 1 h simulation, mean ± SEM over seeds; {_mean_of(df)} "
                          "averages the environments.", [csv]))
     return blocks
 
@@ -422,7 +447,7 @@ def violation_days(ok: pd.DataFrame, ctx: Context, w) -> list:
     png = w.figure("violation_days", figures.violation_days(df, titles.violation_days(df)))
     blocks.append(Figure(png, "Comfort-violation days per agent and environment",
                          "Days with ASHRAE thermal-comfort violations (occupied and PPD > 20 %),"
-                         " mean ± SEM over seeds; 'Mean of 6' averages the environments. The "
+                         f" mean ± SEM over seeds; {_mean_of(df)} averages the environments. The "
                          "paper's '15 % fewer violation days than vanilla RL' claim is checked "
                          "in the headline table.", [csv]))
     return blocks
