@@ -128,5 +128,5 @@ def test_the_docs_list_every_registered_id():
     from training.env.registration import VARIANTS
 
     text = (REPO / "docs/own-agent.md").read_text()
-    listed = set(re.findall(r"`(weatherfit/Building-[\w-]+)`", text))
+    listed = set(re.findall(r"`(weatherfit/Building-[\w.-]+)`", text))
     assert listed >= {v.id for v in VARIANTS}, sorted({v.id for v in VARIANTS} - listed)
