@@ -15,7 +15,10 @@ nav:
   - Guarantees: guarantees.md
   - Scraping the weather sites: scraping.md
   - Reference results: reference-results.md
-  - API reference: api.md
+  - API reference:
+      - Entry points: api.md
+      - Training: api-training.md
+      - Evaluation and reports: api-evaluation-reports.md
 markdown_extensions:
   - tables
   - toc:

@@ -175,6 +175,8 @@ class RoundDriver:
     anchor_level_fn : start day -> φ0 the ascent starts from, when it is not the base
         level (``TrainConfig.anchor="first-observation"``); None: ``base_level_fn``.
 
+    Notes
+    -----
     :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
     the ``on_round_end`` of its round callbacks (:mod:`training.runs.callbacks`).
     """

@@ -185,6 +185,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     label : a variant of the algorithms (``TrainConfig.label``): runs are named
         ``<algo>-<label>-s<seed>`` and trained with ``--label``.
 
+    Notes
+    -----
     A run whose folder is locked by another process (a training run in progress) is
     skipped with a message; its ``note`` says so.
     """
