@@ -8,13 +8,18 @@ theme:
   name: mkdocs
 nav:
   - Quickstart: index.md
-  - Your own agent: own-agent.md
-  - "How-to: analyse results with pandas": howto-analysis.md
-  - The environment: environment.md
-  - Architecture: architecture.md
-  - Guarantees: guarantees.md
-  - Scraping the weather sites: scraping.md
-  - Reference results: reference-results.md
+  - How-to guides:
+      - Your own agent: own-agent.md
+      - Your own building: howto-building.md
+      - A new curriculum: howto-curriculum.md
+      - A Ray cluster (evaluation and sweep): howto-ray.md
+      - Analyse results with pandas: howto-analysis.md
+  - Background:
+      - The environment: environment.md
+      - Architecture: architecture.md
+      - Guarantees: guarantees.md
+      - Scraping the weather sites: scraping.md
+      - Reference results: reference-results.md
   - API reference:
       - Entry points: api.md
       - Training: api-training.md
