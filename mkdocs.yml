@@ -4,6 +4,9 @@ site_description: Robust building control from real typical-year weather
 docs_dir: docs
 site_dir: build/docs
 strict: true
+# the griffe extension of the API reference is code, not a page
+exclude_docs: |
+  extensions/
 theme:
   name: mkdocs
 nav:
@@ -22,6 +25,7 @@ nav:
       - Reference results: reference-results.md
   - API reference:
       - Entry points: api.md
+      - Weather data: api-weatherfit.md
       - Training: api-training.md
       - Evaluation and reports: api-evaluation-reports.md
 markdown_extensions:
@@ -36,6 +40,8 @@ plugins:
           paths: [.]
           options:
             docstring_style: numpy
+            extensions:
+              - docs/extensions/numpy_fields.py:NumpyProseFields
             show_source: false
             show_root_heading: true
             heading_level: 3

@@ -77,3 +77,26 @@ def test_the_curriculum_how_tos_sampler_is_a_working_curriculum():
     twin.load_state_dict(state)
     ctx = LevelContext(s0=np.zeros((1, 20)), phi_index=(0, 1, 2, 3, 4))
     np.testing.assert_array_equal(sampler.next_levels(1, ctx)[0].phi, twin.next_levels(1, ctx)[0].phi)
+
+
+def _numpy_fields():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("numpy_fields", DOCS / "extensions" / "numpy_fields.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_reference_reads_prose_fields_as_descriptions_and_keeps_types():
+    nf = _numpy_fields()
+    doc = ("Summary.\n\nParameters\n----------\nseed : run seed (episode seeds derive from it).\n"
+           "address : str, optional\n    Cluster to connect to.\nn, m : the grid's sizes,\n    in cells.\n\n"
+           "Returns\n-------\nout : the table.\n")
+    new = nf.rewrite_fields(doc).splitlines()
+    assert new[new.index("seed") + 1] == "    run seed (episode seeds derive from it)."
+    assert "address : str, optional" in new                 # a type stays a type
+    assert new[new.index("n, m") + 1:new.index("n, m") + 3] == ["    the grid's sizes,", "    in cells."]
+    assert "out : the table." in new                        # only field sections are rewritten
+    assert nf.strip_roles("see :func:`train` and :class:`~x.Y`") == "see ``train`` and ``x.Y``"
+    assert not nf.looks_like_type("the level sampler.") and nf.looks_like_type("sequence of int")
