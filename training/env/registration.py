@@ -26,7 +26,7 @@ NAMESPACE = "weatherfit"
 #: Gymnasium id of the environment with its default settings.
 ENV_ID = f"{NAMESPACE}/Building-v0"
 #: Building keys with an id of their own (``training.env.building.BUILDINGS``; a test checks they agree).
-REGISTERED_BUILDINGS: tuple[str, ...] = ("5zone", "small_office")
+REGISTERED_BUILDINGS: tuple[str, ...] = ("5zone", "5zone-sinergym3.5.1", "small_office")
 #: Scenarios with an id of their own: the five extremes (``data/scenarios/extreme.json``;
 #: a test checks they agree). Any scenario, a us120 station too, is ``make(ENV_ID, scenario=NAME)``.
 REGISTERED_SCENARIOS: tuple[str, ...] = ("drought", "wet_windy", "humid_heatwave", "cold_snap", "erratic")
