@@ -102,7 +102,9 @@ def evaluate(
     reward_aggregation : {"mean", "last"}
     actions : {"deterministic", "stochastic"}
     building : str, optional
-        ``training.env.building.BUILDINGS`` key (None: the default building).
+        ``training.env.building.BUILDINGS`` key (None: as the command line chooses it, the
+        run folders' building, else ``out``'s, else the default; a zip or a factory records
+        none).
     executor : {"local", "ray"}
     workers : int, optional
         Worker processes (default: one per core).
@@ -127,11 +129,10 @@ def evaluate(
         Called from a worker process that is still starting.
     """
     from evaluation.agents import resolve_agents
-    from evaluation.cli import select_scenarios
+    from evaluation.cli import default_building, select_scenarios
     from evaluation.episode import EpisodeSettings
     from evaluation.executors import make_executor
     from evaluation.runner import run_evaluation
-    from training.env.building import DEFAULT_BUILDING
 
     if getattr(mp.current_process(), "_inheriting", False):
         raise RuntimeError("evaluation.evaluate() was called while a worker process was starting (the script runs "
@@ -148,7 +149,7 @@ def evaluate(
     chosen = select_scenarios(list(scenarios), weather=weather)
     settings = EpisodeSettings(episode_days=episode_days, start_day=start_day, weather=weather,
                                reward_aggregation=reward_aggregation, actions=actions,
-                               building=building or DEFAULT_BUILDING)
+                               building=building or default_building(specs, out))
     runner = make_executor(executor, workers=workers, address=address)
     argv = ["evaluation.evaluate", *[s if isinstance(s, str) else _agent_spec(s) for s in agents]]
     with _workers_keep_their_main():
