@@ -100,3 +100,4 @@ def test_the_reference_reads_prose_fields_as_descriptions_and_keeps_types():
     assert "out : the table." in new                        # only field sections are rewritten
     assert nf.strip_roles("see :func:`train` and :class:`~x.Y`") == "see ``train`` and ``x.Y``"
     assert not nf.looks_like_type("the level sampler.") and nf.looks_like_type("sequence of int")
+    assert nf.looks_like_type("bytes or binary file object")

@@ -28,7 +28,7 @@ _ROLE = re.compile(r":(?:py:)?(?:func|meth|class|attr|data|mod|obj|exc|const):`~
 def looks_like_type(text: str) -> bool:
     """True for a numpy field's type (``int``, ``str, optional``), False for prose."""
     words = text.replace(",", " ").split()
-    return bool(_TYPE.fullmatch(text)) and len(words) <= 4 and words[0].lower() not in _PROSE_START
+    return bool(_TYPE.fullmatch(text)) and len(words) <= 6 and words[0].lower() not in _PROSE_START
 
 
 def rewrite_fields(docstring: str) -> str:
