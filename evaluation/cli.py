@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
-from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
 from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 
@@ -94,8 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--actions", choices=list(ACTION_MODES), default="deterministic",
                    help="trained agents act with the policy mean (default) or a sample from it "
                         "(stochastic: exploration on, as the original evaluated); baselines act the same")
-    r.add_argument("--building", choices=sorted(BUILDINGS), default=None,
-                   help="building model (default: the one the trained agents' run.json record, else the --out "
+    r.add_argument("--building", type=building_type, default=None, metavar="KEY|CONFIG.json",
+                   help=f"building: one of {', '.join(sorted(BUILDINGS))} or an own building's config file "
+                        "(default: the one the trained agents' run.json record, else the --out "
                         f"folder's, else {DEFAULT_BUILDING}, the paper's); one building per --out folder")
     r.add_argument("--episode-timeout", type=positive_float, default=None, metavar="SECONDS",
                    help="wall-clock limit of every episode; past it the episode is recorded as failed "

@@ -59,11 +59,9 @@ def plan_tasks(
     for f in fidelities:
         if f not in FIDELITIES:
             raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
-    from training.env.building import BUILDINGS
+    from training.env.building import building_key
 
-    building = settings.building
-    if building not in BUILDINGS:
-        raise ValueError(f"unknown building {building!r}; choose from {sorted(BUILDINGS)}")
+    building = building_key(settings.building)  # a key or a config path; one line if neither
     for a in agents:
         if a.building is not None and a.building != building:
             raise ValueError(f"agent {a.name!r} ({a.path}) was trained on the {a.building} building; evaluate it "
@@ -202,10 +200,15 @@ def _exclusive(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _model_sha256(building: str) -> str:
+def _building_record(building: str) -> dict[str, Any]:
+    """The manifest's building settings: key and model hash, and a user building's config."""
     from training.env.building import get_building
 
-    return get_building(building).model_sha256()
+    b = get_building(building)
+    out: dict[str, Any] = {"building": building, "model_sha256": b.model_sha256()}
+    if b.config is not None:
+        out["building_config"] = b.config_dict
+    return out
 
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor, quiet,
@@ -224,7 +227,7 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry
                 "episode_days": settings.episode_days, "start_day": settings.start_day,
                 "weather": settings.weather, "reward_aggregation": settings.reward_aggregation,
                 "actions": settings.actions, "traces": settings.traces, "retry_failed": retry_failed,
-                "building": settings.building, "model_sha256": _model_sha256(settings.building)}
+                **_building_record(settings.building)}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.weather import CLIPPINGS
 from weatherfit.cli_args import OneLineParser, day_of_year, refuse, seed_int
 
@@ -61,6 +61,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``python -m training simulate``: one baseline episode, a per-day table and a summary line."""
     from training.env.controllers import make_controller
     from training.env.building_env import BuildingEnv
+    from training.env.simulation import EnergyPlusNameError
 
     config, weather = scenario_setup(args.scenario, args.weather)
     env = BuildingEnv(weather_path=weather, config=config, timesteps_per_hour=args.timesteps_per_hour,
@@ -72,6 +73,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         steps = run_episode(env, controller, args.seed, quiet=args.quiet)
+    except EnergyPlusNameError as exc:
+        # A name only EnergyPlus can check (an output variable, meter or actuator of the config).
+        return refuse("python -m training simulate", f"--building {args.building}: {exc.reason} "
+                                                    f"(run folder {exc.run_dir})")
     finally:
         env.close()
     wall = time.perf_counter() - t0
@@ -110,8 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--days", type=day_of_year, default=7, help="episode length in days (default 7)")
     sim.add_argument("--start-day", type=day_of_year, default=1, help="day of year of the start (default 1)")
     sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)
-    sim.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
-                     help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
+    sim.add_argument("--building", type=building_type, default=DEFAULT_BUILDING, metavar="KEY|CONFIG.json",
+                     help=f"building: one of {', '.join(sorted(BUILDINGS))} (default {DEFAULT_BUILDING}, the "
+                          "paper's) or an own building's config file (docs/howto-building.md)")
     sim.add_argument("--reward-aggregation", choices=("mean", "last"), default="mean",
                      help="at 4 steps/h: hour reward = mean of the sub-steps, or the last one (the original's)")
     sim.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,

@@ -386,12 +386,13 @@ class BuildingEnv(gym.Env):
         sensors += [Sensor(v, z) for v in ZONE_VARIABLES for z in self.sensed_zones]
         sensors += [Sensor(v, p) for v in PEOPLE_VARIABLES for p in self._people]
         # Only the power signal the reward uses is requested (every variable costs per step).
-        sensors.append(Sensor(HVAC_METER, meter=True) if self.power_source == "meter"
-                       else Sensor(*FACILITY_HVAC_VARIABLE))
-        zones = self.building.zones
-        actuators = [Actuator("Zone Temperature Control", "Heating Setpoint", z) for z in zones]
-        actuators += [Actuator("Zone Temperature Control", "Cooling Setpoint", z) for z in zones]
-        return sensors, actuators
+        b = self.building
+        sensors.append(Sensor(b.power_meter or HVAC_METER, meter=True) if self.power_source == "meter"
+                       else Sensor(*(b.power_variable or FACILITY_HVAC_VARIABLE)))
+        heating = b.heating_actuators or tuple(("Zone Temperature Control", "Heating Setpoint", z) for z in b.zones)
+        cooling = b.cooling_actuators or tuple(("Zone Temperature Control", "Cooling Setpoint", z) for z in b.zones)
+        self._n_heating, self._n_cooling = len(heating), len(cooling)
+        return sensors, [Actuator(*a) for a in heating + cooling]
 
     def _substep_sensors(self) -> list[int]:
         """Sensors the per-sub-step quantities need (reward inputs and :attr:`substeps`).
@@ -523,9 +524,8 @@ class BuildingEnv(gym.Env):
         if self._sim is None or self._sim.done:
             raise RuntimeError("call reset() before step() (the episode has ended or not started)")
         heating, cooling = self._setpoints(action)
-        n = len(self.building.zones)
         try:
-            readings = self._sim.step([heating] * n + [cooling] * n)
+            readings = self._sim.step([heating] * self._n_heating + [cooling] * self._n_cooling)
         except BaseException:
             self._abandon(failed=True)
             raise

@@ -157,6 +157,17 @@ class EnergyPlusError(RuntimeError):
         super().__init__(text)
 
 
+class EnergyPlusNameError(EnergyPlusError):
+    """EnergyPlus does not offer a variable, meter or actuator asked for (a handle of -1).
+
+    ``reason`` is the one-line message without the run folder.
+    """
+
+    def __init__(self, reason: str, run_dir: str | os.PathLike | None = None):
+        self.reason = reason
+        super().__init__(reason, run_dir)
+
+
 @dataclass(frozen=True)
 class Sensor:
     """A value read at every time step: an output variable (``key`` = instance) or a meter."""
@@ -354,8 +365,8 @@ class Simulation:
             if h < 0:
                 bad.append(f"internal variable {t!r} (key {k!r})")
         if bad:
-            raise EnergyPlusError("EnergyPlus has no " + "; no ".join(bad)
-                                  + " in this model: check the names and keys", self.out_dir.parent)
+            raise EnergyPlusNameError("EnergyPlus has no " + "; no ".join(bad)
+                                      + " in this model: check the names and keys", self.out_dir.parent)
         lib = ex.api
         self._readers = [(lib.getMeterValue if s.meter else lib.getVariableValue, h)
                          for s, h in zip(self.sensors, hs, strict=False)]

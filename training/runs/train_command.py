@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.normalization import NORMALIZATIONS
 from training.env.weather import CLIPPINGS
 from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
@@ -52,8 +52,9 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--n-envs", type=int_range(1, 64), default=TrainConfig.n_envs,
                    help="environments, one episode each per PPO update ("
                         "default 3: 3 full years = 26,280 transitions per update)")
-    p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
-                   help=f"building model (default {DEFAULT_BUILDING}, the paper's: Sinergym 2.1.3)")
+    p.add_argument("--building", type=building_type, default=DEFAULT_BUILDING, metavar="KEY|CONFIG.json",
+                   help=f"building: one of {', '.join(sorted(BUILDINGS))} (default {DEFAULT_BUILDING}, the paper's: "
+                        "Sinergym 2.1.3) or an own building's config file (docs/howto-building.md)")
     p.add_argument("--normalization", choices=sorted(NORMALIZATIONS), default=None,
                    help="observation normalisation (default: the building's; 5zone: sinergym-2.1.3)")
     p.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,

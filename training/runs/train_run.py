@@ -31,6 +31,7 @@ whole episode in each of the ``n_envs`` environments (see :mod:`training.learnin
 from __future__ import annotations
 
 import functools
+import json
 import math
 import re
 import time
@@ -196,8 +197,11 @@ class TrainConfig:
         3 x 8,760 = 26,280 transitions per update, the original's train batch).
     timesteps_per_hour : EnergyPlus fidelity of training (1, as in the paper).
     building : ``training.env.building.BUILDINGS`` key (``5zone``, the paper's 2.1.3 model,
-        ``5zone-sinergym3.5.1`` or ``small_office``).
+        ``5zone-sinergym3.5.1`` or ``small_office``), or the absolute path of an own building's
+        config file (``training.env.building.Building.from_config``).
     model_sha256 : sha256 of the building's model file (None: the building's, filled in).
+    building_config : an own building's config as read from its file (None: filled in; a
+        built-in building has none).
     normalization : observation normalisation (``training.env.normalization.NORMALIZATIONS``;
         None: the building's). Runs whose config lacks it used ``"weatherfit"``.
     weather_clipping : clipping of the perturbed weather (``training.env.weather.CLIPPINGS``;
@@ -230,6 +234,7 @@ class TrainConfig:
     timesteps_per_hour: int = 1
     building: str = DEFAULT_BUILDING
     model_sha256: str | None = None
+    building_config: dict[str, Any] | None = None
     normalization: str | None = None
     weather_clipping: str | None = None
     eval_every: int = 10
@@ -275,13 +280,18 @@ class TrainConfig:
 
     def _resolve_environment(self) -> None:
         """Check the building and fill in its model hash, normalisation and clipping."""
-        from training.env.building import BUILDINGS
+        from training.env.building import building_key, get_building
         from training.env.normalization import NORMALIZATIONS
         from training.env.weather import CLIPPINGS
 
-        if self.building not in BUILDINGS:
-            raise ValueError(f"--building must be one of {sorted(BUILDINGS)}, got {self.building!r}")
-        b = BUILDINGS[self.building]
+        self.building = building_key(self.building)  # a key or a config's absolute path; one line if neither
+        b = get_building(self.building)
+        if b.config is not None:
+            if self.building_config is None:
+                self.building_config = b.config_dict
+            elif self.building_config != b.config_dict:
+                raise ValueError(f"building {self.building}: the config file changed since the run was made "
+                                 f"(recorded {json.dumps(self.building_config, sort_keys=True)}); restore it")
         if self.model_sha256 is None:
             self.model_sha256 = b.model_sha256()
         elif self.model_sha256 != b.model_sha256():
