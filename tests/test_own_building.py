@@ -139,6 +139,12 @@ def test_a_name_only_energyplus_knows_ends_in_one_line(model_file, capsys):
     assert main(["simulate", "--building", str(path), "--days", "1", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert f"--building {path}: EnergyPlus has no variable" in err and len(err.strip().splitlines()) == 1
+    out = model_file.parent / "train-badvar"
+    assert main(["train", "--algo", "vanilla", "--timesteps", "24", "--episode-days", "1", "--n-envs", "1",
+                 "--eval-every", "0", "--checkpoint-every", "0", "--building", str(path), "--out", str(out),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"--building {path}: EnergyPlus has no variable" in err and len(err.strip().splitlines()) == 1
 
 
 def test_runs_record_the_config_and_the_model_hash(model_file):

@@ -168,6 +168,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
     from training.runs import run_files as rf
     from training.runs.train_run import train
+    from training.env.simulation import EnergyPlusNameError
     from weatherfit.locks import FolderBusy
     from weatherfit.provenance import read_run
 
@@ -188,6 +189,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                     quiet=args.quiet, vec_env=args.vec_env)
     except (FolderBusy, FileExistsError) as exc:  # refused before any work
         return refuse("python -m training train", exc)
+    except EnergyPlusNameError as exc:  # a name of the building's config only EnergyPlus could check
+        return refuse("python -m training train", f"--building {cfg.building}: {exc.reason} (run folder {exc.run_dir})")
     info = read_run(out).data
     print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
           f"{info['wall_time_s']:.0f} s")

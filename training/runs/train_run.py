@@ -443,12 +443,14 @@ def _anchor_level_fn(anchor: str, base: BaseEpisode, normalizer: ObservationNorm
 
 def _base_reset(env: gym.Env, seed: int = BASE_RESET_SEED) -> tuple[np.ndarray, dict[str, Any]]:
     """The base environment's first observation (Jan 1); retried on EnergyPlus failures."""
-    from training.env.simulation import EnergyPlusError
+    from training.env.simulation import EnergyPlusError, EnergyPlusNameError
 
     errors = []
     for k in range(BASE_RESET_TRIES):
         try:
             return env.reset(seed=seed + k, options={"start_day": 1})
+        except EnergyPlusNameError:
+            raise  # a name the model lacks (an own building's config): no retry helps
         except EnergyPlusError as exc:
             errors.append(str(exc).splitlines()[0])
     raise RuntimeError(f"the base environment failed to start {BASE_RESET_TRIES} times: {errors}")
