@@ -50,7 +50,7 @@ evaluate:
 	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
 		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
 
-# The reproduction at a stated budget (README "Results"): train the zoo, evaluate it, build
+# The reproduction at a stated budget (docs/reproduction.md): train the zoo, evaluate it, build
 # the report. Each step is resumable: rerun to continue. Training uses the default schedule
 # (the original code's: 3 envs x full years = 26,280 transitions per PPO update, 40 epochs
 # of minibatch 128, lr 5e-5) for ZOO_TIMESTEPS per run: 1,051,200 = 40 updates, the budget
@@ -66,7 +66,7 @@ zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
 		--timesteps $(ZOO_TIMESTEPS) $(if $(ZOO_DAYS),--episode-days $(ZOO_DAYS),) --out $(ZOO_OUT) \
 		-- $(ZOO_TRAIN_ARGS)
-# The paper's evaluation protocol on the zoo (README "Results"): the runs under ZOO_OUT and
+# The paper's evaluation protocol on the zoo (docs/reproduction.md): the runs under ZOO_OUT and
 # both baselines, full-year episodes from 1 January (EVAL_DAYS=D for D-day test episodes), into
 # ZOO_RESULTS. Resumable: rerun to continue (add EVAL_ARGS=--retry-failed after failures).
 #  1. phi0 + the 5 extremes, 1 h and 15 min, eval seeds 0 1 2, deterministic actions, the

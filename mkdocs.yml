@@ -11,12 +11,19 @@ theme:
   name: mkdocs
 nav:
   - Quickstart: index.md
+  - Reproduction report: reproduction.md
   - How-to guides:
       - Your own agent: own-agent.md
       - Your own building: howto-building.md
       - A new curriculum: howto-curriculum.md
       - A Ray cluster (evaluation and sweep): howto-ray.md
       - Analyse results with pandas: howto-analysis.md
+  - Using the suite:
+      - The dataset: dataset.md
+      - Training: training.md
+      - Evaluation: evaluation.md
+      - Reports: reports.md
+      - Benchmarks: benchmarks.md
   - Background:
       - The environment: environment.md
       - Architecture: architecture.md

@@ -1,5 +1,5 @@
 """Every command line the documentation shows is accepted by the project's own parsers (no
-invented option or value), and the how-tos' code runs."""
+invented option or value), the README's included, and the how-tos' code runs."""
 from __future__ import annotations
 
 import re
@@ -27,7 +27,7 @@ def _bash_commands(text: str) -> list[str]:
 
 def _documented() -> list[tuple[str, str]]:
     cmds = []
-    for page in sorted(DOCS.glob("*.md")):
+    for page in [REPO / "README.md", *sorted(DOCS.glob("*.md"))]:  # the README's quickstart too
         for line in _bash_commands(page.read_text()):
             words = shlex.split(line)
             if len(words) > 2 and words[:2] == ["python", "-m"] and words[2] in PARSED and "--help" not in words:
@@ -47,7 +47,7 @@ def _parser(package: str):
 
 def test_the_docs_show_commands_of_every_package_and_the_how_tos():
     pages = {page for page, _ in _documented()}
-    assert {"index.md", "howto-ray.md", "howto-curriculum.md", "howto-building.md"} <= pages, pages
+    assert {"README.md", "index.md", "howto-ray.md", "howto-curriculum.md", "howto-building.md"} <= pages, pages
 
 
 @pytest.mark.parametrize(("page", "line"), _documented(), ids=lambda v: v if v.endswith(".md") else None)
