@@ -103,9 +103,8 @@ def resolve_agent(spec: str) -> AgentSpec:
         raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
     try:
         record = read_run(run_json)
-    except RunFileError as exc:
-        reason = exc.__cause__ or "top level is not an object"
-        raise ValueError(f"{run_json} is not valid JSON ({reason}); re-run training or fix the file") from None
+    except RunFileError as exc:  # not JSON, too large, too deep, a seed out of range: one line
+        raise ValueError(f"{exc}; re-run training or fix the file") from None
     meta = record.data
     for field in ("algo", "seed"):
         if field not in meta:

@@ -125,6 +125,9 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from evaluation.episode import EpisodeSettings
     from evaluation.runner import run_evaluation
 
+    from weatherfit.output_paths import check_output_dir
+
+    args.out = str(check_output_dir(args.out, "--out"))  # before agents or scenarios are read
     if args.start_day is not None and args.episode_days is None:
         raise ValueError("--start-day needs --episode-days (a full-year episode starts on 1 January)")
     agents = resolve_agents(args.agents)

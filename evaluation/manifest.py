@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.agents import AgentSpec
-from evaluation.store import ResultStore
+from evaluation.store import MAX_MANIFEST_BYTES, ResultStore
 from weatherfit import atomic
 from weatherfit.provenance import code_version, sha256_bytes, sha256_file_cached
 
@@ -68,12 +68,18 @@ def agent_record(agent: AgentSpec) -> dict[str, Any]:
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
     """The folder's manifest, or None when there is none yet."""
+    from weatherfit.bounded_json import JSONFileError, read_json
+
     if not store.manifest_path.exists():
         return None
     try:
-        return json.loads(store.manifest_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{store.manifest_path} is not valid JSON ({exc}); move it away to start afresh") from None
+        data = read_json(store.manifest_path, max_bytes=MAX_MANIFEST_BYTES)
+    except JSONFileError as exc:
+        raise ValueError(f"{exc}; move it away to start afresh") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{store.manifest_path}: not a manifest (the top level is not an object); move it "
+                         "away to start afresh")
+    return data
 
 
 def manifest_building(manifest: dict[str, Any]) -> str:

@@ -8,7 +8,6 @@ compacts ``episodes.parquet`` and updates ``manifest.json``.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import sys
 import time
 import uuid
@@ -179,8 +178,11 @@ def run_evaluation(
     -------
     RunSummary
     """
+    from evaluation.manifest import MANIFEST_VERSION
+
     t0 = time.perf_counter()
     store = ResultStore(out)
+    store.check_owned(MANIFEST_VERSION)  # a folder not ours is neither merged into nor cleaned
     store.root.mkdir(parents=True, exist_ok=True)
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor,
@@ -189,17 +191,20 @@ def run_evaluation(
 
 @contextlib.contextmanager
 def _exclusive(path: Path):
-    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL)."""
-    with open(path, "a+") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
-                             "wait for it or use another --out") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL; never through a symlink)."""
+    from weatherfit.locks import FolderBusy, FolderLock, LockRefused
+
+    try:
+        lock = FolderLock(path, "another evaluation")
+    except LockRefused as exc:
+        raise ValueError(str(exc)) from None
+    except FolderBusy:
+        raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
+                         "wait for it or use another --out") from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor, quiet,

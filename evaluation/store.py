@@ -32,9 +32,11 @@ import pyarrow.parquet as pq
 from evaluation.schema import (KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, STATUSES, TRACE_SCHEMA, SchemaError,
                                rows_to_table, table_to_frame)
 from weatherfit import atomic
-from weatherfit.atomic import atomic_path
+from weatherfit.atomic import atomic_path, remove_own_temps
 
 COMPACTED_NAME = "episodes.parquet"
+#: Largest manifest.json read (the zoo's is ~1 MB).
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024
 KEY_HEX_CHARS = 16  # 64 bits: collisions are negligible for millions of episodes
 
 _FILE_RE = re.compile(r"^(?P<readable>.*)--(?P<key>[0-9a-f]{16})\.(?P<status>ok|failed)\.parquet$")
@@ -298,11 +300,50 @@ class ResultStore:
         return self.compacted_path
 
     def remove_partial_files(self) -> int:
-        """Delete temporary files left by a killed run; returns how many."""
-        n = 0
-        for d in (self.episodes_dir, self.traces_dir, self.errors_dir, self.root):
-            if d.is_dir():
-                for p in d.glob(".*.part"):
-                    p.unlink(missing_ok=True)
-                    n += 1
-        return n
+        """Delete the temporary files a killed run left (this project's own names only); returns how many."""
+        return sum(remove_own_temps(d) for d in (self.episodes_dir, self.traces_dir, self.errors_dir, self.root))
+
+    def check_owned(self, manifest_version: int, *, flag: str = "--out") -> None:
+        """Refuse a results folder this project did not write, before anything is written.
+
+        An absent folder, or one holding nothing but a lock file and temporary names of
+        ours, is a new results folder; any other must have a ``manifest.json`` of
+        ``python -m evaluation`` (a regular file, an object with ``manifest_version`` up
+        to ``manifest_version``). Episode, trace and error files are only ever written
+        under their own key-named files, so nothing else in an evaluation's folder is
+        touched.
+
+        Raises
+        ------
+        weatherfit.ownership.FolderRefused
+            ``root`` is not a folder, or holds files but no manifest of ours.
+        """
+        from weatherfit.bounded_json import JSONFileError, read_json
+        from weatherfit.ownership import FolderRefused, entries, is_bookkeeping, is_regular, refuse_foreign
+
+        root = self.root
+        if not root.exists() and not root.is_symlink():
+            return
+        if not root.is_dir():
+            raise FolderRefused(f"{flag} {root}: exists and is not a folder; choose another {flag}")
+        if not self.manifest_path.exists() and not self.manifest_path.is_symlink():
+            foreign = [r for r in entries(root) if not is_bookkeeping(root, r, (".lock",))]
+            refuse_foreign(root, foreign, flag, force_hint=False,
+                           what="the folder has no manifest.json of python -m evaluation")
+            return
+        why = None
+        if not is_regular(self.manifest_path):
+            why = "is not a regular file (a symlink or a folder)"
+        else:
+            try:
+                m = read_json(self.manifest_path, max_bytes=MAX_MANIFEST_BYTES)
+            except JSONFileError as exc:
+                why = str(exc).removeprefix(f"{self.manifest_path}: ")
+            else:
+                version = m.get("manifest_version") if isinstance(m, dict) else None
+                if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= manifest_version:
+                    why = ("is not a manifest of python -m evaluation (a JSON object with manifest_version "
+                           f"1..{manifest_version})")
+        if why:
+            raise FolderRefused(f"{flag} {root}: {self.manifest_path.name} {why}; it is not replaced or "
+                                f"merged into. Choose another {flag}, or move it away to start afresh")

@@ -54,8 +54,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _learning(args) -> int:
     from reports.learning import LearningInputError, write_learning_proof
+    from weatherfit.output_paths import check_output_dir
 
     try:
+        check_output_dir(args.out, "--out")
         table = write_learning_proof(args.results, args.runs, args.out)
     except (LearningInputError, FileNotFoundError, NotADirectoryError, ValueError) as exc:
         return refuse("python -m reports learning", exc)

@@ -17,7 +17,9 @@ from reports.inputs import ReportInputError, load_results, split_initial_policie
 from reports.markdown import render_markdown
 from reports.style import UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
+from weatherfit.output_paths import OutputPathError, check_output_dir
+from weatherfit.ownership import (FolderRefused, check_replaceable, is_plain_dir, is_regular, normal_mode,
+                                  swap_in, write_marker)
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.
 DEFAULT_REFERENCE = "activeplr"
@@ -99,16 +101,35 @@ def _energy_unit(ok: pd.DataFrame) -> str:
     return "kWh per episode"
 
 
-#: Every entry of a report folder, and those that identify one built before folders were marked.
+#: The top-level entries of a report folder.
 REPORT_ENTRIES = ("index.html", "report.md", "figures", "tables")
-REPORT_SIGNATURE = ("index.html", "report.md")
 
 
-def _check_out(out: Path, force: bool = False) -> None:
+def _legacy_report(out: Path, marker: dict | None) -> set[str]:
+    """What a report marked before markers listed their files owns.
+
+    Its pages, and the figures and tables they link (a file added beside them is not
+    linked). An unmarked folder owns nothing: a site of one's own has an index.html too.
+    """
+    if marker is None:
+        return set()
+    pages = [out / "index.html", out / "report.md"]
+    text = "".join(p.read_text(errors="replace") for p in pages if is_regular(p))
+    owned = {p.name for p in pages if is_regular(p)}
+    for sub in ("figures", "tables"):
+        if is_plain_dir(out / sub):
+            owned.add(sub)
+            owned |= {f"{sub}/{p.name}" for p in (out / sub).iterdir()
+                      if is_regular(p) and f"{sub}/{p.name}" in text}
+    return owned
+
+
+def _check_out(out: str | Path, force: bool = False) -> None:
     """Refuse an output path that is a file, or a folder holding anything but a report of ours."""
     try:
-        check_replaceable(out, "report", REPORT_ENTRIES, REPORT_SIGNATURE, force=force)
-    except FolderRefused as exc:
+        check_output_dir(out, "--out", replaced=True)
+        check_replaceable(out, "report", legacy=_legacy_report, force=force)
+    except (FolderRefused, OutputPathError) as exc:
         raise ReportInputError(str(exc)) from None
 
 
@@ -151,7 +172,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     ReportInputError
         Bad results, or ``out_dir`` is a file or holds files that are not a report of ours.
     """
-    _check_out(Path(out_dir), force)  # before the (long) load and computation
+    _check_out(out_dir, force)  # before the (long) load and computation; "" is refused, not read as "."
     res, initial = split_initial_policies(load_results(results_dir))
     if res.ok.empty:
         raise ReportInputError(f"{results_dir}: every episode failed; nothing to report. See the "

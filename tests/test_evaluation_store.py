@@ -89,7 +89,7 @@ def test_interrupted_write_leaves_no_episode(tmp_path, monkeypatch):
     monkeypatch.setattr(store_mod.pq, "write_table", real)
     assert st.status_by_key() == {} and st.episode_files() == []
     # A temp file a SIGKILL left behind never counts and is cleaned up by the next run.
-    (st.episodes_dir / ".x.parquet.123.part").write_bytes(b"junk")
+    (st.episodes_dir / ".x.parquet.wf-abc123_z.part").write_bytes(b"junk")
     assert st.status_by_key() == {}
     assert st.remove_partial_files() == 1
 

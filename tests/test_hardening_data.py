@@ -58,7 +58,8 @@ def test_dataset_replaces_its_own_folder_only_and_marks_it(tmp_path, base_epw):
     finally:
         os.umask(old)
     marker = json.loads((out / ".weatherfit-folder.json").read_text())
-    assert marker["kind"] == "dataset" and marker["format"] == 1
+    assert marker["kind"] == "dataset" and marker["format"] == 2
+    assert sorted(marker["files"]) == sorted(p.name for p in out.iterdir() if p.name != ".weatherfit-folder.json")
     assert oct(out.stat().st_mode & 0o777) == oct(0o755)  # not mkdtemp's 0700
     assert {oct(p.stat().st_mode & 0o777) for p in out.iterdir()} == {oct(0o644)}
     # Rebuilding our own dataset works; a user's file added inside is never deleted.

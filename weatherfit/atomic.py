@@ -9,13 +9,57 @@ partial file under the final name.
 from __future__ import annotations
 
 import os
+import re
+import stat
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from collections.abc import Iterator
 
-#: Suffix of temporary files (also what cleanup code looks for).
+#: Suffix of temporary files.
 PART_SUFFIX = ".part"
+#: Tag before the random part of every temporary name the project creates: cleanup removes
+#: only names of this shape (``.<name>.wf-<8 random>.part``), never a user's own ``.*.part``.
+TEMP_TAG = ".wf-"
+#: Characters of the final name kept in a temporary name (a 255-byte final name must
+#: not make its temporary name too long for the file system).
+TEMP_NAME_CHARS = 96
+_OWN_TEMP = re.compile(r"^\..*\.wf-[a-z0-9_]{8}\.part$", re.DOTALL)
+
+
+def temp_prefix(name: str) -> str:
+    """The prefix of a temporary name standing for the final file ``name``."""
+    return "." + name[:TEMP_NAME_CHARS] + TEMP_TAG
+
+
+def is_own_temp(name: str) -> bool:
+    """Whether ``name`` has the shape of a temporary name this project creates."""
+    return _OWN_TEMP.fullmatch(name) is not None
+
+
+def make_temp(folder: str | os.PathLike, name: str) -> Path:
+    """Create (exclusively, ``mkstemp``) an empty temporary file for ``name`` in ``folder``."""
+    fd, path = tempfile.mkstemp(dir=folder, prefix=temp_prefix(name), suffix=PART_SUFFIX)
+    os.close(fd)
+    return Path(path)
+
+
+def remove_own_temps(folder: str | os.PathLike) -> int:
+    """Delete the temporary files a killed run of this project left in ``folder``.
+
+    Only regular files whose name is of :func:`is_own_temp`'s shape are removed (not
+    symlinks, not a user's ``.notes.part``). Returns how many.
+    """
+    n = 0
+    try:
+        entries = list(os.scandir(folder))
+    except (FileNotFoundError, NotADirectoryError):
+        return 0
+    for entry in entries:
+        if is_own_temp(entry.name) and stat.S_ISREG(entry.stat(follow_symlinks=False).st_mode):
+            Path(entry.path).unlink(missing_ok=True)
+            n += 1
+    return n
 
 
 def _umask() -> int:
@@ -35,9 +79,7 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = False) -> Iterator[Pat
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=PART_SUFFIX)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = make_temp(path.parent, path.name)
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual permissions

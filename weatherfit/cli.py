@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: $WEATHERFIT_MIRROR, ../shared/weather/tmy3, else packaged)")
     p.add_argument("--n", type=positive_int, default=N_STATIONS, help="number of stations (default %(default)s)")
     p.add_argument("--seed", type=seed_int, default=SEED, help="sampling seed (default %(default)s)")
-    p.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder (default %(default)s)")
+    p.add_argument("--out", default=str(DEFAULT_DATASET_DIR), help="output folder (default %(default)s)")
     p.add_argument("--base", type=Path, default=None, help="base EPW (default: Tucson Davis-Monthan TMY3)")
     p.add_argument("--fit-fraction", type=fraction, default=ou.FIT_FRACTION,
                    help="share of the year fitted, the rest held out, in 0.02..1 (default %(default)s)")

@@ -37,7 +37,9 @@ from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL
                                   VARIABLES)
 from weatherfit.provenance import DATASET_PACKAGES, package_versions, sha256_file
 from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
+from weatherfit.output_paths import OutputPathError, check_output_dir
+from weatherfit.ownership import (FolderRefused, check_replaceable, is_regular, normal_mode, swap_in,
+                                  write_marker)
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -185,10 +187,17 @@ def _existing_size(out: Path) -> int:
         return 0
 
 
-def _check_out(out: Path, force: bool) -> None:
+def _legacy_dataset(out: Path, marker: dict[str, Any] | None) -> set[str]:
+    """The entries of a dataset written before markers listed their files: its five files, no more."""
+    names = {p.name for p in out.iterdir() if is_regular(p)}
+    return names & set(DATASET_FILES) if set(DATASET_SIGNATURE) <= names else set()
+
+
+def _check_out(out: str | Path, force: bool) -> None:
     try:
-        check_replaceable(out, "dataset", DATASET_FILES, DATASET_SIGNATURE, force=force)
-    except FolderRefused as exc:
+        check_output_dir(out, "--out", replaced=True)
+        check_replaceable(out, "dataset", legacy=_legacy_dataset, force=force)
+    except (FolderRefused, OutputPathError) as exc:
         raise DatasetRefused(str(exc)) from None
 
 
@@ -230,8 +239,8 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         raise DatasetRefused(f"--seed {seed!r}: the sampling seed must be a whole number >= 0")
     if not (isinstance(fit_fraction, (int, float)) and ou.MIN_FIT_FRACTION <= fit_fraction <= 1.0):
         raise DatasetRefused(f"--fit-fraction {fit_fraction!r}: must be a number in {ou.MIN_FIT_FRACTION}..1")
+    _check_out(out, force)  # the value as given: an empty one is refused, not read as "."
     out = Path(out)
-    _check_out(out, force)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     try:

@@ -57,41 +57,58 @@ def _gunzip(blob: bytes) -> bytes:
     return data
 
 
+#: What reading a damaged or unusual zip archive raises: a bad or truncated archive,
+#: a bad CRC (BadZipFile, EOFError), corrupt deflate data (zlib.error), an unsupported
+#: compression method (NotImplementedError), an encrypted member (RuntimeError), a
+#: header pointing nowhere (OSError, ValueError).
+ZIP_ERRORS: tuple[type[BaseException], ...] = (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, zlib.error,
+                                               NotImplementedError, RuntimeError, OSError, ValueError)
+
+
+def zip_error_reason(exc: BaseException) -> str:
+    """One line saying why a zip archive could not be read (for one of :data:`ZIP_ERRORS`)."""
+    text = " ".join(str(exc).split())[:200]
+    if isinstance(exc, RuntimeError) and "encrypted" in text:
+        return f"the archive is encrypted ({text})"
+    if isinstance(exc, NotImplementedError):
+        return f"unsupported compression method ({text})"
+    if isinstance(exc, zlib.error):
+        return f"corrupt compressed data ({text})"
+    if "CRC" in text:
+        return f"bad CRC: the data is damaged ({text})"
+    return f"{type(exc).__name__}: {text}"
+
+
 def _read_bytes(path: Path) -> bytes:
     """Raw EPW bytes from ``.epw``, ``.epw.gz`` or a ``.zip`` holding one EPW."""
+    try:
+        return _read_raw(path)
+    except EPWError:
+        raise
+    except FileNotFoundError:
+        raise
+    except IsADirectoryError:
+        raise EPWError(f"{path}: is a folder, not an EPW file") from None
+    except OSError as exc:
+        raise EPWError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+def _read_raw(path: Path) -> bytes:
     name = path.name.lower()
     if name.endswith(".zip"):
         try:
-            zf = zipfile.ZipFile(path)
-        except zipfile.BadZipFile as exc:
-            raise EPWError(f"{path}: not a valid zip archive ({exc})") from exc
-        with zf:
-            members = [
-                i for i in zf.infolist()
-                if i.filename.lower().endswith(".epw") and not i.is_dir()
-            ]
-            if not members:
-                raise EPWError(f"{path}: zip archive holds no .epw file "
-                               f"(members: {[i.filename for i in zf.infolist()][:10]})")
-            if len(members) > 1:
-                stem = path.name[:-4]
-                exact = [i for i in members if Path(i.filename).name[:-4] == stem]
-                if len(exact) != 1:
-                    raise EPWError(f"{path}: zip archive holds {len(members)} .epw files "
-                                   f"({[i.filename for i in members]}); extract the one you want")
-                members = exact
-            info = members[0]
-            if info.file_size > MAX_EPW_BYTES:
-                raise EPWError(f"{path}: member {info.filename} is {info.file_size} bytes, "
-                               f"over the {MAX_EPW_BYTES}-byte cap for an EPW")
-            with zf.open(info) as fh:
-                data = fh.read(MAX_EPW_BYTES + 1)
-            if len(data) > MAX_EPW_BYTES:
-                raise EPWError(f"{path}: member {info.filename} exceeds {MAX_EPW_BYTES} bytes")
-            return data
+            return _read_zip(path)
+        except EPWError:
+            raise
+        except IsADirectoryError:
+            raise
+        except ZIP_ERRORS as exc:
+            raise EPWError(f"{path}: not a readable zip archive: {zip_error_reason(exc)}") from None
     if name.endswith(".gz"):
         try:
             data = _gunzip(path.read_bytes())
+        except IsADirectoryError:
+            raise
         except (OSError, EOFError, zlib.error) as exc:
             raise EPWError(f"{path}: not a readable gzip file ({exc})") from exc
         if len(data) > MAX_EPW_BYTES:
@@ -105,6 +122,34 @@ def _read_bytes(path: Path) -> bytes:
     if len(data) > MAX_EPW_BYTES:
         raise EPWError(f"{path}: over the {MAX_EPW_BYTES}-byte cap for an EPW")
     return data
+
+
+def _read_zip(path: Path) -> bytes:
+    """The EPW member of a zip archive (any failure of ``zipfile`` propagates)."""
+    with zipfile.ZipFile(path) as zf:
+        members = [
+            i for i in zf.infolist()
+            if i.filename.lower().endswith(".epw") and not i.is_dir()
+        ]
+        if not members:
+            raise EPWError(f"{path}: zip archive holds no .epw file "
+                           f"(members: {[i.filename for i in zf.infolist()][:10]})")
+        if len(members) > 1:
+            stem = path.name[:-4]
+            exact = [i for i in members if Path(i.filename).name[:-4] == stem]
+            if len(exact) != 1:
+                raise EPWError(f"{path}: zip archive holds {len(members)} .epw files "
+                               f"({[i.filename for i in members]}); extract the one you want")
+            members = exact
+        info = members[0]
+        if info.file_size > MAX_EPW_BYTES:
+            raise EPWError(f"{path}: member {info.filename} is {info.file_size} bytes, "
+                           f"over the {MAX_EPW_BYTES}-byte cap for an EPW")
+        with zf.open(info) as fh:
+            data = fh.read(MAX_EPW_BYTES + 1)
+        if len(data) > MAX_EPW_BYTES:
+            raise EPWError(f"{path}: member {info.filename} exceeds {MAX_EPW_BYTES} bytes")
+        return data
 
 
 def _parse_location(line: str, path: Path) -> dict[str, Any]:

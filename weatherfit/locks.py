@@ -7,8 +7,11 @@ a download destination. A second process is refused at once with :class:`FolderB
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
+import re
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,8 +24,68 @@ class FolderBusy(RuntimeError):
     """Another process holds the lock (the message names the folder and what to do)."""
 
 
+class LockRefused(FolderBusy):
+    """The lock file's name holds something that is not a lock file of ours.
+
+    A symlink, a hard link, a file with other content: it is neither followed nor written.
+    """
+
+
+#: Largest lock file of ours (it holds the holder's PID and a newline).
+_MAX_LOCK_BYTES = 32
+_LOCK_CONTENT = re.compile(rb"[0-9]*\n?")
+_FLAGS = os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC
+
+
+def is_own_lock(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a lock file this project writes.
+
+    A regular file (not a symlink), with one link, holding at most a PID.
+    """
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1 or st.st_size > _MAX_LOCK_BYTES:
+            return False
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        return _LOCK_CONTENT.fullmatch(os.read(fd, _MAX_LOCK_BYTES + 1)) is not None
+    finally:
+        os.close(fd)
+
+
+def _open_lock(path: Path) -> int:
+    """The lock file's descriptor: created exclusively, or an existing lock file of ours.
+
+    Never follows a symlink at ``path`` (``O_NOFOLLOW``) and never opens a file that is
+    not a lock file of ours (:class:`LockRefused`, nothing written).
+    """
+    try:
+        return os.open(path, _FLAGS | os.O_CREAT | os.O_EXCL, 0o666)
+    except FileExistsError:
+        pass
+    refused = LockRefused(f"{path} is not a lock file of weatherfit (a symbolic link, a hard link or "
+                          "a file with other content); it is left untouched. Remove it or choose "
+                          "another folder")
+    try:
+        fd = os.open(path, _FLAGS)
+    except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
+            raise refused from None
+        raise
+    if not is_own_lock(path) or os.fstat(fd).st_ino != os.lstat(path).st_ino:
+        os.close(fd)
+        raise refused
+    return fd
+
+
 class FolderLock:
     """Hold an exclusive lock on the file ``path`` (created if missing) until :meth:`release`.
+
+    The lock file is created exclusively, or reopened only when it is a lock file of
+    ours; a symlink, a hard link or any other file at its name is refused
+    (:class:`LockRefused`) and never written.
 
     Parameters
     ----------
@@ -33,7 +96,7 @@ class FolderLock:
     def __init__(self, path: str | os.PathLike, what: str = "another process") -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "a+")
+        self._fh = os.fdopen(_open_lock(self.path), "r+")
         try:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -75,8 +138,8 @@ def exclusive(path: str | os.PathLike, what: str = "another process") -> Iterato
 def is_locked(path: str | os.PathLike) -> bool:
     """Whether another process holds the lock on ``path`` (False if the file is absent)."""
     try:
-        fh = open(path)
-    except FileNotFoundError:
+        fh = os.fdopen(os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC))
+    except OSError:
         return False
     with fh:
         try:

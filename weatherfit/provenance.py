@@ -200,6 +200,9 @@ def code_version(repo: Path = REPO_ROOT) -> dict[str, Any]:
 
 # -- run.json ----------------------------------------------------------------------------
 
+#: Largest run.json read (one is ~20 KB; a bigger one is not the project's).
+MAX_RUN_JSON_BYTES = 16 * 1024 * 1024
+
 class RunFileError(ValueError):
     """A run.json that is not valid JSON or whose top level is not an object."""
 
@@ -338,17 +341,32 @@ def read_run(run: str | os.PathLike) -> RunRecord:
     RunFileError
         When it is not valid JSON or not an object.
     """
+    from weatherfit.bounded_json import JSONFileError, loads
+
     path = run_json_path(run)
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_RUN_JSON_BYTES:
+                raise RunFileError(f"{path}: {size} bytes, over the {MAX_RUN_JSON_BYTES}-byte cap for a "
+                                   "run.json; not a run.json of this project")
+            raw = fh.read(MAX_RUN_JSON_BYTES + 1)
     except FileNotFoundError:
         raise FileNotFoundError(f"{path} is missing: is this a training run folder?") from None
+    except IsADirectoryError:
+        raise RunFileError(f"{path}: is a folder, not a run.json") from None
+    if len(raw) > MAX_RUN_JSON_BYTES:
+        raise RunFileError(f"{path}: over the {MAX_RUN_JSON_BYTES}-byte cap for a run.json")
     try:
-        data = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RunFileError(f"{path}: not valid JSON ({exc})") from exc
+        data = loads(raw, str(path))
+    except JSONFileError as exc:
+        raise RunFileError(str(exc)) from None
     if not isinstance(data, dict):
         raise RunFileError(f"{path}: not valid JSON (top level is not an object)")
+    seed = data.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32):
+        raise RunFileError(f"{path}: field 'seed' must be a whole number in 0..2**32-1, got "
+                           f"{str(seed)[:40]!r}")
     return RunRecord(path, data, sha256_bytes(raw))
 
 

@@ -8,7 +8,6 @@ run.json and only ``--timesteps`` may change.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING
 from training.learning.curricula import ALGORITHMS, CurriculumConfig
@@ -44,7 +43,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--algo", choices=ALGORITHMS, help="curriculum")
     p.add_argument("--timesteps", type=positive_int, help="environment steps (rounded up to whole episodes)")
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/activeplr-s0")
+    p.add_argument("--out", required=True, help="run folder, e.g. runs/activeplr-s0")
     p.add_argument("--episode-days", type=day_of_year, default=None,
                    help="episode length in days with a random start day (default: full years)")
     p.add_argument("--n-envs", type=int_range(1, 64), default=TrainConfig.n_envs,
@@ -145,11 +144,21 @@ def cmd_train(args: argparse.Namespace) -> int:
     from training.runs import run_files as rf
     from training.runs.train_run import train
     from weatherfit.locks import FolderBusy
-    from weatherfit.provenance import read_run
+    from weatherfit.output_paths import OutputPathError, check_output_dir
+    from weatherfit.ownership import FolderRefused
+    from weatherfit.provenance import RunFileError, read_run
 
-    run_json = args.out / rf.RUN_JSON
-    if args.resume and run_json.exists():
-        cfg = TrainConfig.from_dict(read_run(run_json).config)
+    try:
+        args.out = check_output_dir(args.out, "--out")
+        run_json = args.out / rf.RUN_JSON
+        previous = read_run(run_json).config if args.resume and run_json.exists() else None
+    except (OutputPathError, RunFileError) as exc:
+        return refuse("python -m training train", exc)
+    if previous is not None:
+        try:
+            cfg = TrainConfig.from_dict(previous)
+        except (TypeError, ValueError) as exc:
+            return refuse("python -m training train", f"{run_json}: its config cannot be resumed ({exc})")
         if args.timesteps is not None:
             cfg.timesteps = args.timesteps
         if args.algo is not None and args.algo != cfg.algo:
@@ -162,7 +171,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
                     quiet=args.quiet, vec_env=args.vec_env)
-    except (FolderBusy, FileExistsError) as exc:  # refused before any work
+    except (FolderBusy, FileExistsError, FolderRefused) as exc:  # refused before any work
         return refuse("python -m training train", exc)
     info = read_run(out).data
     print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "

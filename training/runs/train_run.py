@@ -59,6 +59,7 @@ from training.learning.curricula import ALGORITHMS, CurriculumConfig, make_sampl
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
 from training.learning.curriculum_ppo import CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.runs.run_folder import check_run_folder
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios
 from weatherfit.atomic import fsync_file
@@ -579,6 +580,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     started = time.time()
     run_json = out / rf.RUN_JSON
     _check_resume(cfg, out, resume)
+    check_run_folder(out)  # nothing foreign is overwritten or deleted
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # acting and evaluation; the update takes cfg.torch_threads
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from weatherfit import atomic
 from weatherfit.cli_args import (int_range, nonnegative_float, nonnegative_int, positive_float,
                                  positive_int, refuse, seed_int)
 from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE
@@ -48,7 +48,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--files-url", default=None,
                    help="energyplus only: separate mirror of the S3 file host "
                         "(also $WEATHERFIT_ENERGYPLUS_FILES_URL)")
-    p.add_argument("--cache", type=Path, default=None,
+    p.add_argument("--cache", default=None,
                    help="cache folder (default $WEATHERFIT_CACHE, $XDG_CACHE_HOME/weatherfit or "
                         "~/.cache/weatherfit)")
     p.add_argument("--max-age", type=nonnegative_float, default=DEFAULT_MAX_AGE,
@@ -75,18 +75,16 @@ def cmd_catalog(args: argparse.Namespace) -> int:
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"weatherfit catalog: {exc}", file=sys.stderr)
         return 1
-    out = open(args.out, "w", newline="") if args.out else sys.stdout
-    try:
-        if args.format == "csv":
-            df.to_csv(out, index=False)
-        elif args.format == "json":
-            out.write(df.to_json(orient="records", indent=1) + "\n")
-        else:
-            cols = ["title", "state", "wmo", "latitude", "longitude"]
-            out.write(df[cols].to_string(index=False) + "\n")
-    finally:
-        if args.out:
-            out.close()
+    if args.format == "csv":
+        text = df.to_csv(index=False)
+    elif args.format == "json":
+        text = df.to_json(orient="records", indent=1) + "\n"
+    else:
+        text = df[["title", "state", "wmo", "latitude", "longitude"]].to_string(index=False) + "\n"
+    if args.out:
+        atomic.write_text(args.out, text)  # complete or not at all; a symlink there is replaced, not followed
+    else:
+        sys.stdout.write(text)
     if not args.quiet:
         print(f"{len(df)} locations from {df.attrs['catalog_url']} ({df.attrs['how']})",
               file=sys.stderr)
@@ -107,12 +105,21 @@ def sample_rows(df: pd.DataFrame, n: int | None, seed: int) -> pd.DataFrame:
 
 
 def _bad_urls(args: argparse.Namespace) -> str | None:
-    """Why ``--base-url`` / ``--files-url`` (or their variables) are unusable, else None."""
+    """Why ``--base-url`` / ``--files-url`` (or their variables) or an output path are unusable, else None.
+
+    The output paths (``--cache``, ``--dest``, ``--report``, ``--out``) are checked by
+    :mod:`weatherfit.output_paths`; each is replaced by its checked ``Path``.
+    """
+    from weatherfit.output_paths import OutputPathError, check_output_dir, check_output_file
     from weatherfit.scrape.sites import resolve_site
 
     try:
         resolve_site(args.source, args.base_url, args.files_url)
-    except ValueError as exc:
+        for name, check in (("cache", check_output_dir), ("dest", check_output_dir),
+                            ("report", check_output_file), ("out", check_output_file)):
+            if getattr(args, name, None) is not None:
+                setattr(args, name, check(getattr(args, name), f"--{name}"))
+    except (ValueError, OutputPathError) as exc:
         return str(exc)
     return None
 
@@ -157,7 +164,7 @@ def cmd_scrape(args: argparse.Namespace) -> int:
         print(f"weatherfit scrape: {exc}", file=sys.stderr)
         return 1
     if args.report:
-        out.to_csv(args.report, index=False)
+        atomic.write_text(args.report, out.to_csv(index=False))
     if not args.quiet:
         print(summarize(out), file=sys.stderr)
         print(f"index: {out.attrs['index']}", file=sys.stderr)
@@ -174,7 +181,7 @@ def add_catalog_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentPars
                                    "climate.onebuilding.org country page, filtered.")
     _add_common(p)
     p.add_argument("--format", choices=["csv", "json", "table"], default="csv")
-    p.add_argument("--out", type=Path, default=None, help="write here instead of stdout")
+    p.add_argument("--out", default=None, help="write here instead of stdout")
     p.set_defaults(func=cmd_catalog)
     return p
 
@@ -190,7 +197,7 @@ def add_scrape_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParse
                      help="number of locations sampled (default %(default)s)")
     how.add_argument("--all", action="store_true", help="every location of the catalogue")
     p.add_argument("--seed", type=seed_int, default=SEED, help="sampling seed (default %(default)s)")
-    p.add_argument("--dest", type=Path, default=None,
+    p.add_argument("--dest", default=None,
                    help="folder for the EPWs (default <cache>/epw/<source>/)")
     p.add_argument("--workers", type=int_range(1, 64), default=4, help="concurrent downloads (default %(default)s)")
     p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE,
@@ -203,7 +210,7 @@ def add_scrape_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--keep-design-days", action="store_true",
                    help="fetch the zip and keep <title>.ddy and <title>.stat beside the EPW")
     p.add_argument("--prefer", choices=["epw", "zip"], default="epw")
-    p.add_argument("--report", type=Path, default=None, help="write the outcome table (CSV) here")
+    p.add_argument("--report", default=None, help="write the outcome table (CSV) here")
     p.set_defaults(func=cmd_scrape)
     return p
 

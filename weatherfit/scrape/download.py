@@ -29,6 +29,8 @@ from tqdm.auto import tqdm
 from weatherfit.scrape.download_index import INDEX_NAME, DownloadIndex
 from weatherfit.scrape.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
                               fetch_file, publish, temp_path, utc_now)
+from weatherfit.atomic import remove_own_temps
+from weatherfit.locks import FolderBusy, FolderLock, LockRefused
 from weatherfit.provenance import sha256_file
 from weatherfit.paths import resolve_cache
 from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
@@ -40,6 +42,8 @@ OUTCOME_COLUMNS = ("title", "source", "status", "reason", "url", "final_url", "p
                    "http_status", "sha256", "bytes", "attempts", "seconds", "extras")
 _SAFE_TITLE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
 _LOCK_NAME = ".weatherfit-download.lock"
+#: Longest file name most file systems take, in bytes.
+MAX_FILE_NAME = 255
 
 
 def _rows(catalog_rows: Any) -> list[dict[str, Any]]:
@@ -98,6 +102,10 @@ def _plan(rows: list[dict], dest: Path | None, cache_dir: Path, keep_design_days
             bad.append({**out, "reason": f"unsafe or empty title {title!r} (a file name is "
                                          "built from it); row skipped"})
             continue
+        if len(f"{title}.stat".encode()) > MAX_FILE_NAME:
+            bad.append({**out, "reason": f"title of {len(title)} characters is too long for a file name "
+                                         f"(at most {MAX_FILE_NAME - 5}); row skipped"})
+            continue
         kind, url = download_url(row, keep_design_days, prefer)
         if not url:
             bad.append({**out, "reason": "the catalogue row has no .epw or .zip link"})
@@ -148,8 +156,9 @@ def _cache_hit(job: FileJob, index: DownloadIndex, verify: bool) -> dict[str, An
             extras.append(str(target))
         tmp = temp_path(job.final.parent, job.title)
         shutil.copyfile(src, tmp)
-        publish(tmp, job.final)
         copied = {**other, "path": str(job.final), "extras": extras, "fetched_at": utc_now()}
+        index.record({**copied, "status": "publishing"})  # ours from the rename on
+        publish(tmp, job.final)
         index.record(copied)
         return {**copied, "status": "cached", "reason": f"copied from {src}", "attempts": 0,
                 "seconds": 0.0}
@@ -161,30 +170,60 @@ class _DestLock:
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
-        self.fh = None
+        self.lock: FolderLock | None = None
 
     def __enter__(self) -> _DestLock:
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.fh = open(self.folder / _LOCK_NAME, "a+")
         try:
-            import fcntl
-        except ImportError:  # not POSIX: no locking, still correct for a single run
-            return self
-        try:
-            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            self.fh.close()
+            self.lock = FolderLock(self.folder / _LOCK_NAME, "another weatherfit download")
+        except LockRefused as exc:
+            raise DestinationBusy(str(exc)) from None
+        except FolderBusy:
             raise DestinationBusy(f"another weatherfit download is writing to {self.folder} (lock "
-                               f"{self.folder / _LOCK_NAME}); wait for it or use another --dest") \
-                from exc
-        # Temp files left by a killed run are garbage now that we hold the lock.
-        for stale in self.folder.glob(".*.part"):
-            stale.unlink(missing_ok=True)
+                                  f"{self.folder / _LOCK_NAME}); wait for it or use another --dest") from None
+        # Temp files left by a killed run are garbage now that we hold the lock (our names only).
+        remove_own_temps(self.folder)
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.fh is not None:
-            self.fh.close()
+        if self.lock is not None:
+            self.lock.release()
+
+
+def _foreign_at_destination(job: FileJob, index: DownloadIndex) -> str | None:
+    """Why a file already at ``job``'s names must not be replaced (None if none is, or it is ours).
+
+    A file is ours when the download index records it as downloaded there.
+    """
+    present = [p for p in (job.final, job.final.with_suffix(".ddy"), job.final.with_suffix(".stat"))
+               if p.exists()]
+    if not present:
+        return None
+    rec = index.get(job.final)
+    if rec is not None and (rec.get("status") == "ok" or rec.get("sha256") == sha256_file(job.final)):
+        return None
+    return (f"refused: {present[0]} exists and was not downloaded by weatherfit (the download index "
+            "has no record of it); it is not replaced. Move it away, or choose another --dest")
+
+
+def _present_or_pending(jobs: list[FileJob], index: DownloadIndex, verify: bool,
+                        finish: Callable[..., None], found: Callable[[dict[str, Any]], None]) -> list[FileJob]:
+    """Settle the jobs whose file is already there (ours: cached; not ours: refused); return the rest."""
+    pending = []
+    for job in jobs:
+        foreign = _foreign_at_destination(job, index)
+        if foreign is not None:  # a user's own file at the name: reported, not replaced
+            finish({"title": job.title, "source": job.source, "url": job.url, "path": str(job.final),
+                    "kind": job.kind, "status": "failed", "reason": foreign, "order": job.order},
+                   record=False)
+            continue
+        hit = _cache_hit(job, index, verify)
+        if hit is None:
+            pending.append(job)
+            continue
+        hit.update(order=job.order, source=job.source)
+        found(hit)
+    return pending
 
 
 def _allowed_hosts(catalog_rows: Any, rows: list[dict[str, Any]],
@@ -301,8 +340,22 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
                    max_member_bytes, byte_bar=byte_bar)
     file_bar.update(len(outcomes))
 
-    def finish(res: dict[str, Any]) -> None:
-        index.record(res)
+    def before_publish(job: FileJob, sha: str) -> None:
+        # The file is ours from the rename on, even if the run is killed before its outcome is indexed.
+        index.record({"path": str(job.final), "url": job.url, "title": job.title, "source": job.source,
+                      "kind": job.kind, "sha256": sha, "status": "publishing", "fetched_at": utc_now()})
+
+    ctx.before_publish = before_publish
+
+    def found(hit: dict[str, Any]) -> None:
+        outcomes.append(hit)
+        file_bar.update(1)
+        if on_result is not None:
+            on_result(hit)
+
+    def finish(res: dict[str, Any], record: bool = True) -> None:
+        if record:
+            index.record(res)
         out = {**res, "status": "downloaded" if res["status"] == "ok" else "failed"}
         outcomes.append(out)
         file_bar.update(1)
@@ -312,17 +365,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     try:
         for lock in locks:
             entered.append(lock.__enter__())
-        pending = []
-        for job in jobs:
-            hit = _cache_hit(job, index, verify_cached)
-            if hit is None:
-                pending.append(job)
-                continue
-            hit.update(order=job.order, source=job.source)
-            outcomes.append(hit)
-            file_bar.update(1)
-            if on_result is not None:
-                on_result(hit)
+        pending = _present_or_pending(jobs, index, verify_cached, finish, found)
         _fetch_all(pending, ctx, workers, index, finish)
     finally:
         for lock in entered:

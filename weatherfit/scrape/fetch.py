@@ -14,7 +14,6 @@ import datetime as dt
 import hashlib
 import os
 import re
-import tempfile
 import threading
 import time
 import zipfile
@@ -24,7 +23,8 @@ from typing import Any
 
 import requests
 
-from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
+from weatherfit.atomic import make_temp
+from weatherfit.epw import MAX_EPW_BYTES, ZIP_ERRORS, EPWError, read_epw, zip_error_reason
 from weatherfit.ownership import normal_mode
 from weatherfit.scrape.session import URLRefused, retries_used
 
@@ -89,6 +89,9 @@ class FetchContext:
     max_member_bytes: int
     stop: threading.Event = field(default_factory=threading.Event)
     byte_bar: Any = None
+    #: Called as ``before_publish(job, sha256)`` just before a file takes its final name,
+    #: so that a run killed right after the rename still knows the file is its own.
+    before_publish: Any = None
 
 
 def utc_now() -> str:
@@ -97,10 +100,11 @@ def utc_now() -> str:
 
 
 def temp_path(dest: Path, title: str) -> Path:
-    """A new hidden ``.<title>.*.part`` file in ``dest`` (removed by the caller or the next run)."""
-    fd, name = tempfile.mkstemp(dir=dest, prefix=f".{title}.", suffix=".part")
-    os.close(fd)
-    return Path(name)
+    """A new hidden temporary file for ``title`` in ``dest`` (:func:`weatherfit.atomic.make_temp`).
+
+    Removed by the caller, or by the next run (only names of the project's own shape).
+    """
+    return make_temp(dest, title)
 
 
 def publish(tmp: Path, final: Path) -> None:
@@ -258,8 +262,8 @@ def _extract(job: FileJob, ctx: FetchContext, zpath: Path, temps: list[Path]) ->
     """Validate the zip and extract its EPW (and design-day files) to temp files."""
     try:
         zf = zipfile.ZipFile(zpath)
-    except zipfile.BadZipFile as exc:
-        raise _Permanent(f"not a valid zip archive ({exc})", 200) from exc
+    except ZIP_ERRORS as exc:
+        raise _Permanent(f"not a valid zip archive ({zip_error_reason(exc)})", 200) from exc
     with zf:
         infos = zf.infolist()
         for info in infos:
@@ -286,8 +290,8 @@ def _extract(job: FileJob, ctx: FetchContext, zpath: Path, temps: list[Path]) ->
                         temps.append(tmp)
                         _copy_member(zf, found[0], tmp, ctx.max_member_bytes)
                         extras.append((tmp, job.final.with_suffix(ext)))
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError) as exc:
-            raise _Permanent(f"corrupt zip archive ({type(exc).__name__}: {exc})", 200) from exc
+        except ZIP_ERRORS as exc:  # encrypted, unsupported method, corrupt data, bad CRC
+            raise _Permanent(f"corrupt zip archive ({zip_error_reason(exc)})", 200) from exc
     return {"epw_tmp": epw_tmp, "sha256": sha, "bytes": size, "extras": extras}
 
 
@@ -307,6 +311,8 @@ def _attempt(job: FileJob, ctx: FetchContext, tally: list[int]) -> dict[str, Any
         except EPWError as exc:
             raise _Permanent(_epw_reason(exc, epw_tmp, job), 200) from exc
         # Siblings first: an EPW under its final name implies its design-day files are there.
+        if ctx.before_publish is not None:
+            ctx.before_publish(job, sha)
         for tmp, final in extras:
             publish(tmp, final)
         publish(epw_tmp, job.final)
@@ -338,6 +344,10 @@ def fetch_file(job: FileJob, ctx: FetchContext) -> dict[str, Any] | None:
             return None
         except _Permanent as exc:
             res = {"status": "failed", "reason": str(exc), "http_status": exc.http_status}
+            break
+        except OSError as exc:  # this file cannot be written here (disk full, a name refused): the rest go on
+            res = {"status": "failed", "http_status": None,
+                   "reason": f"cannot write the file: {type(exc).__name__}: {exc.strerror or exc}"}
             break
         except _Transient as exc:
             if attempts > ctx.body_retries:
