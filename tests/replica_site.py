@@ -205,7 +205,8 @@ class Fault:
         seconds before the headers / after ``after`` bytes), ``html`` (the app shell with
         200), ``bad_epw`` (an EPW cut to 100 data rows, consistent Content-Length),
         ``zip_no_epw``, ``zip_traversal`` (a member named ``../<title>.epw``), ``redirect``
-        (``status`` 301/302/307 to ``location``, absolute or relative).
+        (``status`` 301/302/307 to ``location``, absolute or relative), ``drip`` (``after``
+        bytes per second, default 2, for at most ``delay`` seconds, default 30).
     times : how many requests it applies to (None = every request).
     """
 
@@ -486,6 +487,8 @@ class ReplicaSite:
                 zf.writestr(f"../{st.title}.epw", _epw_bytes(st.gz))
                 zf.writestr(f"{st.title}.ddy", b"x")
             return self._send(h, rec, 200, {"Content-Type": "application/zip"}, buf.getvalue(), head)
+        if fault.kind == "drip":
+            return self._drip(h, rec, status, headers, body, fault)
         after = fault.after if fault.after is not None else len(body) // 2
         h.send_response(status)
         for k, v in {**headers, "Content-Length": str(len(body))}.items():
@@ -509,6 +512,26 @@ class ReplicaSite:
             h.rfile.close()
             sock.close()
         # "truncate": returning with close_connection closes the socket cleanly (FIN).
+
+    @staticmethod
+    def _drip(h, rec: Request, status: int, headers: dict[str, str], body: bytes, fault: Fault) -> None:
+        """Send the full Content-Length, then ``after`` bytes (default 2) per second until the
+        client gives up or ``delay`` seconds (default 30) have passed: a bounded, self-stopping drip."""
+        h.send_response(status)
+        for k, v in {**headers, "Content-Length": str(len(body))}.items():
+            h.send_header(k, v)
+        h.end_headers()
+        rec.status = status
+        step, end = fault.after or 2, time.monotonic() + (fault.delay or 30.0)
+        h.close_connection = True
+        try:
+            while rec.sent < len(body) and time.monotonic() < end:
+                h.wfile.write(body[rec.sent:rec.sent + step])
+                h.wfile.flush()
+                rec.sent += step
+                time.sleep(1.0)
+        except OSError:  # the client closed the connection
+            pass
 
     def _send(self, h, rec: Request, status: int, headers: dict[str, str], body: bytes,
               head: bool) -> None:

@@ -142,6 +142,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
     from training.runs import run_files as rf
+    from training.runs.run_folder import check_run_folder
     from training.runs.train_run import train
     from weatherfit.locks import FolderBusy
     from weatherfit.output_paths import OutputPathError, check_output_dir
@@ -169,6 +170,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         except ValueError as exc:  # one line naming the flag and the value, exit 2
             return refuse("python -m training train", exc)
     try:
+        check_run_folder(args.out)  # before the lock file is created: a refused folder gains nothing
         out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
                     quiet=args.quiet, vec_env=args.vec_env)
     except (FolderBusy, FileExistsError, FolderRefused) as exc:  # refused before any work

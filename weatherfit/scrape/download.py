@@ -27,8 +27,9 @@ import requests
 from tqdm.auto import tqdm
 
 from weatherfit.scrape.download_index import INDEX_NAME, DownloadIndex
-from weatherfit.scrape.fetch import (MAX_DOWNLOAD_BYTES, MAX_MEMBER_BYTES, FetchContext, FileJob,
-                              fetch_file, publish, temp_path, utc_now)
+from weatherfit.scrape.fetch import (DEFAULT_DEADLINE_FLOOR, DEFAULT_MIN_RATE, MAX_DOWNLOAD_BYTES,
+                                     MAX_MEMBER_BYTES, FetchContext, FileJob, fetch_file, publish,
+                                     temp_path, utc_now)
 from weatherfit.atomic import remove_own_temps
 from weatherfit.locks import FolderBusy, FolderLock, LockRefused
 from weatherfit.provenance import sha256_file
@@ -256,6 +257,7 @@ def _fetch_all(pending: list[FileJob], ctx: FetchContext, workers: int, index: D
                     finish(res)
         except BaseException:
             ctx.stop.set()
+            ctx.shutdown_live()  # blocked reads end now: the first Ctrl-C ends the run
             pool.shutdown(wait=True, cancel_futures=True)
             # Files that finished while we were stopping are on disk: index them.
             for fut in futures:
@@ -275,6 +277,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
              backoff_factor: float = DEFAULT_BACKOFF_FACTOR, backoff_max: float = DEFAULT_BACKOFF_MAX,
              retry_after_max: float = DEFAULT_RETRY_AFTER_MAX, max_bytes: int = MAX_DOWNLOAD_BYTES,
              max_member_bytes: int = MAX_MEMBER_BYTES, verify_cached: bool = True,
+             deadline_floor: float = DEFAULT_DEADLINE_FLOOR, min_rate: float = DEFAULT_MIN_RATE,
              progress: bool = True,
              on_result: Callable[[dict[str, Any]], None] | None = None,
              allowed_hosts: Iterable[str] | None = None) -> pd.DataFrame:
@@ -299,6 +302,9 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     backoff_factor, backoff_max : exponential backoff in seconds.
     retry_after_max : longest Retry-After honoured, seconds.
     max_bytes, max_member_bytes : caps on an HTTP body and on one extracted zip member.
+    deadline_floor, min_rate : each download must end within ``deadline_floor`` seconds
+        plus its size at ``min_rate`` bytes/s from its first byte, else it fails with
+        that reason (a server dripping bytes never trips the per-read timeout).
     verify_cached : re-hash cached files before trusting them.
     progress : tqdm bars for files and bytes.
     on_result : called in the calling thread with each outcome after it is indexed;
@@ -337,7 +343,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
     byte_bar = tqdm(unit="B", unit_scale=True, unit_divisor=1024, desc="downloaded",
                     disable=not progress, file=sys.stderr)
     ctx = FetchContext(session, timeout, retries, backoff_factor, backoff_max, max_bytes,
-                   max_member_bytes, byte_bar=byte_bar)
+                       max_member_bytes, byte_bar=byte_bar, deadline_floor=deadline_floor, min_rate=min_rate)
     file_bar.update(len(outcomes))
 
     def before_publish(job: FileJob, sha: str) -> None:

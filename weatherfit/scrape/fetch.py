@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import requests
+import urllib3
 
 from weatherfit.atomic import make_temp
 from weatherfit.epw import MAX_EPW_BYTES, ZIP_ERRORS, EPWError, read_epw, zip_error_reason
@@ -36,6 +37,9 @@ MAX_MEMBER_BYTES = MAX_EPW_BYTES
 #: Members kept beside the EPW when design days are asked for.
 DESIGN_DAY_EXTS = (".ddy", ".stat")
 _CHUNK = 1 << 16
+#: Default deadline of one download: 120 s plus its size at 16 KiB/s (a 1.7 MB EPW: 226 s).
+DEFAULT_DEADLINE_FLOOR = 120.0
+DEFAULT_MIN_RATE = 16.0 * 1024
 
 
 class _Transient(Exception):
@@ -89,9 +93,30 @@ class FetchContext:
     max_member_bytes: int
     stop: threading.Event = field(default_factory=threading.Event)
     byte_bar: Any = None
+    #: Each download's time limit from its first byte: ``deadline_floor`` seconds plus its size
+    #: at ``min_rate`` bytes/s (a server that drips bytes cannot hold a file for days).
+    deadline_floor: float = DEFAULT_DEADLINE_FLOOR
+    min_rate: float = DEFAULT_MIN_RATE
+    #: Responses being read, shut down by :meth:`shutdown_live` to end blocked reads on stop.
+    live: set = field(default_factory=set)
+    live_lock: threading.Lock = field(default_factory=threading.Lock)
     #: Called as ``before_publish(job, sha256)`` just before a file takes its final name,
     #: so that a run killed right after the rename still knows the file is its own.
     before_publish: Any = None
+
+    def deadline_s(self, size: int) -> float:
+        """Seconds a download of ``size`` bytes may take from its first byte."""
+        return self.deadline_floor + size / self.min_rate
+
+    def shutdown_live(self) -> None:
+        """Shut down the connection of every response being read (their reads end at once)."""
+        with self.live_lock:
+            live = list(self.live)
+        for resp in live:
+            try:
+                resp.raw.shutdown()
+            except Exception:  # noqa: BLE001 - already closed or released: nothing to end
+                pass
 
 
 def utc_now() -> str:
@@ -151,11 +176,20 @@ def _write_body(resp: requests.Response, job: FileJob, ctx: FetchContext, ctype:
     the stop flag and a broken connection end the transfer with the reason.
     """
     h, n, head, sniffed = hashlib.sha256(), 0, b"", False
+    started = time.monotonic()
     try:
         with open(tmp, "wb") as fh:
-            for chunk in resp.iter_content(_CHUNK):
+            # read1 returns what has arrived (one wait for bytes at most), so the deadline and the
+            # stop flag are checked however slowly the server sends: 64 KiB reads would wait for
+            # 64 KiB, which a server dripping 2 bytes/s never completes within any read timeout.
+            while chunk := resp.raw.read1(_CHUNK, decode_content=True):
                 if ctx.stop.is_set():
                     raise _Interrupted()
+                limit = ctx.deadline_s(max(n, expected or 0))
+                if time.monotonic() - started > limit:
+                    raise _Permanent(f"download too slow: {n} of {expected if expected is not None else '?'} "
+                                     f"bytes after {time.monotonic() - started:.1f} s, over its deadline of "
+                                     f"{limit:.1f} s ({ctx.deadline_floor:g} s + {ctx.min_rate:g} bytes/s)", 200)
                 if not sniffed:
                     head += chunk[:512]
                     if len(head) >= 64:
@@ -171,7 +205,9 @@ def _write_body(resp: requests.Response, job: FileJob, ctx: FetchContext, ctype:
                 if n > ctx.max_bytes:
                     raise _Permanent(f"body exceeds the {ctx.max_bytes}-byte cap", 200)
     except (requests.exceptions.ChunkedEncodingError, requests.exceptions.ConnectionError,
-            requests.exceptions.Timeout) as exc:
+            requests.exceptions.Timeout, urllib3.exceptions.HTTPError) as exc:
+        if ctx.stop.is_set():
+            raise _Interrupted() from exc  # the connection was shut down to stop the run
         of = f"{n} of {expected}" if expected is not None else f"{n}"
         if "IncompleteRead" in str(exc):
             raise _Transient(f"truncated body: the server closed the connection after about "
@@ -185,6 +221,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
 
     urllib3's retries for this request are appended to ``tally``.
     """
+    if ctx.stop.is_set():
+        raise _Interrupted()
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
@@ -193,6 +231,18 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
     except requests.RequestException as exc:
         # urllib3 already retried connection errors and timeouts before this point.
         raise _Permanent(f"request failed after retries: {_describe(exc)}") from exc
+    with ctx.live_lock:
+        ctx.live.add(resp)
+    try:
+        return _read_response(resp, job, ctx, tmp, tally)
+    finally:
+        with ctx.live_lock:
+            ctx.live.discard(resp)
+
+
+def _read_response(resp: requests.Response, job: FileJob, ctx: FetchContext, tmp: Path,
+                   tally: list[int]) -> dict[str, Any]:
+    """Check the status and headers of ``resp`` and stream its body into ``tmp``."""
     with resp:
         used = retries_used(resp)
         tally.append(used)
