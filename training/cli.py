@@ -133,7 +133,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0].startswith("--") and argv[0] != "--help":
         argv = ["train", *argv]  # `python -m training --algo ...` is the train command
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    from weatherfit.basefile import PackageIndexError
+
+    try:
+        return int(args.func(args))
+    except PackageIndexError as exc:  # offline with an empty cache: say so in one line
+        print(f"python -m training {args.command}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -273,7 +273,10 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
     if existing > n and not force:
         raise DatasetRefused(f"{out} already holds a dataset of {existing} stations; building {n} would "
                              "replace it with a smaller one. Choose another --out, or pass --force")
-    src = resolve_source(source)
+    try:
+        src = resolve_source(source)
+    except ValueError as exc:  # an unusable mirror URL (empty, user info, ...): before any work
+        raise DatasetRefused(str(exc)) from None
     if hasattr(src, "progress"):  # a web source's download bars follow --quiet too
         src.progress = progress
     base = BaseWeather.read(base_path if base_path is not None else base_weather_path())

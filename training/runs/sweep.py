@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
-from weatherfit.provenance import read_run, run_json_path
+from weatherfit.provenance import RunFileError, read_run, run_json_path
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
@@ -263,7 +263,11 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
     rows = []
     for run_json in sorted(Path(out).glob("*/run.json")):
         run = run_json.parent
-        info = read_run(run_json).data
+        try:
+            info = read_run(run_json).data
+        except RunFileError as exc:  # one bad run.json is one row saying so; the others are read
+            rows.append({"run": run.name, "status": f"unreadable: {exc}"})
+            continue
         cfg = info.get("config") or {}
         first = last = last_ep = float("nan")
         curve = run / "eval_curve.csv"
@@ -302,6 +306,13 @@ def _cmd_status(args) -> int:
     table = sweep_status(args.out)
     if table.empty:
         return refuse("python -m training status", f"{args.out}: holds no run folders (<run>/run.json)")
+    bad = table["status"].astype(str).str.startswith("unreadable: ")
+    for status in table.loc[bad, "status"]:
+        print(f"python -m training status: {' '.join(status.split())[:400]}", file=sys.stderr)
+    table.loc[bad, "status"] = "unreadable"
+    for col in ("episodes", "timesteps", "wall_time_s"):
+        table[col] = table[col].fillna(0)
+    table[["episodes", "timesteps"]] = table[["episodes", "timesteps"]].astype(int)
     if args.csv is not None:
         write_text(args.csv, table.to_csv(index=False))
     print(table.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
@@ -315,7 +326,7 @@ def _cmd_status(args) -> int:
             return refuse("python -m training status",
                           f"{args.out}: {len(short)} of {len(table)} runs have fewer than "
                           f"{args.require_timesteps:,} steps: {names}; train them further first")
-    return 0
+    return 1 if bad.any() else 0
 
 
 def add_sweep_parser(sub) -> None:

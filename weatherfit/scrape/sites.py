@@ -113,6 +113,23 @@ class Site:
         return urljoin(self.base + "/", page.lstrip("/"))
 
 
+def _override(value: str | None, flag: str, env: str) -> str | None:
+    """The mirror URL given by ``value`` or ``$env`` (None: neither is set).
+
+    An empty value is refused: it reads as "no mirror" and would send the run to the
+    real site, which someone who typed the option did not mean.
+    """
+    if value is not None:
+        if not value.strip():
+            raise ValueError(f"{flag} is empty; give the mirror's URL (e.g. http://127.0.0.1:8765), or "
+                             "leave the option out to use the real site")
+        return value
+    value = os.environ.get(env)
+    if value is not None and not value.strip():
+        raise ValueError(f"${env} is set but empty; give the mirror's URL, or unset it to use the real site")
+    return value
+
+
 def resolve_site(source: str, base_url: str | None = None, files_url: str | None = None) -> Site:
     """The effective URLs of ``source`` after argument and environment overrides.
 
@@ -130,8 +147,8 @@ def resolve_site(source: str, base_url: str | None = None, files_url: str | None
     if source not in SOURCES:
         raise ValueError(f"unknown source {source!r}; expected one of {SOURCES}")
     if source == "energyplus":
-        site_override = base_url or os.environ.get(ENV_ENERGYPLUS) or None
-        files_override = files_url or os.environ.get(ENV_ENERGYPLUS_FILES) or site_override
+        site_override = _override(base_url, "--base-url", ENV_ENERGYPLUS)
+        files_override = _override(files_url, "--files-url", ENV_ENERGYPLUS_FILES) or site_override
         site_base = _check_base(site_override, "energyplus base URL") if site_override else ENERGYPLUS_SITE
         files_base = (_check_base(files_override, "energyplus file-host URL")
                       if files_override else ENERGYPLUS_FILES)
@@ -145,7 +162,7 @@ def resolve_site(source: str, base_url: str | None = None, files_url: str | None
     if files_url:
         raise ValueError("files_url applies to energyplus only (onebuilding serves pages and "
                          "files from one host); use base_url")
-    override = base_url or os.environ.get(ENV_ONEBUILDING) or None
+    override = _override(base_url, "--base-url", ENV_ONEBUILDING)
     base = _check_base(override, "onebuilding base URL") if override else ONEBUILDING_SITE
     hosts = {_host(ONEBUILDING_SITE): base, "www." + _host(ONEBUILDING_SITE): base} if override else {}
     return Site(source, base, hosts, bool(override))
