@@ -308,7 +308,7 @@ def test_offline_with_an_empty_cache_says_so_in_one_line(tmp_path):
            "PIP_INDEX_URL": f"http://127.0.0.1:{_closed_port()}/simple"}
     res = _run("training", "simulate", "--controller", "rbc", "--scenario", "phi0", "--days", "1", "--quiet",
                env=env)
-    assert res.returncode == 1, res.stderr[-3000:]
+    assert res.returncode == 2, res.stderr[-3000:]
     line = _one_line(res)
     assert "package index" in line and "127.0.0.1" in line and "connection refused" in line, line
     assert not any(p.name.endswith(".part") for p in empty["cache"].rglob("*"))

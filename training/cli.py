@@ -137,9 +137,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except PackageIndexError as exc:  # offline with an empty cache: say so in one line
-        print(f"python -m training {args.command}: {exc}", file=sys.stderr)
-        return 1
+    except PackageIndexError as exc:  # offline with an empty cache: say so in one line, before any work
+        return refuse(f"python -m training {args.command}", exc)
 
 
 if __name__ == "__main__":
