@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING
-from training.learning.curricula import ALGORITHMS, CurriculumConfig
+from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
-from training.learning.plr import SCORE_FUNCTIONS
+from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES
 from training.runs.eval_curve import CURVE_SETS
-from training.runs.train_run import PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
+from training.runs.train_run import ANCHOR_LABEL, ANCHORS, PPO_UPDATES, VEC_ENVS, PolicyConfig, PPOConfig, TrainConfig
 
 
 def _optional_float(text: str) -> float | None:
@@ -70,6 +70,11 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--label", default="",
                    help="variant label, e.g. gamma0.005 for an ablation; evaluation reports the run as "
                         "<algo>-<label> (default: none)")
+    p.add_argument("--anchor", choices=ANCHORS, default=TrainConfig.anchor,
+                   help="where the uncertainty ascent starts (activerl, activeplr): base, the clean base "
+                        "weather (default), or first-observation, the original code's: the weather of a "
+                        "real first observation, noise included (an ablation; labelled "
+                        f"{ANCHOR_LABEL} unless --label is given)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("PPO (defaults: the original code's RLlib 2.2 PPO; see training.runs.train_run.PPOConfig)")
     d = PPOConfig()
@@ -109,6 +114,15 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     g.add_argument("--n-passes", type=positive_int, default=cd.n_passes, help="dropout passes C")
     g.add_argument("--ascent-method", choices=("cooper", "adam"), default=cd.ascent_method)
     g.add_argument("--no-project", action="store_true", help="cooper: bounds by multipliers only")
+    g.add_argument("--plr-rescore", action=argparse.BooleanOptionalAction, default=cd.plr_rescore,
+                   help="a replay replaces its level's score (PLR's reference); default off: the level "
+                        "keeps the score it entered with, as the original code and the paper's Algorithm 1")
+    g.add_argument("--plr-staleness", choices=STALENESS_MODES, default=cd.plr_staleness,
+                   help="a new level's staleness counts from the episode that played it (default, "
+                        "Algorithm 1) or from its buffer index (the original code's slip)")
+    g.add_argument("--variance-ddof", type=int, choices=VARIANCE_DDOFS, default=cd.variance_ddof,
+                   help="ddof of the ascent's MC-dropout variance: 1, unbiased, the original's "
+                        "torch.var (default), or 0, the population variance")
     p.set_defaults(func=cmd_train)
     return p
 
@@ -123,7 +137,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         n_envs=args.n_envs, building=args.building, eval_every=args.eval_every,
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
-        torch_threads=args.torch_threads, label=args.label,
+        torch_threads=args.torch_threads, label=args.label, anchor=args.anchor,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
                       ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,
@@ -136,7 +150,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         curriculum=CurriculumConfig(rho=args.rho, beta=args.beta, n_plr=args.n_plr,
                                     score_function=args.score_function, ascent_gamma=args.ascent_gamma,
                                     eta=args.eta, ascent_steps=args.ascent_steps, n_passes=args.n_passes,
-                                    ascent_method=args.ascent_method, project=not args.no_project))
+                                    ascent_method=args.ascent_method, project=not args.no_project,
+                                    plr_rescore=args.plr_rescore, plr_staleness=args.plr_staleness,
+                                    variance_ddof=args.variance_ddof))
 
 
 def cmd_train(args: argparse.Namespace) -> int:
