@@ -168,6 +168,15 @@ def test_a_report_marked_before_markers_listed_files_keeps_what_its_pages_do_not
     assert json.loads(marker.read_text())["format"] == 2
 
 
+@pytest.fixture(scope="module")
+def built_dataset(tmp_path_factory, base_epw):
+    from weatherfit.dataset import build_dataset
+    from weatherfit.sources import PackagedSource
+
+    return build_dataset(PackagedSource(), n=2, out=tmp_path_factory.mktemp("dataset") / "ds",
+                         base_path=base_epw, progress=False)
+
+
 # -- case 3: lock files that are symlinks ----------------------------------------------------
 
 @pytest.mark.parametrize("command", ["dataset", "train", "evaluation", "scrape"])
@@ -292,26 +301,46 @@ _DIRS = ["", "", "checkpoints/latest", "checkpoints/previous", "figures", "table
          "tmp", "initial", "sub/deeper", ".git"]
 
 
-def plant(folder: Path, rng: random.Random, outside: Path) -> None:
-    """Put 1-6 user files (hidden, nested, symlinks to files and folders outside) into ``folder``."""
+#: Per command, places where a careless command would clobber a user's file (one is always planted).
+_RISKY = {"dataset": [".weatherfit.lock", "sub/notes.txt", ".parameters.csv.1234.part"],
+          "report": ["figures/logo.png", "tables/mine.csv", "figures/sub/x.png", ".weatherfit.lock"],
+          "train": ["checkpoints/latest/mine.bin", "checkpoints/previous/x", "progress.csv", "levels.csv",
+                    ".weatherfit.lock", "tmp/mine.txt"],
+          "evaluation": ["manifest.json", ".draft.part", "episodes/.x.parquet.1234.part", ".lock"],
+          "scrape": [".draft.part", ".x.epw.1234.part", ".weatherfit-download.lock"]}
+
+
+def plant(folder: Path, rng: random.Random, outside: Path, risky: list[str], first: str, *,
+          anywhere: bool) -> None:
+    """Put 1-6 user files (hidden, nested, symlinks to files and folders outside) into ``folder``.
+
+    The first goes to ``first``, the others to ``risky`` places, or (``anywhere``) to any
+    of many names and folders. Every file's content starts with ``user`` (never mistaken
+    for a lock file holding a PID).
+    """
     for k in range(rng.randint(1, 6)):
-        rel = Path(rng.choice(_DIRS)) / rng.choice(_NAMES)
+        if k == 0:
+            rel = Path(first)
+        elif anywhere:
+            rel = Path(rng.choice(_DIRS)) / rng.choice(_NAMES)
+        else:
+            rel = Path(rng.choice(risky))
         path = folder / rel
         if path.exists() or path.is_symlink():
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
         kind = rng.random()
-        if kind < 0.2:
+        if kind < 0.2 and k > 0:
             target = outside / f"target-{k}.txt"
-            target.write_bytes(rng.randbytes(20))
+            target.write_bytes(b"user " + rng.randbytes(20))
             os.symlink(target, path)
-        elif kind < 0.3:
+        elif kind < 0.3 and k > 0:
             target = outside / f"dir-{k}"
             target.mkdir(exist_ok=True)
             (target / "inside.txt").write_text("inside")
             os.symlink(target, path)
         else:
-            path.write_bytes(rng.randbytes(rng.randint(0, 200)))
+            path.write_bytes(b"user " + rng.randbytes(rng.randint(0, 200)))
 
 
 def _command(name: str, out: Path, tmp: Path, base_epw: Path, site_url: str) -> list[str]:
@@ -330,19 +359,19 @@ def _command(name: str, out: Path, tmp: Path, base_epw: Path, site_url: str) -> 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("command", ["dataset", "report", "train", "evaluation", "scrape"])
 def test_planted_user_files_survive_byte_for_byte_or_the_command_is_refused(command, seed, tmp_path, base_epw,
-                                                                         site, built_report):
+                                                                         site, built_report, built_dataset):
     rng = random.Random(f"{command}-{seed}")
     out, outside = tmp_path / "out", tmp_path / "outside"
     outside.mkdir()
-    if command == "report":
+    if command == "report":  # a report of ours with user files added inside it
         shutil.copytree(built_report[0], tmp_path / "results")
-        if seed == 0:  # a report of ours with user files added inside it
-            shutil.copytree(built_report[1], out)
-    if command == "dataset" and seed == 0:  # a dataset of ours with user files added inside it
-        shutil.copytree(REPO / "data" / "us_tmy3_ou", out)
+        shutil.copytree(built_report[1], out)
+    if command == "dataset":  # a dataset of ours with user files added inside it
+        shutil.copytree(built_dataset, out)
     out.mkdir(exist_ok=True)
     ours = snapshot(out)
-    plant(out, rng, outside)
+    risky = _RISKY[command]
+    plant(out, rng, outside, risky, risky[seed % len(risky)], anywhere=seed % 2 == 1)
     planted = {k: v for k, v in snapshot(out).items() if k not in ours}
     outside_before = snapshot(outside)
     before = snapshot(out)
