@@ -311,14 +311,14 @@ _RISKY = {"dataset": [".weatherfit.lock", "sub/notes.txt", ".parameters.csv.1234
 
 
 def plant(folder: Path, rng: random.Random, outside: Path, risky: list[str], first: str, *,
-          anywhere: bool) -> None:
-    """Put 1-6 user files (hidden, nested, symlinks to files and folders outside) into ``folder``.
+          anywhere: bool, most: int = 6) -> None:
+    """Put 1 to ``most`` user files (hidden, nested, symlinks to files and folders outside) into ``folder``.
 
     The first goes to ``first``, the others to ``risky`` places, or (``anywhere``) to any
     of many names and folders. Every file's content starts with ``user`` (never mistaken
     for a lock file holding a PID).
     """
-    for k in range(rng.randint(1, 6)):
+    for k in range(rng.randint(1, most)):
         if k == 0:
             rel = Path(first)
         elif anywhere:
@@ -371,7 +371,8 @@ def test_planted_user_files_survive_byte_for_byte_or_the_command_is_refused(comm
     out.mkdir(exist_ok=True)
     ours = snapshot(out)
     risky = _RISKY[command]
-    plant(out, rng, outside, risky, risky[seed % len(risky)], anywhere=seed % 2 == 1)
+    # Seed 0: the one risky file alone (nothing else to make a careless command refuse).
+    plant(out, rng, outside, risky, risky[seed % len(risky)], anywhere=seed % 2 == 1, most=1 if seed == 0 else 6)
     planted = {k: v for k, v in snapshot(out).items() if k not in ours}
     outside_before = snapshot(outside)
     before = snapshot(out)

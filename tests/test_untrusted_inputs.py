@@ -5,7 +5,9 @@ URL is refused instead of meaning "the real site", and an offline command that n
 package index says so in one line."""
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import socket
 import struct
 import subprocess
@@ -137,6 +139,26 @@ def test_fit_fits_the_good_file_and_reports_the_corrupt_zip(tmp_path, base_epw, 
 
     fitted = pd.read_csv(StringIO(res.stdout))
     assert len(fitted) == 5 and fitted["station"].nunique() == 1
+
+
+def test_a_dataset_rejects_the_corrupt_zip_and_fits_the_others(tmp_path, base_epw, packaged_weather):
+    from weatherfit.dataset import build_dataset
+
+    src = tmp_path / "src"
+    src.mkdir()
+    good = sorted(packaged_weather.glob("USA_*_TMY3.epw"))[:3]
+    for p in good:
+        shutil.copy(p, src / p.name)
+    bad = _zip(src / "USA_ZZ_Nowhere.999999_TMY3.zip", good[0].read_bytes(), zipfile.ZIP_STORED)
+    data = bytearray(bad.read_bytes())
+    data[data.find(b"PK\x03\x04") + 30 + len(bad.stem) + 4 + 5000] ^= 0xFF  # a bad CRC
+    bad.write_bytes(bytes(data))
+    # Seed 2 samples the zip (last of four by stem) among the first three: it must be rejected and replaced.
+    out = build_dataset(src, n=3, seed=2, out=tmp_path / "ds", base_path=base_epw, progress=False,
+                        log=lambda m: None)
+    prov = json.loads((out / "provenance.json").read_text())
+    assert sorted(i["station"] for i in prov["inputs"]) == sorted(p.name[:-4] for p in good)
+    assert [r["station"] for r in prov["rejected"]] == [bad.stem] and "CRC" in prov["rejected"][0]["reason"]
 
 
 def test_a_download_of_an_unreadable_zip_is_one_failed_file(tmp_path, base_epw):
