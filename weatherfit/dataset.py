@@ -341,6 +341,14 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         lock.release()
 
 
+def _resolve_source(source: str | Path | EPWSource | None) -> EPWSource:
+    """:func:`weatherfit.sources.resolve_source`; an unusable one (an empty mirror URL ...) is a refusal."""
+    try:
+        return resolve_source(source)
+    except ValueError as exc:  # before any work
+        raise DatasetRefused(str(exc)) from None
+
+
 def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, out: Path,
                   base_path: str | Path | None, fit_fraction: float, force: bool, progress: bool,
                   log: Callable[[str], None]) -> Path:
@@ -353,10 +361,7 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
     if existing > n and not force:
         raise DatasetRefused(f"{out} already holds a dataset of {existing} stations; building {n} would "
                              "replace it with a smaller one. Choose another --out, or pass --force")
-    try:
-        src = resolve_source(source)
-    except ValueError as exc:  # an unusable mirror URL (empty, user info, ...): before any work
-        raise DatasetRefused(str(exc)) from None
+    src = _resolve_source(source)
     if hasattr(src, "progress"):  # a web source's download bars follow --quiet too
         src.progress = progress
     base = BaseWeather.read(base_path if base_path is not None else base_weather_path())
