@@ -37,7 +37,9 @@ from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL
                                   VARIABLES)
 from weatherfit.provenance import DATASET_PACKAGES, package_versions, sha256_file
 from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
+from weatherfit.output_paths import OutputPathError, check_output_dir
+from weatherfit.ownership import (FolderRefused, check_replaceable, is_regular, normal_mode, swap_in,
+                                  write_marker)
 
 #: The committed dataset (built from the shared mirror with seed 0).
 DEFAULT_DATASET_DIR: Path = DATA_DIR / "us_tmy3_ou"
@@ -261,10 +263,17 @@ def _existing_size(out: Path) -> int:
         return 0
 
 
-def _check_out(out: Path, force: bool) -> None:
+def _legacy_dataset(out: Path, marker: dict[str, Any] | None) -> set[str]:
+    """The entries of a dataset written before markers listed their files: its five files, no more."""
+    names = {p.name for p in out.iterdir() if is_regular(p)}
+    return names & set(DATASET_FILES) if set(DATASET_SIGNATURE) <= names else set()
+
+
+def _check_out(out: str | Path, force: bool) -> None:
     try:
-        check_replaceable(out, "dataset", DATASET_FILES, DATASET_SIGNATURE, force=force)
-    except FolderRefused as exc:
+        check_output_dir(out, "--out", replaced=True)
+        check_replaceable(out, "dataset", legacy=_legacy_dataset, force=force)
+    except (FolderRefused, OutputPathError) as exc:
         raise DatasetRefused(str(exc)) from None
 
 
@@ -310,8 +319,8 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         raise DatasetRefused(f"--seed {seed!r}: the sampling seed must be a whole number >= 0")
     if not (isinstance(fit_fraction, (int, float)) and ou.MIN_FIT_FRACTION <= fit_fraction <= 1.0):
         raise DatasetRefused(f"--fit-fraction {fit_fraction!r}: must be a number in {ou.MIN_FIT_FRACTION}..1")
+    _check_out(out, force)  # the value as given: an empty one is refused, not read as "."
     out = Path(out)
-    _check_out(out, force)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -332,6 +341,14 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
         lock.release()
 
 
+def _resolve_source(source: str | Path | EPWSource | None) -> EPWSource:
+    """:func:`weatherfit.sources.resolve_source`; an unusable one (an empty mirror URL ...) is a refusal."""
+    try:
+        return resolve_source(source)
+    except ValueError as exc:  # before any work
+        raise DatasetRefused(str(exc)) from None
+
+
 def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, out: Path,
                   base_path: str | Path | None, fit_fraction: float, force: bool, progress: bool,
                   log: Callable[[str], None]) -> Path:
@@ -344,7 +361,7 @@ def _build_locked(source: str | Path | EPWSource | None, *, n: int, seed: int, o
     if existing > n and not force:
         raise DatasetRefused(f"{out} already holds a dataset of {existing} stations; building {n} would "
                              "replace it with a smaller one. Choose another --out, or pass --force")
-    src = resolve_source(source)
+    src = _resolve_source(source)
     if hasattr(src, "progress"):  # a web source's download bars follow --quiet too
         src.progress = progress
     base = BaseWeather.read(base_path if base_path is not None else base_weather_path())

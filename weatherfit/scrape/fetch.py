@@ -14,7 +14,6 @@ import datetime as dt
 import hashlib
 import os
 import re
-import tempfile
 import threading
 import time
 import zipfile
@@ -23,8 +22,10 @@ from pathlib import Path
 from typing import Any
 
 import requests
+import urllib3
 
-from weatherfit.epw import MAX_EPW_BYTES, EPWError, read_epw
+from weatherfit.atomic import make_temp
+from weatherfit.epw import MAX_EPW_BYTES, ZIP_ERRORS, EPWError, read_epw, zip_error_reason
 from weatherfit.ownership import normal_mode
 from weatherfit.scrape.session import URLRefused, retries_used
 
@@ -36,6 +37,9 @@ MAX_MEMBER_BYTES = MAX_EPW_BYTES
 #: Members kept beside the EPW when design days are asked for.
 DESIGN_DAY_EXTS = (".ddy", ".stat")
 _CHUNK = 1 << 16
+#: Default deadline of one download: 120 s plus its size at 16 KiB/s (a 1.7 MB EPW: 226 s).
+DEFAULT_DEADLINE_FLOOR = 120.0
+DEFAULT_MIN_RATE = 16.0 * 1024
 
 
 class _Transient(Exception):
@@ -89,6 +93,30 @@ class FetchContext:
     max_member_bytes: int
     stop: threading.Event = field(default_factory=threading.Event)
     byte_bar: Any = None
+    #: Each download's time limit from its first byte: ``deadline_floor`` seconds plus its size
+    #: at ``min_rate`` bytes/s (a server that drips bytes cannot hold a file for days).
+    deadline_floor: float = DEFAULT_DEADLINE_FLOOR
+    min_rate: float = DEFAULT_MIN_RATE
+    #: Responses being read, shut down by :meth:`shutdown_live` to end blocked reads on stop.
+    live: set = field(default_factory=set)
+    live_lock: threading.Lock = field(default_factory=threading.Lock)
+    #: Called as ``before_publish(job, sha256)`` just before a file takes its final name,
+    #: so that a run killed right after the rename still knows the file is its own.
+    before_publish: Any = None
+
+    def deadline_s(self, size: int) -> float:
+        """Seconds a download of ``size`` bytes may take from its first byte."""
+        return self.deadline_floor + size / self.min_rate
+
+    def shutdown_live(self) -> None:
+        """Shut down the connection of every response being read (their reads end at once)."""
+        with self.live_lock:
+            live = list(self.live)
+        for resp in live:
+            try:
+                resp.raw.shutdown()
+            except Exception:  # noqa: BLE001 - already closed or released: nothing to end
+                pass
 
 
 def utc_now() -> str:
@@ -97,10 +125,11 @@ def utc_now() -> str:
 
 
 def temp_path(dest: Path, title: str) -> Path:
-    """A new hidden ``.<title>.*.part`` file in ``dest`` (removed by the caller or the next run)."""
-    fd, name = tempfile.mkstemp(dir=dest, prefix=f".{title}.", suffix=".part")
-    os.close(fd)
-    return Path(name)
+    """A new hidden temporary file for ``title`` in ``dest`` (:func:`weatherfit.atomic.make_temp`).
+
+    Removed by the caller, or by the next run (only names of the project's own shape).
+    """
+    return make_temp(dest, title)
 
 
 def publish(tmp: Path, final: Path) -> None:
@@ -147,11 +176,20 @@ def _write_body(resp: requests.Response, job: FileJob, ctx: FetchContext, ctype:
     the stop flag and a broken connection end the transfer with the reason.
     """
     h, n, head, sniffed = hashlib.sha256(), 0, b"", False
+    started = time.monotonic()
     try:
         with open(tmp, "wb") as fh:
-            for chunk in resp.iter_content(_CHUNK):
+            # read1 returns what has arrived (one wait for bytes at most), so the deadline and the
+            # stop flag are checked however slowly the server sends: 64 KiB reads would wait for
+            # 64 KiB, which a server dripping 2 bytes/s never completes within any read timeout.
+            while chunk := resp.raw.read1(_CHUNK, decode_content=True):
                 if ctx.stop.is_set():
                     raise _Interrupted()
+                limit = ctx.deadline_s(max(n, expected or 0))
+                if time.monotonic() - started > limit:
+                    raise _Permanent(f"download too slow: {n} of {expected if expected is not None else '?'} "
+                                     f"bytes after {time.monotonic() - started:.1f} s, over its deadline of "
+                                     f"{limit:.1f} s ({ctx.deadline_floor:g} s + {ctx.min_rate:g} bytes/s)", 200)
                 if not sniffed:
                     head += chunk[:512]
                     if len(head) >= 64:
@@ -167,7 +205,9 @@ def _write_body(resp: requests.Response, job: FileJob, ctx: FetchContext, ctype:
                 if n > ctx.max_bytes:
                     raise _Permanent(f"body exceeds the {ctx.max_bytes}-byte cap", 200)
     except (requests.exceptions.ChunkedEncodingError, requests.exceptions.ConnectionError,
-            requests.exceptions.Timeout) as exc:
+            requests.exceptions.Timeout, urllib3.exceptions.HTTPError) as exc:
+        if ctx.stop.is_set():
+            raise _Interrupted() from exc  # the connection was shut down to stop the run
         of = f"{n} of {expected}" if expected is not None else f"{n}"
         if "IncompleteRead" in str(exc):
             raise _Transient(f"truncated body: the server closed the connection after about "
@@ -181,6 +221,8 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
 
     urllib3's retries for this request are appended to ``tally``.
     """
+    if ctx.stop.is_set():
+        raise _Interrupted()
     try:
         resp = ctx.session.get(job.url, stream=True, timeout=ctx.timeout,
                                headers={"Accept-Encoding": "identity"})
@@ -189,6 +231,18 @@ def _stream(job: FileJob, ctx: FetchContext, tmp: Path, tally: list[int]) -> dic
     except requests.RequestException as exc:
         # urllib3 already retried connection errors and timeouts before this point.
         raise _Permanent(f"request failed after retries: {_describe(exc)}") from exc
+    with ctx.live_lock:
+        ctx.live.add(resp)
+    try:
+        return _read_response(resp, job, ctx, tmp, tally)
+    finally:
+        with ctx.live_lock:
+            ctx.live.discard(resp)
+
+
+def _read_response(resp: requests.Response, job: FileJob, ctx: FetchContext, tmp: Path,
+                   tally: list[int]) -> dict[str, Any]:
+    """Check the status and headers of ``resp`` and stream its body into ``tmp``."""
     with resp:
         used = retries_used(resp)
         tally.append(used)
@@ -258,8 +312,8 @@ def _extract(job: FileJob, ctx: FetchContext, zpath: Path, temps: list[Path]) ->
     """Validate the zip and extract its EPW (and design-day files) to temp files."""
     try:
         zf = zipfile.ZipFile(zpath)
-    except zipfile.BadZipFile as exc:
-        raise _Permanent(f"not a valid zip archive ({exc})", 200) from exc
+    except ZIP_ERRORS as exc:
+        raise _Permanent(f"not a valid zip archive ({zip_error_reason(exc)})", 200) from exc
     with zf:
         infos = zf.infolist()
         for info in infos:
@@ -286,8 +340,8 @@ def _extract(job: FileJob, ctx: FetchContext, zpath: Path, temps: list[Path]) ->
                         temps.append(tmp)
                         _copy_member(zf, found[0], tmp, ctx.max_member_bytes)
                         extras.append((tmp, job.final.with_suffix(ext)))
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError) as exc:
-            raise _Permanent(f"corrupt zip archive ({type(exc).__name__}: {exc})", 200) from exc
+        except ZIP_ERRORS as exc:  # encrypted, unsupported method, corrupt data, bad CRC
+            raise _Permanent(f"corrupt zip archive ({zip_error_reason(exc)})", 200) from exc
     return {"epw_tmp": epw_tmp, "sha256": sha, "bytes": size, "extras": extras}
 
 
@@ -307,6 +361,8 @@ def _attempt(job: FileJob, ctx: FetchContext, tally: list[int]) -> dict[str, Any
         except EPWError as exc:
             raise _Permanent(_epw_reason(exc, epw_tmp, job), 200) from exc
         # Siblings first: an EPW under its final name implies its design-day files are there.
+        if ctx.before_publish is not None:
+            ctx.before_publish(job, sha)
         for tmp, final in extras:
             publish(tmp, final)
         publish(epw_tmp, job.final)
@@ -338,6 +394,10 @@ def fetch_file(job: FileJob, ctx: FetchContext) -> dict[str, Any] | None:
             return None
         except _Permanent as exc:
             res = {"status": "failed", "reason": str(exc), "http_status": exc.http_status}
+            break
+        except OSError as exc:  # this file cannot be written here (disk full, a name refused): the rest go on
+            res = {"status": "failed", "http_status": None,
+                   "reason": f"cannot write the file: {type(exc).__name__}: {exc.strerror or exc}"}
             break
         except _Transient as exc:
             if attempts > ctx.body_retries:
