@@ -113,14 +113,14 @@ def test_a_bad_config_is_one_line_exit_2(model_file, capsys, fields, expected):
 
 
 def test_missing_and_broken_files_are_one_line(model_file, tmp_path, capsys):
-    for path, expected in ((tmp_path / "none.json", "building config not found"),
-                           (tmp_path / "broken.json", "building config is not valid JSON")):
+    for path, expected in ((tmp_path / "none.json", f"{tmp_path / 'none.json'}: building config not found"),
+                           (tmp_path / "broken.json", f"building config {tmp_path / 'broken.json'}: not valid JSON")):
         if path.name == "broken.json":
             path.write_text('{"model": ')
         with pytest.raises(SystemExit) as exc:
             main(["simulate", "--building", str(path), "--days", "1", "--quiet"])
         err = capsys.readouterr().err
-        assert exc.value.code == 2 and f"{path}: {expected}" in err and len(err.strip().splitlines()) == 1
+        assert exc.value.code == 2 and expected in err and len(err.strip().splitlines()) == 1
     (tmp_path / "old.epJSON").write_text(json.dumps({"Version": {"Version 1": {"version_identifier": "9.5"}},
                                                      "Zone": {"Z": {}}, "Building": {"B": {}}}))
     with pytest.raises(BuildingConfigError, match="for EnergyPlus 9.5, the engine runs 25.2"):

@@ -40,6 +40,9 @@ CONFIG_KEYS = ("model", "name", "zones", "observed_zones", "observed_zone", "pow
                "fanger_schedules", "max_warmup_days", "calendar_year")
 #: The EnergyPlus version a user's epJSON must be written for (the engine's).
 MODEL_VERSION = "25.2"
+#: Size caps of the files read (a config is ~1 KB; the 5Zone epJSON ~0.3 MB, large models tens of MB).
+MAX_CONFIG_BYTES = 1024 * 1024
+MAX_MODEL_BYTES = 512 * 1024 * 1024
 #: Control types of the ``Zone Temperature Control`` actuator.
 THERMOSTAT_CONTROLS = ("Heating Setpoint", "Cooling Setpoint")
 
@@ -48,13 +51,15 @@ class BuildingConfigError(ValueError):
     """A building config or its model is unusable; the message is one line naming the file and field."""
 
 
-def _read_json(path: Path, what: str) -> Any:
+def _read_json(path: Path, what: str, max_bytes: int) -> Any:
+    from weatherfit.bounded_json import JSONFileError, read_json
+
     if not path.is_file():
         raise BuildingConfigError(f"{path}: {what} not found; give the path of an existing file")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BuildingConfigError(f"{path}: {what} is not valid JSON ({' '.join(str(exc).split())})") from None
+        return read_json(path, max_bytes=max_bytes)
+    except JSONFileError as exc:  # too large, too deep, or not JSON: the message names the file
+        raise BuildingConfigError(f"{what} {' '.join(str(exc).split())}") from None
 
 
 def _names(where: str, field: str, value: Any, *, allow_empty: bool = False) -> list[str]:
@@ -220,7 +225,7 @@ def building_from_config(source: str | os.PathLike | Mapping[str, Any], *, base_
     else:
         path = Path(source).expanduser().resolve()
         where = str(path)
-        config = _read_json(path, "building config")
+        config = _read_json(path, "building config", MAX_CONFIG_BYTES)
         folder = Path(base_dir) if base_dir is not None else path.parent
         key = str(path)
     if not isinstance(config, dict):
@@ -233,7 +238,7 @@ def building_from_config(source: str | os.PathLike | Mapping[str, Any], *, base_
     model_path = (folder / Path(config["model"]).expanduser()).resolve()
     if not model_path.is_file():
         raise BuildingConfigError(f"{where}: 'model' {config['model']!r} -> {model_path} not found")
-    model = _read_json(model_path, "epJSON model")
+    model = _read_json(model_path, "epJSON model", MAX_MODEL_BYTES)
     _check_model(model, model_path)
     zones = _zone_names(model, where, "zones", _names(where, "zones", config.get("zones")))
     if "observed_zone" in config and "observed_zones" in config:
