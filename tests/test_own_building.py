@@ -127,7 +127,10 @@ def test_missing_and_broken_files_are_one_line(model_file, tmp_path, capsys):
         Building.from_config({"model": "old.epJSON", "zones": ["Z"], "observed_zone": "Z"}, base_dir=tmp_path)
 
 
-def test_a_name_only_energyplus_knows_ends_in_one_line(model_file, capsys):
+def test_a_name_only_energyplus_knows_ends_in_one_line(model_file, capsys, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the failed runs' kept folders go there
     path = write_config(model_file.parent, "badvar.json",
                         power={"variable": "Facility Total HVAC Electricity Demand Rat", "key": "Whole Building"})
     with pytest.raises(EnergyPlusNameError, match="no variable 'Facility Total HVAC Electricity Demand Rat'"):
