@@ -233,8 +233,9 @@ class BuildingEnv(gym.Env):
         (5Zone: facility; small office: meter, its facility rate holds a water heater).
     raw_setpoints : actions are (heating, cooling) in degC instead of [-1, 1].
     base_weather_path : EPW whose design conditions size the HVAC (``None`` = the base EPW).
-    building : ``"5zone"`` (default, the paper's) or ``"small_office"``
-        (:data:`training.env.building.BUILDINGS`).
+    building : a :data:`training.env.building.BUILDINGS` key (default ``"5zone"``, the
+        paper's), the path of an own building's config (``.json``) or a
+        :class:`~training.env.building.Building` (``Building.from_config(...)``).
     comfort : ``"zone"`` (the observed zones' PPD and occupants, the paper's) or
         ``"building"`` (occupant-weighted PPD of every conditioned zone).
     weather_clipping : clipping of the perturbed weather (``training.env.weather.CLIPPINGS``);
