@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from weatherfit.dataset import DATASET_FILES, build_dataset, load_dataset
+from weatherfit.dataset import DATASET_FILES, DatasetRefused, build_dataset, load_dataset
 from weatherfit.sources import PackagedSource
 from weatherfit.variables import VARIABLES
 
@@ -33,14 +33,20 @@ def test_a_rebuild_on_the_same_inputs_leaves_every_file_as_it_was(tmp_path, base
     assert _bytes(out) == first  # provenance's creation time included
     assert any("left as it is" in m for m in messages)
     # Round-off (a fit on another machine differs by ~1e-13) is the same dataset: kept as it is.
+    # The file is edited here, not written by the command, so its marker no longer vouches for
+    # it: the rebuild needs force=True (without it the folder is refused, not overwritten).
     values = np.load(out / "configurations.npy")
     np.save(out / "configurations.npy", values * (1 + 1e-13))
     kept = (out / "configurations.npy").read_bytes()
-    build_dataset(PackagedSource(), n=4, seed=1, out=out, base_path=base_epw, progress=False, log=messages.append)
+    with pytest.raises(DatasetRefused, match="configurations.npy"):
+        build_dataset(PackagedSource(), n=4, seed=1, out=out, base_path=base_epw, progress=False)
+    assert (out / "configurations.npy").read_bytes() == kept
+    build_dataset(PackagedSource(), n=4, seed=1, out=out, base_path=base_epw, progress=False, log=messages.append,
+                  force=True)
     assert (out / "configurations.npy").read_bytes() == kept
     # A real difference is rewritten with the fits' numbers.
     np.save(out / "configurations.npy", values * (1 + 1e-6))
-    build_dataset(PackagedSource(), n=4, seed=1, out=out, base_path=base_epw, progress=False)
+    build_dataset(PackagedSource(), n=4, seed=1, out=out, base_path=base_epw, progress=False, force=True)
     assert (out / "configurations.npy").read_bytes() == first["configurations.npy"]
     # Other inputs (another sample) are another dataset.
     build_dataset(PackagedSource(), n=4, seed=2, out=out, base_path=base_epw, progress=False)
