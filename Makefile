@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow dataset evaluate benchmark report clean
+.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow docs dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -30,6 +30,11 @@ test: lint
 test-slow:
 	$(PY) -m pytest -q -m slow
 
+# The documentation site (MkDocs + mkdocstrings, mkdocs.yml): strict, every warning an error;
+# -> build/docs (open build/docs/index.html). tests/test_docs.py builds it too, so CI does.
+docs:
+	$(PY) -m mkdocs build --strict
+
 # The main job: the 120x5x3 configuration dataset (SOURCE=... to choose the EPWs).
 dataset:
 	$(PY) -m weatherfit dataset --n 120 --seed 0 --out $(DATASET_DIR) $(if $(SOURCE),--source $(SOURCE),)
@@ -45,7 +50,7 @@ evaluate:
 	$(PY) -m evaluation run --agents $(RUNS) rbc random --scenarios phi0 extreme us120 \
 		--fidelity 1h 15min --seeds $(EVAL_SEEDS) --out $(EVAL_OUT) $(EVAL_ARGS)
 
-# The reproduction at a stated budget (README "Results"): train the zoo, evaluate it, build
+# The reproduction at a stated budget (docs/reproduction.md): train the zoo, evaluate it, build
 # the report. Each step is resumable: rerun to continue. Training uses the default schedule
 # (the original code's: 3 envs x full years = 26,280 transitions per PPO update, 40 epochs
 # of minibatch 128, lr 5e-5) for ZOO_TIMESTEPS per run: 1,051,200 = 40 updates, the budget
@@ -61,7 +66,7 @@ zoo:
 	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
 		--timesteps $(ZOO_TIMESTEPS) $(if $(ZOO_DAYS),--episode-days $(ZOO_DAYS),) --out $(ZOO_OUT) \
 		-- $(ZOO_TRAIN_ARGS)
-# The paper's evaluation protocol on the zoo (README "Results"): the runs under ZOO_OUT and
+# The paper's evaluation protocol on the zoo (docs/reproduction.md): the runs under ZOO_OUT and
 # both baselines, full-year episodes from 1 January (EVAL_DAYS=D for D-day test episodes), into
 # ZOO_RESULTS. Resumable: rerun to continue (add EVAL_ARGS=--retry-failed after failures).
 #  1. phi0 + the 5 extremes, 1 h and 15 min, eval seeds 0 1 2, deterministic actions, the

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.agents import AgentSpec
-from evaluation.store import ResultStore
+from evaluation.store import MAX_MANIFEST_BYTES, ResultStore
 from weatherfit import atomic
 from weatherfit.provenance import code_version, sha256_bytes, sha256_file_cached
 
@@ -61,24 +61,42 @@ def scenario_entry(scenario: Any) -> str:
 
 def agent_record(agent: AgentSpec) -> dict[str, Any]:
     """Identity of one agent for the manifest."""
-    return {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
-            "run_json_sha256": agent.run_json_sha256, "building": agent.building,
-            "model_source": agent.model_source}
+    record = {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
+              "run_json_sha256": agent.run_json_sha256, "building": agent.building,
+              "model_source": agent.model_source}
+    if agent.kind in ("sb3", "factory"):  # the project's own kinds keep the record they always had
+        record.update(kind=agent.kind, source=agent.source, source_sha256=agent.source_sha256,
+                      vecnormalize=agent.vecnormalize)
+    return record
 
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
     """The folder's manifest, or None when there is none yet."""
+    from weatherfit.bounded_json import JSONFileError, read_json
+
     if not store.manifest_path.exists():
         return None
     try:
-        return json.loads(store.manifest_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{store.manifest_path} is not valid JSON ({exc}); move it away to start afresh") from None
+        data = read_json(store.manifest_path, max_bytes=MAX_MANIFEST_BYTES)
+    except JSONFileError as exc:
+        raise ValueError(f"{exc}; move it away to start afresh") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{store.manifest_path}: not a manifest (the top level is not an object); move it "
+                         "away to start afresh")
+    return data
 
 
 def manifest_building(manifest: dict[str, Any]) -> str:
-    """The building a results folder's episodes ran on (folders made before the option: the small office)."""
-    return str((manifest.get("settings") or {}).get("building", "small_office"))
+    """The building a results folder's episodes ran on.
+
+    Folders made before the option ran the small office; folders whose settings record
+    ``5zone`` without a ``model_sha256`` ran the Sinergym 3.5.1 model
+    (``training.env.building.building_of_record``).
+    """
+    from training.env.building import building_of_record
+
+    settings = manifest.get("settings") or {}
+    return building_of_record(settings.get("building"), settings.get("model_sha256"))
 
 
 def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec], scenarios: Iterable[Any],
@@ -104,6 +122,12 @@ def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec
                 f"agent {a.name!r} changed since these results were made: run.json sha256 "
                 f"{old.get('run_json_sha256')} -> {a.run_json_sha256} ({a.path}). "
                 "Write to a new --out folder (or delete the folder) to evaluate the new agent."
+            )
+        if old is not None and old.get("source_sha256") != a.source_sha256:
+            raise ManifestMismatch(
+                f"agent {a.name!r} changed since these results were made: sha256 of {a.source} "
+                f"{old.get('source_sha256')} -> {a.source_sha256}. "
+                "Write to a new --out folder (or name the new agent differently with NAME=SPEC)."
             )
     old_scen = existing.get("scenarios", {})
     for s in scenarios:

@@ -8,7 +8,6 @@ compacts ``episodes.parquet`` and updates ``manifest.json``.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import sys
 import time
 import uuid
@@ -59,11 +58,9 @@ def plan_tasks(
     for f in fidelities:
         if f not in FIDELITIES:
             raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
-    from training.env.building import BUILDINGS
+    from training.env.building import building_key
 
-    building = settings.building
-    if building not in BUILDINGS:
-        raise ValueError(f"unknown building {building!r}; choose from {sorted(BUILDINGS)}")
+    building = building_key(settings.building)  # a key or a config path; one line if neither
     for a in agents:
         if a.building is not None and a.building != building:
             raise ValueError(f"agent {a.name!r} ({a.path}) was trained on the {a.building} building; evaluate it "
@@ -179,8 +176,11 @@ def run_evaluation(
     -------
     RunSummary
     """
+    from evaluation.manifest import MANIFEST_VERSION
+
     t0 = time.perf_counter()
     store = ResultStore(out)
+    store.check_owned(MANIFEST_VERSION)  # a folder not ours is neither merged into nor cleaned
     store.root.mkdir(parents=True, exist_ok=True)
     with _exclusive(store.root / LOCK_NAME):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor,
@@ -189,17 +189,31 @@ def run_evaluation(
 
 @contextlib.contextmanager
 def _exclusive(path: Path):
-    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL)."""
-    with open(path, "a+") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
-                             "wait for it or use another --out") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL; never through a symlink)."""
+    from weatherfit.locks import FolderBusy, FolderLock, LockRefused
+
+    try:
+        lock = FolderLock(path, "another evaluation")
+    except LockRefused as exc:
+        raise ValueError(str(exc)) from None
+    except FolderBusy:
+        raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
+                         "wait for it or use another --out") from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def _building_record(building: str) -> dict[str, Any]:
+    """The manifest's building settings: key and model hash, and a user building's config."""
+    from training.env.building import get_building
+
+    b = get_building(building)
+    out: dict[str, Any] = {"building": building, "model_sha256": b.model_sha256()}
+    if b.config is not None:
+        out["building_config"] = b.config_dict
+    return out
 
 
 def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor, quiet,
@@ -218,7 +232,7 @@ def _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry
                 "episode_days": settings.episode_days, "start_day": settings.start_day,
                 "weather": settings.weather, "reward_aggregation": settings.reward_aggregation,
                 "actions": settings.actions, "traces": settings.traces, "retry_failed": retry_failed,
-                "building": settings.building}
+                **_building_record(settings.building)}
     invocation = {"id": uuid.uuid4().hex, "start_time": now_iso(), "end_time": None, "wall_time_s": None,
                   "argv": list(argv) if argv is not None else None, "executor": executor.name,
                   "address": getattr(executor, "address", None),

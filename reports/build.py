@@ -10,15 +10,17 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from reports import figures, scopes, sections, setup_section
-from reports.document import Document, Paragraph
+from reports import figures, leaderboard, scopes, sections, setup_section
+from reports.document import Document, Heading, Paragraph
 from reports.html import render_html
 from reports.inputs import ReportInputError, load_results, split_initial_policies
 from reports.markdown import render_markdown
 from reports.reference import REFERENCE_CSV, load_reference
-from reports.style import UNTRAINED, algo_label, algo_order
+from reports.style import ALGO_ORDER, UNTRAINED, algo_label, algo_order
 from weatherfit import atomic
-from weatherfit.ownership import FolderRefused, check_replaceable, normal_mode, swap_in, write_marker
+from weatherfit.output_paths import OutputPathError, check_output_dir
+from weatherfit.ownership import (FolderRefused, check_replaceable, is_plain_dir, is_regular, normal_mode,
+                                  swap_in, write_marker)
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.
 DEFAULT_REFERENCE = "activeplr"
@@ -100,16 +102,35 @@ def _energy_unit(ok: pd.DataFrame) -> str:
     return "kWh per episode"
 
 
-#: Every entry of a report folder, and those that identify one built before folders were marked.
+#: The top-level entries of a report folder.
 REPORT_ENTRIES = ("index.html", "report.md", "figures", "tables")
-REPORT_SIGNATURE = ("index.html", "report.md")
 
 
-def _check_out(out: Path, force: bool = False) -> None:
+def _legacy_report(out: Path, marker: dict | None) -> set[str]:
+    """What a report marked before markers listed their files owns.
+
+    Its pages, and the figures and tables they link (a file added beside them is not
+    linked). An unmarked folder owns nothing: a site of one's own has an index.html too.
+    """
+    if marker is None:
+        return set()
+    pages = [out / "index.html", out / "report.md"]
+    text = "".join(p.read_text(errors="replace") for p in pages if is_regular(p))
+    owned = {p.name for p in pages if is_regular(p)}
+    for sub in ("figures", "tables"):
+        if is_plain_dir(out / sub):
+            owned.add(sub)
+            owned |= {f"{sub}/{p.name}" for p in (out / sub).iterdir()
+                      if is_regular(p) and f"{sub}/{p.name}" in text}
+    return owned
+
+
+def _check_out(out: str | Path, force: bool = False) -> None:
     """Refuse an output path that is a file, or a folder holding anything but a report of ours."""
     try:
-        check_replaceable(out, "report", REPORT_ENTRIES, REPORT_SIGNATURE, force=force)
-    except FolderRefused as exc:
+        check_output_dir(out, "--out", replaced=True)
+        check_replaceable(out, "report", legacy=_legacy_report, force=force)
+    except (FolderRefused, OutputPathError) as exc:
         raise ReportInputError(str(exc)) from None
 
 
@@ -118,6 +139,25 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
     if out.exists():
         _check_out(out, force)
     swap_in(staging, out)
+
+
+#: The paper's learning algorithms: the claims compare them (with each other and the baselines).
+PAPER_ALGOS: tuple[str, ...] = tuple(a for a in ALGO_ORDER if a not in UNTRAINED)
+
+
+def _claims_section(ok: pd.DataFrame, w: Writer, ctx: sections.Context) -> list:
+    """The paper's claims when one of its algorithms was evaluated; else why they are not shown.
+
+    ``tables/claims.csv`` is written either way (every claim then not measurable).
+    """
+    blocks = sections.headline(ok, w, ctx)
+    if set(ok["algo"]) & set(PAPER_ALGOS):
+        return blocks
+    names = ", ".join(algo_label(a) for a in PAPER_ALGOS)
+    heading = next((b for b in blocks if isinstance(b, Heading)), Heading("The paper's claims"))
+    return [heading, Paragraph(f"Not shown: none of the paper's algorithms ({names}) is among these results' "
+                                 "agents, and every claim of the paper is about them; the table is in "
+                                 "tables/claims.csv, each claim not measurable.")]
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None,
@@ -157,7 +197,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
     ReportInputError
         Bad results, or ``out_dir`` is a file or holds files that are not a report of ours.
     """
-    _check_out(Path(out_dir), force)  # before the (long) load and computation
+    _check_out(out_dir, force)  # before the (long) load and computation; "" is refused, not read as "."
     res, initial = split_initial_policies(load_results(results_dir))
     if res.ok.empty:
         raise ReportInputError(f"{results_dir}: every episode failed; nothing to report. See the "
@@ -184,7 +224,8 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
         doc = Document(f"weatherfit report: {res.path.name}",
                        f"Built {now} from {res.path} by python -m reports build.")
         steps = [
-            ("headline", lambda: sections.headline(ok, w, ctx)),
+            ("leaderboard", lambda: leaderboard.section(ok, w, sections.protocol_text(protocol))),
+            ("headline", lambda: _claims_section(ok, w, ctx)),
             ("setup", lambda: setup_section.section(res, ref, note, w.table, n_initial=len(initial))),
             ("training curves", lambda: sections.training(ok, ctx, w)),
             ("learning proof", lambda: sections.learning_proof(res.ok, initial, w)),

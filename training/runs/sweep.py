@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
-from weatherfit.provenance import read_run, run_json_path
+from weatherfit.provenance import RunFileError, read_run, run_json_path
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
@@ -185,6 +185,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
     label : a variant of the algorithms (``TrainConfig.label``): runs are named
         ``<algo>-<label>-s<seed>`` and trained with ``--label``.
 
+    Notes
+    -----
     A run whose folder is locked by another process (a training run in progress) is
     skipped with a message; its ``note`` says so.
     """
@@ -242,8 +244,8 @@ def sweep(algos: Sequence[str], seeds: Sequence[int], timesteps: int, out: str |
                         columns=["algo", "seed", "run", "status", "episodes", "rc", "wall_s", "note"])
 
 
-STATUS_COLUMNS = ("run", "algo", "label", "seed", "status", "episodes", "timesteps", "target_timesteps",
-                  "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
+STATUS_COLUMNS = ("run", "algo", "label", "seed", "building", "status", "episodes", "timesteps",
+                  "target_timesteps", "wall_time_s", "phi0_first", "phi0_last", "phi0_last_episode")
 
 
 def sweep_status(out: str | Path) -> pd.DataFrame:
@@ -255,15 +257,22 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
 
     Returns
     -------
-    One row per run folder, :data:`STATUS_COLUMNS`: training status, episodes and
+    One row per run folder, :data:`STATUS_COLUMNS`: the building it trains on (as its
+    run.json records it: ``training.env.building.building_of_record``), training status, episodes and
     environment steps done, the target, the summed wall time of its processes (s), and
     the training curve's φ0 reward per hour at its first and latest evaluation (with the
     episode of the latest; NaN before any).
     """
+    from training.env.building import building_of_record
+
     rows = []
     for run_json in sorted(Path(out).glob("*/run.json")):
         run = run_json.parent
-        info = read_run(run_json).data
+        try:
+            info = read_run(run_json).data
+        except RunFileError as exc:  # one bad run.json is one row saying so; the others are read
+            rows.append({"run": run.name, "status": f"unreadable: {exc}"})
+            continue
         cfg = info.get("config") or {}
         first = last = last_ep = float("nan")
         curve = run / "eval_curve.csv"
@@ -273,8 +282,12 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
             if len(c):
                 first, last, last_ep = (float(c["reward_mean"].iloc[0]), float(c["reward_mean"].iloc[-1]),
                                         float(c["episode"].iloc[-1]))
+        try:
+            building = building_of_record(cfg.get("building"), cfg.get("model_sha256"))
+        except ValueError:
+            building = f"{cfg.get('building')} (unknown model)"
         rows.append({"run": run.name, "algo": info.get("algo"), "label": cfg.get("label", ""),
-                     "seed": info.get("seed"), "status": info.get("status"),
+                     "seed": info.get("seed"), "building": building, "status": info.get("status"),
                      "episodes": info.get("episodes", 0), "timesteps": info.get("num_timesteps", 0),
                      "target_timesteps": info.get("timesteps"), "wall_time_s": info.get("wall_time_s", 0.0),
                      "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})
@@ -302,6 +315,13 @@ def _cmd_status(args) -> int:
     table = sweep_status(args.out)
     if table.empty:
         return refuse("python -m training status", f"{args.out}: holds no run folders (<run>/run.json)")
+    bad = table["status"].astype(str).str.startswith("unreadable: ")
+    for status in table.loc[bad, "status"]:
+        print(f"python -m training status: {' '.join(status.split())[:400]}", file=sys.stderr)
+    table.loc[bad, "status"] = "unreadable"
+    for col in ("episodes", "timesteps", "wall_time_s"):
+        table[col] = table[col].fillna(0)
+    table[["episodes", "timesteps"]] = table[["episodes", "timesteps"]].astype(int)
     if args.csv is not None:
         write_text(args.csv, table.to_csv(index=False))
     print(table.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
@@ -315,7 +335,7 @@ def _cmd_status(args) -> int:
             return refuse("python -m training status",
                           f"{args.out}: {len(short)} of {len(table)} runs have fewer than "
                           f"{args.require_timesteps:,} steps: {names}; train them further first")
-    return 0
+    return 1 if bad.any() else 0
 
 
 def add_sweep_parser(sub) -> None:

@@ -8,9 +8,10 @@ run.json and only ``--timesteps`` may change.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from training.env.building import BUILDINGS, DEFAULT_BUILDING
+from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
+from training.env.normalization import NORMALIZATIONS
+from training.env.weather import CLIPPINGS
 from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
 from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
                                  positive_float, positive_int, seed_int)
@@ -45,14 +46,19 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--algo", choices=ALGORITHMS, help="curriculum")
     p.add_argument("--timesteps", type=positive_int, help="environment steps (rounded up to whole episodes)")
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/activeplr-s0")
+    p.add_argument("--out", required=True, help="run folder, e.g. runs/activeplr-s0")
     p.add_argument("--episode-days", type=day_of_year, default=None,
                    help="episode length in days with a random start day (default: full years)")
     p.add_argument("--n-envs", type=int_range(1, 64), default=TrainConfig.n_envs,
                    help="environments, one episode each per PPO update ("
                         "default 3: 3 full years = 26,280 transitions per update)")
-    p.add_argument("--building", choices=sorted(BUILDINGS), default=DEFAULT_BUILDING,
-                   help=f"building model (default {DEFAULT_BUILDING}, the paper's)")
+    p.add_argument("--building", type=building_type, default=DEFAULT_BUILDING, metavar="KEY|CONFIG.json",
+                   help=f"building: one of {', '.join(sorted(BUILDINGS))} (default {DEFAULT_BUILDING}, the paper's: "
+                        "Sinergym 2.1.3) or an own building's config file (docs/howto-building.md)")
+    p.add_argument("--normalization", choices=sorted(NORMALIZATIONS), default=None,
+                   help="observation normalisation (default: the building's; 5zone: sinergym-2.1.3)")
+    p.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,
+                   help="clipping of the perturbed weather (default: the building's; 5zone: epw-ranges)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
     p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
                    help="how the envs run: dummy in this process, stepped in turn on one CPU "
@@ -140,7 +146,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                                 "--algo and --timesteps are required (unless --resume of an existing run)"))
     return TrainConfig(
         algo=args.algo, timesteps=args.timesteps, seed=args.seed, episode_days=args.episode_days,
-        n_envs=args.n_envs, building=args.building, eval_every=args.eval_every,
+        n_envs=args.n_envs, building=args.building, normalization=args.normalization,
+        weather_clipping=args.weather_clipping, eval_every=args.eval_every,
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
         torch_threads=args.torch_threads, label=args.label, anchor=args.anchor, arithmetic=args.arithmetic,
@@ -164,13 +171,25 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
     from training.runs import run_files as rf
+    from training.runs.run_folder import check_run_folder
     from training.runs.train_run import train
+    from training.env.simulation import EnergyPlusNameError
     from weatherfit.locks import FolderBusy
-    from weatherfit.provenance import read_run
+    from weatherfit.output_paths import OutputPathError, check_output_dir
+    from weatherfit.ownership import FolderRefused
+    from weatherfit.provenance import RunFileError, read_run
 
-    run_json = args.out / rf.RUN_JSON
-    if args.resume and run_json.exists():
-        cfg = TrainConfig.from_dict(read_run(run_json).config)
+    try:
+        args.out = check_output_dir(args.out, "--out")
+        run_json = args.out / rf.RUN_JSON
+        previous = read_run(run_json).config if args.resume and run_json.exists() else None
+    except (OutputPathError, RunFileError) as exc:
+        return refuse("python -m training train", exc)
+    if previous is not None:
+        try:
+            cfg = TrainConfig.from_dict(previous)
+        except (TypeError, ValueError) as exc:
+            return refuse("python -m training train", f"{run_json}: its config cannot be resumed ({exc})")
         if args.timesteps is not None:
             cfg.timesteps = args.timesteps
         if args.algo is not None and args.algo != cfg.algo:
@@ -181,10 +200,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         except ValueError as exc:  # one line naming the flag and the value, exit 2
             return refuse("python -m training train", exc)
     try:
+        check_run_folder(args.out)  # before the lock file is created: a refused folder gains nothing
         out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
                     quiet=args.quiet, vec_env=args.vec_env)
-    except (FolderBusy, FileExistsError) as exc:  # refused before any work
+    except (FolderBusy, FileExistsError, FolderRefused) as exc:  # refused before any work
         return refuse("python -m training train", exc)
+    except EnergyPlusNameError as exc:  # a name of the building's config only EnergyPlus could check
+        return refuse("python -m training train", f"--building {cfg.building}: {exc.reason} (run folder {exc.run_dir})")
     info = read_run(out).data
     print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
           f"{info['wall_time_s']:.0f} s")
