@@ -38,7 +38,7 @@ def _commands(block: str) -> list[str]:
     return [line.split("  #")[0].strip() for line in lines if line.strip() and not line.startswith("#")]
 
 
-@pytest.mark.slow
+# In the default run, so CI runs the quickstart as written (34 s on a quiet 2-core machine).
 @pytest.mark.energyplus
 @pytest.mark.timeout(900)
 def test_the_quickstart_runs_as_written(tmp_path):
