@@ -51,6 +51,41 @@ def loads(raw: bytes, source: str, *, max_depth: int = MAX_JSON_DEPTH) -> Any:
         raise JSONFileError(f"{source}: not valid JSON ({' '.join(str(exc).split())[:200]})") from None
 
 
+def read_capped(path: str | os.PathLike, *, max_bytes: int = MAX_JSON_BYTES, what: str = "a JSON file") -> bytes:
+    """The bytes of the regular file ``path``, refused unread when over ``max_bytes``.
+
+    Parameters
+    ----------
+    path : the file.
+    max_bytes : larger files are refused before they are read.
+    what : how the refusal names the kind of file (e.g. "a run.json").
+
+    Returns
+    -------
+    The file's bytes (at most ``max_bytes``).
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` does not exist.
+    JSONFileError
+        Too large, or a folder.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > max_bytes:
+                raise JSONFileError(f"{path}: {size} bytes, over the {max_bytes}-byte cap for {what}; "
+                                    f"not {what} of this project")
+            raw = fh.read(max_bytes + 1)  # the file may grow between fstat and read
+    except IsADirectoryError:
+        raise JSONFileError(f"{path}: is a folder, not {what}") from None
+    if len(raw) > max_bytes:
+        raise JSONFileError(f"{path}: over the {max_bytes}-byte cap for {what}")
+    return raw
+
+
 def read_json(path: str | os.PathLike, *, max_bytes: int = MAX_JSON_BYTES,
               max_depth: int = MAX_JSON_DEPTH) -> Any:
     """Read and parse the JSON file ``path`` with size and nesting caps.
@@ -72,16 +107,5 @@ def read_json(path: str | os.PathLike, *, max_bytes: int = MAX_JSON_BYTES,
     JSONFileError
         Too large, too deep, not a regular file, or not valid JSON.
     """
-    path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            size = os.fstat(fh.fileno()).st_size
-            if size > max_bytes:
-                raise JSONFileError(f"{path}: {size} bytes, over the {max_bytes}-byte cap for this file; "
-                                    "not a file of this project")
-            raw = fh.read(max_bytes + 1)  # the file may grow between fstat and read
-    except IsADirectoryError:
-        raise JSONFileError(f"{path}: is a folder, not a JSON file") from None
-    if len(raw) > max_bytes:
-        raise JSONFileError(f"{path}: over the {max_bytes}-byte cap for this file")
+    raw = read_capped(path, max_bytes=max_bytes)
     return loads(raw, str(path), max_depth=max_depth)

@@ -350,24 +350,14 @@ def read_run(run: str | os.PathLike) -> RunRecord:
     RunFileError
         When it is not valid JSON or not an object.
     """
-    from weatherfit.bounded_json import JSONFileError, loads
+    from weatherfit.bounded_json import JSONFileError, loads, read_capped
 
     path = run_json_path(run)
     try:
-        with open(path, "rb") as fh:
-            size = os.fstat(fh.fileno()).st_size
-            if size > MAX_RUN_JSON_BYTES:
-                raise RunFileError(f"{path}: {size} bytes, over the {MAX_RUN_JSON_BYTES}-byte cap for a "
-                                   "run.json; not a run.json of this project")
-            raw = fh.read(MAX_RUN_JSON_BYTES + 1)
+        raw = read_capped(path, max_bytes=MAX_RUN_JSON_BYTES, what="a run.json")
+        data = loads(raw, str(path))
     except FileNotFoundError:
         raise FileNotFoundError(f"{path} is missing: is this a training run folder?") from None
-    except IsADirectoryError:
-        raise RunFileError(f"{path}: is a folder, not a run.json") from None
-    if len(raw) > MAX_RUN_JSON_BYTES:
-        raise RunFileError(f"{path}: over the {MAX_RUN_JSON_BYTES}-byte cap for a run.json")
-    try:
-        data = loads(raw, str(path))
     except JSONFileError as exc:
         raise RunFileError(str(exc)) from None
     if not isinstance(data, dict):

@@ -49,7 +49,7 @@ from training.runs.callbacks import fire_round_end, fire_update_end
 from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
 from training.env.normalization import ObservationNormalizer
 from training.learning import lean_rollout
-from training.learning.lean_ppo import lean_update
+from training.learning.lean_ppo import lean_update, record_loss_means
 from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
 
@@ -563,14 +563,7 @@ class CurriculumPPO(PPO):
             self.kl_coef = adapt_kl_coef(self.kl_coef, means["kl"], self.kl_target)
         explained = explained_variance(buf.values.flatten(), buf.returns.flatten())
         log = self.logger.record
-        log("train/policy_gradient_loss", means["policy_loss"])
-        log("train/value_loss", means["value_loss"])
-        log("train/entropy_loss", -means["entropy"])
-        log("train/kl", means["kl"])
-        log("train/approx_kl", means["approx_kl"])
-        log("train/clip_fraction", means["clip_fraction"])
-        log("train/kl_coef", used)
-        log("train/kl_coef_next", self.kl_coef)
+        record_loss_means(log, means, used, self.kl_coef)
         log("train/loss", float(loss.detach()))
         log("train/explained_variance", explained)
         log("train/std", float(th.exp(pol.log_std.detach()).mean()))

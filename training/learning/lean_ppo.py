@@ -361,6 +361,28 @@ DIRECT_ADAM = True
 MinibatchHook = Callable[[int, int, th.Tensor, dict[str, th.Tensor]], None]
 
 
+def record_loss_means(log: Callable[..., None], means: dict[str, float], kl_coef_used: float,
+                      kl_coef_next: float) -> None:
+    """Log an update's mean loss terms under the keys both arithmetics write to ``progress.csv``.
+
+    Parameters
+    ----------
+    log : the SB3 logger's ``record``.
+    means : the update's means of ``policy_loss``, ``value_loss``, ``entropy``, ``kl``,
+        ``approx_kl`` and ``clip_fraction`` over its minibatches.
+    kl_coef_used : the KL coefficient this update's loss used.
+    kl_coef_next : the coefficient adapted for the next update.
+    """
+    log("train/policy_gradient_loss", means["policy_loss"])
+    log("train/value_loss", means["value_loss"])
+    log("train/entropy_loss", -means["entropy"])
+    log("train/kl", means["kl"])
+    log("train/approx_kl", means["approx_kl"])
+    log("train/clip_fraction", means["clip_fraction"])
+    log("train/kl_coef", kl_coef_used)
+    log("train/kl_coef_next", kl_coef_next)
+
+
 def lean_update(model: CurriculumPPO, draws: Iterator[EpochDraw] | None = None,
                 on_minibatch: MinibatchHook | None = None) -> None:
     """One PPO update of ``model`` on its rollout buffer with the RLlib loss, the lean way.
@@ -472,14 +494,7 @@ def _log(model: CurriculumPPO, means_t: th.Tensor, last: th.Tensor | None, count
         model.kl_coef = adapt_kl_coef(model.kl_coef, means["kl"], model.kl_target)
     buf, pol = model.rollout_buffer, model.policy
     log = model.logger.record
-    log("train/policy_gradient_loss", means["policy_loss"])
-    log("train/value_loss", means["value_loss"])
-    log("train/entropy_loss", -means["entropy"])
-    log("train/kl", means["kl"])
-    log("train/approx_kl", means["approx_kl"])
-    log("train/clip_fraction", means["clip_fraction"])
-    log("train/kl_coef", used)
-    log("train/kl_coef_next", model.kl_coef)
+    record_loss_means(log, means, used, model.kl_coef)
     if last is not None:  # the last minibatch's loss, as the sb3 arithmetic logs it
         pl, vl, ent, kl = last[:4].tolist()
         log("train/loss", pl + model.vf_coef * vl - model.ent_coef * ent + (used * kl if used > 0 else 0.0))
