@@ -305,11 +305,12 @@ class TrainConfig:
             elif self.building_config != b.config_dict:
                 raise ValueError(f"building {self.building}: the config file changed since the run was made "
                                  f"(recorded {json.dumps(self.building_config, sort_keys=True)}); restore it")
+        actual = b.model_sha256()  # hashed once: a user building's model is read from disk
         if self.model_sha256 is None:
-            self.model_sha256 = b.model_sha256()
-        elif self.model_sha256 != b.model_sha256():
+            self.model_sha256 = actual
+        elif self.model_sha256 != actual:
             raise ValueError(f"building {self.building!r}: model sha256 {self.model_sha256} is not this code's "
-                             f"{b.model_sha256()} ({b.model_origin()})")
+                             f"{actual} ({b.model_origin()})")
         self.normalization = self.normalization or b.normalization
         if self.normalization not in NORMALIZATIONS:
             raise ValueError(f"--normalization must be one of {sorted(NORMALIZATIONS)}, got {self.normalization!r}")
