@@ -20,7 +20,7 @@ import numpy as np
 
 from weatherfit.basefile import base_weather_path
 from weatherfit.dataset import BaseWeather, fit_file
-from weatherfit.paths import REPO_ROOT
+from weatherfit.plumbing.paths import REPO_ROOT
 from weatherfit.variables import VARIABLES
 
 DT = 1.0 / 8760

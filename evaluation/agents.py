@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, read_run, run_json_path
+from weatherfit.plumbing.provenance import INITIAL_SUFFIX, RunFileError, read_run, run_json_path
 
 #: Baseline controllers built by ``training.env.controllers.make_controller``.
 BASELINES = ("rbc", "random", "rbc-sinergym2.1.3")
@@ -104,7 +104,7 @@ def _algo_name(algo: str, label: str | None) -> str:
 def _sb3_agent(spec: str, name: str | None) -> AgentSpec:
     """A model zip: loaded here once (its spaces checked, one-line errors before any episode)."""
     from evaluation.policies import SB3Policy, vecnormalize_path
-    from weatherfit.provenance import sha256_file
+    from weatherfit.plumbing.provenance import sha256_file
 
     zip_path = Path(spec).resolve()
     stats = vecnormalize_path(zip_path)
@@ -122,7 +122,7 @@ def _factory_agent(spec: str, name: str | None) -> AgentSpec:
     import sys
 
     from evaluation.policies import load_factory, make_factory_policy
-    from weatherfit.provenance import sha256_file
+    from weatherfit.plumbing.provenance import sha256_file
 
     load_factory(spec)
     make_factory_policy(spec, 0)

@@ -21,7 +21,8 @@ import pandas as pd
 
 from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
-from weatherfit.cli_args import OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse, seed_int
+from weatherfit.plumbing.cli_args import (OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse,
+                                          seed_int)
 from weatherfit.scenarios import SCENARIO_SETS, WEATHER_MODES
 
 
@@ -156,7 +157,7 @@ def cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from evaluation.episode import EpisodeSettings
     from evaluation.runner import run_evaluation
 
-    from weatherfit.output_paths import check_output_dir
+    from weatherfit.plumbing.output_paths import check_output_dir
 
     args.out = str(check_output_dir(args.out, "--out"))  # before agents or scenarios are read
     if args.start_day is not None and args.episode_days is None:

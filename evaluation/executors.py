@@ -32,7 +32,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
-from weatherfit.cpu_claims import claim_cpu, pin_thread
+from weatherfit.plumbing.cpu_claims import claim_cpu, pin_thread
 
 #: Episodes a worker process runs before it is replaced (bounds EnergyPlus's leak to ~20 MB).
 DEFAULT_TASKS_PER_WORKER = 25
@@ -137,7 +137,7 @@ class LocalExecutor:
         Multiprocessing start method.
     pin_workers : bool
         Each worker process claims a CPU no other process holds and runs on it
-        (:mod:`weatherfit.cpu_claims`; a replaced worker takes over the freed one). A
+        (:mod:`weatherfit.plumbing.cpu_claims`; a replaced worker takes over the freed one). A
         worker that finds every CPU claimed runs unpinned.
     """
 

@@ -16,8 +16,8 @@ from typing import Any
 
 from evaluation.agents import AgentSpec
 from evaluation.store import MAX_MANIFEST_BYTES, ResultStore
-from weatherfit import atomic
-from weatherfit.provenance import code_version, sha256_bytes, sha256_file_cached
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.provenance import code_version, sha256_bytes, sha256_file_cached
 
 MANIFEST_VERSION = 1
 
@@ -72,7 +72,7 @@ def agent_record(agent: AgentSpec) -> dict[str, Any]:
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
     """The folder's manifest, or None when there is none yet."""
-    from weatherfit.bounded_json import JSONFileError, read_json
+    from weatherfit.plumbing.bounded_json import JSONFileError, read_json
 
     if not store.manifest_path.exists():
         return None

@@ -190,7 +190,7 @@ def run_evaluation(
 @contextlib.contextmanager
 def _exclusive(path: Path):
     """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL; never through a symlink)."""
-    from weatherfit.locks import FolderBusy, FolderLock, LockRefused
+    from weatherfit.plumbing.locks import FolderBusy, FolderLock, LockRefused
 
     try:
         lock = FolderLock(path, "another evaluation")

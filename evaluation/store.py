@@ -31,8 +31,8 @@ import pyarrow.parquet as pq
 
 from evaluation.schema import (KEY_COLUMNS, LATER_KEY_DEFAULTS, SCHEMA, STATUSES, TRACE_SCHEMA, SchemaError,
                                rows_to_table, table_to_frame)
-from weatherfit import atomic
-from weatherfit.atomic import atomic_path, remove_own_temps
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.atomic import atomic_path, remove_own_temps
 
 COMPACTED_NAME = "episodes.parquet"
 #: Largest manifest.json read (the zoo's is ~1 MB).
@@ -315,11 +315,11 @@ class ResultStore:
 
         Raises
         ------
-        weatherfit.ownership.FolderRefused
+        weatherfit.plumbing.ownership.FolderRefused
             ``root`` is not a folder, or holds files but no manifest of ours.
         """
-        from weatherfit.bounded_json import JSONFileError, read_json
-        from weatherfit.ownership import FolderRefused, entries, is_bookkeeping, is_regular, refuse_foreign
+        from weatherfit.plumbing.bounded_json import JSONFileError, read_json
+        from weatherfit.plumbing.ownership import FolderRefused, entries, is_bookkeeping, is_regular, refuse_foreign
 
         root = self.root
         if not root.exists() and not root.is_symlink():

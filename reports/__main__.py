@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 
 from reports.inputs import ReportInputError
-from weatherfit.cli_args import OneLineParser, refuse
+from weatherfit.plumbing.cli_args import OneLineParser, refuse
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _learning(args) -> int:
     from reports.learning import LearningInputError, write_learning_proof
-    from weatherfit.output_paths import check_output_dir
+    from weatherfit.plumbing.output_paths import check_output_dir
 
     try:
         check_output_dir(args.out, "--out")

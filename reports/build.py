@@ -17,9 +17,9 @@ from reports.inputs import ReportInputError, load_results, split_initial_policie
 from reports.markdown import render_markdown
 from reports.reference import REFERENCE_CSV, load_reference
 from reports.style import ALGO_ORDER, UNTRAINED, algo_label, algo_order
-from weatherfit import atomic
-from weatherfit.output_paths import OutputPathError, check_output_dir
-from weatherfit.ownership import (FolderRefused, check_replaceable, is_plain_dir, is_regular, normal_mode,
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir
+from weatherfit.plumbing.ownership import (FolderRefused, check_replaceable, is_plain_dir, is_regular, normal_mode,
                                   swap_in, write_marker)
 
 #: Default reference agent (the paper's method) and the fallback preference when it is absent.

@@ -21,7 +21,7 @@ from reports.style import (  # noqa: E402
     FIGURE_DPI, REWARD_LABEL, SCENARIO_MARKERS, algo_colour, algo_label, algo_order,
     scenario_label, scenario_order)
 from reports.tables import MEAN_OF_SIX  # noqa: E402
-from weatherfit.atomic import atomic_path
+from weatherfit.plumbing.atomic import atomic_path
 
 FIDELITY_LABELS = {"1h": "1 h simulation (training fidelity)",
                    "15min": "15 min simulation (Sim2Real proxy)"}

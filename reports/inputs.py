@@ -13,7 +13,7 @@ from typing import Any
 import pandas as pd
 
 from evaluation.schema import FIDELITIES, SchemaError, validate_episodes
-from weatherfit.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path, sha256_file
+from weatherfit.plumbing.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path, sha256_file
 
 __all__ = ["FIDELITIES", "ReportInputError", "Results", "RunInfo", "load_episodes", "load_results",
            "load_run", "manifest_agents", "split_initial_policies"]

@@ -33,8 +33,8 @@ from evaluation.analysis import load_results
 from evaluation.schema import PAIR_COLUMNS
 from reports.figures import save
 from reports.stats import _t_interval
-from weatherfit import atomic
-from weatherfit.provenance import INITIAL_SUFFIX, read_run, run_json_path
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.provenance import INITIAL_SUFFIX, read_run, run_json_path
 
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")

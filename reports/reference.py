@@ -37,8 +37,8 @@ import pandas as pd
 
 from reports import legacy_pickle
 from reports.style import SCENARIO_ORDER
-from weatherfit import atomic
-from weatherfit.provenance import REPO_ROOT, package_versions, sha256_bytes
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.provenance import REPO_ROOT, package_versions, sha256_bytes
 
 #: Where the committed reference lives (reports read it without network).
 REFERENCE_CSV = REPO_ROOT / "data" / "reference" / "original_results.csv"

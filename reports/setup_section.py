@@ -198,7 +198,7 @@ def provenance(res: Results) -> list[str]:
     The manifest's file hashes checked against this checkout, and the committed dataset's
     provenance record when the hashes match.
     """
-    from weatherfit.paths import DATA_DIR
+    from weatherfit.plumbing.paths import DATA_DIR
     from weatherfit.scenarios import scenario_files
 
     out = []

@@ -13,12 +13,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 def pytest_configure(config) -> None:
     config.pluginmanager.register(NoSilentSkips(), "no-silent-skips")
-    # CPU claims (weatherfit.cpu_claims) of this test session in a folder of its own: a
+    # CPU claims (weatherfit.plumbing.cpu_claims) of this test session in a folder of its own: a
     # training or evaluation job running beside the tests must not take the tests' CPUs
     # (nor the tests its). Workers and subprocesses inherit the variable.
     import tempfile
 
-    from weatherfit.cpu_claims import CLAIMS_DIR_ENV
+    from weatherfit.plumbing.cpu_claims import CLAIMS_DIR_ENV
 
     os.environ[CLAIMS_DIR_ENV] = tempfile.mkdtemp(prefix="weatherfit-test-cpus-")
 

@@ -18,7 +18,7 @@ from training.learning.curricula import CurriculumConfig
 from training.learning.curriculum_ppo import episode_start_day
 from training.runs.train_run import PPOConfig, TrainConfig, train
 
-from weatherfit.provenance import sha256_file
+from weatherfit.plumbing.provenance import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 MU_COLUMNS = tuple(f"mu_{v}" for v in VARIABLE_NAMES)

@@ -1,4 +1,4 @@
-"""weatherfit.cpu_claims: one CPU per process across the machine, freed when the holder dies."""
+"""weatherfit.plumbing.cpu_claims: one CPU per process across the machine, freed when the holder dies."""
 from __future__ import annotations
 
 import os
@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from weatherfit import cpu_claims
-from weatherfit.cpu_claims import claim_cpu
+from weatherfit.plumbing import cpu_claims
+from weatherfit.plumbing.cpu_claims import claim_cpu
 
 pytestmark = pytest.mark.skipif(len(cpu_claims.usable_cpus()) < 2, reason="needs two usable CPUs")
 
@@ -36,7 +36,7 @@ def test_each_claim_gets_another_cpu_until_none_is_left_and_a_release_frees_one(
 
 def test_a_claim_held_by_another_process_is_respected_and_freed_when_it_is_killed(tmp_path):
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from weatherfit.cpu_claims import claim_cpu; "
+        [sys.executable, "-c", "import sys, time; from weatherfit.plumbing.cpu_claims import claim_cpu; "
          "c = claim_cpu(); print(c.cpu, flush=True); time.sleep(120)"],
         stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     try:

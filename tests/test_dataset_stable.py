@@ -105,7 +105,7 @@ def test_the_committed_numbers_are_the_ones_built_before(tmp_path):
     # The committed files are those the dataset was first built with (never rewritten for
     # round-off): the us120 scenarios' hashes in landed results manifests depend on them.
     manifest = json.loads((REPO / "results" / "zoo" / "manifest.json").read_text())
-    from weatherfit.provenance import sha256_file
+    from weatherfit.plumbing.provenance import sha256_file
 
     recorded = {k: v for k, v in (manifest.get("scenario_files") or {}).items() if k.endswith("configurations.npy")}
     assert recorded, "results/zoo/manifest.json records the dataset's hash"

@@ -80,7 +80,7 @@ def test_train_refuses_a_foreign_levels_csv_with_one_line(tmp_path):
 
 def test_resumed_run_refuses_foreign_files_inside_the_folders_it_prunes(tmp_path):
     from training.runs.run_folder import check_run_folder
-    from weatherfit.ownership import FolderRefused
+    from weatherfit.plumbing.ownership import FolderRefused
 
     out = tmp_path / "run"
     (out / "checkpoints" / "previous").mkdir(parents=True)
@@ -206,7 +206,7 @@ def test_a_symlinked_lock_file_is_never_followed(command, tmp_path, base_epw, si
 
 
 def test_a_hard_linked_or_foreign_lock_file_is_refused_unwritten(tmp_path):
-    from weatherfit.locks import FolderLock, LockRefused
+    from weatherfit.plumbing.locks import FolderLock, LockRefused
 
     mine = tmp_path / "mine.txt"
     mine.write_text("precious")
@@ -222,7 +222,7 @@ def test_a_hard_linked_or_foreign_lock_file_is_refused_unwritten(tmp_path):
 
 
 def test_a_lock_file_name_with_user_content_counts_when_a_folder_is_judged(tmp_path):
-    from weatherfit.ownership import FolderRefused, check_replaceable
+    from weatherfit.plumbing.ownership import FolderRefused, check_replaceable
 
     out = tmp_path / "out"
     out.mkdir()
@@ -237,7 +237,7 @@ def test_a_lock_file_name_with_user_content_counts_when_a_folder_is_judged(tmp_p
 
 def test_cleanup_removes_only_the_projects_own_temporary_names(tmp_path):
     from evaluation.store import ResultStore
-    from weatherfit.atomic import make_temp, remove_own_temps
+    from weatherfit.plumbing.atomic import make_temp, remove_own_temps
 
     store = ResultStore(tmp_path / "res")
     store.episodes_dir.mkdir(parents=True)
@@ -284,7 +284,7 @@ def test_evaluation_refuses_a_foreign_manifest(tmp_path, manifest_text):
 
 def test_evaluation_refuses_a_folder_with_files_but_no_manifest(tmp_path):
     from evaluation.store import ResultStore
-    from weatherfit.ownership import FolderRefused
+    from weatherfit.plumbing.ownership import FolderRefused
 
     (tmp_path / "res" / "episodes").mkdir(parents=True)
     (tmp_path / "res" / "episodes" / "notes.txt").write_text("x")

@@ -82,7 +82,7 @@ def test_an_unmarked_dataset_of_an_earlier_version_is_still_replaceable(tmp_path
 
 def test_a_second_build_on_the_same_folder_is_refused(tmp_path, base_epw):
     from weatherfit.dataset import DatasetRefused
-    from weatherfit.locks import LOCK_NAME, FolderLock
+    from weatherfit.plumbing.locks import LOCK_NAME, FolderLock
 
     out = build_dataset(PackagedSource(), n=2, out=tmp_path / "ds", base_path=base_epw, progress=False)
     with FolderLock(out / LOCK_NAME, "a test"):

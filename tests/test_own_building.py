@@ -12,7 +12,7 @@ from training.env.building_config import BuildingConfigError
 from training.env.building_env import BuildingEnv, action_to_setpoints
 from training.env.simulation import EnergyPlusNameError
 from training.runs.train_run import TrainConfig
-from weatherfit.provenance import sha256_file
+from weatherfit.plumbing.provenance import sha256_file
 
 FIVE_ZONES = ["SPACE1-1", "SPACE2-1", "SPACE3-1", "SPACE4-1", "SPACE5-1"]
 SCHEDULES = {"heating": [["Schedule:Compact", "Schedule Value", "Htg-SetP-Sch"]],

@@ -35,7 +35,7 @@ def test_missing_mirror_skips_locally_and_fails_in_ci(tmp_path):
 
 def test_base_epw_is_in_a_temporary_cache(base_epw, tmp_path_factory):
     from weatherfit.basefile import BASE_SHA256
-    from weatherfit.provenance import sha256_bytes
+    from weatherfit.plumbing.provenance import sha256_bytes
 
     assert base_epw.resolve().is_relative_to(tmp_path_factory.getbasetemp().resolve())
     assert sha256_bytes(base_epw.read_bytes()) == BASE_SHA256

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from weatherfit.provenance import code_version
+from weatherfit.plumbing.provenance import code_version
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 

@@ -18,7 +18,7 @@ from process_helpers import REPO, alive as _alive, hold_lock as _hold, repo_env 
 ZOO_RUN = REPO / "runs" / "zoo" / "vanilla-s0"
 
 
-#: The lock file inside a run folder (weatherfit.locks.LOCK_NAME).
+#: The lock file inside a run folder (weatherfit.plumbing.locks.LOCK_NAME).
 LOCK_NAME = ".weatherfit.lock"
 
 
@@ -37,7 +37,7 @@ def test_a_second_training_process_on_a_run_folder_is_refused(tmp_path):
 def test_train_holds_the_lock_while_it_runs(tmp_path, monkeypatch):
     from training.runs import train_run as train_mod
     from training.runs.run_lock import run_is_locked
-    from weatherfit.locks import FolderBusy
+    from weatherfit.plumbing.locks import FolderBusy
 
     seen = {}
 

@@ -11,7 +11,7 @@ from training.env.building import (BUILDINGS, MAX_WARMUP_DAYS, SINERGYM_213_MODE
 from training.env.idf import compare, read_idf
 from training.env.model_transition import (PREPARED_DIFFERENCES, TRANSITIONS, allowed_difference,
                                            transition_differences, transition_idf)
-from weatherfit.provenance import sha256_file
+from weatherfit.plumbing.provenance import sha256_file
 from weatherfit.basefile import base_weather_path
 from weatherfit.epw import read_epw
 

@@ -289,7 +289,7 @@ def test_hostile_run_json_files_are_one_line_each(tmp_path, capsys):
 
 
 def test_json_caps_apply_before_parsing(tmp_path):
-    from weatherfit.bounded_json import JSONFileError, nesting_depth, read_json
+    from weatherfit.plumbing.bounded_json import JSONFileError, nesting_depth, read_json
 
     assert nesting_depth(b'{"a": "[[[{{", "b": [[1], {"c": "\\"]"}]}') == 3
     (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)

@@ -19,7 +19,7 @@ import pandas as pd
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.weather import CLIPPINGS
-from weatherfit.cli_args import OneLineParser, day_of_year, refuse, seed_int
+from weatherfit.plumbing.cli_args import OneLineParser, day_of_year, refuse, seed_int
 
 
 def scenario_setup(name: str, weather: str = "ou") -> tuple[np.ndarray, Path]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from weatherfit.cli_args import OneLineParser, float_range, positive_int, refuse, seed_int
+from weatherfit.plumbing.cli_args import OneLineParser, float_range, positive_int, refuse, seed_int
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:

@@ -31,14 +31,14 @@ import pandas as pd
 
 from weatherfit import ou
 from weatherfit.epw import EPWError, read_epw
-from weatherfit.paths import DATA_DIR, REPO_ROOT
+from weatherfit.plumbing.paths import DATA_DIR, REPO_ROOT
 from weatherfit.sources import EPWSource, file_stem, resolve_source
 from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL_RANGES, VARIABLE_NAMES,
                                   VARIABLES)
-from weatherfit.provenance import DATASET_PACKAGES, package_versions, sha256_file
-from weatherfit.locks import LOCK_NAME, FolderBusy, FolderLock
-from weatherfit.output_paths import OutputPathError, check_output_dir
-from weatherfit.ownership import (FolderRefused, check_replaceable, is_regular, normal_mode, swap_in,
+from weatherfit.plumbing.provenance import DATASET_PACKAGES, package_versions, sha256_file
+from weatherfit.plumbing.locks import LOCK_NAME, FolderBusy, FolderLock
+from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir
+from weatherfit.plumbing.ownership import (FolderRefused, check_replaceable, is_regular, normal_mode, swap_in,
                                   write_marker)
 
 #: The committed dataset (built from the shared mirror with seed 0).
@@ -185,7 +185,7 @@ def _display_path(path: str | os.PathLike, root: str | os.PathLike | None = None
     with contextlib.suppress(ValueError):
         path.relative_to(REPO_ROOT.parent)
         return os.path.relpath(path, REPO_ROOT)
-    from weatherfit.paths import cache_dir
+    from weatherfit.plumbing.paths import cache_dir
 
     with contextlib.suppress(ValueError):
         return f"{CACHE_LABEL}/{path.relative_to(cache_dir().resolve()).as_posix()}"

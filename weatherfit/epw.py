@@ -25,7 +25,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from weatherfit import atomic
+from weatherfit.plumbing import atomic
 from weatherfit.variables import EPW_FIELDS, EPW_MISSING
 
 #: The 8 EPW header records, in the order the format requires.

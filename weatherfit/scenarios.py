@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from weatherfit.paths import DATA_DIR
-from weatherfit.provenance import sha256_file
+from weatherfit.plumbing.paths import DATA_DIR
+from weatherfit.plumbing.provenance import sha256_file
 from weatherfit.variables import VARIABLE_NAMES
 
 SCENARIO_DIR: Path = DATA_DIR / "scenarios"

@@ -112,7 +112,7 @@ def resolve_source(spec: str | Path | EPWSource | None) -> EPWSource:
     spec : ``None`` (the local mirror: ``$WEATHERFIT_MIRROR`` or ``../shared/weather/tmy3``,
         else the packaged files), ``"packaged"``, ``"energyplus"``, ``"onebuilding"``, or a folder.
     """
-    from weatherfit.paths import local_mirror
+    from weatherfit.plumbing.paths import local_mirror
 
     if isinstance(spec, EPWSource):
         return spec

@@ -52,7 +52,7 @@ class BuildingConfigError(ValueError):
 
 
 def _read_json(path: Path, what: str, max_bytes: int) -> Any:
-    from weatherfit.bounded_json import JSONFileError, read_json
+    from weatherfit.plumbing.bounded_json import JSONFileError, read_json
 
     if not path.is_file():
         raise BuildingConfigError(f"{path}: {what} not found; give the path of an existing file")

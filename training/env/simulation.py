@@ -38,7 +38,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from weatherfit.cpu_claims import current_cpu, pin_thread
+from weatherfit.plumbing.cpu_claims import current_cpu, pin_thread
 
 #: Seconds the agent side waits for EnergyPlus between two hand-offs before giving up.
 HANDOFF_TIMEOUT_S = 600.0

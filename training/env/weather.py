@@ -44,7 +44,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from weatherfit import atomic
+from weatherfit.plumbing import atomic
 from weatherfit.ou import as_config, simulate
 from weatherfit.variables import EPW_COLUMNS, EPW_FIELDS, HOUR_IN_YEARS, HOURS_PER_YEAR, VARIABLES
 

@@ -83,7 +83,7 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
 
 def add_probe_parser(sub: argparse._SubParsersAction) -> None:
     """``python -m training ascent-probe``: the argparse subcommand."""
-    from weatherfit.cli_args import nonnegative_float, seed_int
+    from weatherfit.plumbing.cli_args import nonnegative_float, seed_int
 
     p = sub.add_parser("ascent-probe", help="how far the ascent moves levels from φ0 for each γ",
                        description=__doc__.splitlines()[0])
@@ -98,7 +98,7 @@ def add_probe_parser(sub: argparse._SubParsersAction) -> None:
 
 def cmd_probe(args: argparse.Namespace) -> int:
     """Run the probe from parsed flags; prints the per-γ summary."""
-    from weatherfit.cli_args import refuse
+    from weatherfit.plumbing.cli_args import refuse
 
     torch.set_num_threads(1)
     frames = []
@@ -109,7 +109,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
             return refuse("python -m training ascent-probe", f"{run}: {exc}")
     df = pd.concat(frames, ignore_index=True)
     if args.out is not None:
-        from weatherfit.atomic import write_text
+        from weatherfit.plumbing.atomic import write_text
 
         write_text(args.out, df.to_csv(index=False))
     if not args.quiet:

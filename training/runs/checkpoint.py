@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from training.runs.run_files import read_json, write_json
-from weatherfit.atomic import fsync_tree
+from weatherfit.plumbing.atomic import fsync_tree
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest"

@@ -1,7 +1,7 @@
 """The files of a training run folder: the CSV logs, JSON state, the file names.
 
 run.json's reader and writer and the provenance it records (versions, commit, hashes)
-are :mod:`weatherfit.provenance`'s.
+are :mod:`weatherfit.plumbing.provenance`'s.
 
 All CSVs are appended row by row (a run may be long); on ``--resume`` each is first cut
 back (atomically) to the rows it had at the checkpoint, so a resumed run writes exactly
@@ -18,8 +18,8 @@ from typing import Any
 
 from stable_baselines3.common.logger import CSVOutputFormat
 
-from weatherfit import atomic
-from weatherfit.provenance import RUN_JSON, write_json
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.provenance import RUN_JSON, write_json
 
 __all__ = ["EVAL_CSV", "LEVELS_CSV", "MODEL_ZIP", "PROGRESS_CSV", "RUN_JSON", "CSVAppender",
            "ResumableCSVOutputFormat", "count_rows", "read_json", "truncate_rows", "write_json"]

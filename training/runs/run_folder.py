@@ -12,7 +12,7 @@ work:
   but nothing foreign inside the folders it writes and prunes (``checkpoints/``,
   ``initial/``, ``tmp/``) and no symlink at a name it writes.
 
-Anything else is refused with :class:`weatherfit.ownership.FolderRefused` naming the
+Anything else is refused with :class:`weatherfit.plumbing.ownership.FolderRefused` naming the
 entries (the CLI: one line, exit 2), and nothing is written.
 """
 from __future__ import annotations
@@ -21,8 +21,8 @@ import re
 from pathlib import Path
 
 from training.runs import run_files as rf
-from weatherfit.locks import LOCK_NAME
-from weatherfit.ownership import entries, is_bookkeeping, is_plain_dir, is_regular, refuse_foreign
+from weatherfit.plumbing.locks import LOCK_NAME
+from weatherfit.plumbing.ownership import entries, is_bookkeeping, is_plain_dir, is_regular, refuse_foreign
 
 #: The sweep's log of a run (``training.runs.sweep.LOG_NAME``), opened before training starts.
 SWEEP_LOG = "train.log"
@@ -63,10 +63,10 @@ def check_run_folder(out: str | Path, *, flag: str = "--out") -> None:
 
     Raises
     ------
-    weatherfit.ownership.FolderRefused
+    weatherfit.plumbing.ownership.FolderRefused
         ``out`` is not a folder, or holds entries training did not write (see the module).
     """
-    from weatherfit.ownership import FolderRefused
+    from weatherfit.plumbing.ownership import FolderRefused
 
     out = Path(out)
     if not out.exists() and not out.is_symlink():

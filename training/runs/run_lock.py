@@ -3,7 +3,7 @@
 Two ``--resume`` processes (or a second sweep on a run still marked running) would
 write the same checkpoints and CSV rows. :func:`locked_run` wraps
 :func:`training.runs.train_run.train` so that the second one is refused at once with
-:class:`weatherfit.locks.FolderBusy`; the kernel releases the lock when the holder
+:class:`weatherfit.plumbing.locks.FolderBusy`; the kernel releases the lock when the holder
 exits, even on SIGKILL, so a killed run can be resumed immediately.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 from collections.abc import Callable
 
-from weatherfit.locks import LOCK_NAME, FolderLock, is_locked
+from weatherfit.plumbing.locks import LOCK_NAME, FolderLock, is_locked
 
 F = TypeVar("F", bound=Callable[..., Any])
 

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from weatherfit.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
-from weatherfit.provenance import RunFileError, read_run, run_json_path
+from weatherfit.plumbing.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
+from weatherfit.plumbing.provenance import RunFileError, read_run, run_json_path
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
@@ -115,12 +115,12 @@ def _run_local(cmd: list[str], log: str, timeout: float | None = None,
     Past ``timeout`` seconds the process and everything it started (its own session:
     subprocess environments, EnergyPlus) are killed; the note then says so, and the
     run folder keeps its last checkpoint for a later ``--resume``. With ``pin`` the
-    process runs on a CPU no other process has claimed (:mod:`weatherfit.cpu_claims`;
+    process runs on a CPU no other process has claimed (:mod:`weatherfit.plumbing.cpu_claims`;
     a run keeps its envs, their EnergyPlus threads and its update on one CPU, and two
     runs left to the scheduler could share one while another idles); the claim is
     held until it ends. With every CPU claimed, it runs unpinned.
     """
-    from weatherfit.cpu_claims import claim_cpu
+    from weatherfit.plumbing.cpu_claims import claim_cpu
 
     Path(log).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -307,8 +307,8 @@ def add_status_parser(sub) -> None:
 
 
 def _cmd_status(args) -> int:
-    from weatherfit.atomic import write_text
-    from weatherfit.cli_args import refuse
+    from weatherfit.plumbing.atomic import write_text
+    from weatherfit.plumbing.cli_args import refuse
 
     if not args.out.is_dir():
         return refuse("python -m training status", f"{args.out}: no such sweep folder")
@@ -380,7 +380,7 @@ def _cmd_sweep(args) -> int:
     label = args.label
     if args.anchor != "base":
         from training.runs.train_run import ANCHOR_LABEL, ASCENT_ALGOS
-        from weatherfit.cli_args import refuse
+        from weatherfit.plumbing.cli_args import refuse
 
         other = [a for a in args.algos if a not in ASCENT_ALGOS]
         if other:

@@ -13,8 +13,8 @@ from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.normalization import NORMALIZATIONS
 from training.env.weather import CLIPPINGS
 from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
-from weatherfit.cli_args import (day_of_year, refuse, float_range, int_range, nonnegative_float, nonnegative_int,
-                                 positive_float, positive_int, seed_int)
+from weatherfit.plumbing.cli_args import (day_of_year, float_range, int_range, nonnegative_float, nonnegative_int,
+                                          positive_float, positive_int, refuse, seed_int)
 from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES
 from training.runs.eval_curve import CURVE_SETS
 from training.learning.curriculum_ppo import ARITHMETICS
@@ -174,10 +174,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     from training.runs.run_folder import check_run_folder
     from training.runs.train_run import train
     from training.env.simulation import EnergyPlusNameError
-    from weatherfit.locks import FolderBusy
-    from weatherfit.output_paths import OutputPathError, check_output_dir
-    from weatherfit.ownership import FolderRefused
-    from weatherfit.provenance import RunFileError, read_run
+    from weatherfit.plumbing.locks import FolderBusy
+    from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir
+    from weatherfit.plumbing.ownership import FolderRefused
+    from weatherfit.plumbing.provenance import RunFileError, read_run
 
     try:
         args.out = check_output_dir(args.out, "--out")

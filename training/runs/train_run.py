@@ -63,8 +63,9 @@ from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, Explici
 from training.runs.run_folder import check_run_folder
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios
-from weatherfit.atomic import fsync_file
-from weatherfit.provenance import INITIAL_SUFFIX, git_commit, package_versions, read_run, sha256_file, write_run
+from weatherfit.plumbing.atomic import fsync_file
+from weatherfit.plumbing.provenance import (INITIAL_SUFFIX, git_commit, package_versions, read_run, sha256_file,
+                                            write_run)
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
 
 #: A variant label (``TrainConfig.label``): one name part, no '-' (run names split on it).

@@ -23,7 +23,7 @@ import torch
 from training.runs import run_files as rf
 from training.env.normalization import ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
-from weatherfit.provenance import read_run
+from weatherfit.plumbing.provenance import read_run
 
 #: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
 MAX_POLICY_BYTES = 64 * 1024 * 1024

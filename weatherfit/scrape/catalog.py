@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 import requests
 
-from weatherfit.paths import resolve_cache
+from weatherfit.plumbing.paths import resolve_cache
 from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE, fetch_document
 from weatherfit.scrape.session import DEFAULT_TIMEOUT, make_session
 from weatherfit.scrape.sites import Site, resolve_site
@@ -241,7 +241,7 @@ def catalog(source: str = "energyplus", country: str | None = "USA",
     dataset : "TMY3", "TMYx", "IWEC", ... (or several); None = all.
     base_url : mirror replacing the site (and energyplus's file host); see
         :mod:`weatherfit.scrape.sites` for the environment variables.
-    cache : cache folder (default :func:`weatherfit.paths.cache_dir`).
+    cache : cache folder (default :func:`weatherfit.plumbing.paths.cache_dir`).
     max_age : seconds the cached catalogue is reused without asking the server;
         after that it is revalidated with a conditional GET.
     files_url : energyplus only: mirror of the S3 file host, if separate.

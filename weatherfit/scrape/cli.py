@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pandas as pd
 
-from weatherfit import atomic
-from weatherfit.cli_args import (int_range, nonnegative_float, nonnegative_int, positive_float,
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.cli_args import (int_range, nonnegative_float, nonnegative_int, positive_float,
                                  positive_int, refuse, seed_int)
 from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE
 from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
@@ -108,9 +108,9 @@ def _bad_urls(args: argparse.Namespace) -> str | None:
     """Why ``--base-url`` / ``--files-url`` (or their variables) or an output path are unusable, else None.
 
     The output paths (``--cache``, ``--dest``, ``--report``, ``--out``) are checked by
-    :mod:`weatherfit.output_paths`; each is replaced by its checked ``Path``.
+    :mod:`weatherfit.plumbing.output_paths`; each is replaced by its checked ``Path``.
     """
-    from weatherfit.output_paths import OutputPathError, check_output_dir, check_output_file
+    from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir, check_output_file
     from weatherfit.scrape.sites import resolve_site
 
     try:

@@ -30,10 +30,10 @@ from weatherfit.scrape.download_index import INDEX_NAME, DownloadIndex
 from weatherfit.scrape.fetch import (DEFAULT_DEADLINE_FLOOR, DEFAULT_MIN_RATE, MAX_DOWNLOAD_BYTES,
                                      MAX_MEMBER_BYTES, FetchContext, FileJob, fetch_file, publish,
                                      temp_path, utc_now)
-from weatherfit.atomic import remove_own_temps
-from weatherfit.locks import FolderBusy, FolderLock, LockRefused
-from weatherfit.provenance import sha256_file
-from weatherfit.paths import resolve_cache
+from weatherfit.plumbing.atomic import remove_own_temps
+from weatherfit.plumbing.locks import FolderBusy, FolderLock, LockRefused
+from weatherfit.plumbing.provenance import sha256_file
+from weatherfit.plumbing.paths import resolve_cache
 from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_BACKOFF_MAX, DEFAULT_RATE,
                                 DEFAULT_RETRIES, DEFAULT_RETRY_AFTER_MAX, DEFAULT_TIMEOUT,
                                 make_session, refusal)
@@ -289,7 +289,7 @@ def download(catalog_rows: pd.DataFrame | Iterable[Mapping[str, Any]],
         with ``title``, ``source``, ``url_epw`` and/or ``url_zip``).
     dest : folder for ``<title>.epw`` files; default ``<cache>/epw/<source>/``.
     cache : cache folder holding the download index (default
-        :func:`weatherfit.paths.cache_dir`).
+        :func:`weatherfit.plumbing.paths.cache_dir`).
     workers : concurrent downloads (a bounded thread pool).
     rate : requests per second per host, every attempt counted; None = unlimited.
     keep_design_days : fetch the zip and keep ``<title>.ddy`` and ``<title>.stat``.

@@ -24,9 +24,9 @@ from typing import Any
 import requests
 import urllib3
 
-from weatherfit.atomic import make_temp
+from weatherfit.plumbing.atomic import make_temp
 from weatherfit.epw import MAX_EPW_BYTES, ZIP_ERRORS, EPWError, read_epw, zip_error_reason
-from weatherfit.ownership import normal_mode
+from weatherfit.plumbing.ownership import normal_mode
 from weatherfit.scrape.session import URLRefused, retries_used
 
 
@@ -125,7 +125,7 @@ def utc_now() -> str:
 
 
 def temp_path(dest: Path, title: str) -> Path:
-    """A new hidden temporary file for ``title`` in ``dest`` (:func:`weatherfit.atomic.make_temp`).
+    """A new hidden temporary file for ``title`` in ``dest`` (:func:`weatherfit.plumbing.atomic.make_temp`).
 
     Removed by the caller, or by the next run (only names of the project's own shape).
     """

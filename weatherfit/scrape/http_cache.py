@@ -18,7 +18,7 @@ from pathlib import Path
 import requests
 
 from weatherfit.scrape.session import DEFAULT_TIMEOUT
-from weatherfit import atomic
+from weatherfit.plumbing import atomic
 
 #: Default freshness of a cached catalogue, seconds (the geojson changes a few times a year).
 DEFAULT_MAX_AGE = 24 * 3600.0

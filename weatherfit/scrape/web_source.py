@@ -14,7 +14,7 @@ import pandas as pd
 from weatherfit.scrape.catalog import catalog
 from weatherfit.scrape.download import download, download_url
 from weatherfit.scrape.http_cache import DEFAULT_MAX_AGE
-from weatherfit.paths import resolve_cache
+from weatherfit.plumbing.paths import resolve_cache
 from weatherfit.scrape.session import (DEFAULT_BACKOFF_FACTOR, DEFAULT_RATE, DEFAULT_RETRIES,
                                 DEFAULT_TIMEOUT, make_session)
 from weatherfit.scrape.sites import resolve_site

@@ -23,10 +23,9 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from weatherfit import atomic
+from weatherfit.plumbing import atomic
+from weatherfit.plumbing.paths import REPO_ROOT  # the checkout: its git state is the code version
 
-#: The checkout this package runs from (its git state is the code version).
-REPO_ROOT = Path(__file__).resolve().parents[1]
 #: File name of a training run's record inside its folder.
 RUN_JSON = "run.json"
 #: Name and algo suffix of a run's untrained policy (``RUN/initial``: ``vanilla-s0-initial``,
@@ -350,7 +349,7 @@ def read_run(run: str | os.PathLike) -> RunRecord:
     RunFileError
         When it is not valid JSON or not an object.
     """
-    from weatherfit.bounded_json import JSONFileError, loads, read_capped
+    from weatherfit.plumbing.bounded_json import JSONFileError, loads, read_capped
 
     path = run_json_path(run)
     try:

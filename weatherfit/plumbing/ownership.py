@@ -24,9 +24,9 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from weatherfit.atomic import is_own_temp
-from weatherfit.bounded_json import JSONFileError, read_json
-from weatherfit.locks import LOCK_NAME, is_own_lock
+from weatherfit.plumbing.atomic import is_own_temp
+from weatherfit.plumbing.bounded_json import JSONFileError, read_json
+from weatherfit.plumbing.locks import LOCK_NAME, is_own_lock
 
 #: The marker file's name inside a folder a command wrote.
 MARKER_NAME = ".weatherfit-folder.json"

@@ -10,7 +10,7 @@ MIRROR_ENV = "WEATHERFIT_MIRROR"
 CACHE_ENV = "WEATHERFIT_CACHE"
 
 #: The repository root (where ``data/`` lives) for an editable/source install.
-REPO_ROOT: Path = Path(__file__).resolve().parents[1]
+REPO_ROOT: Path = Path(__file__).resolve().parents[2]
 #: Committed small data.
 DATA_DIR: Path = REPO_ROOT / "data"
 

@@ -10,7 +10,7 @@ naming the flag and the path, and exit status 2, before anything is read or fitt
 
 Writability is tried, not guessed from the mode bits (which do not apply to root, nor
 say anything of a read-only mount): a temporary file of the project's own name
-(:func:`weatherfit.atomic.make_temp`) is created in the folder, or in its nearest
+(:func:`weatherfit.plumbing.atomic.make_temp`) is created in the folder, or in its nearest
 existing parent, and removed at once.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ import contextlib
 import os
 from pathlib import Path
 
-from weatherfit.atomic import make_temp
+from weatherfit.plumbing.atomic import make_temp
 
 
 class OutputPathError(ValueError):
