@@ -212,7 +212,7 @@ def test_the_vocabulary_has_one_home():
 def test_round_callbacks_fire_in_order_and_any_can_stop():
     from stable_baselines3.common.callbacks import CallbackList
 
-    from training.runs.callbacks import RoundCallback, fire_round_end, fire_update_end
+    from training.learning.round_callbacks import RoundCallback, fire_round_end, fire_update_end
 
     calls = []
 
@@ -280,7 +280,7 @@ def test_gymnasium_make_gives_an_environment_that_runs(tmp_path):
 def test_round_callback_list_steps_only_the_callbacks_that_want_steps():
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from training.runs.callbacks import RoundCallback, RoundCallbackList
+    from training.learning.round_callbacks import RoundCallback, RoundCallbackList
 
     class Stepper(BaseCallback):
         def __init__(self):

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 import torch
 
-from training.learning.ascent_probe import probe_run, summary
+from training.runs.ascent_probe import probe_run, summary
 from training.cli import main
 
 RUN = Path(__file__).resolve().parents[1] / "runs" / "learning" / "vanilla-s0"

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from replica_fixtures import loopback_only, make_site, manifest, mirror, site  # noqa: F401 (fixtures)
 from replica_site import Fault
-from weatherfit.sources import ENTRY_COLUMNS, EPWSource, resolve_source
+from weatherfit.source_spec import resolve_source
+from weatherfit.sources import ENTRY_COLUMNS, EPWSource
 from weatherfit.scrape.web_source import WebSource
 
 BASE = "USA_AZ_Davis-Monthan.AFB.722745_TMY3"

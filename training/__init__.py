@@ -54,7 +54,7 @@ MOVED_MODULES: dict[str, str] = {
     "training.curricula": "training.learning.curricula",
     "training.plr": "training.learning.plr",
     "training.ascent": "training.learning.ascent",
-    "training.ascent_probe": "training.learning.ascent_probe",
+    "training.ascent_probe": "training.runs.ascent_probe",
     "training.train": "training.runs.train_run",
     "training.train_command": "training.runs.train_command",
     "training.sweep": "training.runs.sweep",

@@ -133,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_parser(sub)
     add_status_parser(sub)
-    from training.learning.ascent_probe import add_probe_parser
+    from training.runs.ascent_probe import add_probe_parser
 
     add_probe_parser(sub)
     return parser

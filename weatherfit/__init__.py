@@ -14,7 +14,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-__version__ = "0.1.0"
+from weatherfit.version import __version__  # noqa: F401 - the package's version
 
 # Public name -> module; imported on first use so that `import weatherfit` stays cheap.
 _EXPORTS = {

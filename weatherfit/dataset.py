@@ -32,7 +32,8 @@ import pandas as pd
 from weatherfit import ou
 from weatherfit.epw import EPWError, read_epw
 from weatherfit.plumbing.paths import DATA_DIR, REPO_ROOT
-from weatherfit.sources import EPWSource, file_stem, resolve_source
+from weatherfit.source_spec import resolve_source
+from weatherfit.sources import EPWSource, file_stem
 from weatherfit.variables import (EPW_COLUMNS, EPW_MISSING, PARAMETERS, PHYSICAL_RANGES, VARIABLE_NAMES,
                                   VARIABLES)
 from weatherfit.plumbing.provenance import DATASET_PACKAGES, package_versions, sha256_file
@@ -285,7 +286,7 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
 
     Parameters
     ----------
-    source : see :func:`weatherfit.sources.resolve_source`.
+    source : see :func:`weatherfit.source_spec.resolve_source`.
     n : number of stations (distinct WMO numbers, base excluded), >= 1.
     seed : seed of the sampling (uniform without replacement), >= 0.
     out : destination folder; replaced as a whole only once the new build is complete,
@@ -342,7 +343,7 @@ def build_dataset(source: str | Path | EPWSource | None = None, *, n: int = N_ST
 
 
 def _resolve_source(source: str | Path | EPWSource | None) -> EPWSource:
-    """:func:`weatherfit.sources.resolve_source`; an unusable one (an empty mirror URL ...) is a refusal."""
+    """:func:`weatherfit.source_spec.resolve_source`; an unusable one (an empty mirror URL ...) is a refusal."""
     try:
         return resolve_source(source)
     except ValueError as exc:  # before any work

@@ -106,7 +106,7 @@ def _extreme(defn: dict, base: np.ndarray, weather: Path) -> Scenario:
 
 
 def _real_weather(stems: list[str]) -> dict[str, Path]:
-    from weatherfit.sources import resolve_source
+    from weatherfit.source_spec import resolve_source
 
     source = resolve_source(None)
     paths = source.fetch(stems)

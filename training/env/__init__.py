@@ -10,8 +10,9 @@
 * :mod:`~training.env.weather` — the episode's weather: level φ ↔ configuration, OU noise;
 * :mod:`~training.env.reward` — the paper's reward;
 * :mod:`~training.env.controllers` — the baseline controllers (RBC, random);
-* :mod:`~training.env.normalization` — the agent side's fixed-range observation scaling
-  (``utils/wrappers.py``).
+* :mod:`~training.env.normalization` — the agent side's fixed-range observation scaling;
+* :mod:`~training.env.wrappers` — ``ExplicitLevelReset``, the curriculum's explicit level
+  hand-over (Sinergym's ``utils/wrappers.py``).
 
 ``training.env`` was the environment's module before it became this package: its names
 (``training.env.BuildingEnv``, ``training.env.OBSERVATION_NAMES``, ...) are re-exported,

@@ -6,5 +6,5 @@
 * :mod:`~training.learning.curricula` — the five curricula behind one level sampler;
 * :mod:`~training.learning.plr` — the Prioritised Level Replay buffer and scores;
 * :mod:`~training.learning.ascent` — ActiveRL's gradient ascent of the critic's uncertainty;
-* :mod:`~training.learning.ascent_probe` — ``python -m training ascent-probe``: how far it moves.
+* :mod:`~training.learning.round_callbacks` — the round events the algorithm fires (``RoundCallback``).
 """

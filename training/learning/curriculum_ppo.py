@@ -6,7 +6,7 @@ PLR needs the score of the episode that just ended and ActiveRL needs the critic
 the PPO update. So training runs in *rounds*:
 
 1. ``n_steps`` = the episode length, so a rollout is exactly one episode in each env;
-2. :class:`ExplicitLevelReset` (inside every env, also in subprocesses) turns the
+2. :class:`training.env.wrappers.ExplicitLevelReset` (inside every env, also in subprocesses) turns the
    VecEnv's automatic reset into a cheap no-op (no EnergyPlus run is started) that
    returns a placeholder observation and forbids ``step`` until a real reset;
 3. before each rollout :class:`CurriculumPPO` asks the curriculum for the round's levels
@@ -30,13 +30,11 @@ completed rounds) and writes the episodes to levels.csv with status ``failed`` /
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 from collections.abc import Callable
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
@@ -45,11 +43,11 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from training.runs.callbacks import fire_round_end, fire_update_end
-from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
+from training.learning.round_callbacks import RoundRecord, fire_round_end, fire_update_end
+from training.learning.curricula import LevelContext, LevelSampler
 from training.env.normalization import ObservationNormalizer
 from training.learning import lean_rollout
-from training.learning.lean_ppo import lean_update, record_loss_means
+from training.learning.lean_ppo import adapt_kl_coef, lean_update, record_loss_means
 from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
 
@@ -65,12 +63,6 @@ MAX_CONSECUTIVE_FAILURES = 10
 ARITHMETICS: tuple[str, ...] = ("lean", "sb3")
 
 
-def _is_energyplus_error(exc: BaseException) -> bool:
-    from training.env.simulation import EnergyPlusError
-
-    return isinstance(exc, EnergyPlusError)
-
-
 def episode_seed(seed: int, episode: int) -> int:
     """The OU-noise seed of training episode ``episode`` of a run seeded ``seed``."""
     ss = np.random.SeedSequence([int(seed), int(episode), EPISODE_SEED_STREAM])
@@ -81,85 +73,6 @@ def episode_start_day(seed: int, episode: int) -> int:
     """The start day (1..365) of training episode ``episode`` for windowed episodes."""
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(episode), START_DAY_STREAM]))
     return int(rng.integers(1, DAYS_PER_YEAR + 1))
-
-
-class ExplicitLevelReset(gym.Wrapper):
-    """Only explicit resets (with options) start an episode; automatic ones are deferred.
-
-    ``reset()`` without options returns a placeholder observation (zeros) and info
-    ``{"deferred": True}`` without touching the wrapped env; ``step`` then raises until a
-    reset with options. The option ``seed`` is taken out and passed as the reset seed
-    (so each env of a VecEnv gets its own episode seed).
-
-    An ``EnergyPlusError`` in ``reset`` (warm-up) or ``step`` ends the episode (``truncated=True``, info
-    ``energyplus_error``), is kept in :attr:`failure`, and until the next explicit reset
-    ``step`` returns inert transitions (placeholder, reward 0) so the VecEnv's rollout
-    can finish; the driver then discards the round.
-    """
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.pending = True
-        self.failure: str | None = None
-
-    def _placeholder(self) -> np.ndarray:
-        return np.zeros(self.observation_space.shape, self.observation_space.dtype)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start the episode the options choose; without options defer (placeholder, no run)."""
-        if not options:
-            self.pending = True
-            return self._placeholder(), {"deferred": True}
-        options = dict(options)
-        seed = options.pop("seed", seed)
-        self.failure = None
-        try:
-            obs, info = self.env.reset(seed=seed, options=options)
-        except Exception as exc:  # EnergyPlus can also die in the warm-up
-            if not _is_energyplus_error(exc):
-                raise
-            self.failure = str(exc)
-            self.pending = True
-            return self._placeholder(), {"energyplus_error": self.failure, "seed": seed,
-                                         "start_day": options.get("start_day", "")}
-        self.pending = False
-        return obs, info
-
-    def step(self, action):
-        """Step the env; after an EnergyPlus failure an inert transition, before a real reset an error."""
-        if self.failure is not None:
-            return self._placeholder(), 0.0, False, False, {}
-        if self.pending:
-            raise RuntimeError("this environment's episode was not started by the curriculum: "
-                               "reset it with options (level/config) before stepping")
-        try:
-            return self.env.step(action)
-        except Exception as exc:
-            if not _is_energyplus_error(exc):
-                raise
-            self.failure = str(exc)
-            self.pending = True
-            return self._placeholder(), 0.0, False, True, {"energyplus_error": self.failure}
-
-
-@dataclass
-class RoundRecord:
-    """What one round played: the choices and what the envs reported."""
-
-    choices: list[LevelChoice]
-    reset_infos: list[dict[str, Any]]
-    timesteps_start: int
-    scores: list[float] = field(default_factory=list)
-    returns: list[float] = field(default_factory=list)
-    lengths: list[int] = field(default_factory=list)
-    updated: bool = True
-    failures: list[str | None] = field(default_factory=list)
-    first_weather: np.ndarray | None = None  # (n, 5) normalised weather of each first obs
-
-    @property
-    def failed(self) -> bool:
-        """True when an episode of the round died in EnergyPlus (the round is discarded)."""
-        return any(f is not None for f in self.failures)
 
 
 class RoundDriver:
@@ -183,7 +96,7 @@ class RoundDriver:
     Notes
     -----
     :meth:`end_round` returns the finished :class:`RoundRecord`; the model hands it to
-    the ``on_round_end`` of its round callbacks (:mod:`training.runs.callbacks`).
+    the ``on_round_end`` of its round callbacks (:mod:`training.learning.round_callbacks`).
     """
 
     def __init__(self, curriculum: LevelSampler, normalizer: ObservationNormalizer, seed: int,
@@ -350,32 +263,12 @@ def rllib_ppo_loss(mean: th.Tensor, log_std: th.Tensor, values: th.Tensor, actio
     return loss, stats
 
 
-def adapt_kl_coef(kl_coef: float, kl: float, kl_target: float) -> float:
-    """RLlib's adaptive KL coefficient (``KLCoeffMixin.update_kl``).
-
-    Parameters
-    ----------
-    kl_coef : the coefficient used in the update that just ended.
-    kl : that update's mean KL(old || new) over all its minibatches.
-    kl_target : the target KL.
-
-    Returns
-    -------
-    ×1.5 when ``kl > 2 kl_target``, ×0.5 when ``kl < kl_target / 2``, else unchanged.
-    """
-    if kl > 2.0 * kl_target:
-        return kl_coef * 1.5
-    if kl < 0.5 * kl_target:
-        return kl_coef * 0.5
-    return kl_coef
-
-
 class CurriculumPPO(PPO):
     """PPO whose rollouts are curriculum rounds (see the module docstring).
 
     ``driver`` (a :class:`RoundDriver`) chooses, hands over and scores each round's
     levels. The run's extras are callbacks passed to ``learn``: every
-    :class:`training.runs.callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
+    :class:`training.learning.round_callbacks.RoundCallback` in it gets ``on_round_end(record)`` once
     the round is scored and ``on_update_end()`` after its update; one returning False
     stops training before the next round.
 

@@ -72,6 +72,26 @@ class Branch:
     tanh: bool
 
 
+def adapt_kl_coef(kl_coef: float, kl: float, kl_target: float) -> float:
+    """RLlib's adaptive KL coefficient (``KLCoeffMixin.update_kl``).
+
+    Parameters
+    ----------
+    kl_coef : the coefficient used in the update that just ended.
+    kl : that update's mean KL(old || new) over all its minibatches.
+    kl_target : the target KL.
+
+    Returns
+    -------
+    ×1.5 when ``kl > 2 kl_target``, ×0.5 when ``kl < kl_target / 2``, else unchanged.
+    """
+    if kl > 2.0 * kl_target:
+        return kl_coef * 1.5
+    if kl < 0.5 * kl_target:
+        return kl_coef * 0.5
+    return kl_coef
+
+
 def supported(policy: Any) -> str | None:
     """Why the lean update cannot run on ``policy`` (None when it can)."""
     from training.learning.policy import MCDropoutPolicy
@@ -486,7 +506,6 @@ def _log(model: CurriculumPPO, means_t: th.Tensor, last: th.Tensor | None, count
     """The update's statistics in SB3's logger (the keys of the ``sb3`` arithmetic) and the KL adaptation."""
     from stable_baselines3.common.utils import explained_variance
 
-    from training.learning.curriculum_ppo import adapt_kl_coef
 
     means = dict(zip(STAT_NAMES, means_t.tolist(), strict=True))
     used = model.kl_coef

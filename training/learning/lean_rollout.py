@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from training.runs.callbacks import RoundCallbackList
+from training.learning.round_callbacks import RoundCallbackList
 
 if TYPE_CHECKING:
     from training.learning.curriculum_ppo import CurriculumPPO

@@ -10,5 +10,6 @@
 * :mod:`~training.runs.run_lock` — one process per run folder;
 * :mod:`~training.runs.eval_curve` — the training curve (``eval_curve.csv``);
 * :mod:`~training.runs.trained_agent` — ``load_agent(run_dir)``, a finished or stopped run's agent;
-* :mod:`~training.runs.rollout` — the one episode loop (simulate, training curve, evaluation).
+* :mod:`~training.runs.rollout` — the one episode loop (simulate, training curve, evaluation);
+* :mod:`~training.runs.ascent_probe` — ``python -m training ascent-probe``: how far a run's ascent moves.
 """

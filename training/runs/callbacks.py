@@ -17,23 +17,23 @@ after-update step did: evaluate, then checkpoint).
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from training.runs import run_files as rf
 from training.learning.ascent import DIAGNOSTIC_COLUMNS
+from training.learning.round_callbacks import RoundCallback, RoundRecord
 from training.runs.checkpoint import save_checkpoint
 from training.runs.eval_curve import EVAL_COLUMNS, evaluate_policy
 from weatherfit.variables import VARIABLE_NAMES
 
 if TYPE_CHECKING:
     from training.learning.curricula import LevelSampler
-    from training.learning.curriculum_ppo import CurriculumPPO, RoundRecord
+    from training.learning.curriculum_ppo import CurriculumPPO
 
 #: Characters of an EnergyPlus error kept in levels.csv.
 ERROR_CHARS = 300
@@ -45,79 +45,6 @@ LEGACY_LEVEL_COLUMNS: tuple[str, ...] = (
     "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
     *(f"first_obs_{v}" for v in VARIABLE_NAMES))
 LEVEL_COLUMNS: tuple[str, ...] = (*LEGACY_LEVEL_COLUMNS, *DIAGNOSTIC_COLUMNS)
-
-
-class RoundCallback(BaseCallback):
-    """An SB3 callback with the two curriculum-round events ``learn`` does not have.
-
-    ``on_round_end(record)`` runs once a round's episodes are scored (before the
-    update); ``on_update_end()`` after the update, and returning False stops training
-    before the next round. Subclasses override ``_on_round_end`` / ``_on_update_end``.
-    """
-
-    def _on_step(self) -> bool:
-        return True
-
-    def on_round_end(self, record: RoundRecord) -> None:
-        """Run :meth:`_on_round_end` with the round just scored."""
-        self._on_round_end(record)
-
-    def _on_round_end(self, record: RoundRecord) -> None:
-        pass
-
-    def on_update_end(self) -> bool:
-        """Run :meth:`_on_update_end`; False stops training before the next round."""
-        return bool(self._on_update_end())
-
-    def _on_update_end(self) -> bool:
-        return True
-
-
-class RoundCallbackList(CallbackList):
-    """SB3's ``CallbackList`` whose per-step event skips the round callbacks.
-
-    SB3 calls ``on_step`` after every environment step; round callbacks do nothing
-    there, so only the other callbacks in the list get it (measured: 15 us per step for
-    six round callbacks in a plain ``CallbackList`` on a loaded machine, the same order
-    as a quarter-hour sub-step's Python work). Their ``n_calls`` and ``num_timesteps``
-    are not kept; they read ``self.model.num_timesteps``.
-    """
-
-    def _init_callback(self) -> None:
-        super()._init_callback()
-        self._stepped = [c for c in self.callbacks if not isinstance(c, RoundCallback)]
-
-    def on_step(self) -> bool:
-        """Count the step and pass it to the callbacks that are not round callbacks."""
-        self.n_calls += 1
-        self.num_timesteps = self.model.num_timesteps
-        keep_going = True
-        for cb in self._stepped:
-            keep_going = cb.on_step() and keep_going
-        return keep_going
-
-
-def round_callbacks(callback: BaseCallback | None) -> Iterator[RoundCallback]:
-    """The :class:`RoundCallback` leaves of ``callback`` (through nested ``CallbackList``)."""
-    if isinstance(callback, RoundCallback):
-        yield callback
-    elif isinstance(callback, CallbackList):
-        for child in callback.callbacks:
-            yield from round_callbacks(child)
-
-
-def fire_round_end(callback: BaseCallback | None, record: RoundRecord) -> None:
-    """``on_round_end(record)`` on every round callback of ``callback``, in order."""
-    for cb in round_callbacks(callback):
-        cb.on_round_end(record)
-
-
-def fire_update_end(callback: BaseCallback | None) -> bool:
-    """``on_update_end()`` on every round callback (all of them run); False if any says stop."""
-    keep_going = True
-    for cb in round_callbacks(callback):
-        keep_going = cb.on_update_end() and keep_going
-    return keep_going
 
 
 # -- levels.csv ------------------------------------------------------------------------

@@ -53,13 +53,15 @@ from training.runs import run_files as rf
 from training import public_module_name
 from training.env.building import DEFAULT_BUILDING
 from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
-                                     EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
+                                     EpisodeProgressCallback, LevelsLogCallback,
                                      RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
+from training.learning.round_callbacks import RoundCallbackList, RoundRecord
 from training.runs.checkpoint import latest_checkpoint, load_checkpoint
 from training.learning.curricula import ALGORITHMS, LEGACY_CURRICULUM, CurriculumConfig, make_sampler
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
-from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
+from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, RoundDriver
+from training.env.wrappers import ExplicitLevelReset
 from training.runs.run_folder import check_run_folder
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios

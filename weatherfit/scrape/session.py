@@ -49,7 +49,7 @@ def user_agent() -> str:
         urls = [u.split(",", 1)[1].strip() for u in (md.get_all("Project-URL") or []) if "," in u]
         url = urls[0] if urls else _FALLBACK_URL
     except metadata.PackageNotFoundError:
-        from weatherfit import __version__
+        from weatherfit.version import __version__
         name, version, url = "weatherfit", __version__, _FALLBACK_URL
     return (f"{name}/{version} (+{url}; research weather-data client; "
             f"python-requests/{requests.__version__})")
