@@ -1,11 +1,14 @@
-"""The two curriculum-round events of :class:`~training.learning.curriculum_ppo.CurriculumPPO`.
+"""The curriculum-round events of :class:`~training.learning.curriculum_ppo.CurriculumPPO`.
 
 SB3's loop (``OnPolicyAlgorithm.learn``) has no event between two rounds of a curriculum:
-after the episodes are scored and after the PPO update. :class:`RoundCallback` adds those
-two events to ``BaseCallback``; the algorithm fires them (:func:`fire_round_end`,
+after the episodes are scored and after the PPO update. :class:`RoundCallback` adds them
+to ``BaseCallback``; the algorithm fires them (:func:`fire_round_end`,
 :func:`fire_update_end`) on every ``RoundCallback`` inside the callback passed to
-``learn`` (also inside a ``CallbackList``). They live beside the algorithm that fires them;
-a run's own callbacks (:mod:`training.runs.callbacks`) subclass them.
+``learn`` (also inside a ``CallbackList``). A callback that records what the others did
+(a checkpoint) says so with :attr:`RoundCallback.runs_last`; :class:`RoundCallbackList`
+then gives it every event after the others, so no callback depends on its place in the
+list. They live beside the algorithm that fires them; a run's own callbacks
+(:mod:`training.runs.callbacks`) subclass them.
 """
 from __future__ import annotations
 
@@ -48,6 +51,10 @@ class RoundCallback(BaseCallback):
     before the next round. Subclasses override ``_on_round_end`` / ``_on_update_end``.
     """
 
+    #: Get every event after the other callbacks of a :class:`RoundCallbackList` (for one
+    #: that records their state, as a checkpoint does).
+    runs_last: bool = False
+
     def _on_step(self) -> bool:
         return True
 
@@ -74,7 +81,13 @@ class RoundCallbackList(CallbackList):
     six round callbacks in a plain ``CallbackList`` on a loaded machine, the same order
     as a quarter-hour sub-step's Python work). Their ``n_calls`` and ``num_timesteps``
     are not kept; they read ``self.model.num_timesteps``.
+
+    The callbacks marked :attr:`RoundCallback.runs_last` are moved behind the others (the
+    rest keep their order), so they get every event, ``on_training_end`` too, last.
     """
+
+    def __init__(self, callbacks: list[BaseCallback]) -> None:
+        super().__init__(sorted(callbacks, key=lambda cb: bool(getattr(cb, "runs_last", False))))
 
     def _init_callback(self) -> None:
         super()._init_callback()

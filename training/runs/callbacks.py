@@ -1,23 +1,21 @@
 """The extras of a training run as SB3 callbacks: levels log, curve, checkpoints, stop, progress.
 
-SB3's loop (``OnPolicyAlgorithm.learn``) has no event between two rounds of a curriculum:
-after the episodes are scored (levels.csv) and after the PPO update (evaluation,
-checkpoint, stop). :class:`RoundCallback` adds those two events to
-``BaseCallback``; :class:`training.learning.curriculum_ppo.CurriculumPPO` fires them on every
-``RoundCallback`` inside the callback passed to ``learn`` (also inside a
-``CallbackList``). The rest follows stable-baselines3's ``common/callbacks.py``:
-:class:`CurveEvalCallback` is its ``EvalCallback`` counted in episodes,
-:class:`RunCheckpointCallback` its ``CheckpointCallback`` with the run state and
+They subclass :class:`~training.learning.round_callbacks.RoundCallback` (the two round events
+``learn`` lacks, fired by ``CurriculumPPO``) and follow stable-baselines3's
+``common/callbacks.py``: :class:`CurveEvalCallback` is its ``EvalCallback`` counted in
+episodes, :class:`RunCheckpointCallback` its ``CheckpointCallback`` with the run state and
 :class:`StopAfterEpisodes` its ``StopTrainingOnMaxEpisodes``.
 
-Order matters where one callback reads another's state: the checkpoint records the
-levels log's round count and the curve's last evaluated episode, so in the list
-``CurveEvalCallback`` comes before ``RunCheckpointCallback`` (as the run's single
-after-update step did: evaluate, then checkpoint).
+They talk only through one :class:`RunState` (as SB3's talk through the model): the levels
+log counts its rounds there, the curve the episode it last evaluated, the checkpoint the
+episode of its last save, and the stop is a question to it. None holds another. The
+checkpoint records that state, so it is marked ``runs_last``: a ``RoundCallbackList`` gives
+it every event after the others, wherever it stands in the list.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -45,6 +43,57 @@ LEGACY_LEVEL_COLUMNS: tuple[str, ...] = (
     "score", "episode_return", "episode_length", "seed", "start_day", "status", "error",
     *(f"first_obs_{v}" for v in VARIABLE_NAMES))
 LEVEL_COLUMNS: tuple[str, ...] = (*LEGACY_LEVEL_COLUMNS, *DIAGNOSTIC_COLUMNS)
+
+
+@dataclass
+class RunState:
+    """What a run's callbacks share: the curriculum's episode count and the run's counters.
+
+    The counters are the checkpoint's ``run_state`` (:meth:`counters`), read back by
+    :meth:`resumed`; their names are those every checkpoint since the first has used.
+
+    Attributes
+    ----------
+    curriculum : LevelSampler
+        The run's level sampler; its ``episode`` counts the episodes handed out.
+    max_episodes : int, optional
+        Stop once this many episodes are done (None: no stop).
+    rounds : int
+        Rounds logged to levels.csv.
+    last_eval_episode : int
+        The episode last evaluated for the curve (-1: none).
+    last_ckpt_episode : int
+        The episode of the last checkpoint.
+    """
+
+    curriculum: LevelSampler
+    max_episodes: int | None = None
+    rounds: int = 0
+    last_eval_episode: int = -1
+    last_ckpt_episode: int = 0
+
+    #: The counters a checkpoint records (key ``run_state``).
+    COUNTERS = ("rounds", "last_eval_episode", "last_ckpt_episode")
+
+    @classmethod
+    def resumed(cls, curriculum: LevelSampler, counters: Mapping[str, int] | None = None,
+                max_episodes: int | None = None) -> RunState:
+        """The state of a run starting (``counters`` None) or resumed from a checkpoint's ``run_state``."""
+        saved = {k: int(v) for k, v in (counters or {}).items() if k in cls.COUNTERS}
+        return cls(curriculum, max_episodes, **saved)
+
+    @property
+    def episode(self) -> int:
+        """Episodes handed out so far."""
+        return self.curriculum.episode
+
+    def stop_reached(self) -> bool:
+        """True once ``max_episodes`` episodes are done."""
+        return self.max_episodes is not None and self.episode >= self.max_episodes
+
+    def counters(self) -> dict[str, int]:
+        """The checkpoint's ``run_state``."""
+        return {k: int(getattr(self, k)) for k in self.COUNTERS}
 
 
 # -- levels.csv ------------------------------------------------------------------------
@@ -86,24 +135,24 @@ def level_rows(rec: RoundRecord, round_index: int) -> list[dict[str, Any]]:
 
 
 class LevelsLogCallback(RoundCallback):
-    """Append each round's episodes to levels.csv and count the rounds.
+    """Append each round's episodes to levels.csv and count the rounds (``state.rounds``).
 
     Parameters
     ----------
     path : levels.csv of the run.
+    state : the run's shared state.
     columns : its header (:data:`LEVEL_COLUMNS`, or the legacy one of an older run).
-    rounds : rounds already logged (a resumed run's checkpoint value).
     """
 
-    def __init__(self, path: Path, columns: tuple[str, ...] = LEVEL_COLUMNS, rounds: int = 0) -> None:
+    def __init__(self, path: Path, state: RunState, columns: tuple[str, ...] = LEVEL_COLUMNS) -> None:
         super().__init__()
-        self.columns = columns
+        self.columns, self.state = columns, state
         self.csv = rf.CSVAppender(path, columns)
-        self.rounds = int(rounds)
 
     def _on_round_end(self, record: RoundRecord) -> None:
-        self.csv.append([{k: row[k] for k in self.columns} for row in level_rows(record, self.rounds)])
-        self.rounds += 1
+        rows = level_rows(record, self.state.rounds)
+        self.csv.append([{k: row[k] for k in self.columns} for row in rows])
+        self.state.rounds += 1
 
 
 # -- the training curve ----------------------------------------------------------------
@@ -120,22 +169,19 @@ class CurveEvalCallback(RoundCallback):
     path : eval_curve.csv of the run.
     eval_env : a normalised single environment (not one of the training envs).
     scenarios : the curve's scenarios (empty: the callback writes nothing).
-    curriculum : the run's level sampler (its ``episode`` counts training episodes).
+    state : the run's shared state (its ``episode``; ``last_eval_episode`` is this callback's).
     every : evaluate every this many episodes (0: never).
     seed, start_day : the evaluation episodes' reset seed and start day (None: the env's).
     total_timesteps : the run's target (``model.num_timesteps`` at it means finished).
-    last_episode : the episode last evaluated (-1: none; a resumed run's checkpoint value).
     """
 
-    def __init__(self, path: Path, eval_env: gym.Env, scenarios: list[Any], curriculum: LevelSampler, *,
-                 every: int, seed: int, start_day: int | None, total_timesteps: int,
-                 last_episode: int = -1) -> None:
+    def __init__(self, path: Path, eval_env: gym.Env, scenarios: list[Any], state: RunState, *,
+                 every: int, seed: int, start_day: int | None, total_timesteps: int) -> None:
         super().__init__()
         self.csv = rf.CSVAppender(path, EVAL_COLUMNS)
-        self.eval_env, self.scenarios, self.curriculum = eval_env, scenarios, curriculum
+        self.eval_env, self.scenarios, self.state = eval_env, scenarios, state
         self.every, self.seed, self.start_day = int(every), int(seed), start_day
         self.total_timesteps = int(total_timesteps)
-        self.last_episode = int(last_episode)
 
     def evaluate(self, episode: int) -> None:
         """Append the curve's rows for the current policy, stamped with ``episode``."""
@@ -144,22 +190,22 @@ class CurveEvalCallback(RoundCallback):
         self.csv.append(evaluate_policy(self.model, self.eval_env, self.scenarios, seed=self.seed,
                                         start_day=self.start_day, timesteps=self.model.num_timesteps,
                                         episode=episode))
-        self.last_episode = episode
+        self.state.last_eval_episode = episode
 
     def _on_training_start(self) -> None:
-        if self.every and self.last_episode < 0:
+        if self.every and self.state.last_eval_episode < 0:
             self.evaluate(0)
 
     def _on_update_end(self) -> bool:
-        done = self.curriculum.episode
-        if self.every and done // self.every > self.last_episode // self.every:
+        done = self.state.episode
+        if self.every and done // self.every > self.state.last_eval_episode // self.every:
             self.evaluate(done)
         return True
 
     def _on_training_end(self) -> None:
         finished = self.model.num_timesteps >= self.total_timesteps
-        if finished and self.every and self.last_episode != self.curriculum.episode:
-            self.evaluate(self.curriculum.episode)
+        if finished and self.every and self.state.last_eval_episode != self.state.episode:
+            self.evaluate(self.state.episode)
 
 
 # -- checkpoints, the final model, the stop ----------------------------------------------
@@ -168,78 +214,65 @@ class RunCheckpointCallback(RoundCallback):
     """SB3's ``CheckpointCallback`` for a run folder (see :mod:`training.runs.checkpoint`).
 
     Checkpoints after the update of every round that crosses a multiple of ``every``
-    episodes and of the round at which ``stop`` says to stop; at the end of a finished
-    run checkpoints (unless just done) and writes ``model.zip``.
+    episodes and of the round at which the run state says to stop; at the end of a
+    finished run checkpoints (unless just done) and writes ``model.zip``. It records the
+    run state and the CSVs' row counts the other callbacks leave, so it runs last
+    (``runs_last``).
 
     Parameters
     ----------
     out : the run folder.
-    curriculum : the run's level sampler (its state goes into the checkpoint).
-    levels, curve : the levels log and curve callbacks (their counters are run state).
+    state : the run's shared state (its counters go into the checkpoint).
     save_model : ``save_model(model, path)`` writes a model zip atomically.
     every : checkpoint every this many episodes (0: only at a stop and at the end).
     total_timesteps : the run's target (``model.num_timesteps`` at it means finished).
-    stop : the stop callback whose decision forces a checkpoint (None: no stop).
-    last_episode : episode of the last checkpoint (a resumed run's checkpoint value).
     """
 
-    def __init__(self, out: Path, curriculum: LevelSampler, levels: LevelsLogCallback,
-                 curve: CurveEvalCallback, save_model: Callable[[CurriculumPPO, Path], None], *,
-                 every: int, total_timesteps: int, stop: StopAfterEpisodes | None = None,
-                 last_episode: int = 0) -> None:
-        super().__init__()
-        self.out, self.curriculum, self.levels, self.curve = Path(out), curriculum, levels, curve
-        self.save_model = save_model
-        self.every, self.total_timesteps, self.stop = int(every), int(total_timesteps), stop
-        self.last_episode = int(last_episode)
+    runs_last = True
 
-    def run_state(self) -> dict[str, int]:
-        """The counters a resumed run starts from (checkpoint key ``run_state``)."""
-        return {"rounds": self.levels.rounds, "last_eval_episode": self.curve.last_episode,
-                "last_ckpt_episode": self.last_episode}
+    def __init__(self, out: Path, state: RunState, save_model: Callable[[CurriculumPPO, Path], None], *,
+                 every: int, total_timesteps: int) -> None:
+        super().__init__()
+        self.out, self.state, self.save_model = Path(out), state, save_model
+        self.every, self.total_timesteps = int(every), int(total_timesteps)
 
     def save(self) -> None:
         """Checkpoint the model, the curriculum, the run state and the CSVs' row counts."""
-        episode = self.curriculum.episode
-        save_checkpoint(self.out, self.model, self.curriculum.state_dict(), {
-            "episodes": episode, "run_state": dict(self.run_state(), last_ckpt_episode=episode),
-            "csv_rows": {rf.LEVELS_CSV: self.levels.csv.n_rows(), rf.EVAL_CSV: self.curve.csv.n_rows(),
-                         rf.PROGRESS_CSV: rf.count_rows(self.out / rf.PROGRESS_CSV)}})
-        self.last_episode = episode
+        episode = self.state.episode
+        save_checkpoint(self.out, self.model, self.state.curriculum.state_dict(), {
+            "episodes": episode, "run_state": dict(self.state.counters(), last_ckpt_episode=episode),
+            "csv_rows": {name: rf.count_rows(self.out / name)
+                         for name in (rf.LEVELS_CSV, rf.EVAL_CSV, rf.PROGRESS_CSV)}})
+        self.state.last_ckpt_episode = episode
 
     def _on_update_end(self) -> bool:
-        done = self.curriculum.episode
-        stopping = self.stop is not None and self.stop.reached()
-        if stopping or (self.every and done // self.every > self.last_episode // self.every):
+        done, last = self.state.episode, self.state.last_ckpt_episode
+        if self.state.stop_reached() or (self.every and done // self.every > last // self.every):
             self.save()
         return True
 
     def _on_training_end(self) -> None:
         if self.model.num_timesteps < self.total_timesteps:
             return  # stopped early: the stop's checkpoint is the run's state
-        if self.last_episode != self.curriculum.episode or not (self.out / rf.MODEL_ZIP).exists():
+        if self.state.last_ckpt_episode != self.state.episode or not (self.out / rf.MODEL_ZIP).exists():
             self.save()
         self.save_model(self.model, self.out / rf.MODEL_ZIP)
 
 
 class StopAfterEpisodes(RoundCallback):
-    """SB3's ``StopTrainingOnMaxEpisodes`` for rounds: stop once ``max_episodes`` are done.
+    """SB3's ``StopTrainingOnMaxEpisodes`` for rounds: stop once ``state.max_episodes`` are done.
 
     For splitting a run over sessions; the stop is checked after each round's update,
     so the run stops at a round boundary (with a checkpoint, see
-    :class:`RunCheckpointCallback`).
+    :class:`RunCheckpointCallback`, which asks the same state).
     """
 
-    def __init__(self, curriculum: LevelSampler, max_episodes: int | None) -> None:
+    def __init__(self, state: RunState) -> None:
         super().__init__()
-        self.curriculum, self.max_episodes = curriculum, max_episodes
-
-    def reached(self) -> bool:
-        """True once the curriculum has handed out ``max_episodes`` episodes."""
-        return self.max_episodes is not None and self.curriculum.episode >= self.max_episodes
+        self.state = state
 
     def _on_update_end(self) -> bool:
-        return not self.reached()
+        return not self.state.stop_reached()
 
 
 class EpisodeProgressCallback(RoundCallback):
@@ -247,21 +280,21 @@ class EpisodeProgressCallback(RoundCallback):
 
     Parameters
     ----------
-    curriculum : the run's level sampler (its ``episode`` is the bar's position).
+    state : the run's shared state (its ``episode`` is the bar's position).
     total : episodes of the whole run.
     desc : the bar's label.
     quiet : no bar.
     """
 
-    def __init__(self, curriculum: LevelSampler, total: int, desc: str, quiet: bool = False) -> None:
+    def __init__(self, state: RunState, total: int, desc: str, quiet: bool = False) -> None:
         super().__init__()
         from tqdm import tqdm
 
-        self.curriculum = curriculum
-        self.bar = tqdm(total=total, initial=curriculum.episode, unit="episode", desc=desc, disable=quiet)
+        self.state = state
+        self.bar = tqdm(total=total, initial=state.episode, unit="episode", desc=desc, disable=quiet)
 
     def _on_update_end(self) -> bool:
-        self.bar.update(self.curriculum.episode - self.bar.n)
+        self.bar.update(self.state.episode - self.bar.n)
         return True
 
     def close(self) -> None:

@@ -53,8 +53,8 @@ from training.runs import run_files as rf
 from training import public_module_name
 from training.env.building import DEFAULT_BUILDING
 from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
-                                     EpisodeProgressCallback, LevelsLogCallback,
-                                     RoundHookCallback, RunCheckpointCallback, StopAfterEpisodes)
+                                     EpisodeProgressCallback, LevelsLogCallback, RoundHookCallback,
+                                     RunCheckpointCallback, RunState, StopAfterEpisodes)
 from training.learning.round_callbacks import RoundCallbackList, RoundRecord
 from training.runs.checkpoint import latest_checkpoint, load_checkpoint
 from training.learning.curricula import ALGORITHMS, LEGACY_CURRICULUM, CurriculumConfig, make_sampler
@@ -750,21 +750,19 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
 
     total_rounds = math.ceil(cfg.timesteps / (cfg.episode_steps * cfg.n_envs))
     total_steps = total_rounds * cfg.episode_steps * cfg.n_envs
-    levels = LevelsLogCallback(out / rf.LEVELS_CSV, _level_columns(out / rf.LEVELS_CSV, resume),
-                               rounds=run_state["rounds"])
+    state = RunState.resumed(curriculum, run_state, max_episodes=stop_after_episodes)
+    levels = LevelsLogCallback(out / rf.LEVELS_CSV, state, _level_columns(out / rf.LEVELS_CSV, resume))
     curve = CurveEvalCallback(
-        out / rf.EVAL_CSV, eval_env, scenarios, curriculum, every=cfg.eval_every, seed=cfg.eval_seed,
+        out / rf.EVAL_CSV, eval_env, scenarios, state, every=cfg.eval_every, seed=cfg.eval_seed,
         start_day=cfg.eval_start_day if cfg.eval_start_day is not None else (1 if cfg.episode_days else None),
-        total_timesteps=total_steps, last_episode=run_state["last_eval_episode"])
-    stop = StopAfterEpisodes(curriculum, stop_after_episodes)
-    checkpoints = RunCheckpointCallback(out, curriculum, levels, curve, _save_model, every=cfg.checkpoint_every,
-                                        total_timesteps=total_steps, stop=stop,
-                                        last_episode=run_state["last_ckpt_episode"])
-    progress = EpisodeProgressCallback(curriculum, total_rounds * cfg.n_envs, f"{cfg.algo} seed {cfg.seed}",
+        total_timesteps=total_steps)
+    checkpoints = RunCheckpointCallback(out, state, _save_model, every=cfg.checkpoint_every,
+                                        total_timesteps=total_steps)
+    progress = EpisodeProgressCallback(state, total_rounds * cfg.n_envs, f"{cfg.algo} seed {cfg.seed}",
                                        quiet=quiet)
-    # The order is the after-update order: instrumentation, bar, curve, stop, checkpoint.
+    # The callbacks share `state` only; the checkpoint, which records it, gets every event last.
     callbacks = RoundCallbackList([*([RoundHookCallback(round_hook)] if round_hook else []),
-                                   levels, progress, curve, stop, checkpoints])
+                                   levels, progress, curve, StopAfterEpisodes(state), checkpoints])
 
     if not (resume and run_json.exists()):
         write_run(run_json, _run_record(cfg, out, model, env, eval_env.normalizer, base, scenarios))
@@ -772,7 +770,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         _save_initial(out, model)
 
     try:
-        _learn(model, total_steps - model.num_timesteps, callbacks, stopped=stop.reached())
+        _learn(model, total_steps - model.num_timesteps, callbacks, stopped=state.stop_reached())
     except BaseException as exc:
         info = read_run(run_json).data
         info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
@@ -788,7 +786,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
         "status": "complete" if model.num_timesteps >= total_steps else "stopped",
         "episodes": curriculum.episode,
         "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
-        "rounds": levels.rounds, "updated": datetime.now(UTC).isoformat(),
+        "rounds": state.rounds, "updated": datetime.now(UTC).isoformat(),
         "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
         "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
     })
