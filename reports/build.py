@@ -16,7 +16,7 @@ from reports.html import render_html
 from reports.inputs import ReportInputError, load_results, split_initial_policies
 from reports.markdown import render_markdown
 from reports.reference import REFERENCE_CSV, load_reference
-from reports.style import ALGO_ORDER, UNTRAINED, algo_label, algo_order
+from reports.style import UNTRAINED, algo_label, algo_order, paper_algos
 from weatherfit.plumbing import atomic
 from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir
 from weatherfit.plumbing.ownership import (FolderRefused, check_replaceable, is_plain_dir, is_regular, normal_mode,
@@ -141,8 +141,6 @@ def _replace_dir(staging: Path, out: Path, force: bool = False) -> None:
     swap_in(staging, out)
 
 
-#: The paper's learning algorithms: the claims compare them (with each other and the baselines).
-PAPER_ALGOS: tuple[str, ...] = tuple(a for a in ALGO_ORDER if a not in UNTRAINED)
 
 
 def _claims_section(ok: pd.DataFrame, w: Writer, ctx: sections.Context) -> list:
@@ -151,9 +149,9 @@ def _claims_section(ok: pd.DataFrame, w: Writer, ctx: sections.Context) -> list:
     ``tables/claims.csv`` is written either way (every claim then not measurable).
     """
     blocks = sections.headline(ok, w, ctx)
-    if set(ok["algo"]) & set(PAPER_ALGOS):
+    if set(ok["algo"]) & set(paper_algos()):
         return blocks
-    names = ", ".join(algo_label(a) for a in PAPER_ALGOS)
+    names = ", ".join(algo_label(a) for a in paper_algos())
     heading = next((b for b in blocks if isinstance(b, Heading)), Heading("The paper's claims"))
     return [heading, Paragraph(f"Not shown: none of the paper's algorithms ({names}) is among these results' "
                                  "agents, and every claim of the paper is about them; the table is in "

@@ -1,29 +1,66 @@
 """Presentation constants: one colour and one display name per agent, scenario labels and order.
 
-Colours come from the Okabe-Ito colour-blind-safe palette and are fixed per algorithm, so that an
-agent has the same colour in every figure of every report.
+A curriculum's display name and colour live with it (``label`` and ``colour`` of its class in
+the registry :data:`training.learning.curricula.CURRICULA`, read when first needed so that
+``import reports`` does not load torch); the baseline controllers' are here. The paper's colours
+come from the Okabe-Ito colour-blind-safe palette and are fixed per algorithm, so that an agent
+has the same colour in every figure of every report.
 """
 from __future__ import annotations
+
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # reports are rendered headless; no display is ever needed
 
-#: Algorithms in the order the paper presents them (legends and bars follow it).
-ALGO_ORDER: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr", "rbc", "random")
-ALGO_LABELS: dict[str, str] = {
-    "vanilla": "Vanilla RL", "dr": "DR", "rplr": "RPLR", "activerl": "ActiveRL",
-    "activeplr": "ActivePLR", "rbc": "RBC", "random": "Random",
-}
-ALGO_COLOURS: dict[str, str] = {
-    "vanilla": "#0072B2", "dr": "#009E73", "rplr": "#CC79A7", "activerl": "#E69F00",
-    "activeplr": "#B2182B", "rbc": "#404040", "random": "#9A9A9A",
-}
-#: Colours for algorithms the paper does not have (assigned in sorted-name order).
+#: The baseline controllers (not curricula, not trained): display name and colour, in order.
+BASELINES: dict[str, tuple[str, str]] = {"rbc": ("RBC", "#404040"), "random": ("Random", "#9A9A9A")}
+#: Colours for algorithms nobody registered (assigned in sorted-name order).
 EXTRA_COLOURS: tuple[str, ...] = (
     "#56B4E9", "#8C564B", "#B8A800", "#17BECF", "#7F3C8D", "#3969AC", "#E68310", "#11A579")
 #: Algorithms that are not trained (no Sim2Real expectations, no training curves).
-UNTRAINED: frozenset[str] = frozenset({"rbc", "random"})
+UNTRAINED: frozenset[str] = frozenset(BASELINES)
+
+
+def _curricula() -> dict[str, Any]:
+    """The registered curricula (name -> class), the paper's five first in its order."""
+    from training.learning.curricula import CURRICULA
+
+    return CURRICULA
+
+
+def paper_algos() -> tuple[str, ...]:
+    """The paper's learning algorithms, in its order (its claims compare them)."""
+    return tuple(name for name, cls in _curricula().items() if cls.in_paper)
+
+
+def algo_names() -> tuple[str, ...]:
+    """Every known algorithm in display order: the paper's, the baselines, other registered curricula."""
+    others = tuple(name for name, cls in _curricula().items() if not cls.in_paper)
+    return (*paper_algos(), *BASELINES, *others)
+
+
+def algo_labels() -> dict[str, str]:
+    """Display name of every known algorithm."""
+    return {**{name: cls.label for name, cls in _curricula().items()},
+            **{name: label for name, (label, _) in BASELINES.items()}}
+
+
+def algo_colours() -> dict[str, str]:
+    """Fixed colour of every known algorithm."""
+    return {**{name: cls.colour for name, cls in _curricula().items()},
+            **{name: colour for name, (_, colour) in BASELINES.items()}}
+
+
+_COMPUTED = {"ALGO_ORDER": algo_names, "ALGO_LABELS": algo_labels, "ALGO_COLOURS": algo_colours}
+
+
+def __getattr__(name: str) -> Any:
+    # ALGO_ORDER, ALGO_LABELS, ALGO_COLOURS: computed from the registry when asked for.
+    if name in _COMPUTED:
+        return _COMPUTED[name]()
+    raise AttributeError(f"module 'reports.style' has no attribute {name!r}")
 
 #: The handcrafted environments in the paper's order (phi0, then phi1..phi5).
 SCENARIO_ORDER: tuple[str, ...] = (
@@ -41,8 +78,9 @@ FIGURE_DPI = 110
 def algo_order(algos) -> list[str]:
     """Sort algorithm names: the paper's order first, then any others alphabetically."""
     algos = list(dict.fromkeys(algos))
-    known = [a for a in ALGO_ORDER if a in algos]
-    return known + sorted(a for a in algos if a not in ALGO_ORDER)
+    order = algo_names()
+    known = [a for a in order if a in algos]
+    return known + sorted(a for a in algos if a not in order)
 
 
 def algo_label(algo: str) -> str:
@@ -51,17 +89,19 @@ def algo_label(algo: str) -> str:
     A labelled variant of one of the paper's (``--label``: ``activerl-gamma0.005``) is shown
     as that algorithm with its label (``ActiveRL (gamma0.005)``); any other unknown name as is.
     """
-    if algo in ALGO_LABELS:
-        return ALGO_LABELS[algo]
+    labels = algo_labels()
+    if algo in labels:
+        return labels[algo]
     base, _, label = algo.partition("-")
-    return f"{ALGO_LABELS[base]} ({label})" if label and base in ALGO_LABELS else algo
+    return f"{labels[base]} ({label})" if label and base in labels else algo
 
 
 def algo_colour(algo: str, all_algos=()) -> str:
     """The fixed colour of an algorithm; unknown ones get extra colours by sorted position."""
-    if algo in ALGO_COLOURS:
-        return ALGO_COLOURS[algo]
-    others = sorted({a for a in all_algos if a not in ALGO_COLOURS} | {algo})
+    colours = algo_colours()
+    if algo in colours:
+        return colours[algo]
+    others = sorted({a for a in all_algos if a not in colours} | {algo})
     return EXTRA_COLOURS[others.index(algo) % len(EXTRA_COLOURS)]
 
 

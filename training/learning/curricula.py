@@ -23,6 +23,12 @@ With several environments a round is one episode in each. RPLR draws one replay
 decision per round (all replay or all new, so a round either updates θ or not,
 as in the DCD reference implementation); ActivePLR draws one per episode. With one
 environment both are exactly Algorithm 1.
+
+A curriculum is one :class:`LevelSampler` subclass and one registration: its ``name``
+(``--algo``, run.json), ``label`` and ``colour`` (how reports show it) are class
+attributes, :meth:`LevelSampler.from_config` builds it, and :func:`register_curriculum`
+adds it to :data:`CURRICULA`, where :func:`make_sampler`, ``TrainConfig`` and
+:mod:`reports.style` find it.
 """
 from __future__ import annotations
 
@@ -37,7 +43,6 @@ import torch
 from training.learning import ascent as asc
 from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES, PLRBuffer
 
-ALGORITHMS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 N_LEVEL_DIMS: int = 5
 
 
@@ -162,11 +167,23 @@ class LevelSampler(abc.ABC):
         state and the OU noise).
     """
 
+    #: ``--algo`` and run.json's name of the curriculum.
     name: str = ""
+    #: Display name in reports.
+    label: str = ""
+    #: Colour in reports' figures (``#rrggbb``; the paper's five use the Okabe-Ito palette).
+    colour: str = ""
+    #: One of the paper's algorithms (its claims compare these).
+    in_paper: bool = False
 
     def __init__(self, seed: int = 0) -> None:
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC0FFEE]))
         self.episode = 0
+
+    @classmethod
+    def from_config(cls, seed: int, config: CurriculumConfig) -> LevelSampler:
+        """The curriculum of a run: ``seed`` and its hyperparameters (resolved for ``name``)."""
+        return cls(seed)
 
     def _take_episode(self) -> int:
         c = self.episode
@@ -201,10 +218,49 @@ class LevelSampler(abc.ABC):
         self.rng.bit_generator.state = state["rng"]
 
 
+#: Registered curricula by name, in registration order (the paper's five first, in its order).
+CURRICULA: dict[str, type[LevelSampler]] = {}
+
+
+def register_curriculum(cls: type[LevelSampler]) -> type[LevelSampler]:
+    """Register a curriculum class under its ``name`` (a class decorator; returns ``cls``).
+
+    Parameters
+    ----------
+    cls : type[LevelSampler]
+        A subclass with ``name``, ``label`` and ``colour`` set.
+
+    Returns
+    -------
+    type[LevelSampler]
+        ``cls`` itself.
+
+    Raises
+    ------
+    ValueError
+        A missing name, label or colour, or a name another class has.
+    """
+    for attr in ("name", "label", "colour"):
+        if not getattr(cls, attr, ""):
+            raise ValueError(f"curriculum {cls.__qualname__}: set its {attr!r} before registering it")
+    if not (len(cls.colour) == 7 and cls.colour.startswith("#")):
+        raise ValueError(f"curriculum {cls.name!r}: colour {cls.colour!r} is not '#rrggbb'")
+    held = CURRICULA.get(cls.name)
+    if held is not None and held.__qualname__ != cls.__qualname__:
+        raise ValueError(f"curriculum name {cls.name!r} is taken by {held.__qualname__}")
+    CURRICULA[cls.name] = cls
+    return cls
+
+
+def curriculum_names() -> tuple[str, ...]:
+    """The registered curricula's names (``--algo`` choices)."""
+    return tuple(CURRICULA)
+
+
 class VanillaSampler(LevelSampler):
     """Always the base environment."""
 
-    name = "vanilla"
+    name, label, colour, in_paper = "vanilla", "Vanilla RL", "#0072B2", True
 
     def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
         """``n`` base-level episodes (vanilla PPO)."""
@@ -214,7 +270,7 @@ class VanillaSampler(LevelSampler):
 class DomainRandomizationSampler(LevelSampler):
     """φ ~ U(0, 1)^5 for every episode."""
 
-    name = "dr"
+    name, label, colour, in_paper = "dr", "DR", "#009E73", True
 
     def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
         """``n`` levels drawn uniformly from [0, 1]^5 (domain randomisation)."""
@@ -256,11 +312,16 @@ def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) ->
 class ActiveRLSampler(LevelSampler):
     """Every level by uncertainty ascent (Algorithm 2)."""
 
-    name = "activerl"
+    name, label, colour, in_paper = "activerl", "ActiveRL", "#E69F00", True
 
     def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
         super().__init__(seed)
         self.config = config or CurriculumConfig()
+
+    @classmethod
+    def from_config(cls, seed: int, config: CurriculumConfig) -> LevelSampler:
+        """The curriculum with the run's ascent hyperparameters."""
+        return cls(seed, config)
 
     def next_levels(self, n: int, context: LevelContext) -> list[LevelChoice]:
         """``n`` levels made by uncertainty ascent from each episode's s0 (ActiveRL)."""
@@ -359,24 +420,51 @@ class PLRSampler(LevelSampler):
         self.buffer.load_state_dict(state["buffer"])
 
 
+class RobustPLRSampler(PLRSampler):
+    """Robust PLR: new levels from DR, new-level rounds do not update θ."""
+
+    name, label, colour, in_paper = "rplr", "RPLR", "#CC79A7", True
+
+    def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
+        super().__init__(self.name, seed, config, new_levels="uniform", robust=True)
+
+    @classmethod
+    def from_config(cls, seed: int, config: CurriculumConfig) -> LevelSampler:
+        """RPLR with the run's PLR hyperparameters."""
+        return cls(seed, config)
+
+
+class ActivePLRSampler(PLRSampler):
+    """ActivePLR: new levels by uncertainty ascent, every round updates θ."""
+
+    name, label, colour, in_paper = "activeplr", "ActivePLR", "#B2182B", True
+
+    def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
+        super().__init__(self.name, seed, config, new_levels="ascent", robust=False)
+
+    @classmethod
+    def from_config(cls, seed: int, config: CurriculumConfig) -> LevelSampler:
+        """ActivePLR with the run's PLR and ascent hyperparameters."""
+        return cls(seed, config)
+
+
+for _paper_curriculum in (VanillaSampler, DomainRandomizationSampler, RobustPLRSampler, ActiveRLSampler,
+                          ActivePLRSampler):  # in the paper's order, which reports follow
+    register_curriculum(_paper_curriculum)
+
+#: The paper's five curricula, in its order.
+ALGORITHMS: tuple[str, ...] = tuple(name for name, cls in CURRICULA.items() if cls.in_paper)
+
+
 def make_sampler(algo: str, seed: int = 0, config: CurriculumConfig | None = None) -> LevelSampler:
     """The curriculum of an algorithm.
 
     Parameters
     ----------
-    algo : one of :data:`ALGORITHMS`.
+    algo : a name of :data:`CURRICULA`.
     seed : curriculum RNG seed.
     config : hyperparameters; defaults are the paper's.
     """
-    config = (config or CurriculumConfig()).resolved(algo)
-    if algo == "vanilla":
-        return VanillaSampler(seed)
-    if algo == "dr":
-        return DomainRandomizationSampler(seed)
-    if algo == "activerl":
-        return ActiveRLSampler(seed, config)
-    if algo == "rplr":
-        return PLRSampler("rplr", seed, config, new_levels="uniform", robust=True)
-    if algo == "activeplr":
-        return PLRSampler("activeplr", seed, config, new_levels="ascent", robust=False)
-    raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGORITHMS}")
+    if algo not in CURRICULA:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {curriculum_names()}")
+    return CURRICULA[algo].from_config(seed, (config or CurriculumConfig()).resolved(algo))

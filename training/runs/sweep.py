@@ -24,7 +24,6 @@ import pandas as pd
 from weatherfit.plumbing.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
 from weatherfit.plumbing.provenance import RunFileError, read_run, run_json_path
 
-ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
 LOG_NAME = "train.log"
 #: An upper estimate of a training run's wall time: start-up (base episode, first
 #: evaluation) plus seconds per environment step. The zoo measured 0.009-0.02 s per step
@@ -86,11 +85,12 @@ class SweepRun:
 
 def plan(algos: Sequence[str], seeds: Sequence[int], out: str | Path, label: str = "") -> list[SweepRun]:
     """The runs of a sweep, ``OUT/<algo>-s<seed>`` (``OUT/<algo>-<label>-s<seed>`` for a variant)."""
+    from training.learning.curricula import curriculum_names
     from training.runs.train_run import LABEL_PATTERN
 
-    unknown = [a for a in algos if a not in ALGOS]
+    unknown = [a for a in algos if a not in curriculum_names()]
     if unknown:
-        raise ValueError(f"unknown algorithms {unknown}; choose from {ALGOS}")
+        raise ValueError(f"unknown algorithms {unknown}; choose from {curriculum_names()}")
     if label and not LABEL_PATTERN.fullmatch(label):
         raise ValueError(f"--label must be letters, digits, '.' or '_', got {label!r}")
     stem = (lambda a: f"{a}-{label}") if label else (lambda a: a)
@@ -344,7 +344,9 @@ def add_sweep_parser(sub) -> None:
                        description="Train one run per (algorithm, seed) into OUT/<algo>-s<seed>; rerun "
                                    "the same command to resume. Arguments after `--` go to every "
                                    "`python -m training train` (e.g. -- --eval-every 5).")
-    p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    from training.learning.curricula import ALGORITHMS, curriculum_names
+
+    p.add_argument("--algos", nargs="+", default=list(ALGORITHMS), choices=curriculum_names())
     p.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2])
     p.add_argument("--timesteps", type=positive_int, required=True, help="environment steps per run")
     p.add_argument("--episode-days", type=day_of_year, default=None,

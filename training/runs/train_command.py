@@ -12,7 +12,7 @@ import argparse
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.normalization import NORMALIZATIONS
 from training.env.weather import CLIPPINGS
-from training.learning.curricula import ALGORITHMS, VARIANCE_DDOFS, CurriculumConfig
+from training.learning.curricula import VARIANCE_DDOFS, CurriculumConfig, curriculum_names
 from weatherfit.plumbing.cli_args import (day_of_year, float_range, int_range, nonnegative_float, nonnegative_int,
                                           positive_float, positive_int, refuse, seed_int)
 from training.learning.plr import SCORE_FUNCTIONS, STALENESS_MODES
@@ -43,7 +43,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     """Add the ``train`` subcommand to ``python -m training``'s subparsers."""
     p = sub.add_parser("train", help="train a PPO agent with a curriculum into a run folder",
                        description=__doc__.splitlines()[0])
-    p.add_argument("--algo", choices=ALGORITHMS, help="curriculum")
+    p.add_argument("--algo", choices=curriculum_names(), help="curriculum")
     p.add_argument("--timesteps", type=positive_int, help="environment steps (rounded up to whole episodes)")
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", required=True, help="run folder, e.g. runs/activeplr-s0")

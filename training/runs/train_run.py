@@ -57,7 +57,7 @@ from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveE
                                      RunCheckpointCallback, RunState, StopAfterEpisodes)
 from training.learning.round_callbacks import RoundCallbackList, RoundRecord
 from training.runs.checkpoint import latest_checkpoint, load_checkpoint
-from training.learning.curricula import ALGORITHMS, LEGACY_CURRICULUM, CurriculumConfig, make_sampler
+from training.learning.curricula import LEGACY_CURRICULUM, CurriculumConfig, curriculum_names, make_sampler
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
 from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, RoundDriver
@@ -261,8 +261,8 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGORITHMS:
-            raise ValueError(f"--algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        if self.algo not in curriculum_names():
+            raise ValueError(f"--algo must be one of {curriculum_names()}, got {self.algo!r}")
         if self.timesteps < 1:
             raise ValueError(f"--timesteps must be >= 1, got {self.timesteps}")
         if self.episode_days is not None and not 1 <= self.episode_days <= DAYS_PER_YEAR:
