@@ -57,7 +57,8 @@ Sinergym's RBC5Zone sends raw setpoints, e.g. (0, 50) degC to switch the HVAC of
 Heating is always clamped to <= cooling (EnergyPlus dies on heating > cooling). The
 agent acts hourly; at 4 time steps per hour an action is held for 4 time steps.
 
-Reward (:class:`training.env.reward.Reward`, the paper's): energy term + comfort term, the
+Reward (``reward=`` a class, ``reward_kwargs=`` its parameters, as Sinergym's; default
+:class:`training.env.reward.Reward`, the paper's): energy term + comfort term, the
 comfort term on the observed zones' PPD and occupancy (``comfort="building"``: the
 occupant-weighted PPD of every conditioned zone and the building's occupants); at 4
 steps per hour the hourly reward is the mean of the sub-step rewards
@@ -97,7 +98,7 @@ import numpy as np
 from training.env.building import (DEFAULT_BUILDING, Building, day_of_year_to_date, design_conditions,
                                    get_building, load_model, model_json, people_by_zone, prepare_model,
                                    write_model)
-from training.env.reward import POWER_SOURCES, Reward
+from training.env.reward import AGGREGATIONS, POWER_SOURCES, BaseReward, make_reward
 from training.env.simulation import Actuator, EnergyPlusError, Sensor, Simulation
 from training.env.weather import (CLIPPINGS, EpisodeWeatherWriter, base_at, config_to_level, level_to_config,
                                   perturb)
@@ -227,7 +228,10 @@ class BuildingEnv(gym.Env):
         neither ``config`` nor ``level``.
     keep_run_dir : keep each episode's run folder (model, weather, EnergyPlus output).
     run_root : parent of the run folders; ``None`` = the system temp folder.
-    reward : reward weights.
+    reward : the reward: a :class:`~training.env.reward.BaseReward` subclass (built with
+        ``reward_kwargs``), an instance, or ``None`` = the paper's
+        :class:`~training.env.reward.Reward`.
+    reward_kwargs : keyword arguments of the ``reward`` class (e.g. ``{"energy_weight": 0.3}``).
     power_source : ``"facility"`` (Facility Total HVAC Electricity Demand Rate, the paper's),
         ``"meter"`` (Electricity:HVAC over the time step) or ``None`` = the building's default
         (5Zone: facility; small office: meter, its facility rate holds a water heater).
@@ -251,7 +255,8 @@ class BuildingEnv(gym.Env):
                  episode_days: int | None = None, start_day: int | None = None,
                  level_provider: Callable[[], Sequence[float]] | None = None,
                  keep_run_dir: bool = False, run_root: str | os.PathLike | None = None, *,
-                 reward: Reward | None = None, power_source: str | None = None,
+                 reward: type[BaseReward] | BaseReward | None = None,
+                 reward_kwargs: Mapping[str, Any] | None = None, power_source: str | None = None,
                  raw_setpoints: bool = False, base_weather_path: str | os.PathLike | None = None,
                  building: str | Building = DEFAULT_BUILDING, comfort: str = "zone",
                  weather_clipping: str | None = None):
@@ -266,7 +271,7 @@ class BuildingEnv(gym.Env):
             raise ValueError(f"comfort must be one of {COMFORT_SCOPES}, got {comfort!r}")
         if timesteps_per_hour not in (1, 4):
             raise ValueError(f"timesteps_per_hour must be 1 or 4, got {timesteps_per_hour}")
-        if reward_aggregation not in ("mean", "last"):
+        if reward_aggregation not in AGGREGATIONS:
             raise ValueError(f"reward_aggregation must be 'mean' or 'last', got {reward_aggregation!r}")
         if power_source not in POWER_SOURCES:
             raise ValueError(f"power_source must be one of {POWER_SOURCES}, got {power_source!r}")
@@ -283,7 +288,7 @@ class BuildingEnv(gym.Env):
         self.level_provider = level_provider
         self.keep_run_dir = bool(keep_run_dir)
         self.run_root = Path(run_root) if run_root is not None else Path(tempfile.gettempdir()) / "weatherfit-runs"
-        self.reward = reward or Reward()
+        self.reward = make_reward(reward, dict(reward_kwargs) if reward_kwargs else None)
         self.power_source = power_source
         self.comfort = comfort
         b = self.building
@@ -533,23 +538,17 @@ class BuildingEnv(gym.Env):
         self._steps += 1
         obs, sub = self._observe(readings)
         k = len(readings)
+        energy_term, comfort_term, rewards = self.reward.step_terms(
+            sub["power_w"], sub["ppd"], sub["occupants"], self.reward_aggregation)
+        self.substeps = {**sub, "reward": rewards}
         if k == 1:
-            # Plain floats: numpy on 1-element arrays costs more here than it computes.
             power, ppd, occupants = float(sub["power_w"][0]), float(sub["ppd"][0]), float(sub["occupants"][0])
-            energy_term, comfort_term = self.reward.scalar_terms(power, ppd, occupants)
-            self.substeps = {**sub, "reward": np.array([energy_term + comfort_term])}
-        else:
-            energy, comfort = self.reward.terms(sub["power_w"], sub["ppd"], sub["occupants"])
-            self.substeps = {**sub, "reward": energy + comfort}
+        elif self.reward_aggregation == "last":
             power = float(sub["power_w"].sum()) / k
-            if self.reward_aggregation == "last":
-                energy_term, comfort_term = float(energy[-1]), float(comfort[-1])
-                ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
-            else:
-                # the energy term is linear in power: its mean is the mean power's term
-                energy_term = self.reward.scalar_terms(power, 0.0, 0.0)[0]
-                comfort_term = float(comfort.sum()) / k
-                ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
+            ppd, occupants = float(sub["ppd"][-1]), float(sub["occupants"][-1])
+        else:
+            power = float(sub["power_w"].sum()) / k
+            ppd, occupants = float(sub["ppd"].sum()) / k, float(sub["occupants"].sum()) / k
         cal = self._sim.calendar.tolist()
         info = {
             "power_w": power, "ppd": ppd,
