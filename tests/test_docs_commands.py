@@ -60,11 +60,16 @@ def test_a_documented_command_parses(page, line):
 
 
 def test_the_curriculum_how_tos_sampler_is_a_working_curriculum():
-    from training.learning.curricula import LevelContext, LevelSampler
+    from reports.style import algo_label
+    from training.learning.curricula import CURRICULA, LevelContext, LevelSampler, make_sampler
 
     block = re.findall(r"```python\n(.*?)```", (DOCS / "howto-curriculum.md").read_text(), flags=re.S)[0]
     namespace: dict = {}
-    exec(block, namespace)  # noqa: S102 - the page's own example
+    try:
+        exec(block, namespace)  # noqa: S102 - the page's own example (it registers "hotside")
+        assert type(make_sampler("hotside")) is namespace["HotSideSampler"] and algo_label("hotside") == "Hot side"
+    finally:
+        CURRICULA.pop("hotside", None)  # the other tests see the project's curricula only
     sampler = namespace["HotSideSampler"](seed=0)
     assert isinstance(sampler, LevelSampler)
     choices = sampler.next_levels(3, LevelContext(s0=np.zeros((3, 20)), phi_index=(0, 1, 2, 3, 4)))

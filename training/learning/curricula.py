@@ -175,6 +175,8 @@ class LevelSampler(abc.ABC):
     colour: str = ""
     #: One of the paper's algorithms (its claims compare these).
     in_paper: bool = False
+    #: Its levels come from the uncertainty ascent (``--anchor`` applies to it).
+    uses_ascent: bool = False
 
     def __init__(self, seed: int = 0) -> None:
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC0FFEE]))
@@ -257,6 +259,11 @@ def curriculum_names() -> tuple[str, ...]:
     return tuple(CURRICULA)
 
 
+def ascent_curricula() -> tuple[str, ...]:
+    """The registered curricula whose levels start from the ascent's anchor (``uses_ascent``)."""
+    return tuple(name for name, cls in CURRICULA.items() if cls.uses_ascent)
+
+
 class VanillaSampler(LevelSampler):
     """Always the base environment."""
 
@@ -312,7 +319,7 @@ def _ascent_level(config: CurriculumConfig, context: LevelContext, slot: int) ->
 class ActiveRLSampler(LevelSampler):
     """Every level by uncertainty ascent (Algorithm 2)."""
 
-    name, label, colour, in_paper = "activerl", "ActiveRL", "#E69F00", True
+    name, label, colour, in_paper, uses_ascent = "activerl", "ActiveRL", "#E69F00", True, True
 
     def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
         super().__init__(seed)
@@ -437,7 +444,7 @@ class RobustPLRSampler(PLRSampler):
 class ActivePLRSampler(PLRSampler):
     """ActivePLR: new levels by uncertainty ascent, every round updates θ."""
 
-    name, label, colour, in_paper = "activeplr", "ActivePLR", "#B2182B", True
+    name, label, colour, in_paper, uses_ascent = "activeplr", "ActivePLR", "#B2182B", True, True
 
     def __init__(self, seed: int = 0, config: CurriculumConfig | None = None) -> None:
         super().__init__(self.name, seed, config, new_levels="ascent", robust=False)

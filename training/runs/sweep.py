@@ -381,13 +381,14 @@ def _cmd_sweep(args) -> int:
         extra += ["--stop-after-episodes", str(args.stop_after_episodes)]
     label = args.label
     if args.anchor != "base":
-        from training.runs.train_run import ANCHOR_LABEL, ASCENT_ALGOS
+        from training.learning.curricula import ascent_curricula
+        from training.runs.train_run import ANCHOR_LABEL
         from weatherfit.plumbing.cli_args import refuse
 
-        other = [a for a in args.algos if a not in ASCENT_ALGOS]
+        other = [a for a in args.algos if a not in ascent_curricula()]
         if other:
             return refuse("python -m training sweep", f"--anchor {args.anchor} changes only where the "
-                          f"uncertainty ascent starts ({', '.join(ASCENT_ALGOS)}); drop {', '.join(other)} "
+                          f"uncertainty ascent starts ({', '.join(ascent_curricula())}); drop {', '.join(other)} "
                           "from --algos")
         extra += ["--anchor", args.anchor]
         label = label or ANCHOR_LABEL  # the run folders carry the label the runs get

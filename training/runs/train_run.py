@@ -57,7 +57,8 @@ from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveE
                                      RunCheckpointCallback, RunState, StopAfterEpisodes)
 from training.learning.round_callbacks import RoundCallbackList, RoundRecord
 from training.runs.checkpoint import latest_checkpoint, load_checkpoint
-from training.learning.curricula import LEGACY_CURRICULUM, CurriculumConfig, curriculum_names, make_sampler
+from training.learning.curricula import (LEGACY_CURRICULUM, CurriculumConfig, ascent_curricula, curriculum_names,
+                                         make_sampler)
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
 from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, RoundDriver
@@ -90,8 +91,6 @@ ANCHOR_LABEL = "firstobs"
 #: SeedSequence stream of the base episode's reset seed under ``anchor="first-observation"``
 #: (one noise draw per run seed, as each run of the original drew its own).
 ANCHOR_SEED_STREAM = 0xA4C0
-#: The algorithms whose levels start from the anchor (the others never run the ascent).
-ASCENT_ALGOS: tuple[str, ...] = ("activerl", "activeplr")
 
 __all__ = ["LEGACY_LEVEL_COLUMNS", "LEVEL_COLUMNS", "PPOConfig", "PolicyConfig", "TrainConfig", "train"]
 
@@ -278,9 +277,9 @@ class TrainConfig:
         if self.anchor not in ANCHORS:
             raise ValueError(f"--anchor must be one of {ANCHORS}, got {self.anchor!r}")
         if self.anchor != "base":
-            if self.algo not in ASCENT_ALGOS:
+            if self.algo not in ascent_curricula():
                 raise ValueError(f"--anchor {self.anchor} changes only where the uncertainty ascent "
-                                 f"starts ({', '.join(ASCENT_ALGOS)}); {self.algo} runs no ascent")
+                                 f"starts ({', '.join(ascent_curricula())}); {self.algo} runs no ascent")
             self.label = self.label or ANCHOR_LABEL
         if self.arithmetic not in ARITHMETICS:
             raise ValueError(f"--arithmetic must be one of {ARITHMETICS}, got {self.arithmetic!r}")
