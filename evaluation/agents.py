@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from weatherfit.plumbing.provenance import INITIAL_SUFFIX, RunFileError, read_run, run_json_path
+from training.runs.run_folder import INITIAL_SUFFIX, RunFileError, RunFolder, RunRecord
 
 #: Baseline controllers built by ``training.env.controllers.make_controller``.
 BASELINES = ("rbc", "random", "rbc-sinergym2.1.3")
@@ -57,6 +57,9 @@ class AgentSpec:
         None: ``baseline`` without ``path``, ``run`` with it (specs made before the other kinds).
     source : str or None
         An ``sb3`` agent's absolute zip path, a ``factory`` agent's ``package.module:name``.
+    model_sha256 : str or None
+        A run's model file's sha256 (recorded in the manifest); None for the other kinds and
+        for a run evaluated from its latest checkpoint.
     source_sha256 : str or None
         Hash of the zip (and its VecNormalize statistics) or of the factory's module file
         (recorded in the manifest; a changed agent is detected).
@@ -75,6 +78,7 @@ class AgentSpec:
     source: str | None = None
     source_sha256: str | None = None
     vecnormalize: str | None = None
+    model_sha256: str | None = None
 
     @property
     def agent_kind(self) -> str:
@@ -188,11 +192,12 @@ def _own_agent(spec: str) -> AgentSpec | None:
 
 def _run_folder_agent(path: Path) -> AgentSpec:
     """A training run folder (``run.json`` + model)."""
-    run_json = run_json_path(path)
-    if not run_json.is_file():
+    run = RunFolder(path)
+    run_json = run.run_json
+    if not run.has_record():
         raise ValueError(f"run folder {path} has no run.json: is it a finished training run?")
     try:
-        record = read_run(run_json)
+        record = run.record()
     except RunFileError as exc:  # not JSON, too large, too deep, a seed out of range: one line
         raise ValueError(f"{exc}; re-run training or fix the file") from None
     meta = record.data
@@ -234,7 +239,18 @@ def _run_folder_agent(path: Path) -> AgentSpec:
         run_json_sha256=record.sha256,
         building=building,
         model_source=source,
+        model_sha256=_model_sha256(run, record),
     )
+
+
+def _model_sha256(run: RunFolder, record: RunRecord) -> str | None:
+    """sha256 of a run's model file; None when it has none (a stopped run) or names one outside."""
+    from weatherfit.plumbing.provenance import sha256_file
+
+    model = run.model_path(record)
+    if not model.is_file() or model.resolve().parent != run.path.resolve():
+        return None
+    return sha256_file(model)
 
 
 def resolve_agents(specs: list[str]) -> list[AgentSpec]:

@@ -1,25 +1,37 @@
 """``results/NAME/manifest.json``: what produced the results in a folder.
 
-It records the agents (with the sha256 of their ``run.json``), the scenario
+It records the agents (with the sha256 of their ``run.json`` and model), the scenario
 definition files' and each scenario's hashes, the code version, the settings
 and the start/end/wall time of every invocation. A rerun into the same folder
 refuses to mix results of a changed agent or scenario under the same name.
+
+An agent's run folder is recorded relative to the repository (``runs/zoo/vanilla-s0``),
+so a results folder names the same runs in every checkout; a folder outside the
+repository is recorded by its absolute path. Manifests written before recorded absolute
+paths of the checkout they ran in; :class:`evaluation.results_folder.ResultsFolder`
+still finds those runs. :class:`Manifest` is the typed view a manifest is read into.
 """
 from __future__ import annotations
 
 import datetime as dt
 import json
 import sys
-from collections.abc import Iterable
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from evaluation.agents import AgentSpec
 from evaluation.store import MAX_MANIFEST_BYTES, ResultStore
 from weatherfit.plumbing import atomic
+from weatherfit.plumbing.paths import REPO_ROOT
 from weatherfit.plumbing.provenance import code_version, sha256_bytes, sha256_file_cached
 
 MANIFEST_VERSION = 1
+#: A results folder's manifest file.
+MANIFEST_NAME = "manifest.json"
 
 
 class ManifestMismatch(ValueError):
@@ -59,15 +71,181 @@ def scenario_entry(scenario: Any) -> str:
     return scenario.name if mode == "ou" else f"{scenario.name} [{mode}]"
 
 
-def agent_record(agent: AgentSpec) -> dict[str, Any]:
-    """Identity of one agent for the manifest."""
-    record = {"algo": agent.algo, "train_seed": agent.train_seed, "path": agent.path,
-              "run_json_sha256": agent.run_json_sha256, "building": agent.building,
-              "model_source": agent.model_source}
+def repo_relative(path: str | os.PathLike | None, repo: Path = REPO_ROOT) -> str | None:
+    """``path`` as the manifest records it: relative to ``repo`` when inside it, else absolute.
+
+    Parameters
+    ----------
+    path : str, PathLike or None
+        A run folder.
+    repo : Path
+        The repository (default: this checkout).
+
+    Returns
+    -------
+    str or None
+        A POSIX path relative to ``repo`` (``runs/zoo/vanilla-s0``), or the absolute path.
+    """
+    if path is None:
+        return None
+    absolute = Path(path).resolve()
+    try:
+        return absolute.relative_to(Path(repo).resolve()).as_posix()
+    except ValueError:
+        return str(absolute)
+
+
+def agent_record(agent: AgentSpec, repo: Path = REPO_ROOT) -> dict[str, Any]:
+    """Identity of one agent for the manifest (its run folder relative to ``repo``)."""
+    record = {"algo": agent.algo, "train_seed": agent.train_seed, "path": repo_relative(agent.path, repo),
+              "run_json_sha256": agent.run_json_sha256, "model_sha256": agent.model_sha256,
+              "building": agent.building, "model_source": agent.model_source}
     if agent.kind in ("sb3", "factory"):  # the project's own kinds keep the record they always had
         record.update(kind=agent.kind, source=agent.source, source_sha256=agent.source_sha256,
                       vecnormalize=agent.vecnormalize)
     return record
+
+
+@dataclass(frozen=True)
+class ManifestAgent:
+    """One agent of a manifest (``agents.NAME``), as recorded.
+
+    Attributes
+    ----------
+    name : str
+        The agent's name in the results.
+    algo : str or None
+        Its algorithm.
+    train_seed : int or None
+        Its training seed (None for the baselines and your own agents).
+    path : str or None
+        Its run folder as recorded: relative to the repository, or absolute (a folder
+        outside it, or any folder in a manifest written before relative paths).
+    run_json_sha256, model_sha256 : str or None
+        Hashes of the run's ``run.json`` and model file when evaluated (``model_sha256``:
+        None in older manifests and for a run evaluated from a checkpoint).
+    building, model_source : str or None
+        The building it was trained on; where its weights came from.
+    extra : Mapping
+        The record's other keys (your own agents' ``kind``, ``source``, ...).
+    """
+
+    name: str
+    algo: str | None = None
+    train_seed: int | None = None
+    path: str | None = None
+    run_json_sha256: str | None = None
+    model_sha256: str | None = None
+    building: str | None = None
+    model_source: str | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    _FIELDS = ("algo", "train_seed", "path", "run_json_sha256", "model_sha256", "building", "model_source")
+
+    @classmethod
+    def from_entry(cls, name: str, entry: Mapping[str, Any]) -> ManifestAgent:
+        """An agent from its manifest entry (older manifests: ``run_dir`` for ``path``)."""
+        known = {k: entry.get(k) for k in cls._FIELDS}
+        known["path"] = known["path"] or entry.get("run_dir")
+        extra = {k: v for k, v in entry.items() if k not in cls._FIELDS and k not in ("name", "agent")}
+        return cls(name=str(name), extra=MappingProxyType(extra), **known)
+
+    @property
+    def is_relative(self) -> bool:
+        """Whether :attr:`path` is relative to the repository (manifests written since it is)."""
+        return self.path is not None and not Path(self.path).is_absolute()
+
+
+def _agent_entries(agents: Any) -> list[tuple[str, Mapping[str, Any]]]:
+    """(name, entry) of a manifest's ``agents``: a name -> record map, or a list of records or paths."""
+    if isinstance(agents, Mapping):
+        return [(str(k), v if isinstance(v, Mapping) else {"run_dir": v}) for k, v in agents.items()]
+    out: list[tuple[str, Mapping[str, Any]]] = []
+    for item in agents if isinstance(agents, list) else []:
+        if isinstance(item, str):
+            out.append((Path(item).name, {"run_dir": item}))
+        elif isinstance(item, Mapping):
+            name = item.get("name") or item.get("agent")
+            if name is None and item.get("run_dir"):
+                name = Path(str(item["run_dir"])).name
+            out.append((str(name), item))
+    return out
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A results folder's ``manifest.json``, read: its agents typed, the rest as recorded.
+
+    The other facts are returned as the file holds them (a hand-edited manifest may hold
+    anything there: readers check the type they need).
+
+    Attributes
+    ----------
+    data : Mapping
+        The manifest as read (read-only at the top level).
+    agents : Mapping of str to ManifestAgent
+        Its agents by name, in the file's order.
+    """
+
+    data: Mapping[str, Any]
+    agents: Mapping[str, ManifestAgent]
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Manifest:
+        """The typed view of a parsed manifest (``{}``: an empty one)."""
+        agents = {name: ManifestAgent.from_entry(name, entry)
+                  for name, entry in _agent_entries(data.get("agents", []))}
+        return cls(MappingProxyType(dict(data)), MappingProxyType(agents))
+
+    @property
+    def version(self) -> Any:
+        """``manifest_version``."""
+        return self.data.get("manifest_version")
+
+    @property
+    def scenarios(self) -> Any:
+        """``scenarios``: scenario entry -> its record (set, weather file and hashes)."""
+        return self.data.get("scenarios")
+
+    @property
+    def scenario_files(self) -> Any:
+        """``scenario_files``: definition file -> sha256."""
+        return self.data.get("scenario_files")
+
+    @property
+    def code_version(self) -> Any:
+        """``code_version`` of the last invocation (version, describe, commit, changed code)."""
+        return self.data.get("code_version")
+
+    @property
+    def python(self) -> Any:
+        """``python``: the evaluation's Python version."""
+        return self.data.get("python")
+
+    @property
+    def settings(self) -> Any:
+        """``settings`` of the last invocation (fidelities, seeds, episode settings, ...)."""
+        return self.data.get("settings")
+
+    @property
+    def invocations(self) -> Any:
+        """``invocations``, in order."""
+        return self.data.get("invocations")
+
+    @property
+    def start_time(self) -> Any:
+        """``start_time`` (ISO 8601 UTC)."""
+        return self.data.get("start_time")
+
+    @property
+    def end_time(self) -> Any:
+        """``end_time`` (ISO 8601 UTC; None while running or after a killed invocation)."""
+        return self.data.get("end_time")
+
+    @property
+    def wall_time_s(self) -> Any:
+        """``wall_time_s``: summed wall time of the invocations, seconds."""
+        return self.data.get("wall_time_s")
 
 
 def read_manifest(store: ResultStore) -> dict[str, Any] | None:
@@ -146,6 +324,7 @@ def write_manifest(
     scenarios: Iterable[Any],
     settings: dict[str, Any],
     invocation: dict[str, Any],
+    repo: Path = REPO_ROOT,
 ) -> dict[str, Any]:
     """Merge this invocation into the manifest and write it atomically.
 
@@ -161,6 +340,8 @@ def write_manifest(
     invocation : dict
         id (unique per invocation), start_time, end_time (None while running), wall_time_s,
         argv, executor, counts.
+    repo : Path
+        The repository the agents' run folders are recorded relative to (default: this checkout).
 
     Returns
     -------
@@ -172,7 +353,7 @@ def write_manifest(
     m = dict(existing or {})
     m["manifest_version"] = MANIFEST_VERSION
     m["results"] = store.root.name
-    m.setdefault("agents", {}).update({a.name: agent_record(a) for a in agents})
+    m.setdefault("agents", {}).update({a.name: agent_record(a, repo) for a in agents})
     m.setdefault("scenarios", {}).update({scenario_entry(s): scenario_record(s) for s in scenarios})
     m["scenario_files"] = scenario_files()
     m["code_version"] = code_version()

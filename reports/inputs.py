@@ -1,19 +1,22 @@
 """Load and validate an evaluation's results folder (episodes, manifest, run folders).
 
-The episodes table follows the project's cross-package contract (one row per episode); the
-manifest and run folders are optional: sections that need them say so when they are missing.
+Everything is read through :class:`evaluation.results_folder.ResultsFolder` (the episodes,
+the typed manifest, each agent's :class:`training.runs.run_folder.RunFolder`). The episodes
+table follows the project's cross-package contract (one row per episode); the manifest and
+run folders are optional: sections that need them say so when they are missing.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from evaluation.manifest import Manifest, ManifestAgent
+from evaluation.results_folder import ManifestError, ResultsFolder
 from evaluation.schema import FIDELITIES, SchemaError, validate_episodes
-from weatherfit.plumbing.provenance import INITIAL_SUFFIX, RunFileError, RunRecord, read_run, run_json_path, sha256_file
+from training.runs.run_folder import INITIAL_SUFFIX, RunFileError, RunFolder, RunRecord
 
 __all__ = ["FIDELITIES", "ReportInputError", "Results", "RunInfo", "load_episodes", "load_results",
            "load_run", "manifest_agents", "split_initial_policies"]
@@ -41,9 +44,13 @@ class Results:
 
     path: Path
     episodes: pd.DataFrame
-    manifest: dict[str, Any]
+    manifest: Manifest
     manifest_problem: str | None
     runs: dict[str, RunInfo]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.manifest, Manifest):  # a parsed manifest (or {}) given as a dict
+            self.manifest = Manifest.from_dict(self.manifest or {})
 
     @property
     def ok(self) -> pd.DataFrame:
@@ -57,7 +64,7 @@ class Results:
 
 
 def load_episodes(results_dir: Path) -> pd.DataFrame:
-    """Read a results folder's episodes with ``evaluation.load_results`` and validate them.
+    """Read a results folder's episodes (:meth:`ResultsFolder.episodes`) and validate them.
 
     Parameters
     ----------
@@ -69,11 +76,10 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
     DataFrame
         The evaluation schema; metrics as float, ``weather`` defaulting to ``"ou"``.
     """
-    from evaluation.analysis import load_results as evaluation_load_results
-
-    path = Path(results_dir) / "episodes.parquet"
+    folder = ResultsFolder(results_dir)
+    path = folder.episodes_path
     try:
-        df = evaluation_load_results(results_dir)
+        df = folder.episodes()
     except FileNotFoundError as exc:
         raise ReportInputError(f"{path}: no episodes table ({exc}).") from exc
     except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
@@ -86,123 +92,51 @@ def load_episodes(results_dir: Path) -> pd.DataFrame:
         raise ReportInputError(str(exc)) from exc
 
 
-def _manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
-    """The manifest's agents as a list of dicts with a ``name`` (list or mapping accepted)."""
-    agents = manifest.get("agents", [])
-    if isinstance(agents, dict):
-        return [{"name": k, **(v if isinstance(v, dict) else {"run_dir": v})}
-                for k, v in agents.items()]
-    out = []
-    for item in agents:
-        if isinstance(item, str):
-            out.append({"name": Path(item).name, "run_dir": item})
-        elif isinstance(item, dict):
-            name = item.get("name") or item.get("agent")
-            if name is None and item.get("run_dir"):
-                name = Path(str(item["run_dir"])).name
-            out.append({**item, "name": str(name)})
-    return out
-
-
-def manifest_agents(manifest: dict[str, Any]) -> list[dict[str, Any]]:
-    """Agents listed in a manifest, each a dict with at least ``name``.
+def manifest_agents(manifest: Manifest) -> dict[str, ManifestAgent]:
+    """Agents listed in a manifest, by name.
 
     Parameters
     ----------
-    manifest : dict
-        Parsed ``manifest.json``; ``agents`` is a name -> {algo, train_seed, path,
-        run_json_sha256} map (``evaluation.manifest``); a list of dicts is accepted too.
+    manifest : Manifest
+        The results folder's (``Results.manifest``).
 
     Returns
     -------
-    list of dict
+    dict of str to ManifestAgent
     """
-    return _manifest_agents(manifest)
+    return dict(manifest.agents)
 
 
-def _resolve_run_dir(raw: str, results_dir: Path, sha256: str | None = None) -> Path | None:
-    """Find a run folder named in the manifest: absolute, cwd-relative or results-relative.
-
-    The evaluation records absolute paths. In another checkout (a fresh clone, another
-    machine) an absolute path that does not exist is looked up by its trailing parts
-    instead, longest first (``/old/repo/runs/zoo/vanilla-s0`` -> ``runs/zoo/vanilla-s0``,
-    then ``zoo/vanilla-s0``, ...), under the same bases as a relative path. With the
-    run.json sha256 the manifest recorded (``sha256``), the folder must have that run.json,
-    a copy under the bases (this checkout) is preferred to the absolute path, and a folder
-    that has moved since (``runs/zoo-v2/x`` committed as ``runs/zoo/x``) is found as
-    ``runs/NAME`` or ``runs/*/NAME``; failing all that, the one such folder whatever its
-    run.json (:func:`load_run` then notes that it is not the run.json evaluated).
-    """
-    p = Path(raw)
-    bases = [Path.cwd(), results_dir, results_dir.parent, results_dir.parent.parent]
-    if p.is_absolute():
-        parts = p.parts[1:]
-        tails = [Path(*parts[k:]) for k in range(len(parts))]
-    else:
-        tails = [p]
-    named = _runs_named(p.name, bases) if sha256 else []
-    if sha256:
-        for c in [*(base / tail for tail in tails for base in bases), *named, p]:
-            if _run_json_sha256(c) == sha256:
-                return c.resolve()
-    if p.is_absolute() and p.is_dir():
-        return p.resolve()
-    for tail in tails:
-        for base in bases:
-            c = base / tail
-            if c.is_dir() and (tail is p or run_json_path(c).is_file()):
-                return c.resolve()
-    # Moved and changed since (trained on): the one folder of that name, if there is one.
-    unique = {c.resolve() for c in named}
-    return unique.pop() if len(unique) == 1 else None
-
-
-def _runs_named(name: str, bases: list[Path]) -> list[Path]:
-    """Run folders ``BASE/runs/NAME`` and ``BASE/runs/*/NAME`` (with a run.json), in order."""
-    return [rj.parent for base in bases for pattern in (f"runs/{name}", f"runs/*/{name}")
-            for rj in sorted(base.glob(f"{pattern}/run.json"))]
-
-
-def _run_json_sha256(folder: Path) -> str | None:
-    """sha256 of a folder's run.json bytes (None when it has none or it cannot be read)."""
-    rj = run_json_path(folder)
-    try:
-        return sha256_file(rj) if rj.is_file() else None
-    except OSError:
-        return None
-
-
-def load_run(agent: str, raw_dir: str | None, results_dir: Path, sha256: str | None = None) -> RunInfo:
-    """Read one agent's run folder (``run.json`` and ``eval_curve.csv``).
+def load_run(agent: str, folder: RunFolder | None, entry: ManifestAgent | None = None) -> RunInfo:
+    """Read one agent's run folder (``run.json``, ``eval_curve.csv``, ``levels.csv``).
 
     Parameters
     ----------
     agent : str
         Agent name as in the episodes table.
-    raw_dir : str or None
-        The run folder as written in the manifest (``path``).
-    results_dir : Path
-        The results folder (relative run folders are also looked up from here).
-    sha256 : str, optional
-        The run.json sha256 the manifest recorded: finds the run folder after it moved.
+    folder : RunFolder or None
+        Its run folder (:meth:`ResultsFolder.run_folder`); None when not found.
+    entry : ManifestAgent, optional
+        The manifest's entry: its path names a folder not found, its run.json sha256 tells
+        a run changed since its evaluation.
 
     Returns
     -------
     RunInfo
         With ``problem`` set (and no data) when the folder or a file cannot be read.
     """
-    if not raw_dir:
-        return RunInfo(agent, None, problem="no run folder in the manifest")
-    run_dir = _resolve_run_dir(str(raw_dir), results_dir, sha256)
-    if run_dir is None:
-        return RunInfo(agent, None, problem=f"run folder {raw_dir} not found")
-    info = RunInfo(agent, run_dir)
+    raw = entry.path if entry is not None else None
+    if folder is None:
+        return RunInfo(agent, None, problem=f"run folder {raw} not found" if raw else
+                       "no run folder in the manifest")
+    sha256 = entry.run_json_sha256 if entry is not None else None
+    info = RunInfo(agent, folder.path)
     problems = []
-    rj = run_json_path(run_dir)
+    rj = folder.run_json
     if rj.is_file():
         try:
-            info.record = read_run(rj)
-            info.run_json = info.record.data
+            info.record = folder.record()
+            info.run_json = dict(info.record.data)
             if sha256 and info.record.sha256 != sha256:
                 problems.append(f"{rj}: not the run.json evaluated (sha256 {sha256[:12]} in the manifest, "
                                 f"{info.record.sha256[:12]} now): the run changed after its evaluation")
@@ -210,30 +144,18 @@ def load_run(agent: str, raw_dir: str | None, results_dir: Path, sha256: str | N
             problems.append(str(exc))
     else:
         problems.append(f"{rj} missing")
-    curve = run_dir / "eval_curve.csv"
-    if curve.is_file():
-        try:
-            c = pd.read_csv(curve)
-            need = {"timesteps", "scenario", "reward_mean"}
-            if not need <= set(c.columns):
-                raise ValueError(f"needs columns {sorted(need)}, has {list(c.columns)}")
-            c["timesteps"] = pd.to_numeric(c["timesteps"], errors="raise").astype(float)
-            c["reward_mean"] = pd.to_numeric(c["reward_mean"], errors="raise").astype(float)
-            c["scenario"] = c["scenario"].astype("str")
-            info.eval_curve = c
-        except (ValueError, pd.errors.ParserError) as exc:
-            problems.append(f"{curve}: unreadable ({exc})")
-    else:
-        problems.append(f"{curve} missing")
-    levels = run_dir / "levels.csv"
-    if levels.is_file():  # optional: runs made before the ascent diagnostics have none
-        try:
-            lv = pd.read_csv(levels)
-            if "timesteps" not in lv.columns:
-                raise ValueError(f"needs a timesteps column, has {list(lv.columns)}")
-            info.levels = lv
-        except (ValueError, pd.errors.ParserError) as exc:
-            problems.append(f"{levels}: unreadable ({exc})")
+    try:
+        curve = folder.eval_curve()
+        if curve is None:
+            problems.append(f"{folder.eval_curve_csv} missing")
+        else:
+            info.eval_curve = curve.assign(timesteps=curve["timesteps"].astype(float))
+    except RunFileError as exc:
+        problems.append(str(exc))
+    try:  # optional: runs made before the ascent diagnostics have none
+        info.levels = folder.levels()
+    except RunFileError as exc:
+        problems.append(str(exc))
     info.problem = "; ".join(problems) or None
     return info
 
@@ -253,27 +175,24 @@ def load_results(path: str | Path) -> Results:
     path = Path(path)
     if not path.is_dir():
         raise ReportInputError(f"{path}: results folder not found.")
+    folder = ResultsFolder(path)
     episodes = load_episodes(path)
-    manifest: dict[str, Any] = {}
     problem = None
-    mpath = path / "manifest.json"
-    if mpath.is_file():
-        try:
-            manifest = json.loads(mpath.read_text())
-            if not isinstance(manifest, dict):
-                raise ValueError("top level is not an object")
-        except ValueError as exc:
-            manifest, problem = {}, f"{mpath}: not valid JSON ({exc})"
+    try:
+        manifest = folder.manifest()
+    except ManifestError as exc:
+        manifest, problem = None, str(exc)
     else:
-        problem = f"{mpath} missing"
+        if manifest is None:
+            problem = f"{folder.manifest_path} missing"
+    manifest = manifest or Manifest.from_dict({})
     runs: dict[str, RunInfo] = {}
-    listed = {a["name"]: a for a in _manifest_agents(manifest)}
+    listed = manifest.agents
     trained = episodes.loc[episodes["train_seed"].notna(), "agent"].unique()
-    with_dirs = {n for n, a in listed.items() if a.get("path") or a.get("run_dir")}
+    with_dirs = {n for n, a in listed.items() if a.path}
     for agent in sorted(set(trained) | with_dirs):
-        entry = listed.get(agent, {})
-        raw = entry.get("path") or entry.get("run_dir")
-        runs[agent] = load_run(agent, raw, path, entry.get("run_json_sha256"))
+        entry = listed.get(agent)
+        runs[agent] = load_run(agent, folder.run_folder(entry) if entry is not None else None, entry)
     return Results(path, episodes, manifest, problem, runs)
 
 

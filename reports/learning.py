@@ -34,7 +34,7 @@ from evaluation.schema import PAIR_COLUMNS
 from reports.figures import save
 from reports.stats import _t_interval
 from weatherfit.plumbing import atomic
-from weatherfit.plumbing.provenance import INITIAL_SUFFIX, read_run, run_json_path
+from training.runs.run_folder import INITIAL_SUFFIX, RunFolder
 
 #: Baselines every trained run is compared with, besides its own initial policy.
 BASELINES: tuple[str, ...] = ("rbc", "random")
@@ -51,9 +51,13 @@ class LearningInputError(ValueError):
 
 
 def _run_name(run: Path) -> str:
-    if not run_json_path(run).is_file():
+    folder = RunFolder(run)
+    if not folder.has_record():
         raise LearningInputError(f"{run}: no run.json (pass the run folders given to `training train --out`)")
-    return str(read_run(run).data["name"])
+    name = folder.record().name
+    if not name:
+        raise LearningInputError(f"{folder.run_json}: no 'name' (not a run.json written by `training train`)")
+    return str(name)
 
 
 def _episode_means(df: pd.DataFrame, agent: str, metric: str) -> pd.Series:
@@ -171,10 +175,9 @@ def curve_table(run_dirs: list[Path]) -> pd.DataFrame:
     """The runs' training curves (tidy: run, timesteps, episode, scenario, reward_mean)."""
     frames = []
     for run in run_dirs:
-        path = run / "eval_curve.csv"
-        if not path.is_file():
-            raise LearningInputError(f"{path}: missing (train with --eval-every > 0)")
-        frame = pd.read_csv(path)
+        frame = RunFolder(run).eval_curve()
+        if frame is None:
+            raise LearningInputError(f"{RunFolder(run).eval_curve_csv}: missing (train with --eval-every > 0)")
         frame.insert(0, "run", _run_name(run))
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)

@@ -238,7 +238,7 @@ def learning_proof(episodes: pd.DataFrame, initial: pd.DataFrame, w) -> list:
     sampled actions, the trained run's sampled episodes against the untrained policy's).
     """
     from reports.learning import LearningInputError, proof_modes, proof_table
-    from weatherfit.plumbing.provenance import INITIAL_SUFFIX
+    from training.runs.run_folder import INITIAL_SUFFIX
 
     blocks: list = [Heading("Learning proof")]
     init = _proof_scope(initial)

@@ -63,7 +63,7 @@ def agents_table(res: Results) -> pd.DataFrame:
         Display-ready columns (also written as ``tables/agents.csv``).
     """
     ep = res.episodes
-    listed = {a["name"]: a for a in manifest_agents(res.manifest)}
+    listed = manifest_agents(res.manifest)
     counts = ep.groupby(["agent", "status"]).size().unstack(fill_value=0)
     info = ep.groupby("agent").agg(algo=("algo", "first"), train_seed=("train_seed", "first"))
     order = sorted(info.index, key=lambda a: (algo_order(info["algo"]).index(info.loc[a, "algo"]),
@@ -72,14 +72,14 @@ def agents_table(res: Results) -> pd.DataFrame:
     for agent in order:
         run = res.runs.get(agent)
         rec = run.record if run else None
-        m = listed.get(agent, {})
+        m = listed.get(agent)
         ts = info.loc[agent, "train_seed"]
         rows.append({
             "agent": agent, "algorithm": algo_label(str(info.loc[agent, "algo"])),
             "train seed": "" if pd.isna(ts) else int(ts),
             "timesteps": "" if rec is None or rec.timesteps in (None, "") else rec.timesteps,
             "hyperparameters": _compact(rec.hyperparameters if rec else {}),
-            "run.json sha256": _short(m.get("run_json_sha256")),
+            "run.json sha256": _short(m.run_json_sha256 if m else None),
             "git commit": _short(rec.git_commit if rec else None),
             "versions": _compact(rec.packages if rec else {}),
             "episodes ok": int(counts.loc[agent].get("ok", 0)),
@@ -202,7 +202,7 @@ def provenance(res: Results) -> list[str]:
     from weatherfit.scenarios import scenario_files
 
     out = []
-    files = res.manifest.get("scenario_files")
+    files = res.manifest.scenario_files
     try:
         current = scenario_files()
     except (OSError, ValueError) as exc:
@@ -337,14 +337,14 @@ def section(res: Results, reference: str, reference_note: str | None,
     man = res.manifest
     ep = res.episodes
     blocks: list = [Heading("Setup")]
-    code = man.get("code_version")
+    code = man.code_version
     code_s = _code_text(code) if isinstance(code, dict) else (str(code) if code else
                                                                "not recorded")
-    start, end = man.get("start_time"), man.get("end_time")
+    start, end = man.start_time, man.end_time
     dur = _duration(start, end)
     wall = float(np.nansum(ep["wall_time_s"])) / 3600
-    man_wall = man.get("wall_time_s")
-    invs = man.get("invocations") if isinstance(man.get("invocations"), list) else []
+    man_wall = man.wall_time_s
+    invs = man.invocations if isinstance(man.invocations, list) else []
     # A killed invocation (a session's end) never writes its end time or wall time.
     stopped = sum(1 for i in invs if isinstance(i, dict) and not i.get("end_time"))
     inv_df = invocations_table(invs)
@@ -366,8 +366,8 @@ def section(res: Results, reference: str, reference_note: str | None,
            if isinstance(man_wall, (int, float)) else "")
         + f"; summed episode wall time {wall:.2f} h (over parallel workers)",
     ]
-    if man.get("python"):
-        facts.append(f"Python {man['python']} (evaluation)")
+    if man.python:
+        facts.append(f"Python {man.python} (evaluation)")
     if res.manifest_problem:
         facts.append(f"Manifest: {res.manifest_problem} (setup details that live there are "
                      "missing)")
@@ -400,7 +400,7 @@ def section(res: Results, reference: str, reference_note: str | None,
                             "invocations that found everything done and each one's agents.",
                             write_table("invocations", inv_df), max_rows=80))
     else:
-        settings = man.get("settings")
+        settings = man.settings
         if isinstance(settings, dict) and settings:
             blocks.append(Paragraph("Evaluation settings (manifest): " + "; ".join(
                 f"{k}={json.dumps(v) if not isinstance(v, str) else v}"

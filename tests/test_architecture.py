@@ -156,7 +156,7 @@ def test_a_committed_checkpoint_loads_into_the_model_of_its_run(run):
 
 @pytest.mark.parametrize("results", ["results/zoo", "results/learning"])
 def test_read_run_hashes_committed_run_json_as_the_manifest_recorded(results):
-    from weatherfit.plumbing.provenance import read_run
+    from training.runs.run_folder import read_run
 
     runs = _manifest_runs(results)
     assert runs
@@ -170,7 +170,7 @@ def test_read_run_hashes_committed_run_json_as_the_manifest_recorded(results):
 
 
 def test_read_run_names_the_file_and_the_fault(tmp_path):
-    from weatherfit.plumbing.provenance import RunFileError, read_run, write_run
+    from training.runs.run_folder import RunFileError, read_run, write_run
 
     with pytest.raises(FileNotFoundError, match="run.json is missing"):
         read_run(tmp_path)

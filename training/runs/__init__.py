@@ -6,7 +6,8 @@
 * :mod:`~training.runs.sweep` — many runs (algorithm × seed) in parallel, resumable;
 * :mod:`~training.runs.callbacks` — the run's extras as SB3 callbacks;
 * :mod:`~training.runs.checkpoint` — bit-for-bit resumable checkpoints;
-* :mod:`~training.runs.run_files` — the folder's file names, CSV logs and JSON state;
+* :mod:`~training.runs.run_folder` — the folder's layout, its record (run.json) and CSV readers (no torch);
+* :mod:`~training.runs.run_files` — appending to its CSV logs and JSON state as training goes;
 * :mod:`~training.runs.run_lock` — one process per run folder;
 * :mod:`~training.runs.eval_curve` — the training curve (``eval_curve.csv``);
 * :mod:`~training.runs.trained_agent` — ``load_agent(run_dir)``, a finished or stopped run's agent;

@@ -1,7 +1,8 @@
-"""The files of a training run folder: the CSV logs, JSON state, the file names.
+"""Writing a training run folder's CSV logs and JSON state, as training goes.
 
-run.json's reader and writer and the provenance it records (versions, commit, hashes)
-are :mod:`weatherfit.plumbing.provenance`'s.
+The folder's layout (the file names), its record (run.json) and the readers of its
+logs are :mod:`training.runs.run_folder`'s (light: no torch, no SB3); the names are
+re-exported here for the training code that writes them.
 
 All CSVs are appended row by row (a run may be long); on ``--resume`` each is first cut
 back (atomically) to the rows it had at the checkpoint, so a resumed run writes exactly
@@ -18,17 +19,13 @@ from typing import Any
 
 from stable_baselines3.common.logger import CSVOutputFormat
 
+from training.runs.run_folder import EVAL_CSV, LEVELS_CSV, MODEL_ZIP, PROGRESS_CSV, RUN_JSON
 from weatherfit.plumbing import atomic
-from weatherfit.plumbing.provenance import RUN_JSON, write_json
+from weatherfit.plumbing.provenance import write_json
 
 __all__ = ["EVAL_CSV", "LEVELS_CSV", "MODEL_ZIP", "PROGRESS_CSV", "RUN_JSON", "CSVAppender",
            "ResumableCSVOutputFormat", "count_rows", "read_json", "truncate_rows", "write_json"]
 
-
-LEVELS_CSV = "levels.csv"
-EVAL_CSV = "eval_curve.csv"
-PROGRESS_CSV = "progress.csv"
-MODEL_ZIP = "model.zip"
 
 
 def read_json(path: Path) -> dict[str, Any]:

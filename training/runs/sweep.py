@@ -22,10 +22,10 @@ from collections.abc import Sequence
 import pandas as pd
 
 from weatherfit.plumbing.cli_args import day_of_year, int_range, positive_float, positive_int, seed_int
-from weatherfit.plumbing.provenance import RunFileError, read_run, run_json_path
+from training.runs.run_folder import RUN_JSON, SWEEP_LOG, RunFileError, RunFolder, read_run
 
 ALGOS: tuple[str, ...] = ("vanilla", "dr", "rplr", "activerl", "activeplr")
-LOG_NAME = "train.log"
+LOG_NAME = SWEEP_LOG
 #: An upper estimate of a training run's wall time: start-up (base episode, first
 #: evaluation) plus seconds per environment step. The zoo measured 0.009-0.02 s per step
 #: (20,160 steps in 188-402 s, 2 cores); the estimate allows a few times that.
@@ -58,10 +58,10 @@ class SweepRun:
 
     def status(self) -> str:
         """``new``, or the ``status`` of its run.json (running / stopped / complete / failed)."""
-        if not run_json_path(self.out).is_file():
+        if not RunFolder(self.out).has_record():
             return "new"
         try:
-            return str(read_run(self.out).data.get("status", "unknown"))
+            return str(read_run(self.out).status or "unknown")
         except ValueError:
             return "unreadable"
 
@@ -70,7 +70,7 @@ class SweepRun:
         if self.status() != "complete":
             return True
         try:
-            done = int(read_run(self.out).data.get("timesteps", 0))
+            done = int(read_run(self.out).timesteps or 0)
         except (OSError, ValueError, TypeError):
             return True
         return done < timesteps
@@ -266,18 +266,16 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
     from training.env.building import building_of_record
 
     rows = []
-    for run_json in sorted(Path(out).glob("*/run.json")):
-        run = run_json.parent
+    for run in (RunFolder(p.parent) for p in sorted(Path(out).glob(f"*/{RUN_JSON}"))):
         try:
-            info = read_run(run_json).data
+            rec = run.record()
         except RunFileError as exc:  # one bad run.json is one row saying so; the others are read
             rows.append({"run": run.name, "status": f"unreadable: {exc}"})
             continue
-        cfg = info.get("config") or {}
+        cfg = rec.config
         first = last = last_ep = float("nan")
-        curve = run / "eval_curve.csv"
-        if curve.is_file():
-            c = pd.read_csv(curve)
+        c = run.eval_curve()
+        if c is not None:
             c = c[c["scenario"] == "phi0"].sort_values("episode")
             if len(c):
                 first, last, last_ep = (float(c["reward_mean"].iloc[0]), float(c["reward_mean"].iloc[-1]),
@@ -286,10 +284,10 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
             building = building_of_record(cfg.get("building"), cfg.get("model_sha256"))
         except ValueError:
             building = f"{cfg.get('building')} (unknown model)"
-        rows.append({"run": run.name, "algo": info.get("algo"), "label": cfg.get("label", ""),
-                     "seed": info.get("seed"), "building": building, "status": info.get("status"),
-                     "episodes": info.get("episodes", 0), "timesteps": info.get("num_timesteps", 0),
-                     "target_timesteps": info.get("timesteps"), "wall_time_s": info.get("wall_time_s", 0.0),
+        rows.append({"run": run.name, "algo": rec.algo, "label": cfg.get("label", ""),
+                     "seed": rec.seed, "building": building, "status": rec.status,
+                     "episodes": rec.data.get("episodes", 0), "timesteps": rec.data.get("num_timesteps", 0),
+                     "target_timesteps": rec.timesteps, "wall_time_s": rec.data.get("wall_time_s", 0.0),
                      "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})
     return pd.DataFrame(rows, columns=list(STATUS_COLUMNS))
 

@@ -170,19 +170,18 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Run ``train`` from the parsed flags; prints the run folder."""
-    from training.runs import run_files as rf
-    from training.runs.run_folder import check_run_folder
+    from training.runs.run_folder import RunFileError, RunFolder, read_run
     from training.runs.train_run import train
     from training.env.simulation import EnergyPlusNameError
     from weatherfit.plumbing.locks import FolderBusy
     from weatherfit.plumbing.output_paths import OutputPathError, check_output_dir
     from weatherfit.plumbing.ownership import FolderRefused
-    from weatherfit.plumbing.provenance import RunFileError, read_run
 
     try:
         args.out = check_output_dir(args.out, "--out")
-        run_json = args.out / rf.RUN_JSON
-        previous = read_run(run_json).config if args.resume and run_json.exists() else None
+        run = RunFolder(args.out)
+        run_json = run.run_json
+        previous = run.record().config if args.resume and run_json.exists() else None
     except (OutputPathError, RunFileError) as exc:
         return refuse("python -m training train", exc)
     if previous is not None:
@@ -200,14 +199,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         except ValueError as exc:  # one line naming the flag and the value, exit 2
             return refuse("python -m training train", exc)
     try:
-        check_run_folder(args.out)  # before the lock file is created: a refused folder gains nothing
+        run.check()  # before the lock file is created: a refused folder gains nothing
         out = train(cfg, args.out, resume=args.resume, stop_after_episodes=args.stop_after_episodes,
                     quiet=args.quiet, vec_env=args.vec_env)
     except (FolderBusy, FileExistsError, FolderRefused) as exc:  # refused before any work
         return refuse("python -m training train", exc)
     except EnergyPlusNameError as exc:  # a name of the building's config only EnergyPlus could check
         return refuse("python -m training train", f"--building {cfg.building}: {exc.reason} (run folder {exc.run_dir})")
-    info = read_run(out).data
-    print(f"{out}: {info['status']}, {info['episodes']} episodes, {info['num_timesteps']} steps, "
-          f"{info['wall_time_s']:.0f} s")
+    record = read_run(out)
+    print(f"{out}: {record.status}, {record.episodes} episodes, {record.num_timesteps} steps, "
+          f"{record.wall_time_s:.0f} s")
     return 0

@@ -60,19 +60,16 @@ from training.learning.curricula import ALGORITHMS, LEGACY_CURRICULUM, Curriculu
 from training.env.normalization import NormalizeObservation, ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
 from training.learning.curriculum_ppo import ARITHMETICS, CurriculumPPO, ExplicitLevelReset, RoundDriver, RoundRecord
-from training.runs.run_folder import check_run_folder
+from training.runs.run_folder import INITIAL_DIR, RunFolder, RunRecord, check_run_folder, read_run, write_run
 from training.runs.run_lock import locked_run
 from training.runs.eval_curve import CURVE_SETS, curve_scenarios
 from weatherfit.plumbing.atomic import fsync_file
-from weatherfit.plumbing.provenance import (INITIAL_SUFFIX, git_commit, package_versions, read_run, sha256_file,
-                                            write_run)
+from weatherfit.plumbing.provenance import git_commit, package_versions, sha256_file
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
 
 #: A variant label (``TrainConfig.label``): one name part, no '-' (run names split on it).
 LABEL_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._]*")
 
-#: Sub-folder of a run holding its untrained policy as an agent folder.
-INITIAL_DIR = "initial"
 #: Reset seed of the base episode that gives s0 (any fixed value: the first observation
 #: is the end of the warm-up, before the noise matters).
 BASE_RESET_SEED = 0
@@ -559,14 +556,11 @@ def _save_initial(out: Path, model: CurriculumPPO) -> None:
     --agents RUN RUN/initial ...``): its run.json is the run's, named ``<name>-initial``
     with algo ``<algo>-initial`` (kept apart from trained agents in the results).
     """
-    info = read_run(out).data
-    folder = out / INITIAL_DIR
-    folder.mkdir(exist_ok=True)
-    _save_model(model, folder / rf.MODEL_ZIP)
-    write_run(folder, {
-        **info, "name": f"{info['name']}{INITIAL_SUFFIX}", "algo": f"{info['algo']}{INITIAL_SUFFIX}",
-        "status": "complete", "num_timesteps": 0, "episodes": 0,
-        "initial_of": info["name"], "model_file": rf.MODEL_ZIP})
+    run = RunFolder(out)
+    record = run.record()
+    run.initial.path.mkdir(exist_ok=True)
+    _save_model(model, run.initial.model_path())
+    run.initial.write_record(record.initial())
 
 
 def _csv_header(path: Path) -> list[str]:
@@ -587,8 +581,7 @@ def _check_resume(cfg: TrainConfig, out: Path, resume: bool) -> None:
         raise FileExistsError(f"{out} already holds a run ({run_json}); pass --resume to continue it "
                               "or choose another --out")
     if resume and run_json.exists():
-        previous = read_run(run_json).data
-        old = TrainConfig.from_dict(previous["config"]).to_dict()
+        old = TrainConfig.from_dict(read_run(run_json).config).to_dict()
         new = cfg.to_dict()
         old.pop("timesteps"), new.pop("timesteps")
         if old != new:
@@ -612,11 +605,11 @@ def _base_episode(eval_env: NormalizeObservation, run_json: Path | None,
     """Play the base episode's warm-up in ``eval_env``, or read it back from ``run_json`` (resume)."""
     normalizer: ObservationNormalizer = eval_env.normalizer
     if run_json is not None:
-        info_run = read_run(run_json).data
-        base_obs = np.asarray(info_run["base_observation"], np.float32)
-        base_config = np.asarray(info_run["base_config"], float)
-        base_level = np.asarray(info_run["base_level"], float)
-        weather_path = Path(info_run["weather"]["path"])
+        record = read_run(run_json)
+        base_obs = np.asarray(record.base_observation, np.float32)
+        base_config = np.asarray(record.base_config, float)
+        base_level = np.asarray(record.base_level, float)
+        weather_path = Path(record.weather["path"])
     else:
         base_obs, base_info = _base_reset(eval_env, reset_seed)
         eval_env.close()  # its warm-up is all the base episode needs
@@ -649,36 +642,33 @@ def _level_columns(levels_path: Path, resume: bool) -> tuple[str, ...]:
 
 
 def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
-                normalizer: ObservationNormalizer, base: BaseEpisode, scenarios: list[Any]) -> dict[str, Any]:
+                normalizer: ObservationNormalizer, base: BaseEpisode, scenarios: list[Any]) -> RunRecord:
     """run.json of a new run (status "running"; the end of training adds its counters)."""
-    return {
-        "name": out.name, "algo": cfg.algo, "seed": cfg.seed, "timesteps": cfg.timesteps,
-        "status": "running", "config": cfg.to_dict(),
-        "hyperparameters": _merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
-                            "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
-                            "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
-                            "building": cfg.building,
-                            "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
-                            "eval_seed": cfg.eval_seed,
-                            "eval_start_day": cfg.eval_start_day,
-                            "checkpoint_every": cfg.checkpoint_every,
-                            "torch_threads": cfg.torch_threads, "anchor": cfg.anchor}),
-        "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
-                          for k, v in _policy_kwargs(cfg).items()},
-        "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
-        "action_space": {"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
-        "normalizer": normalizer.to_dict(), "base_observation": base.obs.tolist(),
-        "base_config": base.config.tolist(), "base_level": base.level.tolist(),
+    return RunRecord.new(
+        name=out.name, algo=cfg.algo, seed=cfg.seed, timesteps=cfg.timesteps, config=cfg.to_dict(),
+        hyperparameters=_merge_unique(_sb3_hyperparameters(model), asdict(cfg.curriculum), {
+            "episode_days": cfg.episode_days, "episode_steps": cfg.episode_steps,
+            "n_envs": cfg.n_envs, "timesteps_per_hour": cfg.timesteps_per_hour,
+            "building": cfg.building,
+            "eval_every": cfg.eval_every, "eval_sets": list(cfg.eval_sets),
+            "eval_seed": cfg.eval_seed,
+            "eval_start_day": cfg.eval_start_day,
+            "checkpoint_every": cfg.checkpoint_every,
+            "torch_threads": cfg.torch_threads, "anchor": cfg.anchor}),
+        policy_kwargs={k: (list(v) if isinstance(v, tuple) else v) for k, v in _policy_kwargs(cfg).items()},
+        observation_space={"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
+        action_space={"low": env.action_space.low.tolist(), "high": env.action_space.high.tolist()},
+        normalizer=normalizer.to_dict(), base_observation=base.obs.tolist(),
+        base_config=base.config.tolist(), base_level=base.level.tolist(),
         # The ascent's φ0 on day 1 and the base episode's reset seed that produced it.
-        "anchor": {"mode": cfg.anchor, "base_reset_seed": base_reset_seed(cfg),
-                   "phi0": (normalizer.phi(base.obs).astype(float) if cfg.anchor != "base"
-                            else np.clip(base.level, 0.0, 1.0)).tolist()},
-        "weather": {"path": str(base.weather_path),
-                    "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
-        "scenarios": [sc.name for sc in scenarios],
-        "packages": package_versions(), "git_commit": git_commit(),
-        "model_file": rf.MODEL_ZIP, "started": datetime.now(UTC).isoformat(),
-    }
+        anchor={"mode": cfg.anchor, "base_reset_seed": base_reset_seed(cfg),
+                "phi0": (normalizer.phi(base.obs).astype(float) if cfg.anchor != "base"
+                         else np.clip(base.level, 0.0, 1.0)).tolist()},
+        weather={"path": str(base.weather_path),
+                 "sha256": sha256_file(base.weather_path) if base.weather_path.is_file() else None},
+        scenarios=[sc.name for sc in scenarios], packages=package_versions(), git_commit=git_commit(),
+        model_file=rf.MODEL_ZIP, started=datetime.now(UTC).isoformat(),
+    )
 
 
 @locked_run  # one process per run folder
@@ -720,7 +710,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
               **(env_kwargs or {})}
     # The evaluation env (main process) also plays the base episode that gives s0. A resumed
     # run keeps the normaliser its run.json records.
-    recorded = read_run(run_json).data.get("normalizer") if resume and run_json.exists() else None
+    recorded = read_run(run_json).normalizer if resume and run_json.exists() else None
     eval_env = NormalizeObservation(factory(**kwargs),
                                     ObservationNormalizer.from_dict(recorded) if recorded else None,
                                     normalization=cfg.normalization)
@@ -772,25 +762,22 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     try:
         _learn(model, total_steps - model.num_timesteps, callbacks, stopped=stop.reached())
     except BaseException as exc:
-        info = read_run(run_json).data
-        info.update({"status": "failed", "error": f"{type(exc).__name__}: {str(exc)[:2000]}",
-                     "updated": datetime.now(UTC).isoformat()})
-        write_run(run_json, info)
+        write_run(run_json, read_run(run_json).replace(
+            status="failed", error=f"{type(exc).__name__}: {str(exc)[:2000]}", updated=datetime.now(UTC).isoformat()))
         raise
     finally:
         progress.close()
         env.close()
         eval_env.close()
-    info = read_run(run_json).data
-    info.update({
-        "status": "complete" if model.num_timesteps >= total_steps else "stopped",
-        "episodes": curriculum.episode,
-        "num_timesteps": int(model.num_timesteps), "timesteps": cfg.timesteps,
-        "rounds": levels.rounds, "updated": datetime.now(UTC).isoformat(),
-        "kl_coef_final": float(model.kl_coef),  # the adaptive KL penalty's coefficient now
-        "wall_time_s": float(info.get("wall_time_s", 0.0)) + (time.time() - started),
-    })
-    write_run(run_json, info)
+    record = read_run(run_json)
+    write_run(run_json, record.replace(
+        status="complete" if model.num_timesteps >= total_steps else "stopped",
+        episodes=curriculum.episode,
+        num_timesteps=int(model.num_timesteps), timesteps=cfg.timesteps,
+        rounds=levels.rounds, updated=datetime.now(UTC).isoformat(),
+        kl_coef_final=float(model.kl_coef),  # the adaptive KL penalty's coefficient now
+        wall_time_s=record.wall_time_s + (time.time() - started),
+    ))
     return out
 
 

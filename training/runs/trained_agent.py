@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from training.runs import run_files as rf
+from training.runs.run_folder import RunFolder
 from training.env.normalization import ObservationNormalizer
 from training.learning.policy import MCDropoutPolicy
-from weatherfit.plumbing.provenance import read_run
 
 #: Largest ``policy.pth`` accepted (the paper's network is ~ 1 MB).
 MAX_POLICY_BYTES = 64 * 1024 * 1024
@@ -100,14 +100,14 @@ def model_source(run_dir: str | Path) -> str:
     from training.runs.checkpoint import latest_checkpoint
 
     run_dir = Path(run_dir)
-    info = rf.read_json(run_dir / rf.RUN_JSON)
-    name = info.get("model_file", rf.MODEL_ZIP)
+    record = RunFolder(run_dir).record()
+    name = record.model_file
     if (run_dir / name).exists():
         return str(name)
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None or not (ckpt / "policy.pt").is_file():
         raise FileNotFoundError(f"{run_dir / name} is missing and the run has no checkpoint: the run's "
-                                f"status is {info.get('status')!r}; resume it (--resume) to get a model")
+                                f"status is {record.status!r}; resume it (--resume) to get a model")
     steps = rf.read_json(ckpt / "state.json").get("num_timesteps")
     return f"checkpoint {ckpt.relative_to(run_dir)} at {steps} timesteps"
 
@@ -171,23 +171,24 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
     came from: ``model.zip``, or for a run stopped before writing it, its latest checkpoint;
     see :func:`model_source`).
     """
-    run_dir = Path(run_dir)
-    info = read_run(run_dir).data
+    run = RunFolder(run_dir)
+    run_dir = run.path
+    record = run.record()
     for key in ("policy_kwargs", "normalizer", "observation_space", "action_space", "algo", "seed"):
-        if key not in info:
-            raise ValueError(f"{run_dir / rf.RUN_JSON}: missing {key!r}; not a training run file")
-    zip_path = run_dir / info.get("model_file", rf.MODEL_ZIP)
+        if key not in record.data:
+            raise ValueError(f"{run.run_json}: missing {key!r}; not a training run file")
+    zip_path = run.model_path(record)
     if zip_path.resolve().parent != run_dir.resolve():
-        raise ValueError(f"{run_dir / rf.RUN_JSON}: model_file must be a file in the run folder")
+        raise ValueError(f"{run.run_json}: model_file must be a file in the run folder")
     source = model_source(run_dir)  # a stopped run without model.zip: its latest checkpoint
-    normalizer = ObservationNormalizer.from_dict(info["normalizer"])
-    n = int(info["observation_space"]["shape"][0])
+    normalizer = ObservationNormalizer.from_dict(record.normalizer)
+    n = int(record.observation_space["shape"][0])
     obs_space = gym.spaces.Box(0.0, 1.0, (n,), np.float32)
-    act_space = gym.spaces.Box(np.asarray(info["action_space"]["low"], np.float32),
-                               np.asarray(info["action_space"]["high"], np.float32), dtype=np.float32)
-    kwargs: dict[str, Any] = dict(info["policy_kwargs"])
+    act_space = gym.spaces.Box(np.asarray(record.action_space["low"], np.float32),
+                               np.asarray(record.action_space["high"], np.float32), dtype=np.float32)
+    kwargs: dict[str, Any] = dict(record.policy_kwargs)
     kwargs["hidden_sizes"] = check_hidden_sizes(kwargs.get("hidden_sizes"), n, act_space.shape[0],
-                                            run_dir / rf.RUN_JSON)
+                                            run.run_json)
     policy = MCDropoutPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
     if not zip_path.exists():  # model_source has checked that the run has a checkpoint
         from training.runs.checkpoint import latest_checkpoint
@@ -199,7 +200,7 @@ def load_agent(run_dir: str | Path) -> TrainedAgent:
         policy.load_state_dict(state, strict=True)
     except RuntimeError as exc:
         raise ValueError(f"{zip_path}: weights do not fit the network in run.json ({exc})") from exc
-    agent = TrainedAgent(policy, normalizer, info.get("name", run_dir.name), info["algo"], int(info["seed"]),
-                         run_dir)
+    agent = TrainedAgent(policy, normalizer, record.data.get("name", run_dir.name), record.algo,
+                         int(record.seed), run_dir)
     agent.source = source
     return agent
