@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo evaluate-zoo milestone install browser lint test test-slow docs dataset evaluate benchmark report clean
+.PHONY: zoo zoo-v3 evaluate-zoo milestone milestone-full install browser lint test test-slow docs dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -129,6 +129,49 @@ milestone:
 	$(MILESTONE_EVAL) --agents rbc random $(NEXT_STEP_ON_FAILED)
 	$(PY) -m reports build $(MILESTONE_RESULTS) --out $(MILESTONE_REPORT) $(REPORT_ARGS)
 	$(PY) -m evaluation summary $(MILESTONE_RESULTS) --check
+
+# Reproduction v3 (issue 30, docs/reproduction.md): the five curricula x seeds 0 1 2 on the
+# paper's building at the paper's budget, V3_TIMESTEPS = 3,153,600 steps per run (120 updates),
+# into runs/zoo-v3; and the anchoring ablation, ActiveRL and ActivePLR with the original's
+# `--anchor first-observation`, 3 seeds x 1,051,200 steps, into runs/zoo-v3-firstobs (a folder
+# of its own, so `training status runs/zoo-v3 --require-timesteps 3153600` gates the main runs).
+# Resumable: rerun to continue. Trained in stages (V3_TIMESTEPS=1051200, then 2102400, then
+# 3153600) so that each milestone's models are the runs' final ones when it is evaluated.
+V3_OUT ?= runs/zoo-v3
+V3_ABLATION_OUT ?= runs/zoo-v3-firstobs
+V3_TIMESTEPS ?= 3153600
+V3_ABLATION_TIMESTEPS ?= 1051200
+zoo-v3:
+	$(PY) -m training sweep --algos vanilla dr rplr activerl activeplr --seeds 0 1 2 \
+		--timesteps $(V3_TIMESTEPS) --out $(V3_OUT) -- $(ZOO_TRAIN_ARGS)
+	$(PY) -m training sweep --algos activerl activeplr --seeds 0 1 2 --anchor first-observation \
+		--timesteps $(V3_ABLATION_TIMESTEPS) --out $(V3_ABLATION_OUT) -- $(ZOO_TRAIN_ARGS)
+
+# A full milestone of v3 (issue 30): once every run under ZOO_OUT has MILESTONE thousand steps,
+# the runs' models and both baselines on phi0 + the 5 extremes at 1 h and at 15 min (the
+# original's last-sub-step convention), eval seeds 0 1 2, deterministic, then the runs with
+# the original's stochastic actions; the untrained policies on phi0 at 1 h in both action modes
+# (the learning proof); into results/<zoo>-<MILESTONE>k and reports/out/<zoo>-<MILESTONE>k.
+#   make milestone-full ZOO_OUT=runs/zoo-v3 MILESTONE=1000 MILESTONE_EXTRA=runs/zoo-v3-firstobs/*
+# MILESTONE_EXTRA: more agents for the same episodes (the ablation's runs at 1 M).
+MILESTONE_EXTRA ?=
+MILESTONE_NAME = $(notdir $(patsubst %/,%,$(ZOO_OUT)))-$(MILESTONE)k
+FULL_RESULTS ?= results/$(MILESTONE_NAME)
+FULL_REPORT ?= reports/out/$(MILESTONE_NAME)
+FULL_AGENTS = $(ZOO_RUNS) $(patsubst %/run.json,%,$(wildcard $(addsuffix /run.json,$(MILESTONE_EXTRA))))
+FULL_INITIAL = $(patsubst %/run.json,%,$(wildcard $(addsuffix /initial/run.json,$(FULL_AGENTS))))
+FULL_EVAL = $(PY) -m evaluation run --out $(FULL_RESULTS) $(HANDCRAFTED) $(EVAL_ARGS)
+milestone-full:
+	@test -n "$(ZOO_RUNS)" || { echo "make milestone-full: no run folders (*/run.json) under ZOO_OUT=$(ZOO_OUT)" >&2; exit 2; }
+	$(PY) -m training status $(ZOO_OUT) --require-timesteps $(MILESTONE)000
+	$(FULL_EVAL) --agents $(FULL_AGENTS) rbc random --fidelity 1h $(NEXT_STEP_ON_FAILED)
+	$(FULL_EVAL) --agents $(FULL_AGENTS) rbc random --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
+	$(FULL_EVAL) --agents $(FULL_AGENTS) --fidelity 1h --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(FULL_EVAL) --agents $(FULL_AGENTS) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(PY) -m evaluation run --out $(FULL_RESULTS) --agents $(FULL_INITIAL) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(EVAL_ARGS) $(NEXT_STEP_ON_FAILED)
+	$(PY) -m evaluation run --out $(FULL_RESULTS) --agents $(FULL_INITIAL) --scenarios phi0 --fidelity 1h --seeds 0 1 2 --actions stochastic $(EVAL_ARGS) $(NEXT_STEP_ON_FAILED)
+	$(PY) -m reports build $(FULL_RESULTS) --out $(FULL_REPORT) $(REPORT_ARGS)
+	$(PY) -m evaluation summary $(FULL_RESULTS) --check
 
 benchmark:
 	$(PY) benchmarks/bench_dataset.py
