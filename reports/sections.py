@@ -151,14 +151,14 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
     csv = w.table("training_curves", df)
     per_run = tables.training_curves_per_run(ctx.runs, ctx.agent_algo, hand)
     csv_runs = w.table("training_curves_per_run", per_run)
+    milestones = tables.milestones_for(df["timesteps"].max())
     png = w.figure("training_curves",
                    figures.training_curves(df, titles.training_curves(df), common,
-                                           tables.MILESTONES, per_run))
-    reached = [m for m in tables.MILESTONES if len(df) and df["timesteps"].max() >= m]
+                                           milestones, per_run))
+    reached = [m for m in milestones if len(df) and df["timesteps"].max() >= m]
     last = int(df["timesteps"].max()) if len(df) else 0
     marks = (f"Dotted lines mark the milestones reached ({', '.join(f'{m:,}' for m in reached)} "
-             "steps)." if reached else "No milestone (" + ", ".join(f"{m:,}" for m in
-                                                                     tables.MILESTONES)
+             "steps)." if reached else "No milestone (" + ", ".join(f"{m:,}" for m in milestones)
              + " steps) is reached yet.")
     blocks.append(Figure(png, "Reward against training timesteps per agent",
                          "Mean reward per hour during training (each run's eval_curve.csv, "
@@ -168,7 +168,7 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
                          "onto one grid); thin lines: each seed's own curve, to its last evaluation"
                          f". A: on φ0; B: averaged over {', '.join(scenario_label(s) for s in common)}. "
                          + marks, [csv, csv_runs]))
-    ms = tables.milestone_rewards(df)
+    ms = tables.milestone_rewards(df, milestones)
     csv_m = w.table("training_milestones", ms)
     shown = ms.copy()
     shown["milestone"] = shown["milestone"].map(lambda m: f"{m:,}")

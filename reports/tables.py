@@ -252,17 +252,38 @@ def violation_days(ok: pd.DataFrame, metric: str = "comfort_violation_days") -> 
 
 #: Training budgets at which the report is rebuilt (issue: 250 k, 500 k and 1 M steps).
 MILESTONES: tuple[int, ...] = (250_000, 500_000, 1_000_000)
+#: The milestones of a zoo trained past 1 M steps: the paper's 3 M budget in thirds (issue 30).
+PAPER_BUDGET_MILESTONES: tuple[int, ...] = (1_000_000, 2_000_000, 3_000_000)
+#: The 1 M zoo's budget, rounded up to whole updates (40 of 26,280 steps).
+ONE_MILLION_BUDGET = 1_051_200
 
 
-def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] = MILESTONES) -> pd.DataFrame:
+def milestones_for(max_timesteps: float) -> tuple[int, ...]:
+    """The milestones a report marks, given how far its training curves go.
+
+    Parameters
+    ----------
+    max_timesteps : float
+        The last training step of any curve.
+
+    Returns
+    -------
+    tuple of int
+        :data:`MILESTONES` for curves up to the 1 M budget (:data:`ONE_MILLION_BUDGET`),
+        :data:`PAPER_BUDGET_MILESTONES` beyond it.
+    """
+    return MILESTONES if not max_timesteps > ONE_MILLION_BUDGET else PAPER_BUDGET_MILESTONES
+
+
+def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] | None = None) -> pd.DataFrame:
     """The training curves' reward at each milestone an algorithm's seeds all reached.
 
     Parameters
     ----------
     curves : DataFrame
         :func:`training_curves`'s table (panel, algo, timesteps, mean, sem, n_seeds).
-    milestones : tuple of int
-        Timesteps.
+    milestones : tuple of int, optional
+        Timesteps (default: :func:`milestones_for` the curves' last step).
 
     Returns
     -------
@@ -271,6 +292,8 @@ def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] = MILEST
         ``timesteps`` (the last evaluation at or before the milestone), ``mean``, ``sem``,
         ``n_seeds``; not-reached milestones have NaN values.
     """
+    if milestones is None:
+        milestones = milestones_for(curves["timesteps"].max() if len(curves) else 0)
     rows = []
     for (panel, algo), g in curves.groupby(["panel", "algo"], sort=False):
         g = g.sort_values("timesteps")
