@@ -23,9 +23,10 @@ import pyarrow.parquet as pq
 
 from evaluation.schema import LATER_KEY_DEFAULTS, PAIR_COLUMNS, SCHEMA, table_to_frame
 from evaluation.store import ResultStore
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY
 
 AGENT_COLUMNS = ("agent", "algo", "train_seed")
-FIDELITY_LOW, FIDELITY_HIGH = "1h", "15min"
+FIDELITY_LOW, FIDELITY_HIGH = TRAINING_FIDELITY, SIM2REAL_FIDELITY
 
 
 def load_results(path: str | os.PathLike) -> pd.DataFrame:

@@ -21,6 +21,8 @@ from typing import Any
 
 import pandas as pd
 
+from weatherfit.fidelities import TRAINING_FIDELITY
+
 
 @contextlib.contextmanager
 def _workers_keep_their_main() -> Iterator[None]:
@@ -62,7 +64,7 @@ def evaluate(
     *,
     out: str | Path,
     scenarios: Sequence[str] = ("phi0",),
-    fidelity: Sequence[str] = ("1h",),
+    fidelity: Sequence[str] = (TRAINING_FIDELITY,),
     seeds: Sequence[int] = (0,),
     episode_days: int | None = None,
     start_day: int | None = None,
@@ -91,7 +93,8 @@ def evaluate(
         Results folder, e.g. ``results/mine``.
     scenarios : sequence of str
         Scenario sets (``phi0``, ``extreme``, ``us120``) and/or scenario names.
-    fidelity : sequence of {"1h", "15min"}
+    fidelity : sequence of str
+        Names of :data:`weatherfit.fidelities.FIDELITIES` (default: the training fidelity, 1 h).
     seeds : sequence of int
         Evaluation (reset) seeds: the OU noise realisations, common to all agents.
     episode_days : int, optional
@@ -127,6 +130,8 @@ def evaluate(
         A bad agent, scenario or setting (one line naming it), before any episode runs.
     RuntimeError
         Called from a worker process that is still starting.
+    weatherfit.plumbing.locks.FolderBusy
+        Another evaluation writes to ``out`` (a ``RuntimeError``); nothing was done.
     """
     from evaluation.agents import resolve_agents
     from evaluation.cli import default_building, select_scenarios

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
+from evaluation.schema import ACTION_MODES, REWARD_AGGREGATIONS
+from weatherfit.fidelities import FIDELITIES
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from weatherfit.plumbing.cli_args import (OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse,
                                           seed_int)

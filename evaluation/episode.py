@@ -16,10 +16,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from evaluation.agents import AgentSpec, bind_env, build_policy
-from evaluation.schema import ACTION_MODES, FIDELITIES, REWARD_AGGREGATIONS
+from evaluation.schema import ACTION_MODES, REWARD_AGGREGATIONS
 from evaluation.store import episode_key
 from training.env.building import DEFAULT_BUILDING
 from training.runs.rollout import rollout
+from weatherfit.fidelities import FIDELITIES
 from weatherfit.scenarios import WEATHER_MODES
 
 ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to errors/
@@ -28,7 +29,8 @@ ERROR_CHARS = 2000  # error text kept in the row; the full traceback goes to err
 #: at 15 min, at most 0.43 s/day; the estimate takes a few times that, for a loaded
 #: machine or a larger building.
 EPISODE_STARTUP_S = 30.0
-EPISODE_S_PER_DAY = {"1h": 0.25, "15min": 1.0}
+#: Seconds per simulated day and EnergyPlus step per hour (0.25 s/day at 1 h, 1.0 at 15 min).
+EPISODE_S_PER_DAY_AND_STEP = 0.25
 #: The default wall-clock limit is this many times the estimate.
 TIMEOUT_FACTOR = 10.0
 
@@ -81,7 +83,7 @@ class EpisodeTask(EpisodeSettings):
     agent : AgentSpec
     scenario : weatherfit.scenarios.Scenario
         Carries the (5, 3) OU config, the EPW to perturb, set name and station info.
-    fidelity : {"1h", "15min"}
+    fidelity : a name of :data:`weatherfit.fidelities.FIDELITIES`
     eval_seed : int
         Reset seed: the OU noise realisation (common to all agents).
     """
@@ -164,7 +166,7 @@ def default_timeout(task: EpisodeTask) -> float:
     e.g. 1,212 s for a full year at 1 h, 3,950 s at 15 min, 440 s for 14 days at 15 min.
     """
     days = task.episode_days or 365
-    return TIMEOUT_FACTOR * (EPISODE_STARTUP_S + days * EPISODE_S_PER_DAY[task.fidelity])
+    return TIMEOUT_FACTOR * (EPISODE_STARTUP_S + days * EPISODE_S_PER_DAY_AND_STEP * FIDELITIES[task.fidelity])
 
 
 def failed_result(task: EpisodeTask, exc: BaseException, wall_time_s: float = float("nan")) -> EpisodeResult:

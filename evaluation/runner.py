@@ -19,16 +19,14 @@ from typing import Any
 import pandas as pd
 
 from evaluation.agents import AgentSpec
-from evaluation.schema import FIDELITIES
 from evaluation.episode import (DEFAULT_SETTINGS, EpisodeResult, EpisodeSettings, EpisodeTask,
                                 default_timeout, failed_result, run_episode)
 from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
+from weatherfit.fidelities import FIDELITIES, slowest_first
 
 LOCK_NAME = ".lock"
-#: Slowest first: 15 min episodes take about 4x the 1 h ones, so they start first.
-FIDELITY_ORDER = {"15min": 0, "1h": 1}
 
 
 def plan_tasks(
@@ -44,7 +42,7 @@ def plan_tasks(
     ----------
     agents : AgentSpec list
     scenarios : weatherfit.scenarios.Scenario list (unique names)
-    fidelities : subset of ``("1h", "15min")``
+    fidelities : names of :data:`weatherfit.fidelities.FIDELITIES`
     seeds : evaluation seeds
     settings : EpisodeSettings
         How every episode is played (:class:`evaluation.episode.EpisodeSettings`).
@@ -52,12 +50,11 @@ def plan_tasks(
     Returns
     -------
     list of EpisodeTask
-        15 min episodes first; within a fidelity the agents of one (scenario, seed) are
+        The slowest fidelity first (15 min episodes take about 4x the 1 h ones, so they
+        start first); within a fidelity the agents of one (scenario, seed) are
         adjacent so that partial results are already paired.
     """
-    for f in fidelities:
-        if f not in FIDELITIES:
-            raise ValueError(f"unknown fidelity {f!r}; choose from {list(FIDELITIES)}")
+    order = slowest_first(fidelities)  # one line naming an unknown fidelity
     from training.env.building import building_key
 
     building = building_key(settings.building)  # a key or a config path; one line if neither
@@ -71,7 +68,7 @@ def plan_tasks(
         raise ValueError(f"scenario names must be unique, repeated: {dupes}")
     tasks = [
         EpisodeTask(agent=a, scenario=s, fidelity=f, eval_seed=int(seed), **asdict(settings))
-        for f in sorted(dict.fromkeys(fidelities), key=FIDELITY_ORDER.__getitem__)
+        for f in order
         for s in scenarios
         for seed in dict.fromkeys(seeds)
         for a in agents
@@ -135,7 +132,7 @@ def run_evaluation(
     out: str | Path,
     agents: Sequence[AgentSpec],
     scenarios: Sequence[Any],
-    fidelities: Sequence[str] = ("1h", "15min"),
+    fidelities: Sequence[str] = tuple(FIDELITIES),
     seeds: Sequence[int] = (0,),
     *,
     settings: EpisodeSettings = DEFAULT_SETTINGS,

@@ -10,6 +10,8 @@ from __future__ import annotations
 import pandas as pd
 import pyarrow as pa
 
+from weatherfit.fidelities import FIDELITIES
+
 #: Columns that identify an episode (its key). Everything else is a measurement
 #: or a description. ``episode_days``/``start_day`` are the *requested* settings
 #: (null = full year / start drawn from the reset seed).
@@ -162,9 +164,7 @@ def rows_to_table(rows: list[dict], schema: pa.Schema = SCHEMA) -> pa.Table:
 
 # -- the vocabulary of the table and the checks a reader makes -----------------------------
 
-#: ``fidelity`` values: name -> EnergyPlus timesteps per hour (the paper: 1 h training,
-#: 15 min "Sim2Real").
-FIDELITIES: dict[str, int] = {"1h": 1, "15min": 4}
+# ``fidelity`` values: weatherfit.fidelities.FIDELITIES (name -> EnergyPlus steps per hour).
 #: ``status`` values.
 STATUSES: tuple[str, ...] = ("ok", "failed")
 #: ``reward_aggregation`` values: how the 4 sub-step rewards of an hour combine at 15 min.

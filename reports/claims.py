@@ -32,6 +32,7 @@ import pandas as pd
 
 from reports import original_claims, scopes, stats
 from reports.style import algo_label
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY
 
 HOLDS = "holds"
 DIRECTION_ONLY = "holds in direction only"
@@ -166,9 +167,9 @@ def verdict(paper_value: float, est: stats.Estimate | None, unit: str = "%",
                            "the claimed size is seen.")
 
 
-def _scope_rows(ok: pd.DataFrame, scope: str, fidelity: str | None = "1h") -> pd.DataFrame:
+def _scope_rows(ok: pd.DataFrame, scope: str, fidelity: str | None = TRAINING_FIDELITY) -> pd.DataFrame:
     if scope == "phi0":
-        return scopes.phi0(ok, fidelity or "1h")
+        return scopes.phi0(ok, fidelity or TRAINING_FIDELITY)
     if scope == "handcrafted":
         return scopes.handcrafted(ok, fidelity)
     return scopes.us120(ok)
@@ -182,8 +183,8 @@ def _missing(ok: pd.DataFrame, claim: Claim, rows: pd.DataFrame) -> str | None:
         return f"No episodes of {', '.join(absent)} in this results table."
     if rows.empty:
         return f"No finished episodes in scope {claim.scope!r}."
-    if claim.kind in ("drop", "drop_gap") and not {"1h", "15min"} <= set(rows["fidelity"]):
-        return "Needs both the 1h and the 15min fidelity; this run has only " + \
+    if claim.kind in ("drop", "drop_gap") and not {TRAINING_FIDELITY, SIM2REAL_FIDELITY} <= set(rows["fidelity"]):
+        return f"Needs both the {TRAINING_FIDELITY} and the {SIM2REAL_FIDELITY} fidelity; this run has only " + \
             ", ".join(sorted(set(rows["fidelity"]))) + "."
     for x in need:
         if not stats.has(rows, x):
@@ -292,7 +293,7 @@ def _measured_text(c: Claim, est: stats.Estimate) -> str:
 
 def _one(ok: pd.DataFrame, c: Claim, measure: str) -> dict:
     """One claim measured one way on one set of episodes: value, interval, text, verdict."""
-    fid = None if c.kind in ("drop", "drop_gap") else "1h"
+    fid = None if c.kind in ("drop", "drop_gap") else TRAINING_FIDELITY
     rows = _scope_rows(ok, c.scope, fid)
     out = {"value": np.nan, "sem": np.nan, "ci_low": np.nan, "ci_high": np.nan, "n_units": 0,
            "unit_kind": "", "n_pairs": 0, "method": "", "measured": "n/a"}

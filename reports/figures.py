@@ -21,10 +21,9 @@ from reports.style import (  # noqa: E402
     FIGURE_DPI, REWARD_LABEL, SCENARIO_MARKERS, algo_colour, algo_label, algo_order,
     scenario_label, scenario_order)
 from reports.tables import MEAN_OF_SIX  # noqa: E402
-from weatherfit.plumbing.atomic import atomic_path
+from weatherfit.fidelities import FIDELITIES, SIM2REAL_FIDELITY, TRAINING_FIDELITY, get_fidelity  # noqa: E402
+from weatherfit.plumbing.atomic import atomic_path  # noqa: E402
 
-FIDELITY_LABELS = {"1h": "1 h simulation (training fidelity)",
-                   "15min": "15 min simulation (Sim2Real proxy)"}
 
 
 def gid(figure: str, **keys) -> str:
@@ -140,14 +139,14 @@ def _dedupe_legend(ax, **kw) -> None:
 
 def per_scenario_rewards(df: pd.DataFrame, title: str) -> plt.Figure:
     """Grouped bars: mean reward per agent on phi0 and each extreme, one panel per fidelity."""
-    fids = [f for f in ("1h", "15min") if f in set(df["fidelity"])]
+    fids = [f for f in FIDELITIES if f in set(df["fidelity"])]
     fig, axes = plt.subplots(len(fids), 1, figsize=(12, 4.2 * len(fids)), squeeze=False)
     algos = algo_order(df["algo"].unique())
     groups = scenario_order(df["scenario"].unique())
     for ax, fid in zip(axes[:, 0], fids, strict=False):
         _grouped_bars(ax, df[df["fidelity"] == fid], groups, algos, "per_scenario_rewards",
                       {"fidelity": fid}, algos)
-        ax.set_title(FIDELITY_LABELS[fid], fontsize=10, loc="left")
+        ax.set_title(get_fidelity(fid).label, fontsize=10, loc="left")
         ax.set_ylabel(REWARD_LABEL)
     _dedupe_legend(axes[0, 0], fontsize=8, ncol=min(len(algos), 8), loc="lower center",
                    bbox_to_anchor=(0.5, 1.07), title="Agent; error bar = ± SEM",
@@ -186,7 +185,7 @@ def sim2real(df: pd.DataFrame, title: str) -> plt.Figure:
         a.annotate(f"{r['drop_mean']:.1f} %", (i, r["drop_mean"] + (reach if up else -reach)),
                    xytext=(0, 3 if up else -3), textcoords="offset points", ha="center",
                    va="bottom" if up else "top", fontsize=8)
-        for k, (fid, hatch) in enumerate((("1h", None), ("15min", "//"))):
+        for k, (fid, hatch) in enumerate(((TRAINING_FIDELITY, None), (SIM2REAL_FIDELITY, "//"))):
             m, e = r[f"reward_{fid}_mean"], r[f"reward_{fid}_sem"]
             xi = i - 0.2 + 0.4 * k
             b.bar(xi, m, 0.38, color=c, hatch=hatch, edgecolor="white" if hatch else c,

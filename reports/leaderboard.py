@@ -16,6 +16,7 @@ import pandas as pd
 from reports.document import Heading, Paragraph, Table
 from reports.stats import CONFIDENCE, clearly_different
 from reports.style import algo_label, algo_order
+from weatherfit.fidelities import display_rank
 from weatherfit.scenarios import SCENARIO_SETS
 
 #: The ranked metric: the mean hourly reward of an episode (higher is better).
@@ -64,7 +65,8 @@ def _entry(rows: pd.DataFrame) -> dict:
 
 def _group_order(groups: list[tuple]) -> list[tuple]:
     sets = {s: k for k, s in enumerate(SCENARIO_SETS)}
-    return sorted(groups, key=lambda g: (sets.get(g[0], len(sets)), str(g[0]), g[1] != "1h", str(g[1]), str(g[2])))
+    return sorted(groups, key=lambda g: (sets.get(g[0], len(sets)), str(g[0]), display_rank(g[1]), str(g[1]),
+                                         str(g[2])))
 
 
 def leaderboard_table(ok: pd.DataFrame) -> pd.DataFrame:

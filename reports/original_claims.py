@@ -21,6 +21,7 @@ import pandas as pd
 
 from reports import scopes, stats
 from reports.style import UNTRAINED, algo_label
+from weatherfit.fidelities import TRAINING_FIDELITY
 
 #: Which of the original's results files each scope is computed from. Handcrafted: the
 #: complete design (all seven agents, 5 runs × 3 repeats, the same runs at 1 h and 15 min).
@@ -93,9 +94,9 @@ def _files_for(claim) -> list[str]:
 
 def _scope(rows: pd.DataFrame, claim) -> pd.DataFrame:
     if claim.scope == "phi0":
-        return rows[(rows["scenario"] == "phi0") & (rows["fidelity"] == "1h")]
+        return rows[(rows["scenario"] == "phi0") & (rows["fidelity"] == TRAINING_FIDELITY)]
     if claim.scope == "handcrafted" and claim.kind not in ("drop", "drop_gap"):
-        return rows[rows["fidelity"] == "1h"]
+        return rows[rows["fidelity"] == TRAINING_FIDELITY]
     return rows
 
 

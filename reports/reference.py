@@ -37,6 +37,7 @@ import pandas as pd
 
 from reports import legacy_pickle
 from reports.style import SCENARIO_ORDER
+from weatherfit.fidelities import ALL as ALL_FIDELITIES
 from weatherfit.plumbing import atomic
 from weatherfit.plumbing.provenance import REPO_ROOT, package_versions, sha256_bytes
 
@@ -60,8 +61,8 @@ AGENT_MAP: dict[str, str] = {
     "activerl": "activerl", "activeplr": "activeplr", "rbc": "rbc", "random": "random",
     "robust_grounded_plr": "grounded_rplr",
 }
-#: Steps per simulated hour in a file name → the project's fidelity.
-FIDELITY_OF_STEPS: dict[int, str] = {1: "1h", 2: "30min", 4: "15min"}
+#: Steps per simulated hour in a file name → the project's fidelity, or the 30 min the original also ran.
+FIDELITY_OF_STEPS: dict[int, str] = {**{f.steps_per_hour: f.name for f in ALL_FIDELITIES}, 2: "30min"}
 
 CSV_COLUMNS: tuple[str, ...] = (
     "variant", "source_file", "original_tag", "agent", "scenario_set", "environment", "scenario",

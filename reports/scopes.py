@@ -5,26 +5,25 @@ import pandas as pd
 
 from evaluation.schema import ACTION_MODES as SCHEMA_ACTION_MODES
 from evaluation.schema import REWARD_AGGREGATIONS
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY
 
 #: The paper's handcrafted environments are the phi0 and extreme sets (6 environments).
 HANDCRAFTED_SETS: tuple[str, ...] = ("phi0", "extreme")
-#: Fidelity the agents were trained at (claims other than Sim2Real are measured there).
-TRAIN_FIDELITY = "1h"
 
 
-def handcrafted(ok: pd.DataFrame, fidelity: str | None = TRAIN_FIDELITY) -> pd.DataFrame:
+def handcrafted(ok: pd.DataFrame, fidelity: str | None = TRAINING_FIDELITY) -> pd.DataFrame:
     """Episodes on phi0 and the extreme environments (OU weather), at ``fidelity`` (None: both)."""
     rows = ok[ok["scenario_set"].isin(HANDCRAFTED_SETS) & (ok["weather"] == "ou")]
     return rows if fidelity is None else rows[rows["fidelity"] == fidelity]
 
 
-def phi0(ok: pd.DataFrame, fidelity: str = TRAIN_FIDELITY) -> pd.DataFrame:
+def phi0(ok: pd.DataFrame, fidelity: str = TRAINING_FIDELITY) -> pd.DataFrame:
     """Episodes on the base environment phi0 at ``fidelity``."""
     return ok[(ok["scenario_set"] == "phi0") & (ok["fidelity"] == fidelity)
               & (ok["weather"] == "ou")]
 
 
-def us120(ok: pd.DataFrame, weather: str = "ou", fidelity: str = TRAIN_FIDELITY) -> pd.DataFrame:
+def us120(ok: pd.DataFrame, weather: str = "ou", fidelity: str = TRAINING_FIDELITY) -> pd.DataFrame:
     """Episodes on the US configurations with ``weather`` ("ou" as in the paper, or "real")."""
     return ok[(ok["scenario_set"] == "us120") & (ok["fidelity"] == fidelity)
               & (ok["weather"] == weather)]
@@ -81,11 +80,11 @@ def protocol_view(ok: pd.DataFrame, actions: str = ORIGINAL_ACTIONS,
     if "actions" not in df.columns:
         df["actions"] = "deterministic"
     df["actions"] = df["actions"].fillna("deterministic")
-    quarter = df["fidelity"] == "15min"
+    quarter = df["fidelity"] == SIM2REAL_FIDELITY
     have = set(df.loc[quarter, "reward_aggregation"].dropna())
     used_agg = aggregation if aggregation in have or not have else sorted(have)[0]
     df = df[~quarter | (df["reward_aggregation"] == used_agg)].copy()
-    hourly = df["fidelity"] != "15min"
+    hourly = df["fidelity"] != SIM2REAL_FIDELITY
     df.loc[hourly, "reward_aggregation"] = used_agg
     untrained = df["train_seed"].isna()
     used: dict[str, str] = {}

@@ -14,6 +14,7 @@ from reports import claims, figures, scopes, tables, titles
 from reports.document import Figure, Heading, Paragraph, Table
 from reports.inputs import RunInfo
 from reports.style import UNTRAINED, algo_label, algo_order, scenario_label
+from weatherfit.fidelities import TRAINING_FIDELITY
 
 
 @dataclass
@@ -183,7 +184,7 @@ def training(ok: pd.DataFrame, ctx: Context, w) -> list:
 #: training fidelity), so the untrained policy is compared like for like; in each action mode
 #: the untrained policies were evaluated in (``reports.learning.PROOF_ACTION_MODES``: the
 #: policy mean, and sampled actions as the original's untrained agent acted).
-PROOF_SCOPE = {"scenario": "phi0", "fidelity": "1h", "weather": "ou"}
+PROOF_SCOPE = {"scenario": "phi0", "fidelity": TRAINING_FIDELITY, "weather": "ou"}
 
 
 def _proof_scope(df: pd.DataFrame) -> pd.DataFrame:

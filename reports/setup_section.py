@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 
 from reports.document import Bullets, Heading, Paragraph, Table
-from reports.inputs import FIDELITIES, Results, manifest_agents
+from reports.inputs import Results, manifest_agents
 from reports.style import algo_label, algo_order, scenario_order
+from weatherfit.fidelities import FIDELITIES
 
 #: Longest error excerpt shown in the failures table (the CSV keeps the whole message).
 ERROR_EXCERPT_CHARS = 240

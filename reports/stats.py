@@ -21,6 +21,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from evaluation.analysis import relative_improvement, sim2real_drop, summarize
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY
 
 CONFIDENCE: float = 0.95
 N_BOOTSTRAP: int = 2000
@@ -467,7 +468,7 @@ def ratio_of_means_drop(rows: pd.DataFrame, who: str,
         None without episodes at both fidelities.
     """
     mine = _who(rows, who)
-    lo_rows, hi_rows = mine[mine["fidelity"] == "1h"], mine[mine["fidelity"] == "15min"]
+    lo_rows, hi_rows = mine[mine["fidelity"] == TRAINING_FIDELITY], mine[mine["fidelity"] == SIM2REAL_FIDELITY]
     if lo_rows.empty or hi_rows.empty:
         return None
     mx, my = unit_scenario_means(lo_rows, metric), unit_scenario_means(hi_rows, metric)

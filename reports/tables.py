@@ -7,6 +7,7 @@ import pandas as pd
 from reports import scopes, stats
 from reports.inputs import RunInfo
 from reports.style import SCENARIO_ORDER, algo_order, scenario_order
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY, display_rank
 
 #: Label of the "mean over the environments" group in per-scenario figures.
 MEAN_OF_SIX = "mean of 6"
@@ -125,8 +126,7 @@ def per_scenario_rewards(ok: pd.DataFrame) -> pd.DataFrame:
     """
     rows = scopes.handcrafted(ok, None)
     df = _ordered(stats.group_summary(rows, "reward_mean", ["algo", "scenario", "fidelity"]))
-    return df.sort_values("fidelity", key=lambda s: s.map({"1h": 0, "15min": 1}),
-                          kind="stable").reset_index(drop=True)
+    return df.sort_values("fidelity", key=lambda s: s.map(display_rank), kind="stable").reset_index(drop=True)
 
 
 def sim2real(ok: pd.DataFrame) -> pd.DataFrame:
@@ -148,8 +148,8 @@ def sim2real(ok: pd.DataFrame) -> pd.DataFrame:
             continue
         rec = {"algo": algo, "drop_mean": est.value, "drop_sem": est.sem,
                "n_train_seeds": est.n_units, "n_pairs": est.n_pairs}
-        for fid, col in (("1h", "value_1h"), ("15min", "value_15min")):
-            e = stats.mean_estimate(d, col)
+        for fid in (TRAINING_FIDELITY, SIM2REAL_FIDELITY):
+            e = stats.mean_estimate(d, f"value_{fid}")
             rec[f"reward_{fid}_mean"], rec[f"reward_{fid}_sem"] = e.value, e.sem
         out.append(rec)
     return pd.DataFrame(out, columns=[
@@ -214,7 +214,7 @@ def energy_comfort(ok: pd.DataFrame) -> pd.DataFrame:
         ``algo``, ``scenario_set``, ``scenario``, ``energy_kwh_mean``/``_sem``,
         ``violation_days_mean``/``_sem``, ``n_train_seeds``.
     """
-    rows = ok[(ok["fidelity"] == scopes.TRAIN_FIDELITY) & (ok["weather"] == "ou")]
+    rows = ok[(ok["fidelity"] == TRAINING_FIDELITY) & (ok["weather"] == "ou")]
     keys = ["algo", "scenario_set", "scenario"]
     e = stats.group_summary(rows, "energy_kwh", keys)
     d = stats.group_summary(rows, "comfort_violation_days", keys)

@@ -10,6 +10,7 @@ import pandas as pd
 from reports import stats
 from reports.style import UNTRAINED, algo_label, scenario_label
 from reports.tables import MEAN_OF_SIX
+from weatherfit.fidelities import TRAINING_FIDELITY
 
 
 def _leader(df: pd.DataFrame, key: str, higher: bool) -> tuple[str | None, bool]:
@@ -44,7 +45,8 @@ def training_curves(df: pd.DataFrame) -> str:
 
 def per_scenario(df: pd.DataFrame, reference: str) -> str:
     """Title for the per-environment bars (which agent is clearly best where, at 1 h)."""
-    d = df[df["fidelity"] == "1h"] if (df["fidelity"] == "1h").any() else df
+    hourly = df["fidelity"] == TRAINING_FIDELITY
+    d = df[hourly] if hourly.any() else df
     scen = list(dict.fromkeys(d["scenario"]))
     wins: dict[str, list[str]] = {}
     for s in scen:

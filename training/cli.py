@@ -19,6 +19,7 @@ import pandas as pd
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from training.env.weather import CLIPPINGS
+from weatherfit.fidelities import FIDELITIES
 from weatherfit.plumbing.cli_args import OneLineParser, day_of_year, refuse, seed_int
 
 
@@ -114,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="us120 only: OU noise on the base weather (ou) or the station's own EPW (real)")
     sim.add_argument("--days", type=day_of_year, default=7, help="episode length in days (default 7)")
     sim.add_argument("--start-day", type=day_of_year, default=1, help="day of year of the start (default 1)")
-    sim.add_argument("--timesteps-per-hour", type=int, choices=(1, 4), default=1)
+    sim.add_argument("--timesteps-per-hour", type=int, choices=tuple(FIDELITIES.values()), default=1)
     sim.add_argument("--building", type=building_type, default=DEFAULT_BUILDING, metavar="KEY|CONFIG.json",
                      help=f"building: one of {', '.join(sorted(BUILDINGS))} (default {DEFAULT_BUILDING}, the "
                           "paper's) or an own building's config file (docs/howto-building.md)")

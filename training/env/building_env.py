@@ -102,6 +102,7 @@ from training.env.simulation import Actuator, EnergyPlusError, Sensor, Simulatio
 from training.env.weather import (CLIPPINGS, EpisodeWeatherWriter, base_at, config_to_level, level_to_config,
                                   perturb)
 from weatherfit.epw import read_epw
+from weatherfit.fidelities import FIDELITIES
 from weatherfit.ou import as_config
 from weatherfit.scenarios import base_config
 from weatherfit.variables import DAYS_PER_YEAR, HOURS_PER_DAY
@@ -264,8 +265,9 @@ class BuildingEnv(gym.Env):
             power_source = self.building.power_source
         if comfort not in COMFORT_SCOPES:
             raise ValueError(f"comfort must be one of {COMFORT_SCOPES}, got {comfort!r}")
-        if timesteps_per_hour not in (1, 4):
-            raise ValueError(f"timesteps_per_hour must be 1 or 4, got {timesteps_per_hour}")
+        if timesteps_per_hour not in FIDELITIES.values():
+            raise ValueError(f"timesteps_per_hour must be {' or '.join(map(str, FIDELITIES.values()))}, "
+                             f"got {timesteps_per_hour}")
         if reward_aggregation not in ("mean", "last"):
             raise ValueError(f"reward_aggregation must be 'mean' or 'last', got {reward_aggregation!r}")
         if power_source not in POWER_SOURCES:
