@@ -21,6 +21,7 @@ import pandas as pd
 
 from evaluation.schema import ACTION_MODES, REWARD_AGGREGATIONS
 from weatherfit.fidelities import FIDELITIES
+from weatherfit.plumbing.locks import FolderBusy
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
 from weatherfit.plumbing.cli_args import (OneLineParser, day_of_year, int_range, positive_float, positive_int, refuse,
                                           seed_int)
@@ -205,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "with --retry-failed", file=sys.stderr)
             return 1
         return 0
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, FolderBusy) as exc:
         return refuse(f"python -m evaluation {args.command}", exc)
     except KeyboardInterrupt:
         print(f"python -m evaluation {args.command}: interrupted; finished episodes are kept, rerun "

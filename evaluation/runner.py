@@ -7,7 +7,6 @@ compacts ``episodes.parquet`` and updates ``manifest.json``.
 """
 from __future__ import annotations
 
-import contextlib
 import sys
 import time
 import uuid
@@ -25,7 +24,9 @@ from evaluation.executors import LocalExecutor, RayExecutor
 from evaluation.manifest import check_compatible, now_iso, read_manifest, write_manifest
 from evaluation.store import ResultStore
 from weatherfit.fidelities import FIDELITIES, slowest_first
+from weatherfit.plumbing.locks import exclusive
 
+#: The results folder's lock file (held with weatherfit.plumbing.locks: one writer per folder).
 LOCK_NAME = ".lock"
 
 
@@ -172,6 +173,12 @@ def run_evaluation(
     Returns
     -------
     RunSummary
+
+    Raises
+    ------
+    weatherfit.plumbing.locks.FolderBusy
+        Another evaluation writes to ``out`` (or its lock file's name holds something not ours:
+        ``LockRefused``); nothing was done.
     """
     from evaluation.manifest import MANIFEST_VERSION
 
@@ -179,27 +186,9 @@ def run_evaluation(
     store = ResultStore(out)
     store.check_owned(MANIFEST_VERSION)  # a folder not ours is neither merged into nor cleaned
     store.root.mkdir(parents=True, exist_ok=True)
-    with _exclusive(store.root / LOCK_NAME):
+    with exclusive(store.root / LOCK_NAME, "another evaluation", advice="wait for it or use another --out"):
         return _run_locked(t0, store, agents, scenarios, fidelities, seeds, settings, retry_failed, executor,
                            quiet, episode_fn, argv, episode_timeout)
-
-
-@contextlib.contextmanager
-def _exclusive(path: Path):
-    """Hold an exclusive lock on ``path`` (released by the kernel even on SIGKILL; never through a symlink)."""
-    from weatherfit.plumbing.locks import FolderBusy, FolderLock, LockRefused
-
-    try:
-        lock = FolderLock(path, "another evaluation")
-    except LockRefused as exc:
-        raise ValueError(str(exc)) from None
-    except FolderBusy:
-        raise ValueError(f"another evaluation is writing to {path.parent} (it holds {path.name}); "
-                         "wait for it or use another --out") from None
-    try:
-        yield
-    finally:
-        lock.release()
 
 
 def _building_record(building: str) -> dict[str, Any]:

@@ -28,6 +28,7 @@ from evaluation.manifest import ManifestMismatch
 from evaluation.episode import EpisodeSettings
 from evaluation.runner import plan_tasks, run_evaluation
 from training.env.building import SINERGYM_213_MODEL
+from weatherfit.plumbing.locks import FolderBusy
 from weatherfit.scenarios import load_scenarios
 
 REPO = Path(__file__).resolve().parents[1]
@@ -151,7 +152,8 @@ def test_concurrent_runs_into_one_folder_are_refused(tmp_path, scen, pool):
     out.mkdir()
     with open(out / ".lock", "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running evaluation would
-        with pytest.raises(ValueError, match="another evaluation is writing"):
+        with pytest.raises(FolderBusy, match=r"^another evaluation is writing to .*res \(it holds \.lock\); "
+                                             "wait for it or use another --out$"):
             run_evaluation(out, [RBC], [scen["phi0"]], ["1h"], [0], settings=DAY, executor=pool, quiet=True,
                            episode_fn=fake_episode)
     assert not (out / "episodes").exists()

@@ -18,6 +18,8 @@ from pathlib import Path
 
 #: Name of the lock file inside a locked folder.
 LOCK_NAME = ".weatherfit.lock"
+#: What a refused process is told to do, unless its command says better.
+DEFAULT_ADVICE = "wait for it to finish, or choose another folder"
 
 
 class FolderBusy(RuntimeError):
@@ -91,9 +93,18 @@ class FolderLock:
     ----------
     path : the lock file.
     what : what the holder does, for the message (e.g. "another training run").
+    advice : what to do instead, the message's end (e.g. "wait for it or use another --out").
+
+    Raises
+    ------
+    FolderBusy
+        Another process holds the lock: ``{what} is writing to FOLDER (it holds NAME); {advice}``.
+    LockRefused
+        The name holds something that is not a lock file of ours.
     """
 
-    def __init__(self, path: str | os.PathLike, what: str = "another process") -> None:
+    def __init__(self, path: str | os.PathLike, what: str = "another process", *,
+                 advice: str = DEFAULT_ADVICE) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = os.fdopen(_open_lock(self.path), "r+")
@@ -102,7 +113,7 @@ class FolderLock:
         except BlockingIOError:
             self._fh.close()
             raise FolderBusy(f"{what} is writing to {self.path.parent} (it holds {self.path.name}); "
-                             "wait for it to finish, or choose another folder") from None
+                             f"{advice}") from None
         self._fh.seek(0)
         self._fh.truncate()
         self._fh.write(f"{os.getpid()}\n")  # who holds it, for a human looking
@@ -126,9 +137,10 @@ class FolderLock:
 
 
 @contextlib.contextmanager
-def exclusive(path: str | os.PathLike, what: str = "another process") -> Iterator[FolderLock]:
+def exclusive(path: str | os.PathLike, what: str = "another process", *,
+              advice: str = DEFAULT_ADVICE) -> Iterator[FolderLock]:
     """``with exclusive(lock_file): ...`` (see :class:`FolderLock`)."""
-    lock = FolderLock(path, what)
+    lock = FolderLock(path, what, advice=advice)
     try:
         yield lock
     finally:
