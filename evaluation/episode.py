@@ -251,7 +251,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     EpisodeResult
         ``row["status"]`` is "ok", or "failed" with ``error``/``err_excerpt``.
     """
-    from evaluation.metrics import episode_metrics, episode_traces
+    from evaluation.metrics import episode_traces
+    from training.env.metrics import episode_metrics
 
     t0 = time.perf_counter()
     try:

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from evaluation.episode import EpisodeResult, EpisodeTask, failed_result
-from evaluation.metrics import episode_metrics, episode_traces
+from evaluation.metrics import episode_traces
+from training.env.metrics import episode_metrics
 
 AGENT_OFFSET = {"rbc": 0.0, "random": -0.5}
 

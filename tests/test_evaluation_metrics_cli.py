@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main, select_scenarios
-from evaluation.metrics import episode_metrics, episode_traces
+from evaluation.metrics import episode_traces
+from training.env.metrics import episode_metrics
 
 
 def info(month, day, hour, power, ppd, occ, e, c):
@@ -37,6 +38,24 @@ def test_episode_metrics_by_hand():
     assert m["comfort_violation_days"] == 2
     assert m["ppd_mean_occupied"] == pytest.approx((25 + 10 + 40 + 50) / 4)
     assert (m["first_month"], m["first_day"]) == (1, 31)
+
+
+def test_the_simulate_command_reports_the_evaluation_metrics():
+    # ``python -m training simulate`` and the results table share one definition of energy
+    # and comfort (training.env.metrics): its days add up to the episode's metrics.
+    import pandas as pd
+
+    from training.cli import daily_summary
+
+    infos = [info(1 + d // 40, 1 + d % 28, d % 24, 500.0 + 37.0 * d, (d * 7) % 45, d % 3, -0.01, -0.1)
+             for d in range(90)]
+    rewards = [-0.11] * len(infos)
+    m = episode_metrics(rewards, infos)
+    table = daily_summary(pd.DataFrame([{**i, "reward": r} for i, r in zip(infos, rewards, strict=True)]))
+    assert table["energy_kwh"].sum() == pytest.approx(m["energy_kwh"], rel=1e-12)
+    assert int(table["violation_hours"].sum()) == sum(i["comfort_violation"] for i in infos) > 0
+    assert int((table["violation_hours"] > 0).sum()) == m["comfort_violation_days"]
+    assert table["reward_sum"].sum() == pytest.approx(m["reward_sum"])
 
 
 def test_episode_metrics_unoccupied_and_errors():

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from training.env.building import BUILDINGS, DEFAULT_BUILDING, building_type
+from training.env.metrics import AGENT_STEP_HOURS, comfort_violation_pct, energy_kwh, ppd_mean_occupied
 from training.env.weather import CLIPPINGS
 from weatherfit.fidelities import FIDELITIES
 from weatherfit.plumbing.cli_args import OneLineParser, day_of_year, refuse, seed_int
@@ -46,16 +47,20 @@ def run_episode(env, controller, seed: int, quiet: bool = False) -> pd.DataFrame
                                                                             strict=True)])
 
 
-def daily_summary(steps: pd.DataFrame, timestep_hours: float = 1.0) -> pd.DataFrame:
-    """Per-day energy (kWh), violation hours, mean PPD while occupied (%), reward sum."""
-    steps = steps.assign(energy_kwh=steps["power_w"] * timestep_hours / 1000.0,
-                         occupied=steps["occupants"] > 0)
-    occupied_ppd = steps["ppd"].where(steps["occupied"])
-    steps = steps.assign(ppd_occupied=occupied_ppd)
-    return steps.groupby(["month", "day"], sort=False).agg(
-        energy_kwh=("energy_kwh", "sum"), violation_hours=("comfort_violation", "sum"),
-        ppd_mean_occupied=("ppd_occupied", "mean"), outdoor_temp_mean=("outdoor_temp", "mean"),
-        reward_sum=("reward", "sum")).reset_index()
+def daily_summary(steps: pd.DataFrame, timestep_hours: float = AGENT_STEP_HOURS) -> pd.DataFrame:
+    """Per-day energy (kWh), violation hours, mean PPD while occupied (%), outdoor temperature, reward sum.
+
+    The metrics are those of :mod:`training.env.metrics`, day by day.
+    """
+    rows = []
+    for (month, day), g in steps.groupby(["month", "day"], sort=False):
+        occupied = g["occupants"].to_numpy() > 0
+        rows.append({"month": month, "day": day, "energy_kwh": energy_kwh(g["power_w"], timestep_hours),
+                     "violation_hours": int(g["comfort_violation"].sum()),
+                     "ppd_mean_occupied": ppd_mean_occupied(g["ppd"], occupied),
+                     "outdoor_temp_mean": float(g["outdoor_temp"].mean()), "reward_sum": float(g["reward"].sum())})
+    return pd.DataFrame(rows, columns=["month", "day", "energy_kwh", "violation_hours", "ppd_mean_occupied",
+                                       "outdoor_temp_mean", "reward_sum"])
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -84,10 +89,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     table = daily_summary(steps)
     with pd.option_context("display.width", 120, "display.max_rows", 400):
         print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
-    occupied = steps["occupants"] > 0
+    occupied = steps["occupants"].to_numpy() > 0
     n_occ = int(occupied.sum())
-    violation_pct = 100.0 * float((steps["comfort_violation"] & occupied).sum()) / n_occ if n_occ else float("nan")
-    print(f"\n{args.controller} on {args.scenario}: {len(steps)} h, energy {table['energy_kwh'].sum():.1f} kWh, "
+    violation_pct = comfort_violation_pct(steps["comfort_violation"], occupied)
+    print(f"\n{args.controller} on {args.scenario}: {len(steps)} h, energy {energy_kwh(steps['power_w']):.1f} kWh, "
           f"{int(table['violation_hours'].sum())} violation hours, comfort violation time {violation_pct:.1f} % "
           f"of {n_occ} occupied h, reward {steps['reward'].sum():.2f} (mean {steps['reward'].mean():.4f}/h), "
           f"wall time {wall:.1f} s")
