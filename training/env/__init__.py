@@ -9,6 +9,7 @@
   compares IDF text;
 * :mod:`~training.env.weather` — the episode's weather: level φ ↔ configuration, OU noise;
 * :mod:`~training.env.reward` — the paper's reward;
+* :mod:`~training.env.metrics` — an episode's energy and comfort metrics from the step infos;
 * :mod:`~training.env.controllers` — the baseline controllers (RBC, random);
 * :mod:`~training.env.normalization` — the agent side's fixed-range observation scaling
   (``utils/wrappers.py``).
