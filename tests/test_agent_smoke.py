@@ -1,7 +1,9 @@
 """Smoke: every curriculum trains on the real EnergyPlus environment (2-day windows),
 saves, loads, and the loaded agent acts exactly like the saved SB3 model."""
+import base64
 import csv
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -57,8 +59,11 @@ def test_algorithm_trains_saves_loads_and_acts_identically(tmp_path, algo, real_
     assert (hp["batch_size"], hp["gae_lambda"], hp["vf_coef"], hp["vf_loss_clip"], hp["kl_coef"],
             hp["kl_target"], hp["update"], hp["max_grad_norm"]) == (48, 1.0, 1.0, 10.0, 0.2, 0.01, "rllib", None)
     assert len(info["weather"]["sha256"]) == 64 and info["packages"]["torch"]
-    # The policy under the path every committed run.json records, though its module moved.
-    assert hp["policy_class"] == "training.policy.MCDropoutPolicy"
+    # The policy at its home, in run.json and in the zip (old zips name training.policy).
+    assert hp["policy_class"] == "training.learning.policy.MCDropoutPolicy"
+    raw = json.loads(zipfile.ZipFile(out / "model.zip").read("data"))
+    pickled = base64.b64decode(raw["policy_class"][":serialized:"])
+    assert b"training.learning.policy" in pickled and b"training.policy" not in pickled
     rows = read_csv(out / "levels.csv")
     # DR's extreme levels can kill EnergyPlus: such rounds are logged and redone
     assert all(r["status"] == "ok" or (algo in ("dr", "rplr") and r["status"] == "failed") for r in rows)

@@ -1,4 +1,4 @@
-"""The seams the architecture promises: old import paths of committed artifacts, the one
+"""The seams the architecture promises: the old import path of committed zips, the one
 run.json reader, the results-table checks, the round callbacks and the Gymnasium ids."""
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import base64
 import importlib
 import json
 import os
+import pickletools
 import random
 import subprocess
 import sys
@@ -23,12 +24,22 @@ MODEL_RUNS = sorted(p.parent for p in REPO.glob("runs/*/*/model.zip"))
 CHECKPOINT_RUNS = sorted(p.parent.parent for p in REPO.glob("runs/zoo/*/checkpoints/latest"))
 
 
+def _pickled_class_path(zip_path: Path) -> str:
+    """``module.Class`` that an SB3 zip's pickled ``policy_class`` names (read, never unpickled)."""
+    raw = json.loads(zipfile.ZipFile(zip_path).read("data"))
+    serialized = base64.b64decode(raw["policy_class"][":serialized:"])
+    strings = [arg for op, arg, _ in pickletools.genops(serialized) if isinstance(arg, str)]
+    # A class pickled by reference: its module and name, pushed before STACK_GLOBAL.
+    ops = [op.name for op, _, _ in pickletools.genops(serialized)]
+    assert "STACK_GLOBAL" in ops, ops
+    return ".".join(strings[-2:])
+
+
 def _zip_policy_module(run: Path) -> str:
     """The module path a run's model.zip names for its policy class (pickled by SB3)."""
-    raw = json.loads(zipfile.ZipFile(run / "model.zip").read("data"))
-    serialized = base64.b64decode(raw["policy_class"][":serialized:"])
-    return "training.learning.policy" if b"training.learning.policy" in serialized else (
-        "training.policy" if b"training.policy" in serialized else serialized.decode("latin-1"))
+    path = _pickled_class_path(run / "model.zip")
+    assert path.endswith(".MCDropoutPolicy"), path
+    return path.rpartition(".")[0]
 
 
 #: Zips saved before the policy moved to training.learning name its former path (the
@@ -80,12 +91,9 @@ def test_a_committed_model_zip_unpickles_through_the_path_it_names(run):
     recorded = json.loads((run / "run.json").read_text())["hyperparameters"]["policy_class"]
     module, _, name = recorded.rpartition(".")
     assert getattr(importlib.import_module(module), name) is MCDropoutPolicy
-    # The evaluation's loader (weights only, no unpickling) and SB3's agree on the action,
-    # through the loader's former path and its home.
-    from training.agent import load_agent as load_agent_old
+    # The evaluation's loader (weights only, no unpickling) and SB3's agree on the action.
     from training.runs.trained_agent import load_agent
 
-    assert load_agent_old is load_agent
     agent = load_agent(run)
     obs = np.random.default_rng(0).uniform(0, 1, model.observation_space.shape).astype(np.float32)
     expected = model.predict(obs, deterministic=True)[0]
@@ -106,16 +114,37 @@ def test_a_fresh_interpreter_unpickles_a_committed_zip_without_importing_trainin
     assert out.stdout.strip() == "training.learning.policy"
 
 
-@pytest.mark.parametrize("old", sorted(__import__("training").MOVED_MODULES))
-def test_every_former_module_path_is_its_home_module(old):
+def test_the_one_former_path_is_the_policy_module_and_no_other_imports():
     import training
+    import training.learning.policy as home
 
-    home = importlib.import_module(training.MOVED_MODULES[old])
-    assert importlib.import_module(old) is home is sys.modules[old]
+    # The one path committed zips pickle, and only it.
+    assert training.MOVED_MODULES == {"training.policy": "training.learning.policy"}
+    assert set(_ZIP_MODULES.values()) == {"training.policy", "training.learning.policy"}
+    assert importlib.import_module("training.policy") is home is sys.modules["training.policy"]
     # The module keeps its own identity: name, spec and file are its home's.
-    assert home.__name__ == home.__spec__.name == training.MOVED_MODULES[old]
-    assert Path(home.__file__).resolve().parent.parent == REPO / "training"
-    assert training.public_module_name(home.__name__) == old
+    assert home.__name__ == home.__spec__.name == "training.learning.policy"
+    assert Path(home.__file__).resolve() == REPO / "training" / "learning" / "policy.py"
+    for gone in ("training.rounds", "training.agent", "training.train", "training.building"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(gone)
+
+
+def test_a_newly_saved_model_pickles_the_policy_at_its_home(tmp_path):
+    from stable_baselines3 import PPO
+
+    from training.learning.curriculum_ppo import CurriculumPPO
+    from training.learning.policy import MCDropoutPolicy
+
+    import training.policy  # noqa: F401 - the alias imported first must not change what is written
+
+    env = gym.make("Pendulum-v1")
+    try:
+        PPO(MCDropoutPolicy, env, n_steps=64, batch_size=64, device="cpu", seed=0).save(tmp_path / "model.zip")
+    finally:
+        env.close()
+    assert _pickled_class_path(tmp_path / "model.zip") == "training.learning.policy.MCDropoutPolicy"
+    assert type(CurriculumPPO.load(tmp_path / "model.zip", device="cpu").policy) is MCDropoutPolicy
 
 
 def test_training_env_re_exports_the_environment_module():

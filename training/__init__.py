@@ -23,11 +23,11 @@ paper's building); its variants (fidelity, episode length, normalised observatio
 building, each extreme scenario) are listed in :mod:`training.env.registration`; keyword
 arguments of ``make`` go to the constructor.
 
-The modules' former flat paths (``training.policy``, ``training.rounds``, ...) still import:
-:data:`MOVED_MODULES` maps each to its home and :class:`_MovedModuleFinder` makes
-``import training.<old>`` return that very module object (not a copy), so the SB3 model zips
-that pickled ``training.policy.MCDropoutPolicy`` load, and ``run.json`` keeps recording the
-policy class under its former path (:func:`public_module_name`).
+One former module path still imports: ``training.policy``, which the committed SB3 model zips
+saved before the split into subpackages pickle (``training.policy.MCDropoutPolicy``).
+:data:`MOVED_MODULES` maps it to its home and :class:`_MovedModuleFinder` makes ``import
+training.policy`` return that very module object (not a copy), so those zips load. New zips and
+``run.json`` name the class at its home, ``training.learning.policy``.
 """
 from __future__ import annotations
 
@@ -39,36 +39,10 @@ from types import ModuleType
 from typing import Any
 
 
-#: Former module path -> its home since the split into subpackages. Committed artifacts name
-#: the first column: SB3 zips pickle ``training.policy.MCDropoutPolicy`` and every run.json
-#: records that path under ``hyperparameters.policy_class``.
-MOVED_MODULES: dict[str, str] = {
-    "training.building": "training.env.building",
-    "training.simulation": "training.env.simulation",
-    "training.weather": "training.env.weather",
-    "training.reward": "training.env.reward",
-    "training.controllers": "training.env.controllers",
-    "training.normalization": "training.env.normalization",
-    "training.policy": "training.learning.policy",
-    "training.rounds": "training.learning.curriculum_ppo",
-    "training.curricula": "training.learning.curricula",
-    "training.plr": "training.learning.plr",
-    "training.ascent": "training.learning.ascent",
-    "training.ascent_probe": "training.learning.ascent_probe",
-    "training.train": "training.runs.train_run",
-    "training.train_command": "training.runs.train_command",
-    "training.sweep": "training.runs.sweep",
-    "training.checkpoint": "training.runs.checkpoint",
-    "training.run_files": "training.runs.run_files",
-    "training.agent": "training.runs.trained_agent",
-    "training.curve": "training.runs.eval_curve",
-    "training.callbacks": "training.runs.callbacks",
-    "training.run_lock": "training.runs.run_lock",
-    "training.rollout": "training.runs.rollout",
-}
-# (``training.env``, formerly the environment's module, is now its package and re-exports
-# that module's names.)
-_FORMER_NAME = {new: old for old, new in MOVED_MODULES.items()}
+#: Former module path -> its home. Only the path committed artifacts name: the SB3 zips saved
+#: before the split into subpackages pickle ``training.policy.MCDropoutPolicy`` (runs/learning,
+#: the zoo's initial policies). No other former path is importable.
+MOVED_MODULES: dict[str, str] = {"training.policy": "training.learning.policy"}
 
 
 class _MovedModuleLoader(importlib.abc.Loader):
@@ -100,22 +74,6 @@ class _MovedModuleFinder(importlib.abc.MetaPathFinder):
         if fullname not in MOVED_MODULES:
             return None
         return importlib.machinery.ModuleSpec(fullname, _MovedModuleLoader(MOVED_MODULES[fullname]))
-
-
-def public_module_name(module: str) -> str:
-    """The path under which artifacts record a module: its former path if it moved.
-
-    Parameters
-    ----------
-    module : str
-        A module's ``__name__``.
-
-    Returns
-    -------
-    str
-        The path of :data:`MOVED_MODULES` that names it, else ``module`` itself.
-    """
-    return _FORMER_NAME.get(module, module)
 
 
 # First in line: a former path means the moved module even where a stale copy of its old

@@ -50,7 +50,6 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from training.runs import run_files as rf
-from training import public_module_name
 from training.env.building import DEFAULT_BUILDING
 from training.runs.callbacks import (LEGACY_LEVEL_COLUMNS, LEVEL_COLUMNS, CurveEvalCallback,
                                      EpisodeProgressCallback, LevelsLogCallback, RoundCallbackList,
@@ -489,8 +488,7 @@ def _sb3_hyperparameters(model: CurriculumPPO) -> dict[str, Any]:
         "update": model.update, "arithmetic": model.arithmetic, "vf_loss_clip": model.vf_loss_clip,
         "kl_coef": model.kl_coef_init, "kl_target": model.kl_target,
         "stats_window_size": model._stats_window_size, "device": str(model.device),
-        # Under the path every committed run.json records (the policy's module moved since).
-        "policy_class": f"{public_module_name(type(pol).__module__)}.{type(pol).__name__}",
+        "policy_class": f"{type(pol).__module__}.{type(pol).__name__}",  # its home, as the zip pickles it
         "optimizer_class": f"{type(pol.optimizer).__module__}.{type(pol.optimizer).__name__}",
         "optimizer_kwargs": dict(pol.optimizer_kwargs),
         "ortho_init": pol.ortho_init, "log_std_init": pol.log_std_init,
