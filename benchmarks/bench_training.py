@@ -9,7 +9,11 @@ environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO u
    on the default 1 torch thread), instrumented: wall time of the rollouts, of the
    policy's forward passes inside them, of the rounds' resets, and of the PPO updates.
    Then the same run with ``SubprocVecEnv`` (one process per env, free to use both
-   cores), for the A/B (``--skip-subproc`` skips it).
+   cores), for the A/B (``--skip-subproc`` skips it), and the same run under
+   ``--vec-env episodes`` (each env's whole episode played in a worker process of its
+   own, all in parallel; ``training.runs.episode_workers``), once with the update on 1
+   torch thread and once on 2 (the other core is free during the update in this mode),
+   with its ratio to the default mode (``--skip-episodes`` skips them).
 2. **A two-run sweep**: ``python -m training sweep`` with two vanilla seeds in parallel
    (one CPU and 1 torch thread each), the same number of updates; aggregate steps/s
    over its wall time (process start-up and the base episode included).
@@ -26,11 +30,13 @@ environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO u
 
 The one run uses ``--arithmetic`` (default: lean, the training default). Prints the
 breakdown table with the ratios to the goals, then as its last line
-``training: N env steps/s (...)`` (N: the one-run rate over its update cycles).
+``training: N env steps/s (...)`` (N: the one-run rate over its update cycles, the
+default mode: the envs stepped in turn in the run's process).
 The machine's load average is printed before and after: the numbers are wall times on a
 shared 2-core machine.
 
-    python benchmarks/bench_training.py [--updates 2] [--skip-sweep] [--skip-subproc] [--skip-references]
+    python benchmarks/bench_training.py [--updates 2] [--skip-sweep] [--skip-subproc] [--skip-episodes]
+        [--skip-references]
 """
 from __future__ import annotations
 
@@ -103,10 +109,11 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
             arithmetic: str = "lean") -> dict[str, float]:
     """Train ``updates`` default-schedule updates of a vanilla run, instrumented.
 
-    ``vec_env``: how its 3 envs run (``make_vec_env``: the default in-process, or subproc).
+    ``vec_env``: how its 3 envs run (``make_vec_env``: the default in-process, subproc or episodes).
     """
     cfg = TrainConfig(algo="vanilla", timesteps=updates * 3 * YEAR, seed=0, eval_every=0,
-                      checkpoint_every=0, torch_threads=threads, arithmetic=arithmetic)
+                      checkpoint_every=0, torch_threads=threads, arithmetic=arithmetic, vec_env=vec_env)
+    folder = root / f"one-run-{vec_env}-t{threads}"
     timers = Timers()
     timers.wrap(CurriculumPPO, "collect_rollouts", "rollout")
     timers.wrap(CurriculumPPO, "train", "update")
@@ -117,13 +124,13 @@ def one_run(updates: int, root: Path, threads: int, vec_env: str = "dummy",
     played: list[dict] = []
     t0 = time.perf_counter()
     try:
-        train(cfg, root / f"one-run-{vec_env}", quiet=True, vec_env=vec_env,
+        train(cfg, folder, quiet=True,
               round_hook=lambda m, rec: (marks.append(time.perf_counter()),
                                          played.append(_played(m, rec)) if not played else None))
     finally:
         timers.restore()
     wall = time.perf_counter() - t0
-    info = json.loads((root / f"one-run-{vec_env}" / "run.json").read_text())
+    info = json.loads((folder / "run.json").read_text())
     steps = int(info["num_timesteps"])
     cycles = timers.total["rollout"] + timers.total["update"]
     return {"steps": steps, "wall_s": wall, "cycle_s": cycles, "setup_s": wall - cycles,
@@ -344,6 +351,8 @@ def main() -> int:  # noqa: C901 - one report, printed in order
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-subproc", action="store_true",
                         help="skip the one run with SubprocVecEnv (the A/B against the in-process default)")
+    parser.add_argument("--skip-episodes", action="store_true",
+                        help="skip the one runs under --vec-env episodes (1 and 2 torch threads in the update)")
     parser.add_argument("--skip-references", action="store_true")
     parser.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
     args = parser.parse_args()
@@ -364,6 +373,11 @@ def main() -> int:  # noqa: C901 - one report, printed in order
         if alone_run is not None:
             loads["replay"] = os.getloadavg()[0]
         sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc", args.arithmetic)
+        episodes = {}
+        if not args.skip_episodes and args.arithmetic == "lean":
+            for threads in (1, 2):
+                episodes[threads] = one_run(args.updates, root, threads, "episodes")
+                loads[f"episodes, {threads} thread(s)"] = os.getloadavg()[0]
         two = None if args.skip_sweep else sweep_two(args.updates, root)
         if two is not None:
             loads["sweep"] = os.getloadavg()[0]
@@ -443,6 +457,14 @@ def main() -> int:  # noqa: C901 - one report, printed in order
               f"against {per_update['rollout_s']:.1f} in process ({sub_rollout / per_update['rollout_s']:.2f}x), "
               f"update {sub['update_s'] / sub['updates']:.1f} s -> {sub['steps_per_s']:.0f} steps/s against "
               f"{one['steps_per_s']:.0f}")
+    for threads, ep in episodes.items():
+        ep_rollout, ep_update = ep["rollout_s"] / ep["updates"], ep["update_s"] / ep["updates"]
+        print(f"same run with --vec-env episodes (each env's episode in a worker process, in parallel), update on "
+              f"{threads} torch thread(s): rollout {ep_rollout:.1f} s per update against "
+              f"{per_update['rollout_s']:.1f} in turn ({_ratio(ep_rollout, per_update['rollout_s']):.2f}x; "
+              f"resets {ep['reset_s'] / ep['updates']:.1f} s), update {ep_update:.1f} s against "
+              f"{per_update['update_s']:.1f} -> {ep['steps_per_s']:.0f} steps/s against {one['steps_per_s']:.0f} "
+              f"({_ratio(ep['steps_per_s'], one['steps_per_s']):.2f}x; whole run {ep['steps_per_s_wall']:.0f})")
     if two is not None:
         print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
               f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate (goal >= 1,600)")

@@ -48,7 +48,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from training.runs.callbacks import fire_round_end, fire_update_end
 from training.learning.curricula import LevelChoice, LevelContext, LevelSampler
 from training.env.normalization import ObservationNormalizer
-from training.learning import lean_rollout
+from training.learning import episode_rollout, lean_rollout
 from training.learning.lean_ppo import lean_update, record_loss_means
 from training.learning.plr import trajectory_score
 from weatherfit.variables import DAYS_PER_YEAR
@@ -457,7 +457,10 @@ class CurriculumPPO(PPO):
         self._round_callback = callback
         self.driver.begin_round(self, env)
         if self.arithmetic == "lean" and lean_rollout.supported(self, env, rollout_buffer):
-            ok = lean_rollout.collect_rollout(self, env, callback, rollout_buffer, n_rollout_steps)
+            # --vec-env episodes: each env's episode played whole in its worker process
+            collect = episode_rollout.collect_rollout if episode_rollout.plays_episodes(env) else \
+                lean_rollout.collect_rollout
+            ok = collect(self, env, callback, rollout_buffer, n_rollout_steps)
         else:
             ok = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if ok:

@@ -181,9 +181,9 @@ class MCDropoutPolicy(ActorCriticPolicy):
             pi_features = vf_features = features
         return self._gaussian_forward(pi_features, vf_features, deterministic)
 
-    def _gaussian_forward(self, pi_features: torch.Tensor, vf_features: torch.Tensor, deterministic: bool
-                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """:meth:`forward` after the features extractor (diagonal Gaussian)."""
+    def _gaussian_forward(self, pi_features: torch.Tensor, vf_features: torch.Tensor, deterministic: bool,
+                          noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` after the features extractor (diagonal Gaussian); ``noise``: given eps."""
         mlp = self.mlp_extractor
         latent_pi = _apply(mlp.policy_net, pi_features)
         latent_vf = latent_pi if mlp.shared_trunk and vf_features is pi_features else _apply(mlp.value_net, vf_features)
@@ -193,12 +193,13 @@ class MCDropoutPolicy(ActorCriticPolicy):
         if deterministic:
             actions = loc
         else:
-            eps = torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_()
+            eps = torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_() if noise is None else noise
             actions = loc + eps * scale
         log_prob = (-((actions - loc) ** 2) / (2 * scale ** 2) - scale.log() - _LOG_SQRT_2PI).sum(dim=1)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
 
-    def act_batch(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def act_batch(self, observation: np.ndarray, noise: torch.Tensor | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``forward(obs_as_tensor(observation))`` as numpy arrays (actions, values, log-probs), bit for bit.
 
         The rollout's per-step call (:mod:`training.learning.lean_rollout`): a float32
@@ -206,12 +207,20 @@ class MCDropoutPolicy(ActorCriticPolicy):
         the flatten extractor returns it as it is, so the features are the observation
         tensor itself and the module dispatch of both is skipped. Anything else goes
         through :meth:`forward`. Call under ``torch.no_grad()``.
+
+        ``noise``: the standard-normal draws of the actions, (n_envs, action_dim) float32,
+        instead of drawing them from torch's generator (the episode workers'
+        :mod:`training.learning.episode_rollout` noise, drawn per episode); the action is
+        ``mean + noise * std`` as with drawn noise. Diagonal Gaussian policies only.
         """
         obs = torch.as_tensor(observation)
-        if (obs.dim() == 2 and obs.dtype == torch.float32 and isinstance(self.action_dist, DiagGaussianDistribution)
+        fast = (obs.dim() == 2 and obs.dtype == torch.float32 and isinstance(self.action_dist, DiagGaussianDistribution)
                 and isinstance(self.features_extractor, FlattenExtractor)
-                and (self.share_features_extractor or isinstance(self.vf_features_extractor, FlattenExtractor))):
-            actions, values, log_prob = self._gaussian_forward(obs, obs, False)
+                and (self.share_features_extractor or isinstance(self.vf_features_extractor, FlattenExtractor)))
+        if noise is not None and not fast:
+            raise ValueError("act_batch(noise=...) needs a diagonal Gaussian policy on float32 (n, obs_dim) batches")
+        if fast:
+            actions, values, log_prob = self._gaussian_forward(obs, obs, False, noise)
         else:
             actions, values, log_prob = self.forward(obs)
         return actions.numpy(), values.numpy(), log_prob.numpy()

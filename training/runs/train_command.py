@@ -60,9 +60,12 @@ def add_train_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p.add_argument("--weather-clipping", choices=CLIPPINGS, default=None,
                    help="clipping of the perturbed weather (default: the building's; 5zone: epw-ranges)")
     p.add_argument("--resume", action="store_true", help="continue --out from its latest checkpoint")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
+    p.add_argument("--vec-env", choices=VEC_ENVS, default=None,
                    help="how the envs run: dummy in this process, stepped in turn on one CPU "
-                        "(default), or subproc: one process each (same transitions either way)")
+                        "(default), or subproc: one process each (the same transitions as dummy); "
+                        "episodes: each env's whole episode in a worker process of its own, in "
+                        "parallel on all CPUs, with per-episode action noise (equivalent in learning, "
+                        "not bit-identical; recorded in run.json, a resumed run keeps its mode)")
     p.add_argument("--stop-after-episodes", type=positive_int, default=None,
                    help="checkpoint and stop once this many episodes are done (resume later)")
     p.add_argument("--eval-every", type=nonnegative_int, default=10,
@@ -151,6 +154,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         eval_sets=tuple(args.eval_scenarios), eval_seed=args.eval_seed,
         eval_start_day=args.eval_start_day, checkpoint_every=args.checkpoint_every,
         torch_threads=args.torch_threads, label=args.label, anchor=args.anchor, arithmetic=args.arithmetic,
+        vec_env=args.vec_env or TrainConfig.vec_env,
         ppo=PPOConfig(learning_rate=args.learning_rate, clip_range=args.clip_range, gamma=args.gamma,
                       n_epochs=args.n_epochs, batch_size=args.batch_size, gae_lambda=args.gae_lambda,
                       ent_coef=args.ent_coef, vf_coef=args.vf_coef, max_grad_norm=args.max_grad_norm,
@@ -194,6 +198,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             cfg.timesteps = args.timesteps
         if args.algo is not None and args.algo != cfg.algo:
             raise SystemExit(refuse("python -m training train", f"{run_json} is an {cfg.algo} run, not {args.algo}"))
+        if args.vec_env not in (None, cfg.vec_env) and "episodes" in (args.vec_env, cfg.vec_env):
+            return refuse("python -m training train",
+                          f"{run_json} was trained with --vec-env {cfg.vec_env} (its action noise); "
+                          f"it resumes with it, not --vec-env {args.vec_env} (omit the flag)")
     else:
         try:
             cfg = config_from_args(args)

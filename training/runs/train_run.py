@@ -30,6 +30,7 @@ whole episode in each of the ``n_envs`` environments (see :mod:`training.learnin
 """
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import math
@@ -90,6 +91,11 @@ ANCHOR_LABEL = "firstobs"
 ANCHOR_SEED_STREAM = 0xA4C0
 #: The algorithms whose levels start from the anchor (the others never run the ascent).
 ASCENT_ALGOS: tuple[str, ...] = ("activerl", "activeplr")
+#: How the training envs run (:func:`make_vec_env`, ``TrainConfig.vec_env``).
+VEC_ENVS: tuple[str, ...] = ("dummy", "subproc", "episodes")
+#: The modes that step the envs in turn from one action stream: the same transitions bit
+#: for bit, so a run made under one resumes under the other.
+IN_TURN_VEC_ENVS: tuple[str, ...] = ("dummy", "subproc")
 
 __all__ = ["LEGACY_LEVEL_COLUMNS", "LEVEL_COLUMNS", "PPOConfig", "PolicyConfig", "TrainConfig", "train"]
 
@@ -227,6 +233,13 @@ class TrainConfig:
         learning to "sb3", not bit for bit; "sb3": SB3's machinery, as every run made
         before "lean" existed (their run.json lacks the field and reads back as "sb3", so
         they resume bit for bit). SB3's loss (``ppo.update="sb3"``) has only "sb3".
+    vec_env : how the training envs run (:data:`VEC_ENVS`, :func:`make_vec_env`): "dummy"
+        (default, and every run.json without the field) or "subproc" step them in turn
+        from one stream of action noise (the same transitions bit for bit); "episodes" plays
+        each env's whole episode in a worker process of its own, all in parallel, with
+        per-episode action noise (:mod:`training.learning.episode_rollout`): reproducible
+        and resumable bit for bit within the mode, equivalent in learning to the others,
+        not bit-identical. Lean arithmetic only.
     torch_threads : torch intra-op threads of the PPO update (fixed so results are
         reproducible). Default 1: on this shared 2-core machine a second thread made one
         epoch of 205 minibatches 26 s instead of 1.4 s (each layer waits at a barrier for
@@ -254,6 +267,7 @@ class TrainConfig:
     label: str = ""
     anchor: str = "base"
     arithmetic: str = "lean"
+    vec_env: str = "dummy"
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -285,6 +299,11 @@ class TrainConfig:
         if self.arithmetic == "lean" and self.ppo.update != "rllib":
             raise ValueError(f"--arithmetic lean computes the rllib loss; --ppo-update {self.ppo.update} "
                              "needs --arithmetic sb3")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"--vec-env must be one of {VEC_ENVS}, got {self.vec_env!r}")
+        if self.vec_env == "episodes" and self.arithmetic != "lean":
+            raise ValueError("--vec-env episodes plays the episodes with the lean rollout; "
+                             f"--arithmetic {self.arithmetic} needs --vec-env dummy or subproc")
         self.curriculum = self.curriculum.resolved(self.algo)
         self.policy.hidden_sizes = tuple(int(h) for h in self.policy.hidden_sizes)
         self.eval_sets = tuple(self.eval_sets)
@@ -345,6 +364,8 @@ class TrainConfig:
             d.setdefault("weather_clipping", LEGACY_CLIPPING)
         # Runs recorded before the lean arithmetic ran SB3's machinery (resumed as they ran).
         d.setdefault("arithmetic", "sb3")
+        # Runs recorded before the episodes mode stepped their envs in turn.
+        d.setdefault("vec_env", "dummy")
         sub = {"ppo": PPOConfig, "policy": PolicyConfig, "curriculum": CurriculumConfig}
         for key, klass in sub.items():
             names = {f.name for f in fields(klass)}
@@ -383,18 +404,21 @@ def make_vec_env(env_factory: Callable[..., gym.Env], env_kwargs: dict[str, Any]
     37.9 s with ``SubprocVecEnv``, the same transitions bit for bit; see
     ``benchmarks/bench_training.py``), and a run keeps to one core, which leaves the other
     to a second run of a sweep. "subproc" gives ``SubprocVecEnv`` (forkserver): one
-    process per env. ``normalizer``: the run's (None: each env's building default).
+    process per env. "episodes" gives :class:`training.runs.episode_workers.EpisodeWorkerVecEnv`:
+    one process per env, each playing its round's whole episode with its own copy of the
+    policy (one run on all CPUs; :mod:`training.learning.episode_rollout`).
+    ``normalizer``: the run's (None: each env's building default).
     """
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     fns = [functools.partial(_training_env, env_factory, dict(env_kwargs), normalizer) for _ in range(n_envs)]
     if vec_env == "dummy":
         return DummyVecEnv(fns)
+    if vec_env == "episodes":
+        from training.runs.episode_workers import EpisodeWorkerVecEnv
+
+        return EpisodeWorkerVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
-
-
-#: How the training envs run (:func:`make_vec_env`).
-VEC_ENVS = ("dummy", "subproc")
 
 
 # -- base level ------------------------------------------------------------------------
@@ -580,6 +604,20 @@ def _csv_header(path: Path) -> list[str]:
 FRESH_RUN_STATE: dict[str, int] = {"rounds": 0, "last_eval_episode": -1, "last_ckpt_episode": 0}
 
 
+def _with_vec_env(cfg: TrainConfig, vec_env: str | None) -> TrainConfig:
+    """``cfg`` with ``vec_env`` (a copy; None or the same: ``cfg`` itself), checked as the config checks it."""
+    if vec_env is None or vec_env == cfg.vec_env:
+        return cfg
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"--vec-env must be one of {VEC_ENVS}, got {vec_env!r}")
+    if vec_env == "episodes" and cfg.arithmetic != "lean":
+        raise ValueError("--vec-env episodes plays the episodes with the lean rollout; "
+                         f"--arithmetic {cfg.arithmetic} needs --vec-env dummy or subproc")
+    out = copy.copy(cfg)
+    out.vec_env = vec_env
+    return out
+
+
 def _check_resume(cfg: TrainConfig, out: Path, resume: bool) -> None:
     """Refuse to overwrite a run, or to resume one with a different configuration."""
     run_json = out / rf.RUN_JSON
@@ -591,6 +629,9 @@ def _check_resume(cfg: TrainConfig, out: Path, resume: bool) -> None:
         old = TrainConfig.from_dict(previous["config"]).to_dict()
         new = cfg.to_dict()
         old.pop("timesteps"), new.pop("timesteps")
+        for d in (old, new):  # the in-turn modes play the same transitions: either resumes the other
+            if d["vec_env"] in IN_TURN_VEC_ENVS:
+                d["vec_env"] = IN_TURN_VEC_ENVS[0]
         if old != new:
             diff = sorted(k for k in new if new[k] != old.get(k))
             raise ValueError(f"{run_json}: --resume with a different configuration (differs in {diff})")
@@ -662,7 +703,8 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
                             "eval_seed": cfg.eval_seed,
                             "eval_start_day": cfg.eval_start_day,
                             "checkpoint_every": cfg.checkpoint_every,
-                            "torch_threads": cfg.torch_threads, "anchor": cfg.anchor}),
+                            "torch_threads": cfg.torch_threads, "anchor": cfg.anchor,
+                            "vec_env": cfg.vec_env}),
         "policy_kwargs": {k: (list(v) if isinstance(v, tuple) else v)
                           for k, v in _policy_kwargs(cfg).items()},
         "observation_space": {"low": 0.0, "high": 1.0, "shape": [len(normalizer.names)]},
@@ -685,7 +727,7 @@ def _run_record(cfg: TrainConfig, out: Path, model: CurriculumPPO, env: VecEnv,
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
           stop_after_episodes: int | None = None, quiet: bool = False,
           env_factory: Callable[..., gym.Env] | None = None, env_kwargs: dict[str, Any] | None = None,
-          vec_env: str = "dummy", scenarios: list[Any] | None = None,
+          vec_env: str | None = None, scenarios: list[Any] | None = None,
           base_level_fn: Callable[[int], np.ndarray] | None = None,
           round_hook: Callable[[CurriculumPPO, RoundRecord], None] | None = None) -> Path:
     """Train, writing the run folder ``out``; returns its path.
@@ -700,7 +742,9 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     quiet : no progress bar.
     env_factory, env_kwargs : environment constructor and extra keywords (default
         ``BuildingEnv``); tests pass a double here.
-    vec_env : "dummy" (the envs in this process) or "subproc" (:func:`make_vec_env`).
+    vec_env : how the envs run (:data:`VEC_ENVS`, :func:`make_vec_env`); None: ``cfg.vec_env``
+        (a resumed run's recorded mode). "dummy" and "subproc" may stand in for each other
+        (the same transitions); "episodes" only for a run made with it.
     scenarios : training-curve scenarios (default φ0 and the five extremes).
     base_level_fn : start day -> φ0 of a window (default: from the base EPW).
     round_hook : called as ``hook(model, round_record)`` after each round's update
@@ -709,6 +753,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False,
     out = Path(out)
     started = time.time()
     run_json = out / rf.RUN_JSON
+    cfg = _with_vec_env(cfg, vec_env)
+    vec_env = cfg.vec_env
     _check_resume(cfg, out, resume)
     check_run_folder(out)  # nothing foreign is overwritten or deleted
     out.mkdir(parents=True, exist_ok=True)
