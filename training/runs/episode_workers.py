@@ -20,9 +20,21 @@ Processes: started with ``forkserver`` (as SubprocVecEnv; no fork of a threaded
 process), SIGINT ignored (the training process handles Ctrl-C and closes them), and
 tied to the training process: on Linux ``PR_SET_PDEATHSIG`` kills a worker with SIGKILL
 when its parent (the forkserver, which exits with the training process) dies, and an idle
-worker exits when its pipe closes. The OS places the processes; each EnergyPlus run
-keeps its threads on its worker's CPU of the moment, as in one process
-(:meth:`training.env.simulation.Simulation.start`).
+worker exits when its pipe closes.
+
+CPUs: worker ``j`` runs on CPU ``j mod k`` of the ``k`` CPUs the training process may use
+(:func:`place_worker`), and each EnergyPlus run keeps its threads on its worker's CPU, as in
+one process (:meth:`training.env.simulation.Simulation.start`). Left to the scheduler, the
+three workers were all on the training process' CPU when their episodes started (a woken
+process runs where its waker ran) and the pin at the simulation's start then held them there
+for the whole year (measured: all three on CPU 0). With three envs on two CPUs two of them
+share one, the best a pinned placement can do. Under ``WEATHERFIT_PIN_ENERGYPLUS=0`` nothing
+is placed. A process restricted to one CPU (a sweep's run) keeps all its workers on it.
+
+As with any ``forkserver`` or ``spawn`` process (SB3's ``SubprocVecEnv`` too), a worker
+imports the main *script* of the training process again: a script that trains in this mode
+must start its work under ``if __name__ == "__main__":`` (``python -m training`` does not
+need it, a package's ``__main__`` is not imported again).
 """
 from __future__ import annotations
 
@@ -77,6 +89,22 @@ def _die_with_parent() -> None:
         os._exit(1)
 
 
+def place_worker(index: int) -> int | None:
+    """Put the calling (worker) process on CPU ``index mod k`` of its ``k`` allowed CPUs; returns it.
+
+    None (nothing done) when the process may use one CPU only, affinity is unsupported, or
+    EnergyPlus pinning is off (``WEATHERFIT_PIN_ENERGYPLUS=0``).
+    """
+    from training.env.simulation import PIN_ENV_VAR
+    from weatherfit.plumbing.cpu_claims import pin_thread, usable_cpus
+
+    cpus = usable_cpus()
+    if len(cpus) < 2 or os.environ.get(PIN_ENV_VAR, "1") == "0":
+        return None
+    cpu = cpus[index % len(cpus)]
+    return cpu if pin_thread({cpu}) is not None else None  # the worker's one thread: its later threads inherit
+
+
 def _error_reply(exc: BaseException) -> tuple[str, Any]:
     tb = traceback.format_exc()
     try:
@@ -125,9 +153,10 @@ class _Worker:
         return is_wrapped(self.env, wrapper)
 
 
-def _worker_main(conn: Any, env_fn_pickled: bytes) -> None:
+def _worker_main(conn: Any, env_fn_pickled: bytes, index: int = 0) -> None:
     """A worker's loop: answer commands ``(name, args)`` with ``("ok", result)`` or ``("error", ...)``."""
     _die_with_parent()
+    place_worker(index)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     th.set_num_threads(1)  # one observation per forward; the training process does the same
     worker = None
@@ -176,9 +205,9 @@ class EpisodeWorkerVecEnv(VecEnv):
         self.conns: list[Any] = []
         self.processes: list[Any] = []
         self._policy_sent = False
-        for fn in env_fns:
+        for j, fn in enumerate(env_fns):
             parent_conn, child_conn = ctx.Pipe()
-            proc = ctx.Process(target=_worker_main, args=(child_conn, cloudpickle.dumps(fn)), daemon=True)
+            proc = ctx.Process(target=_worker_main, args=(child_conn, cloudpickle.dumps(fn), j), daemon=True)
             proc.start()
             child_conn.close()
             self.conns.append(parent_conn)
