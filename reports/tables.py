@@ -7,6 +7,7 @@ import pandas as pd
 from reports import scopes, stats
 from reports.inputs import RunInfo
 from reports.style import SCENARIO_ORDER, algo_order, scenario_order
+from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY, display_rank
 
 #: Label of the "mean over the environments" group in per-scenario figures.
 MEAN_OF_SIX = "mean of 6"
@@ -125,8 +126,7 @@ def per_scenario_rewards(ok: pd.DataFrame) -> pd.DataFrame:
     """
     rows = scopes.handcrafted(ok, None)
     df = _ordered(stats.group_summary(rows, "reward_mean", ["algo", "scenario", "fidelity"]))
-    return df.sort_values("fidelity", key=lambda s: s.map({"1h": 0, "15min": 1}),
-                          kind="stable").reset_index(drop=True)
+    return df.sort_values("fidelity", key=lambda s: s.map(display_rank), kind="stable").reset_index(drop=True)
 
 
 def sim2real(ok: pd.DataFrame) -> pd.DataFrame:
@@ -148,8 +148,8 @@ def sim2real(ok: pd.DataFrame) -> pd.DataFrame:
             continue
         rec = {"algo": algo, "drop_mean": est.value, "drop_sem": est.sem,
                "n_train_seeds": est.n_units, "n_pairs": est.n_pairs}
-        for fid, col in (("1h", "value_1h"), ("15min", "value_15min")):
-            e = stats.mean_estimate(d, col)
+        for fid in (TRAINING_FIDELITY, SIM2REAL_FIDELITY):
+            e = stats.mean_estimate(d, f"value_{fid}")
             rec[f"reward_{fid}_mean"], rec[f"reward_{fid}_sem"] = e.value, e.sem
         out.append(rec)
     return pd.DataFrame(out, columns=[
@@ -214,7 +214,7 @@ def energy_comfort(ok: pd.DataFrame) -> pd.DataFrame:
         ``algo``, ``scenario_set``, ``scenario``, ``energy_kwh_mean``/``_sem``,
         ``violation_days_mean``/``_sem``, ``n_train_seeds``.
     """
-    rows = ok[(ok["fidelity"] == scopes.TRAIN_FIDELITY) & (ok["weather"] == "ou")]
+    rows = ok[(ok["fidelity"] == TRAINING_FIDELITY) & (ok["weather"] == "ou")]
     keys = ["algo", "scenario_set", "scenario"]
     e = stats.group_summary(rows, "energy_kwh", keys)
     d = stats.group_summary(rows, "comfort_violation_days", keys)
@@ -252,17 +252,38 @@ def violation_days(ok: pd.DataFrame, metric: str = "comfort_violation_days") -> 
 
 #: Training budgets at which the report is rebuilt (issue: 250 k, 500 k and 1 M steps).
 MILESTONES: tuple[int, ...] = (250_000, 500_000, 1_000_000)
+#: The milestones of a zoo trained past 1 M steps: the paper's 3 M budget in thirds (issue 30).
+PAPER_BUDGET_MILESTONES: tuple[int, ...] = (1_000_000, 2_000_000, 3_000_000)
+#: The 1 M zoo's budget, rounded up to whole updates (40 of 26,280 steps).
+ONE_MILLION_BUDGET = 1_051_200
 
 
-def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] = MILESTONES) -> pd.DataFrame:
+def milestones_for(max_timesteps: float) -> tuple[int, ...]:
+    """The milestones a report marks, given how far its training curves go.
+
+    Parameters
+    ----------
+    max_timesteps : float
+        The last training step of any curve.
+
+    Returns
+    -------
+    tuple of int
+        :data:`MILESTONES` for curves up to the 1 M budget (:data:`ONE_MILLION_BUDGET`),
+        :data:`PAPER_BUDGET_MILESTONES` beyond it.
+    """
+    return MILESTONES if not max_timesteps > ONE_MILLION_BUDGET else PAPER_BUDGET_MILESTONES
+
+
+def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] | None = None) -> pd.DataFrame:
     """The training curves' reward at each milestone an algorithm's seeds all reached.
 
     Parameters
     ----------
     curves : DataFrame
         :func:`training_curves`'s table (panel, algo, timesteps, mean, sem, n_seeds).
-    milestones : tuple of int
-        Timesteps.
+    milestones : tuple of int, optional
+        Timesteps (default: :func:`milestones_for` the curves' last step).
 
     Returns
     -------
@@ -271,6 +292,8 @@ def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] = MILEST
         ``timesteps`` (the last evaluation at or before the milestone), ``mean``, ``sem``,
         ``n_seeds``; not-reached milestones have NaN values.
     """
+    if milestones is None:
+        milestones = milestones_for(curves["timesteps"].max() if len(curves) else 0)
     rows = []
     for (panel, algo), g in curves.groupby(["panel", "algo"], sort=False):
         g = g.sort_values("timesteps")

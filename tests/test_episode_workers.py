@@ -228,7 +228,7 @@ SCRIPT = textwrap.dedent("""
     import fake_building_env as fake
     from training.learning.curricula import CurriculumConfig
     from training.runs.train_run import PPOConfig, TrainConfig, train
-    from weatherfit.plumbing.provenance import read_run
+    from training.runs.run_folder import read_run
 
     class SlowEnv(fake.FakeBuildingEnv):  # a few ms per hour: a kill lands between rounds
         def step(self, action):
