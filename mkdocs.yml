@@ -28,6 +28,7 @@ nav:
   - Background:
       - The environment: environment.md
       - Architecture: architecture.md
+      - Extending the suite: extending.md
       - Guarantees: guarantees.md
       - Scraping the weather sites: scraping.md
       - Reference results: reference-results.md
