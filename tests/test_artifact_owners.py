@@ -43,13 +43,18 @@ def test_committed_runs_are_there():
 def test_a_committed_run_folder_loads_and_its_record_writes_back_byte_for_byte(run, tmp_path):
     folder = RunFolder(run)
     rec = folder.record()
-    assert rec.name and rec.algo and isinstance(rec.seed, int) and rec.status == "complete"
+    assert rec.name and rec.algo and isinstance(rec.seed, int)
+    # A long sweep lands mid-way (runs/zoo-v3): a run stopped between two processes still
+    # says "running" with 0 steps (its record is written at a process's start and end); its
+    # latest checkpoint carries it on.
+    complete = rec.status == "complete"
+    assert complete or (rec.status == "running" and (run / "checkpoints" / "latest" / "state.json").is_file())
     assert rec.hyperparameters["gamma"] == 0.8 and rec.packages["torch"] and rec.model_file == MODEL_ZIP
     if run.name == "initial":
         assert rec.name.endswith(INITIAL_SUFFIX) and rec.initial_of == run.parent.name
         assert rec.num_timesteps == 0 and folder.eval_curve() is None
     else:
-        assert rec.name == run.name and rec.num_timesteps >= rec.timesteps > 0
+        assert rec.name == run.name and (not complete or rec.num_timesteps >= rec.timesteps > 0)
         curve = folder.eval_curve()
         assert set(EVAL_CURVE_REQUIRED) <= set(curve.columns) and len(curve)
         assert curve["reward_mean"].dtype == float and (curve["reward_mean"] < 0).all()
