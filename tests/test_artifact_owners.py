@@ -48,7 +48,7 @@ def test_a_committed_run_folder_loads_and_its_record_writes_back_byte_for_byte(r
     # says "running" with 0 steps (its record is written at a process's start and end); its
     # latest checkpoint carries it on.
     complete = rec.status == "complete"
-    assert complete or (rec.status == "running" and (run / "checkpoints" / "latest" / "state.json").is_file())
+    assert complete or folder.resumable(rec)
     assert rec.hyperparameters["gamma"] == 0.8 and rec.packages["torch"] and rec.model_file == MODEL_ZIP
     if run.name == "initial":
         assert rec.name.endswith(INITIAL_SUFFIX) and rec.initial_of == run.parent.name

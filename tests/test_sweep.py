@@ -62,6 +62,41 @@ def test_status_gates_a_milestone_on_every_runs_steps(tmp_path, capsys):
     assert len(err) == 1 and "1 of 1 runs have fewer than 25 steps: vanilla-s0 (24)" in err[0]
 
 
+def test_status_counts_a_stopped_runs_checkpoint_not_its_stale_record(tmp_path, capsys):
+    # A sweep stopped mid-run leaves run.json as the process' start wrote it ("running", the
+    # counts it started from) and the latest checkpoint with the steps really trained.
+    from training.cli import main
+    from training.runs.run_folder import RunFolder
+    from training.runs.sweep import sweep_status
+
+    out = tmp_path / "zoo"
+    sweep(["vanilla"], [0], 48, out, train_args=ARGS, workers=1, quiet=True)
+    run = RunFolder(out / "vanilla-s0")
+    rec = run.record()
+    assert rec.status == "complete" and run.checkpoint_progress().num_timesteps == 48
+    data = json.loads(run.run_json.read_text())
+    data.update(status="running", num_timesteps=24, episodes=1)
+    run.run_json.write_text(json.dumps(data))
+    assert run.resumable()
+    st = sweep_status(out).set_index("run").loc["vanilla-s0"]
+    assert (st["status"], st["episodes"], st["timesteps"]) == ("running", 2, 48)
+    assert main(["status", str(out), "--require-timesteps", "48"]) == 0
+    capsys.readouterr()
+    # A checkpoint whose state.json is not one: one line naming the file, the row unreadable.
+    state = run.latest_checkpoint() / "state.json"
+    state.write_text('{"num_timesteps": "many"}')
+    assert main(["status", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert len(captured.err.strip().splitlines()) == 1 and str(state) in captured.err
+    assert "unreadable" in captured.out
+    # Without any checkpoint the record's counts are all there is.
+    import shutil
+
+    shutil.rmtree(run.checkpoints)
+    assert not run.resumable()
+    assert sweep_status(out).set_index("run").loc["vanilla-s0", "timesteps"] == 24
+
+
 def test_sweep_runs_skips_and_extends(tmp_path):
     out = tmp_path / "zoo"
     table = sweep(["vanilla", "rplr"], [0], 24, out, train_args=ARGS, workers=2, quiet=True)

@@ -30,11 +30,12 @@ import numpy as np
 import torch
 
 from training.runs.run_files import read_json, write_json
+from training.runs.run_folder import CHECKPOINT_STATE, RunFolder
+from training.runs.run_folder import CHECKPOINTS_DIR as CHECKPOINT_DIR
+from training.runs.run_folder import LATEST_CHECKPOINT as LATEST
+from training.runs.run_folder import PREVIOUS_CHECKPOINT as PREVIOUS
 from weatherfit.plumbing.atomic import fsync_tree
 
-CHECKPOINT_DIR = "checkpoints"
-LATEST = "latest"
-PREVIOUS = "previous"
 FORMAT_VERSION = 1
 
 
@@ -60,11 +61,7 @@ def _py_state_from_json(data: list) -> tuple:
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
     """The latest complete checkpoint folder of a run, if any."""
-    base = Path(run_dir) / CHECKPOINT_DIR
-    for name in (LATEST, PREVIOUS):
-        if (base / name / "state.json").is_file():
-            return base / name
-    return None
+    return RunFolder(run_dir).latest_checkpoint()
 
 
 def save_checkpoint(run_dir: Path, model: Any, curriculum_state: dict[str, Any],
@@ -99,7 +96,7 @@ def save_checkpoint(run_dir: Path, model: Any, curriculum_state: dict[str, Any],
             "algorithm": model.algorithm_state() if hasattr(model, "algorithm_state") else {},
             **extra,
         }
-        write_json(tmp / "state.json", state)
+        write_json(tmp / CHECKPOINT_STATE, state)
         fsync_tree(tmp)  # on disk before it becomes "latest"
         latest, previous = base / LATEST, base / PREVIOUS
         if previous.exists():
@@ -120,7 +117,7 @@ def load_checkpoint(path: Path, model: Any) -> dict[str, Any]:
     The curriculum state is in the returned dict (``"curriculum"``) for the caller.
     """
     path = Path(path)
-    state = read_json(path / "state.json")
+    state = read_json(path / CHECKPOINT_STATE)
     if state.get("format") != FORMAT_VERSION:
         raise ValueError(f"{path}: checkpoint format {state.get('format')} is not {FORMAT_VERSION}")
     model.policy.load_state_dict(torch.load(path / "policy.pt", weights_only=True))

@@ -53,7 +53,8 @@ from weatherfit.plumbing.provenance import sha256_bytes, write_json
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["CHECKPOINTS_DIR", "EVAL_CSV", "INITIAL_DIR", "INITIAL_SUFFIX", "LEVELS_CSV", "MODEL_ZIP",
+__all__ = ["CHECKPOINTS_DIR", "CHECKPOINT_STATE", "LATEST_CHECKPOINT", "PREVIOUS_CHECKPOINT", "CheckpointProgress",
+           "EVAL_CSV", "INITIAL_DIR", "INITIAL_SUFFIX", "LEVELS_CSV", "MODEL_ZIP",
            "PROGRESS_CSV", "RUN_JSON", "SWEEP_LOG", "TMP_DIR", "RunFileError", "RunFolder", "RunRecord",
            "check_run_folder", "read_run", "run_json_path", "write_run"]
 
@@ -73,6 +74,13 @@ PROGRESS_CSV = "progress.csv"
 SWEEP_LOG = "train.log"
 #: The resumable checkpoints.
 CHECKPOINTS_DIR = "checkpoints"
+#: The newest complete checkpoint and the one before it, inside :data:`CHECKPOINTS_DIR`.
+LATEST_CHECKPOINT = "latest"
+PREVIOUS_CHECKPOINT = "previous"
+#: A checkpoint's counters and curriculum; written last, so a folder holding it is complete.
+CHECKPOINT_STATE = "state.json"
+#: Largest checkpoint state.json read for its counters (one is ~25 KB to a few MB).
+MAX_CHECKPOINT_STATE_BYTES = 256 * 1024 * 1024
 #: The untrained policy, a run folder of its own.
 INITIAL_DIR = "initial"
 #: EnergyPlus folders of the running episodes.
@@ -489,6 +497,22 @@ def read_progress(path: str | os.PathLike) -> pd.DataFrame | None:
 # -- the folder ------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
+class CheckpointProgress:
+    """How far a run's latest checkpoint has come (what a resumed run starts from).
+
+    Attributes
+    ----------
+    path : the checkpoint folder (``RUN/checkpoints/latest`` or ``previous``).
+    num_timesteps : environment steps trained.
+    episodes : training episodes played.
+    """
+
+    path: Path
+    num_timesteps: int
+    episodes: int
+
+
+@dataclass(frozen=True)
 class RunFolder:
     """A training run folder: where each of its files lives, its record and its logs.
 
@@ -559,6 +583,50 @@ class RunFolder:
     def has_record(self) -> bool:
         """Whether the folder holds a run.json (a run started here)."""
         return self.run_json.is_file()
+
+    def latest_checkpoint(self) -> Path | None:
+        """The newest complete checkpoint folder (``latest``, else ``previous``); None without one."""
+        for name in (LATEST_CHECKPOINT, PREVIOUS_CHECKPOINT):
+            if (self.checkpoints / name / CHECKPOINT_STATE).is_file():
+                return self.checkpoints / name
+        return None
+
+    def checkpoint_progress(self) -> CheckpointProgress | None:
+        """Steps and episodes of the latest complete checkpoint; None without one.
+
+        A run stopped between two processes still says ``running`` in its run.json with the
+        counts of its last process' start (the record is written when a process starts and
+        when it ends); its checkpoint holds how far it really came, and where it resumes.
+
+        Raises
+        ------
+        RunFileError
+            When the checkpoint's state.json is not valid JSON or lacks its counters.
+        """
+        from weatherfit.plumbing.bounded_json import JSONFileError, read_json
+
+        folder = self.latest_checkpoint()
+        if folder is None:
+            return None
+        path = folder / CHECKPOINT_STATE
+        try:
+            state = read_json(path, max_bytes=MAX_CHECKPOINT_STATE_BYTES)
+        except JSONFileError as exc:
+            raise RunFileError(str(exc)) from None
+        state = state if isinstance(state, dict) else {}
+        steps, episodes = state.get("num_timesteps"), state.get("episodes")
+        if not isinstance(steps, int) or not isinstance(episodes, int) or steps < 0 or episodes < 0:
+            raise RunFileError(f"{path}: no non-negative integer num_timesteps and episodes: not a checkpoint "
+                               "of this project's training")
+        return CheckpointProgress(folder, steps, episodes)
+
+    def resumable(self, record: RunRecord | None = None) -> bool:
+        """Whether a run not complete can carry on: its record says ``running`` and a checkpoint is there.
+
+        That is how a long sweep's landing leaves a run it stopped mid-way.
+        """
+        rec = record if record is not None else self.record()
+        return rec.status == "running" and self.latest_checkpoint() is not None
 
     def record(self) -> RunRecord:
         """The run's record (:func:`read_run`; raises FileNotFoundError / RunFileError)."""

@@ -259,7 +259,8 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
     -------
     One row per run folder, :data:`STATUS_COLUMNS`: the building it trains on (as its
     run.json records it: ``training.env.building.building_of_record``), training status, episodes and
-    environment steps done, the target, the summed wall time of its processes (s), and
+    environment steps done (of a run not complete: its latest checkpoint's, where it resumes),
+    the target, the summed wall time of its processes (s), and
     the training curve's φ0 reward per hour at its first and latest evaluation (with the
     episode of the latest; NaN before any).
     """
@@ -284,9 +285,18 @@ def sweep_status(out: str | Path) -> pd.DataFrame:
             building = building_of_record(cfg.get("building"), cfg.get("model_sha256"))
         except ValueError:
             building = f"{cfg.get('building')} (unknown model)"
+        episodes, steps = rec.data.get("episodes", 0), rec.data.get("num_timesteps", 0)
+        if rec.status != "complete":  # its record holds its last process' start; its checkpoint, the truth
+            try:
+                ckpt = run.checkpoint_progress()
+            except RunFileError as exc:
+                rows.append({"run": run.name, "status": f"unreadable: {exc}"})
+                continue
+            if ckpt is not None and ckpt.num_timesteps >= (steps or 0):
+                episodes, steps = ckpt.episodes, ckpt.num_timesteps
         rows.append({"run": run.name, "algo": rec.algo, "label": cfg.get("label", ""),
                      "seed": rec.seed, "building": building, "status": rec.status,
-                     "episodes": rec.data.get("episodes", 0), "timesteps": rec.data.get("num_timesteps", 0),
+                     "episodes": episodes, "timesteps": steps,
                      "target_timesteps": rec.timesteps, "wall_time_s": rec.data.get("wall_time_s", 0.0),
                      "phi0_first": first, "phi0_last": last, "phi0_last_episode": last_ep})
     return pd.DataFrame(rows, columns=list(STATUS_COLUMNS))
