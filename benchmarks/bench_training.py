@@ -13,7 +13,12 @@ environments x one full year (8,760 hourly steps) = 26,280 transitions per PPO u
    ``--vec-env episodes`` (each env's whole episode played in a worker process of its
    own, all in parallel; ``training.runs.episode_workers``), once with the update on 1
    torch thread and once on 2 (the other core is free during the update in this mode),
-   with its ratio to the default mode (``--skip-episodes`` skips them).
+   with its ratio to the default mode (``--skip-episodes`` skips them). Then one worker's
+   year decomposed in this process on one core (the run's untrained policy playing env 0's
+   level with a forward of one observation per step, the same env replaying those actions
+   without the policy, and that forward alone), and the bound it sets on this mode: the
+   busiest CPU plays ceil(3 / CPUs) of the episodes, and the update keeps the cores it
+   keeps busy (measured: process CPU time over wall time during the update).
 2. **A two-run sweep**: ``python -m training sweep`` with two vanilla seeds in parallel
    (one CPU and 1 torch thread each), the same number of updates; aggregate steps/s
    over its wall time (process start-up and the base episode included).
@@ -177,6 +182,48 @@ def replay_alone(played: dict, root: Path) -> dict[str, float]:
             out["reset_s"] += t1 - t0
     finally:
         env.close()
+    return out
+
+
+def worker_episode(played: dict, run_folder: Path, root: Path) -> dict[str, float]:
+    """What one ``--vec-env episodes`` worker's year costs, decomposed, in this process on one core.
+
+    The run's untrained policy plays env 0's first-round level for a year as a worker does
+    (:func:`training.learning.episode_rollout.play_episode`: a forward of one observation
+    per step), then the same env replays the clipped actions it took without the policy,
+    then the policy's batch-of-one forward runs alone on the episode's observations.
+    Wall and process CPU seconds of each (resets excluded).
+    """
+    from training.learning.episode_rollout import play_episode
+    from training.runs.train_run import _training_env, default_env_factory
+
+    torch.set_num_threads(1)
+    model = CurriculumPPO.load(run_folder / "initial" / "model.zip", device="cpu")
+    pol = model.policy
+    pol.set_training_mode(False)
+    env = _training_env(default_env_factory, {"run_root": str(root / "worker")}, None)
+    options = {"seed": played["seeds"][0], "config": played["configs"][0]}
+    noise = torch.randn((YEAR, int(np.prod(env.action_space.shape))), generator=torch.Generator().manual_seed(0))
+    out: dict[str, float] = {}
+    try:
+        obs, _ = env.reset(options=options)
+        t0, c0 = time.perf_counter(), time.process_time()
+        trace = play_episode(env, pol, np.asarray(obs), noise, YEAR)
+        out["play_s"], out["play_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
+        actions = np.clip(trace.actions, env.action_space.low, env.action_space.high)
+        env.reset(options=options)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for a in actions:
+            env.step(a)
+        out["replay_s"], out["replay_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
+    finally:
+        env.close()
+    rows = trace.observations.astype(np.float32)
+    t0, c0 = time.perf_counter(), time.process_time()
+    with torch.no_grad():
+        for t in range(YEAR):
+            pol.act_batch(rows[t:t + 1], noise[t:t + 1])
+    out["forward_s"], out["forward_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     return out
 
 
@@ -374,10 +421,14 @@ def main() -> int:  # noqa: C901 - one report, printed in order
             loads["replay"] = os.getloadavg()[0]
         sub = None if args.skip_subproc else one_run(args.updates, root, args.threads, "subproc", args.arithmetic)
         episodes = {}
+        worker = None
         if not args.skip_episodes and args.arithmetic == "lean":
             for threads in (1, 2):
                 episodes[threads] = one_run(args.updates, root, threads, "episodes")
                 loads[f"episodes, {threads} thread(s)"] = os.getloadavg()[0]
+            if one["played"] is not None:
+                worker = worker_episode(one["played"], root / f"one-run-dummy-t{args.threads}", root)
+                loads["worker episode"] = os.getloadavg()[0]
         two = None if args.skip_sweep else sweep_two(args.updates, root)
         if two is not None:
             loads["sweep"] = os.getloadavg()[0]
@@ -465,6 +516,30 @@ def main() -> int:  # noqa: C901 - one report, printed in order
               f"resets {ep['reset_s'] / ep['updates']:.1f} s), update {ep_update:.1f} s against "
               f"{per_update['update_s']:.1f} -> {ep['steps_per_s']:.0f} steps/s against {one['steps_per_s']:.0f} "
               f"({_ratio(ep['steps_per_s'], one['steps_per_s']):.2f}x; whole run {ep['steps_per_s_wall']:.0f})")
+    if worker is not None:
+        per = {k: 1e6 * worker[k] / YEAR for k in ("play_s", "replay_s", "forward_s")}
+        rest = per["play_s"] - per["replay_s"] - per["forward_s"]
+        in_turn = one["cycle_s"] / n_up - per_update["update_s"]
+        print(f"a worker's year (--vec-env episodes), replayed in this process on one core: {worker['play_s']:.1f} s "
+              f"(CPU {worker['play_cpu_s']:.1f}) against {in_turn / 3:.1f} s per env in turn; per step "
+              f"{per['play_s']:.0f} us = the env with the policy's actions {per['replay_s']:.0f} + the policy's "
+              f"forward of one observation {per['forward_s']:.0f} (in turn: one forward of 3 for the 3 envs) "
+              f"+ the rest {rest:.0f}")
+        if episodes:
+            n_cpus = max(1, len(os.sched_getaffinity(0)))
+            busiest = -(-3 // n_cpus)  # ceil: the CPU that plays the most of the 3 episodes
+            best = min(episodes.values(), key=lambda e: e["update_s"])
+            best_threads = min(episodes, key=lambda k: episodes[k]["update_s"])
+            up_s = best["update_s"] / best["updates"]
+            cores_used = best["update_cpu_s"] / best["update_s"] if best["update_s"] > 0 else float("nan")
+            resets = best["reset_s"] / best["updates"]
+            bound = steps_up / (busiest * worker["play_s"] + resets + up_s)
+            print(f"bound, --vec-env episodes on {n_cpus} CPUs: the busiest CPU plays {busiest} of the 3 episodes "
+                  f"({busiest} x {worker['play_s']:.1f} s), resets {resets:.1f} s, and the update takes {up_s:.1f} s "
+                  f"({best_threads} torch thread(s), the faster; it kept {cores_used:.2f} cores busy) -> one run "
+                  f"cannot exceed {bound:.0f} steps/s this way")
+    print(f"bound, two runs of a sweep (one CPU each, not disturbing each other): 2 x {steps_up:,} / "
+          f"{one['cycle_s'] / n_up:.1f} s per update = {2 * steps_up * n_up / one['cycle_s']:.0f} steps/s in aggregate")
     if two is not None:
         print(f"two-run sweep: {two['steps']:,} steps in {two['wall_s']:.1f} s (torch threads {two['threads']}, "
               f"process start and set-up included) -> {two['steps_per_s']:.0f} steps/s in aggregate (goal >= 1,600)")
