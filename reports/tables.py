@@ -1,6 +1,8 @@
 """The tidy tables behind every figure (each written to ``tables/NAME.csv`` as plotted)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 
@@ -264,15 +266,17 @@ def milestones_for(max_timesteps: float) -> tuple[int, ...]:
     Parameters
     ----------
     max_timesteps : float
-        The last training step of any curve.
+        The last training step of any curve (NaN: no curve).
 
     Returns
     -------
     tuple of int
-        :data:`MILESTONES` for curves up to the 1 M budget (:data:`ONE_MILLION_BUDGET`),
-        :data:`PAPER_BUDGET_MILESTONES` beyond it.
+        :data:`MILESTONES` for curves up to the 1 M budget (:data:`ONE_MILLION_BUDGET`) or
+        none at all, :data:`PAPER_BUDGET_MILESTONES` beyond it.
     """
-    return MILESTONES if not max_timesteps > ONE_MILLION_BUDGET else PAPER_BUDGET_MILESTONES
+    if math.isnan(max_timesteps) or max_timesteps <= ONE_MILLION_BUDGET:
+        return MILESTONES
+    return PAPER_BUDGET_MILESTONES
 
 
 def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] | None = None) -> pd.DataFrame:
@@ -293,7 +297,7 @@ def milestone_rewards(curves: pd.DataFrame, milestones: tuple[int, ...] | None =
         ``n_seeds``; not-reached milestones have NaN values.
     """
     if milestones is None:
-        milestones = milestones_for(curves["timesteps"].max() if len(curves) else 0)
+        milestones = milestones_for(float(curves["timesteps"].max()) if len(curves) else math.nan)
     rows = []
     for (panel, algo), g in curves.groupby(["panel", "algo"], sort=False):
         g = g.sort_values("timesteps")

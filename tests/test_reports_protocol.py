@@ -312,6 +312,9 @@ def test_milestones_follow_the_budget_the_curves_reach():
     # The 1 M zoo keeps its milestones; curves past its budget get the paper's 3 M in thirds.
     assert tables.milestones_for(1_051_200) == (250_000, 500_000, 1_000_000)
     assert tables.milestones_for(1_077_480) == (1_000_000, 2_000_000, 3_000_000)
+    assert tables.milestones_for(float("nan")) == (250_000, 500_000, 1_000_000)  # no curve yet
+    empty = pd.DataFrame(columns=["panel", "algo", "timesteps", "mean", "sem", "n_seeds"])
+    assert tables.milestone_rewards(empty).empty
     curves = pd.DataFrame({"panel": "phi0", "algo": "vanilla", "timesteps": [0, 1_051_200, 2_102_400],
                            "mean": [-0.6, -0.5, -0.45], "sem": 0.01, "n_seeds": 3})
     m = tables.milestone_rewards(curves).set_index("milestone")

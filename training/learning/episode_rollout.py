@@ -43,6 +43,8 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import obs_as_tensor
 
+from training.learning.round_callbacks import acts_every_step
+
 if TYPE_CHECKING:
     from training.learning.curriculum_ppo import CurriculumPPO
     from training.learning.policy import MCDropoutPolicy
@@ -184,10 +186,8 @@ def collect_rollout(model: CurriculumPPO, env: Any, callback: BaseCallback, roll
     -------
     False when a callback stopped training during the rollout, else True.
     """
-    from training.learning.lean_rollout import _steps_per_call
-
     assert model._last_obs is not None, "No previous observation was provided"
-    if _steps_per_call(callback):
+    if acts_every_step(callback):
         raise ValueError("--vec-env episodes plays the episodes in worker processes: callbacks that act on "
                          "every step cannot run there (use --vec-env dummy)")
     pol = model.policy

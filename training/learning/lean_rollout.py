@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from training.learning.round_callbacks import RoundCallbackList
+from training.learning.round_callbacks import acts_every_step
 
 if TYPE_CHECKING:
     from training.learning.curriculum_ppo import CurriculumPPO
@@ -43,13 +43,6 @@ def supported(model: CurriculumPPO, env: VecEnv, rollout_buffer: RolloutBuffer) 
             and isinstance(model.action_space, spaces.Box) and not model.policy.squash_output
             and isinstance(model.observation_space, spaces.Box)
             and type(rollout_buffer) is RolloutBuffer)
-
-
-def _steps_per_call(callback: BaseCallback) -> bool:
-    """Whether some callback acts on every step (then it gets ``update_locals`` every step)."""
-    if isinstance(callback, RoundCallbackList):
-        return bool(callback._stepped)
-    return True
 
 
 class _DummySteps:
@@ -100,7 +93,7 @@ def collect_rollout(model: CurriculumPPO, env: VecEnv, callback: BaseCallback, r
     n = env.num_envs
     low, high = model.action_space.low, model.action_space.high
     step_envs = _DummySteps(env) if isinstance(env, DummyVecEnv) else None
-    per_step_locals = _steps_per_call(callback)
+    per_step_locals = acts_every_step(callback)
     buf = rollout_buffer
     obs_dtype = env.observation_space.dtype
     last_obs = np.asarray(model._last_obs)

@@ -103,6 +103,19 @@ class RoundCallbackList(CallbackList):
         return keep_going
 
 
+def acts_every_step(callback: BaseCallback) -> bool:
+    """Whether some callback in ``callback`` acts on every environment step.
+
+    A :class:`RoundCallbackList` says so when it holds any callback that is not a round
+    callback (those get ``on_step`` and ``update_locals``); any other callback is assumed to.
+    The lean rollout then hands it the loop's locals every step, and the episodes rollout,
+    whose steps happen in worker processes, refuses it.
+    """
+    if isinstance(callback, RoundCallbackList):
+        return bool(callback._stepped)
+    return True
+
+
 def round_callbacks(callback: BaseCallback | None) -> Iterator[RoundCallback]:
     """The :class:`RoundCallback` leaves of ``callback`` (through nested ``CallbackList``)."""
     if isinstance(callback, RoundCallback):
