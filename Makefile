@@ -98,14 +98,21 @@ HANDCRAFTED = --scenarios phi0 extreme --seeds 0 1 2
 # rest; any other status (2 bad input, 130 interrupted) stops. The last line ends 1 while any
 # episode of the folder is failed (rerun with EVAL_ARGS=--retry-failed).
 NEXT_STEP_ON_FAILED = || { rc=$$?; [ $$rc -eq 1 ] || exit $$rc; }
+# Steps 1-3 of the protocol, shared by evaluate-zoo and milestone-full (a canned recipe):
+# $(1) the evaluation command with its --out, $(2) the trained agents, $(3) their untrained
+# policies, $(4) the fidelities of the mean-convention steps ("1h 15min" for the whole
+# protocol; "1h" for a milestone, which plays 15 min with the last-sub-step convention only).
+define PHI0_EXTREMES
+	$(1) --agents $(2) rbc random $(HANDCRAFTED) --fidelity $(4) $(NEXT_STEP_ON_FAILED)
+	$(1) --agents $(2) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
+	$(1) --agents $(2) $(HANDCRAFTED) --fidelity $(4) --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(1) --agents $(2) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
+	$(if $(3),$(1) --agents $(3) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(NEXT_STEP_ON_FAILED),@echo "make $@: no RUN/initial under ZOO_OUT=$(ZOO_OUT): the report will have no learning proof")
+	$(if $(3),$(1) --agents $(3) --scenarios phi0 --fidelity 1h --seeds 0 1 2 --actions stochastic $(NEXT_STEP_ON_FAILED),)
+endef
 evaluate-zoo:
 	@test -n "$(ZOO_RUNS)" || { echo "make evaluate-zoo: no run folders (*/run.json) under ZOO_OUT=$(ZOO_OUT)" >&2; exit 2; }
-	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random $(HANDCRAFTED) --fidelity 1h 15min $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random $(HANDCRAFTED) --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 1h 15min --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(ZOO_EVAL) --agents $(ZOO_RUNS) $(HANDCRAFTED) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(if $(INITIAL_RUNS),$(ZOO_EVAL) --agents $(INITIAL_RUNS) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(NEXT_STEP_ON_FAILED),@echo "make evaluate-zoo: no RUN/initial under ZOO_OUT=$(ZOO_OUT): the report will have no learning proof")
-	$(if $(INITIAL_RUNS),$(ZOO_EVAL) --agents $(INITIAL_RUNS) --scenarios phi0 --fidelity 1h --seeds 0 1 2 --actions stochastic $(NEXT_STEP_ON_FAILED),)
+	$(call PHI0_EXTREMES,$(ZOO_EVAL),$(ZOO_RUNS),$(INITIAL_RUNS),1h 15min)
 	$(ZOO_EVAL) --agents $(ZOO_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 $(NEXT_STEP_ON_FAILED)
 	$(ZOO_EVAL) --agents $(REAL_WEATHER_RUNS) rbc random --scenarios us120 --fidelity 1h --seeds 0 --weather real $(NEXT_STEP_ON_FAILED)
 	$(PY) -m evaluation summary $(ZOO_RESULTS) --check
@@ -160,16 +167,11 @@ FULL_RESULTS ?= results/$(MILESTONE_NAME)
 FULL_REPORT ?= reports/out/$(MILESTONE_NAME)
 FULL_AGENTS = $(ZOO_RUNS) $(patsubst %/run.json,%,$(wildcard $(addsuffix /run.json,$(MILESTONE_EXTRA))))
 FULL_INITIAL = $(patsubst %/run.json,%,$(wildcard $(addsuffix /initial/run.json,$(FULL_AGENTS))))
-FULL_EVAL = $(PY) -m evaluation run --out $(FULL_RESULTS) $(HANDCRAFTED) $(EVAL_ARGS)
+FULL_EVAL = $(PY) -m evaluation run --out $(FULL_RESULTS) $(EVAL_ARGS)
 milestone-full:
 	@test -n "$(ZOO_RUNS)" || { echo "make milestone-full: no run folders (*/run.json) under ZOO_OUT=$(ZOO_OUT)" >&2; exit 2; }
 	$(PY) -m training status $(ZOO_OUT) --require-timesteps $(MILESTONE)000
-	$(FULL_EVAL) --agents $(FULL_AGENTS) rbc random --fidelity 1h $(NEXT_STEP_ON_FAILED)
-	$(FULL_EVAL) --agents $(FULL_AGENTS) rbc random --fidelity 15min --reward-aggregation last $(NEXT_STEP_ON_FAILED)
-	$(FULL_EVAL) --agents $(FULL_AGENTS) --fidelity 1h --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(FULL_EVAL) --agents $(FULL_AGENTS) --fidelity 15min --reward-aggregation last --actions stochastic $(NEXT_STEP_ON_FAILED)
-	$(PY) -m evaluation run --out $(FULL_RESULTS) --agents $(FULL_INITIAL) --scenarios phi0 --fidelity 1h --seeds 0 1 2 $(EVAL_ARGS) $(NEXT_STEP_ON_FAILED)
-	$(PY) -m evaluation run --out $(FULL_RESULTS) --agents $(FULL_INITIAL) --scenarios phi0 --fidelity 1h --seeds 0 1 2 --actions stochastic $(EVAL_ARGS) $(NEXT_STEP_ON_FAILED)
+	$(call PHI0_EXTREMES,$(FULL_EVAL),$(FULL_AGENTS),$(FULL_INITIAL),1h)
 	$(PY) -m reports build $(FULL_RESULTS) --out $(FULL_REPORT) $(REPORT_ARGS)
 	$(PY) -m evaluation summary $(FULL_RESULTS) --check
 

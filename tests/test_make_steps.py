@@ -124,3 +124,42 @@ def test_evaluate_zoo_plays_the_untrained_policies_on_phi0_for_the_learning_proo
     calls = (tmp_path / "none.log").read_text().splitlines()
     assert p.returncode == 0 and sum("evaluation run" in c for c in calls) == 6
     assert "no RUN/initial under ZOO_OUT=" in p.stdout and not any("/initial" in c for c in calls)
+
+
+def test_milestone_full_plays_the_protocols_phi0_and_extremes_steps_with_the_extra_agents(fake_py, tmp_path):
+    # milestone-full and evaluate-zoo share their phi0 + extremes steps (one canned recipe);
+    # a milestone plays 15 min with the original's last-sub-step convention only.
+    script, runs = fake_py
+    extra = tmp_path / "ablation" / "activerl-s0"
+    (extra / "initial").mkdir(parents=True)
+    (extra / "run.json").write_text("{}")
+    (extra / "initial" / "run.json").write_text("{}")
+    log = tmp_path / "milestone-full.log"
+    p = subprocess.run(["make", "-s", "-C", str(REPO), "milestone-full", f"PY={script}", f"ZOO_OUT={runs}",
+                        "MILESTONE=1000", f"MILESTONE_EXTRA={extra.parent}/*", f"FULL_RESULTS={tmp_path / 'full'}",
+                        f"FULL_REPORT={tmp_path / 'full-report'}"],
+                       env={**{k: v for k, v in os.environ.items() if k not in ("EVAL_ARGS", "MAKEFLAGS")},
+                            "FAKE_LOG": str(log)}, capture_output=True, text=True, timeout=60)
+    rc, calls = p.returncode, log.read_text().splitlines()
+    steps = [c.split()[1] for c in calls]
+    assert rc == 0 and steps == ["training"] + ["evaluation"] * 6 + ["reports", "evaluation"]
+    assert calls[0].endswith(f"status {runs} --require-timesteps 1000000")
+    def agents_of(call):
+        args = call.split()
+        start = args.index("--agents") + 1
+        return args[start:next(i for i in range(start, len(args)) if args[i].startswith("--"))]
+
+    runs_calls = [c for c in calls if "evaluation run" in c]
+    assert all(f"--out {tmp_path / 'full'}" in c for c in runs_calls)
+    trained, initial = runs_calls[:4], runs_calls[4:]
+    for call in trained:
+        agents = agents_of(call)
+        assert str(extra) in agents and str(runs / "vanilla-s0") in agents
+        assert "--scenarios phi0 extreme --seeds 0 1 2" in call
+        fidelity = call.split("--fidelity ", 1)[1].split(" --")[0].split()
+        assert fidelity == (["15min"] if "--reward-aggregation last" in call else ["1h"])
+    assert [("rbc" in agents_of(c), "--actions stochastic" in c) for c in trained] == \
+        [(True, False), (True, False), (False, True), (False, True)]
+    for call in initial:
+        assert sorted(agents_of(call)) == sorted(str(p / "initial") for p in (runs / "dr-s0", runs / "vanilla-s0", extra))
+    assert calls[-2].split()[:3] == ["-m", "reports", "build"] and calls[-1].endswith("--check")
