@@ -229,6 +229,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path, reference: str | 
             ("learning proof", lambda: sections.learning_proof(res.ok, initial, w)),
             ("ascent", lambda: sections.ascent(ok, ctx, w)),
             ("per environment", lambda: sections.per_scenario(ok, ctx, w)),
+            ("variants", lambda: sections.variants(ok, ctx, w)),
             ("sim2real", lambda: sections.sim2real(ok, ctx, w)),
             ("us120", lambda: sections.us120(ok, ctx, w)),
             ("energy/comfort", lambda: sections.energy_comfort(ok, ctx, w)),

@@ -342,6 +342,33 @@ def per_scenario(ok: pd.DataFrame, ctx: Context, w) -> list:
     return blocks
 
 
+def variants(ok: pd.DataFrame, ctx: Context, w) -> list:
+    """The labelled variants (ablations) against their main runs and against vanilla."""
+    blocks: list = [Heading("Variants against their main runs")]
+    df = tables.variant_comparison(ok)
+    if df.empty:
+        return blocks + [Paragraph("No labelled variant of an evaluated algorithm in these results (runs "
+                                   "trained with --label, e.g. the anchoring ablation's "
+                                   "--anchor first-observation runs, with their main algorithm).")]
+    csv = w.table("variants", df)
+    shown = pd.DataFrame({
+        "variant": df["variant"].map(algo_label),
+        "agent vs baseline": [f"{algo_label(a)} vs {algo_label(b)}" for a, b in zip(df["agent"], df["baseline"],
+                                                                                    strict=True)],
+        "scope": df["scope"].map({"phi0": "φ0", "handcrafted": "φ0 + 5 extremes"}),
+        "improvement %": df["improvement_pct"].map(lambda x: f"{x:+.2f}"),
+        "95 % interval": [f"[{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) and np.isfinite(hi) else "n/a"
+                          for lo, hi in zip(df["ci_low"], df["ci_high"], strict=True)],
+        "interval excludes 0": df["interval_excludes_0"].map({True: "yes", False: "no"}),
+        "training seeds": df["n_units"],
+    })
+    blocks.append(Table(shown, "Each variant against the algorithm it varies and, beside it, both "
+                        "against vanilla: the paper's relative improvement of mean rewards (as the "
+                        f"claims), at {TRAINING_FIDELITY}, with its 95 % interval over training seeds. "
+                        + protocol_text(ctx.protocol), csv))
+    return blocks
+
+
 def sim2real(ok: pd.DataFrame, ctx: Context, w) -> list:
     """Section 4: relative reward drop from 1 h to 15 min per agent (paper Fig. C)."""
     blocks: list = [Heading("Sim2Real: 1 h to 15 min")]

@@ -96,6 +96,18 @@ def algo_label(algo: str) -> str:
     return f"{labels[base]} ({label})" if label and base in labels else algo
 
 
+def variant_of(algo: str) -> str | None:
+    """The algorithm a labelled variant varies (``activerl-firstobs`` -> ``activerl``); else None.
+
+    None for the known algorithms themselves and for names that are no variant of one.
+    """
+    labels = algo_labels()
+    if algo in labels:
+        return None
+    base, _, label = algo.partition("-")
+    return base if label and base in labels else None
+
+
 def algo_colour(algo: str, all_algos=()) -> str:
     """The fixed colour of an algorithm; unknown ones get extra colours by sorted position."""
     colours = algo_colours()

@@ -8,7 +8,7 @@ import pandas as pd
 
 from reports import scopes, stats
 from reports.inputs import RunInfo
-from reports.style import SCENARIO_ORDER, algo_order, scenario_order
+from reports.style import SCENARIO_ORDER, algo_order, scenario_order, variant_of
 from weatherfit.fidelities import SIM2REAL_FIDELITY, TRAINING_FIDELITY, display_rank
 
 #: Label of the "mean over the environments" group in per-scenario figures.
@@ -499,3 +499,55 @@ def ou_vs_real_summary(both: pd.DataFrame) -> pd.DataFrame:
                  else np.nan})
     return pd.DataFrame(rows, columns=["statistic", "algo", "value", "n"])
 
+
+
+#: The algorithm every variant and its main algorithm are also compared with.
+VARIANT_REFERENCE = "vanilla"
+#: Columns of :func:`variant_comparison`.
+VARIANT_COLUMNS = ("variant", "main", "scope", "comparison", "agent", "baseline", "improvement_pct",
+                   "ci_low", "ci_high", "n_units", "interval_excludes_0", "method")
+
+
+def variant_comparison(ok: pd.DataFrame, reference: str = VARIANT_REFERENCE) -> pd.DataFrame:
+    """Each labelled variant (an ablation's runs) against its main algorithm and against ``reference``.
+
+    For a variant V of algorithm A (``activerl-firstobs`` of ``activerl``), on φ0 and on the
+    six handcrafted environments at the training fidelity: V against A, and, when
+    ``reference`` (vanilla) was evaluated and is not A, V against it and A against it, so a
+    variant's gain over vanilla stands beside its main algorithm's. Each is the paper's
+    relative improvement of means (:func:`reports.stats.ratio_of_means_improvement`: the
+    claims' measure) with its 95 % interval over training seeds.
+
+    Parameters
+    ----------
+    ok : DataFrame
+        Finished episodes of the report's view (one action mode, one 15 min convention).
+    reference : str
+        The algorithm both are also compared with.
+
+    Returns
+    -------
+    DataFrame
+        :data:`VARIANT_COLUMNS`, one row per (variant, scope, comparison) that has episodes on
+        both sides; empty when there is no variant of an evaluated algorithm.
+    """
+    algos = set(ok["algo"].unique()) if len(ok) else set()
+    rows = []
+    for variant in algo_order(algos):
+        main = variant_of(variant)
+        if main is None or main not in algos:
+            continue
+        pairs = [("variant vs main", variant, main)]
+        if reference in algos and reference != main:
+            pairs += [("variant vs " + reference, variant, reference), ("main vs " + reference, main, reference)]
+        for scope, scoped in (("phi0", scopes.phi0(ok, TRAINING_FIDELITY)),
+                              ("handcrafted", scopes.handcrafted(ok, TRAINING_FIDELITY))):
+            for comparison, a, b in pairs:
+                est = stats.ratio_of_means_improvement(scoped, a, b)
+                if est is None:
+                    continue
+                rows.append({"variant": variant, "main": main, "scope": scope, "comparison": comparison,
+                             "agent": a, "baseline": b, "improvement_pct": est.value, "ci_low": est.ci_low,
+                             "ci_high": est.ci_high, "n_units": est.n_units,
+                             "interval_excludes_0": est.excludes_zero(), "method": est.method})
+    return pd.DataFrame(rows, columns=list(VARIANT_COLUMNS))

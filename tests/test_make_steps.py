@@ -161,5 +161,6 @@ def test_milestone_full_plays_the_protocols_phi0_and_extremes_steps_with_the_ext
     assert [("rbc" in agents_of(c), "--actions stochastic" in c) for c in trained] == \
         [(True, False), (True, False), (False, True), (False, True)]
     for call in initial:
-        assert sorted(agents_of(call)) == sorted(str(p / "initial") for p in (runs / "dr-s0", runs / "vanilla-s0", extra))
+        trained_dirs = (runs / "dr-s0", runs / "vanilla-s0", extra)
+        assert sorted(agents_of(call)) == sorted(str(p / "initial") for p in trained_dirs)
     assert calls[-2].split()[:3] == ["-m", "reports", "build"] and calls[-1].endswith("--check")

@@ -365,3 +365,35 @@ def test_a_set_with_only_baselines_is_not_said_to_use_an_action_mode():
     assert used["baselines_only"] == ["phi0"]
     text = protocol_text(used)
     assert "phi0: no agent with a training seed" in text and "phi0: stochastic" not in text
+
+
+# -- labelled variants (ablations) against their main runs --------------------------------------
+
+def test_a_variant_is_its_algorithm_with_a_label():
+    from reports.style import variant_of
+
+    assert variant_of("activerl-firstobs") == "activerl"
+    assert variant_of("activeplr-gamma0.005") == "activeplr"
+    assert variant_of("activerl") is None and variant_of("rbc") is None
+    assert variant_of("someone-elses") is None  # no variant of a known algorithm
+
+
+def test_variants_are_compared_with_their_main_algorithm_and_beside_it_with_vanilla():
+    # Variant: -0.9 / -1.1 on phi0 / drought for both seeds; main -1.0 / -1.2; vanilla -1.0 / -1.0.
+    v = _hand("activerl-firstobs", {0: {"phi0": -0.9, "drought": -1.1}, 1: {"phi0": -0.9, "drought": -1.1}})
+    m = _hand("activerl", {0: {"phi0": -1.0, "drought": -1.2}, 1: {"phi0": -1.0, "drought": -1.2}})
+    van = _hand("vanilla", {0: {"phi0": -1.0, "drought": -1.0}, 1: {"phi0": -1.0, "drought": -1.0}})
+    df = tables.variant_comparison(episodes(v + m + van)).set_index(["scope", "comparison"])
+    assert list(df.columns[:2]) == ["variant", "main"] and len(df) == 6
+    assert (df["variant"] == "activerl-firstobs").all() and (df["main"] == "activerl").all()
+    assert df.loc[("phi0", "variant vs main"), "improvement_pct"] == pytest.approx(10.0)
+    assert df.loc[("phi0", "variant vs vanilla"), "improvement_pct"] == pytest.approx(10.0)
+    assert df.loc[("phi0", "main vs vanilla"), "improvement_pct"] == pytest.approx(0.0)
+    # over both environments: means -1.0 (variant), -1.1 (main), -1.0 (vanilla)
+    assert df.loc[("handcrafted", "variant vs main"), "improvement_pct"] == pytest.approx(100 * 0.1 / 1.1)
+    assert df.loc[("handcrafted", "main vs vanilla"), "improvement_pct"] == pytest.approx(-10.0)
+    assert df.loc[("handcrafted", "variant vs vanilla"), "improvement_pct"] == pytest.approx(0.0)
+    # Without vanilla only the variant against its main algorithm; without the main, nothing.
+    only = tables.variant_comparison(episodes(v + m))
+    assert set(only["comparison"]) == {"variant vs main"} and len(only) == 2
+    assert tables.variant_comparison(episodes(v + van)).empty
