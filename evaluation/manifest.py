@@ -301,6 +301,15 @@ def check_compatible(existing: dict[str, Any] | None, agents: Iterable[AgentSpec
                 f"{old.get('run_json_sha256')} -> {a.run_json_sha256} ({a.path}). "
                 "Write to a new --out folder (or delete the folder) to evaluate the new agent."
             )
+        old_model = None if old is None else old.get("model_sha256")
+        if old_model is not None and a.model_sha256 is not None and old_model != a.model_sha256:
+            # run.json unchanged but another policy file: a model copied in, or one saved
+            # without its record; its episodes would be mixed with the old policy's.
+            raise ManifestMismatch(
+                f"agent {a.name!r} changed since these results were made: sha256 of its model "
+                f"{old_model} -> {a.model_sha256} ({a.path}). "
+                "Write to a new --out folder (or delete the folder) to evaluate the new policy."
+            )
         if old is not None and old.get("source_sha256") != a.source_sha256:
             raise ManifestMismatch(
                 f"agent {a.name!r} changed since these results were made: sha256 of {a.source} "

@@ -7,6 +7,7 @@ quickly and deterministically.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import signal
@@ -227,6 +228,25 @@ def test_changed_agent_is_refused(tmp_path, scen, pool):
     (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "retrained": True, "config": config}))
     with pytest.raises(ManifestMismatch, match="agent 'ppo_s0' changed"):
         run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+
+
+def test_an_agent_whose_model_changed_under_the_same_run_json_is_refused(tmp_path, scen, pool):
+    # A staged zoo's milestone folder must hold one policy per agent: the model file is
+    # hashed, not only run.json (a model copied in, or saved without its record).
+    run = tmp_path / "runs" / "ppo_s0"
+    run.mkdir(parents=True)
+    config = {"building": "5zone", "model_sha256": SINERGYM_213_MODEL.sha256}
+    (run / "run.json").write_text(json.dumps({"algo": "ppo", "seed": 0, "config": config}))
+    (run / "model.zip").write_bytes(b"the 1 M policy")
+    kw = dict(fidelities=["1h"], seeds=[0], settings=DAY, executor=pool, quiet=True, episode_fn=fake_episode)
+    run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+    recorded = json.loads((tmp_path / "res" / "manifest.json").read_text())["agents"]["ppo_s0"]["model_sha256"]
+    assert recorded == hashlib.sha256(b"the 1 M policy").hexdigest()
+    run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["drought"]], **kw)  # same policy: extends
+    (run / "model.zip").write_bytes(b"the 2 M policy")
+    with pytest.raises(ManifestMismatch, match=r"agent 'ppo_s0' changed .* sha256 of its model"):
+        run_evaluation(tmp_path / "res", [resolve_agent(str(run))], [scen["phi0"]], **kw)
+    assert len(load_results(tmp_path / "res")) == 2  # nothing of the new policy was added
 
 
 def test_one_building_per_results_folder_and_agents_keep_theirs(tmp_path, scen, pool):
