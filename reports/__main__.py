@@ -5,6 +5,9 @@
 
 ``python -m reports learning results/learning --runs runs/learning/vanilla-s0 ... --out
 runs/learning``: the learning proof (:mod:`reports.learning`).
+
+``python -m reports curves --reference RUN ... --candidate RUN ... --labels sb3 lean --out
+FILE.csv``: two groups of runs' curves point by point (:mod:`reports.curve_comparison`).
 """
 from __future__ import annotations
 
@@ -37,6 +40,18 @@ def main(argv: list[str] | None = None) -> int:
     lp.add_argument("--runs", nargs="+", required=True, help="the trained run folders")
     lp.add_argument("--out", required=True, help="folder for learning_proof.{csv,md} and learning_curve.{csv,png}")
     lp.add_argument("--quiet", action="store_true", help="print nothing")
+    cp = sub.add_parser("curves", help="two groups of runs' training curves, point by point")
+    cp.add_argument("--reference", nargs="+", required=True, help="the reference group's run folders")
+    cp.add_argument("--candidate", nargs="+", required=True, help="the candidate group's run folders")
+    cp.add_argument("--labels", nargs=2, default=["reference", "candidate"], metavar=("REF", "CAND"),
+                    help="the two groups' names, used as column prefixes (default: reference candidate)")
+    cp.add_argument("--scenario", default="phi0", help="curve scenario compared (default: phi0)")
+    cp.add_argument("--max-timesteps", type=int, default=None,
+                    help="last environment step count compared (default: all)")
+    cp.add_argument("--out", required=True, help="CSV of the curve comparison")
+    cp.add_argument("--progress-out", default=None,
+                    help="CSV of the per-update training statistics of both groups (tidy long)")
+    cp.add_argument("--quiet", action="store_true", help="print nothing (default: the table as Markdown)")
     rp = sub.add_parser("reference", help="the original code's offline results as a tidy CSV")
     rp.add_argument("--from", dest="mirror", required=True,
                     help="the original repository Demosthen/ActiveRL: its bare git mirror or a "
@@ -50,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         return _learning(args)
     if args.command == "reference":
         return _reference(args)
+    if args.command == "curves":
+        return _curves(args)
     from reports.build import build_report  # heavy imports only when building
 
     try:
@@ -79,6 +96,27 @@ def _learning(args) -> int:
         for _, r in means.iterrows():
             print(f"{r['comparison']:>10}: {r['difference']:+.4f} reward/h, 95 % [{r['ci_low']:+.4f}, "
                   f"{r['ci_high']:+.4f}] over {int(r['n_seeds'])} seeds")
+    return 0
+
+
+def _curves(args) -> int:
+    from reports.curve_comparison import (CurveInputError, comparison_markdown, curve_comparison,
+                                          progress_comparison)
+    from weatherfit.plumbing import atomic
+
+    labels = (args.labels[0], args.labels[1])
+    try:
+        table = curve_comparison(args.reference, args.candidate, labels, args.scenario,
+                                 args.max_timesteps)
+        progress = (None if args.progress_out is None else progress_comparison(
+            {labels[0]: args.reference, labels[1]: args.candidate}, max_timesteps=args.max_timesteps))
+        atomic.write_bytes(args.out, table.to_csv(index=False).encode())
+        if progress is not None:
+            atomic.write_bytes(args.progress_out, progress.to_csv(index=False).encode())
+    except (CurveInputError, FileNotFoundError, NotADirectoryError, ValueError) as exc:
+        return refuse("python -m reports curves", exc)
+    if not args.quiet:
+        print(comparison_markdown(table, labels), end="")
     return 0
 
 
