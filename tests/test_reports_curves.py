@@ -26,11 +26,22 @@ def _run(tmp: Path, name: str, curve: dict[int, float], progress: dict[int, floa
     return run
 
 
-def test_committed_lean_comparison_is_what_the_code_computes():
-    """runs/learning-lean/curve_vs_sb3.csv is this module's output on the committed runs."""
-    committed = pd.read_csv(ROOT / "runs/learning-lean/curve_vs_sb3.csv")
-    table = curve_comparison([ROOT / f"runs/learning/vanilla-s{s}" for s in range(3)],
-                             [ROOT / f"runs/learning-lean/vanilla-s{s}" for s in range(3)], ("sb3", "lean"))
+PAPER = "runs/learning-lean/paper-building"
+COMMITTED = {  # committed comparison -> (reference runs, candidate runs, max_timesteps), as its README says
+    "runs/learning-lean/curve_vs_sb3.csv": ([f"runs/learning/vanilla-s{s}" for s in range(3)],
+                                            [f"runs/learning-lean/vanilla-s{s}" for s in range(3)], None),
+    f"{PAPER}/curve_vs_sb3.csv": ([f"{PAPER}/sb3-s{s}" for s in range(3)],
+                                  [f"{PAPER}/lean-s0", "runs/zoo-v3/vanilla-s1", "runs/zoo-v3/vanilla-s2"], 262800),
+}
+
+
+@pytest.mark.parametrize("csv", list(COMMITTED))
+def test_committed_lean_comparison_is_what_the_code_computes(csv):
+    """The committed comparisons are this module's output on the committed runs."""
+    ref, cand, cap = COMMITTED[csv]
+    committed = pd.read_csv(ROOT / csv)
+    table = curve_comparison([ROOT / r for r in ref], [ROOT / c for c in cand], ("sb3", "lean"),
+                             max_timesteps=cap)
     assert list(committed.columns) == list(table.columns)
     for col in committed.columns:
         if committed[col].dtype == bool:
