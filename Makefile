@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 SOURCE ?=
 DATASET_DIR ?= data/us_tmy3_ou
 
-.PHONY: zoo zoo-v3 evaluate-zoo milestone milestone-full install browser lint test test-slow docs dataset evaluate benchmark report clean
+.PHONY: zoo zoo-v3 evaluate-zoo milestone milestone-full install browser lint test test-slow test-original docs dataset evaluate benchmark report clean
 
 install: browser
 	test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -29,6 +29,11 @@ test: lint
 
 test-slow:
 	$(PY) -m pytest -q -m slow
+
+# Regenerating data/reference from a mirror of the original repository (ORIGINAL_MIRROR=path).
+# Not in `make test`: CI has no mirror, and under CI=true a skipped test fails the run.
+test-original:
+	$(PY) -m pytest -q -m original_mirror
 
 # The documentation site (MkDocs + mkdocstrings, mkdocs.yml): strict, every warning an error;
 # -> build/docs (open build/docs/index.html). tests/test_docs.py builds it too, so CI does.

@@ -17,7 +17,8 @@ from reports import claims, legacy_pickle, original_claims, reference
 from reports.__main__ import main
 from test_reports_stats import episodes
 
-MIRROR = Path("/work/.mirror/Demosthen+ActiveRL/repo")
+#: A git mirror of the original repository (as ``fetch`` leaves it); ``$ORIGINAL_MIRROR`` overrides.
+MIRROR = Path(os.environ.get("ORIGINAL_MIRROR", "/work/.mirror/Demosthen+ActiveRL/repo"))
 
 
 # -- the restricted unpickler ---------------------------------------------------------
@@ -205,9 +206,12 @@ def test_committed_reference_reproduces_the_issues_phi0_means():
     assert phi0["run_id"].notna().all()
 
 
+@pytest.mark.original_mirror
 def test_regenerating_from_the_mirror_is_byte_for_byte(tmp_path):
-    if not MIRROR.is_dir():
-        pytest.skip(f"no mirror of the original repository at {MIRROR} (CI has none)")
+    # Deselected by default (`make test-original` runs it): CI has no mirror, and there a skip
+    # would fail the run. Asked for explicitly, a missing mirror is a failure, not a skip.
+    assert MIRROR.is_dir(), (f"no mirror of the original repository at {MIRROR}: fetch "
+                             "Demosthen/ActiveRL, or set ORIGINAL_MIRROR to its git directory")
     out = tmp_path / "original_results.csv"
     assert main(["reference", "--from", str(MIRROR), "--out", str(out), "--quiet"]) == 0
     assert out.read_bytes() == reference.REFERENCE_CSV.read_bytes()
